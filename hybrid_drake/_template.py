@@ -1,0 +1,29 @@
+"""Shared helpers for the scalar-convertible (TemplateSystem) blocks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def stacked(u, k: int, size: int):
+    """Views the stacked signal ``u`` = [u_1; ...; u_k] as a k x size array."""
+    return np.asarray(u).reshape(k, size)
+
+
+def unstacked(rows) -> np.ndarray:
+    """Flattens a k x size array back into the stacked signal."""
+    return np.asarray(rows).reshape(-1)
+
+
+def jacobian_matrix(flat, num_rows: int, num_columns: int):
+    """The task Jacobian J from the row-major ``jacobian`` port value."""
+    return np.asarray(flat).reshape(num_rows, num_columns)
+
+
+# The scalar types of every block: double for simulation, AutoDiffXd for
+# Linearize.  Symbolic (Expression) is left out on purpose: the blocks branch
+# on numerical rank, which a symbolic scalar cannot give; Drake then assumes
+# direct feedthrough where it cannot prove otherwise.
+from pydrake.autodiffutils import AutoDiffXd  # noqa: E402
+
+SCALAR_TYPES = [float, AutoDiffXd]

@@ -1,0 +1,271 @@
+"""Stability analysis of the closed loops by Drake's linearization.
+
+``ClosedLoopLinearizer`` converts a closed-loop diagram to AutoDiffXd once and
+then, at each equilibrium, seeds the state with the identity and reads the
+state matrix A = ∂ẋ/∂x off the gradient of ``EvalTimeDerivatives``: the same
+computation as ``pydrake.systems.primitives.Linearize``, without converting the
+diagram again for every configuration of a sweep.
+
+Also here: the paper's sufficient conditions for kinematic stability
+(Conditions I and II, Eqs. 37–39, 44–56) and Appendix A's Theorems I–III as
+numerical checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+from pydrake.systems.primitives import Linearize
+from pydrake.systems.framework import InputPortSelection, OutputPortSelection
+
+from hybrid_drake.diagrams import ClosedLoop
+from hybrid_drake.mappings import DEFAULT_RCOND, closed_loop_joint_mapping, numerical_rank, pseudoinverse
+
+ZERO_TOLERANCE = 1e-9
+
+
+@dataclass
+class Eigenanalysis:
+    """Closed-loop eigenvalues at one equilibrium.
+
+    ``structural`` are the eigenvalues that the structure forces to zero (a
+    direction without position feedback, an integrator with nothing to
+    integrate), identified by count from the mapping's rank and taken as the
+    ones nearest the origin; ``roots`` are the others, and ``max_real_part``
+    the largest real part among the roots.
+    """
+
+    eigenvalues: np.ndarray
+    num_structural: int
+
+    @property
+    def order(self) -> np.ndarray:
+        return np.argsort(np.abs(self.eigenvalues), kind="stable")
+
+    @property
+    def structural(self) -> np.ndarray:
+        return self.eigenvalues[self.order[: self.num_structural]]
+
+    @property
+    def roots(self) -> np.ndarray:
+        return self.eigenvalues[self.order[self.num_structural:]]
+
+    @property
+    def max_real_part(self) -> float:
+        roots = self.roots
+        return float(np.max(roots.real)) if roots.size else float("nan")
+
+    @property
+    def stable(self) -> bool:
+        """All roots in the open left half plane."""
+        return self.max_real_part < 0.0
+
+
+class ClosedLoopLinearizer:
+    """Linearizes a ``ClosedLoop`` at equilibria (diagram converted once)."""
+
+    def __init__(self, closed_loop: ClosedLoop):
+        self.closed_loop = closed_loop
+        self.diagram = closed_loop.diagram
+        self.context = self.diagram.CreateDefaultContext()
+        self.plant_context = closed_loop.plant.GetMyContextFromRoot(self.context)
+        self.diagram_ad = self.diagram.ToAutoDiffXd()
+        self.context_ad = self.diagram_ad.CreateDefaultContext()
+        self.num_states = self.context.num_continuous_states()
+        if self.context.num_discrete_state_groups() or self.num_states == 0:
+            raise ValueError("linearization needs a continuous closed loop (time_step = 0)")
+        kinematics = closed_loop.controller.blocks["forward_kinematics"]
+        self._kinematics = kinematics
+        self._kinematics_context = kinematics.CreateDefaultContext()
+
+    # Equilibria.
+    def free_space_equilibrium(self, q) -> tuple[np.ndarray, dict]:
+        """State and inputs of the free-space equilibrium at joint angles q:
+        zero velocity, the reference equal to the current pose, zero forces
+        and zero null-space inputs."""
+        q = np.asarray(q, dtype=float)
+        controller = self.closed_loop.controller
+        n = controller.num_joints
+        state = np.concatenate([q, np.zeros(n)])
+        if controller.position_reference == "desired_joint_state":
+            reference = state
+        else:
+            x, _ = self.task_state(q)
+            reference = np.concatenate([x, np.zeros(controller.task_size)])
+        inputs = {controller.position_reference: reference}
+        for i in range(self.diagram.num_input_ports()):
+            port = self.diagram.get_input_port(i)
+            inputs.setdefault(port.get_name(), np.zeros(port.size()))
+        self.closed_loop.plant.SetPositionsAndVelocities(self.plant_context, state)
+        full_state = self.context.get_continuous_state_vector().CopyToVector()
+        full_state[: 2 * n] = state
+        full_state[2 * n:] = 0.0
+        return full_state, inputs
+
+    def task_state(self, q, v=None) -> tuple[np.ndarray, np.ndarray]:
+        """(x, J) of the controller's kinematics at joint angles q."""
+        n = self.closed_loop.controller.num_joints
+        v = np.zeros(n) if v is None else v
+        self._kinematics.GetInputPort("estimated_state").FixValue(self._kinematics_context, np.concatenate([q, v]))
+        m = self.closed_loop.controller.task_size
+        x = self._kinematics.GetOutputPort("task_state").Eval(self._kinematics_context)[:m]
+        J = self._kinematics.GetOutputPort("jacobian").Eval(self._kinematics_context).reshape(m, n)
+        return x, J
+
+    # Linearization.
+    def state_matrix(self, state, inputs: dict) -> np.ndarray:
+        """A = ∂ẋ/∂x of the closed loop at (state, inputs), by AutoDiffXd."""
+        for name, value in inputs.items():
+            port = self.diagram_ad.GetInputPort(name)
+            port.FixValue(self.context_ad, np.array([AutoDiffXd(float(v)) for v in value], dtype=object))
+        self.context_ad.SetContinuousState(InitializeAutoDiff(np.asarray(state, dtype=float)).reshape(-1))
+        derivatives = self.diagram_ad.EvalTimeDerivatives(self.context_ad).CopyToVector()
+        return ExtractGradient(derivatives).reshape(self.num_states, self.num_states)
+
+    def drake_linearize(self, state, inputs: dict) -> np.ndarray:
+        """The same A from ``pydrake.systems.primitives.Linearize`` (which
+        converts the diagram on every call): a second method for tests."""
+        for name, value in inputs.items():
+            self.diagram.GetInputPort(name).FixValue(self.context, np.asarray(value, dtype=float))
+        self.context.SetContinuousState(np.asarray(state, dtype=float))
+        system = Linearize(self.diagram, self.context, input_port_index=InputPortSelection.kNoInput,
+                           output_port_index=OutputPortSelection.kNoOutput)
+        return system.A()
+
+    def num_structural_zeros(self, q) -> int:
+        """2(n − rank G) for the position mapping G at q, plus one per force
+        integrator state."""
+        controller = self.closed_loop.controller
+        _, J = self.task_state(q)
+        G = closed_loop_joint_mapping(controller.position_mapping, J, controller.selection)
+        n = controller.num_joints
+        return 2 * (n - numerical_rank(G)) + (self.num_states - 2 * n)
+
+    def eigenanalysis(self, q) -> Eigenanalysis:
+        state, inputs = self.free_space_equilibrium(q)
+        A = self.state_matrix(state, inputs)
+        return Eigenanalysis(np.linalg.eigvals(A), self.num_structural_zeros(q))
+
+
+@dataclass
+class RootLocus:
+    """Eigenvalues of a closed loop over a sweep of configurations."""
+
+    scheme: str
+    configurations: np.ndarray            # joint angles, rad, one row each
+    analyses: list = field(default_factory=list)
+
+    @property
+    def max_real_parts(self) -> np.ndarray:
+        return np.array([a.max_real_part for a in self.analyses])
+
+    def to_json(self, theta1_deg: float, theta2_deg: Sequence[float]) -> dict:
+        return {
+            "scheme": self.scheme,
+            "theta1_deg": float(theta1_deg),
+            "theta2_deg": [float(t) for t in theta2_deg],
+            "eigenvalues": [[[float(z.real), float(z.imag)] for z in a.eigenvalues] for a in self.analyses],
+            "structural_zeros": [[[float(z.real), float(z.imag)] for z in a.structural] for a in self.analyses],
+            "max_real_part": [a.max_real_part for a in self.analyses],
+        }
+
+
+def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],
+               progress: Callable[[int, int], None] | None = None) -> RootLocus:
+    """Eigenanalysis at each configuration (joint angles, rad)."""
+    configurations = np.atleast_2d(np.asarray(list(configurations), dtype=float))
+    result = RootLocus(linearizer.closed_loop.controller.scheme, configurations)
+    for i, q in enumerate(configurations):
+        result.analyses.append(linearizer.eigenanalysis(q))
+        if progress is not None:
+            progress(i + 1, len(configurations))
+    return result
+
+
+def instability_onset(linearizer: ClosedLoopLinearizer, configuration: Callable[[float], np.ndarray],
+                      stable_at: float, unstable_at: float, tolerance: float = 1e-6) -> float:
+    """Bisects for the parameter where the largest real root crosses zero,
+    between a stable and an unstable value (e.g. θ2 in degrees)."""
+    def growing(p):
+        return linearizer.eigenanalysis(configuration(p)).max_real_part >= 0.0
+
+    if growing(stable_at) or not growing(unstable_at):
+        raise ValueError("instability_onset needs a stable and an unstable end of the interval")
+    a, b = stable_at, unstable_at
+    while abs(b - a) > tolerance:
+        middle = 0.5 * (a + b)
+        a, b = (a, middle) if growing(middle) else (middle, b)
+    return 0.5 * (a + b)
+
+
+@dataclass
+class KinematicStabilityConditions:
+    """The paper's sufficient conditions for a joint mapping θ_es = G θ_e
+    (plus an optional null-space term N z_θ with z_θ = Z θ_e).
+
+    condition_I_range / condition_I_null: the smallest eigenvalue of the
+    symmetric part of P G' and (I − P) G', with P = (SJ)⁺(SJ) (Eq. 45) and
+    G' the full mapping: Eq. 46 holds for every θ_e iff both are ≥ 0.
+    condition_II_gain: the largest singular value of G', ‖θ_es‖ ≤ ‖θ_e‖ for
+    every θ_e iff it is ≤ 1 (Eq. 39 in the Euclidean norm).
+    """
+
+    condition_I_range: float
+    condition_I_null: float
+    condition_II_gain: float
+
+    @property
+    def condition_I(self) -> bool:
+        return min(self.condition_I_range, self.condition_I_null) >= -ZERO_TOLERANCE
+
+    @property
+    def condition_II(self) -> bool:
+        return self.condition_II_gain <= 1.0 + ZERO_TOLERANCE
+
+    @property
+    def satisfied(self) -> bool:
+        return self.condition_I and self.condition_II
+
+
+def _min_symmetric_eigenvalue(A: np.ndarray) -> float:
+    return float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
+
+
+def kinematic_stability_conditions(G, J, S, null_space_gain=None,
+                                   rcond: float = DEFAULT_RCOND) -> KinematicStabilityConditions:
+    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e."""
+    G = np.asarray(G, dtype=float)
+    J = np.asarray(J, dtype=float)
+    n = J.shape[1]
+    SJ = np.asarray(S) @ J
+    P = pseudoinverse(SJ, rcond) @ SJ
+    full = G.copy()
+    if null_space_gain is not None:
+        full = full + (np.eye(n) - pseudoinverse(J, rcond) @ J) @ np.asarray(null_space_gain, dtype=float)
+    return KinematicStabilityConditions(
+        _min_symmetric_eigenvalue(P @ full),
+        _min_symmetric_eigenvalue((np.eye(n) - P) @ full),
+        float(np.linalg.norm(full, 2)),
+    )
+
+
+def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND) -> dict:
+    """Appendix A's Theorems I–III (and P⁺ = P) as residual norms; a theorem
+    whose hypothesis fails (R(PA) ≠ R(P), R(A) ≠ R(P)) has residual None."""
+    P = np.asarray(P, dtype=float)
+    A = np.asarray(A, dtype=float)
+    PA_plus = pseudoinverse(P @ A, rcond)
+    rank_P = numerical_rank(P, rcond)
+
+    def same_range(B):
+        return numerical_rank(B, rcond) == rank_P == numerical_rank(np.hstack([B, P]), rcond)
+
+    return {
+        "theorem_I": float(np.linalg.norm(PA_plus @ P - PA_plus)),
+        "theorem_II": float(np.linalg.norm(P @ A @ PA_plus - P)) if same_range(P @ A) else None,
+        "theorem_III": float(np.linalg.norm(A @ PA_plus - P)) if same_range(A) else None,
+        "projection_pseudoinverse": float(np.linalg.norm(pseudoinverse(P, rcond) - P)),
+    }

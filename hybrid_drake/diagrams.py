@@ -1,0 +1,286 @@
+"""The paper's block diagrams (Figures 1–4) as Drake diagrams.
+
+One call, ``MakeHybridController``, builds the controller of any scheme for any
+arm; ``AddHybridController`` wires it to a ``MultibodyPlant`` in a builder and
+``BuildClosedLoop`` makes the whole closed loop with its references exported.
+Subsystems are named after the figures' blocks:
+
+* ``craig-raibert`` (Figure 1): position_error → S → J_inverse →
+  position_control_law; force_error → S_perp → J_transpose →
+  force_control_law; torque_sum.
+* ``zhang-paul`` (Figure 2): joint_error (θ_d − θ) → J_inverse_S_J (Eq. 8) →
+  position_control_law; the force path of Figure 1.
+* ``generalized`` (Figure 3): position_error → SJ_pseudoinverse (Eq. 33), plus
+  position_null_space [I − J⁺J] z_θ (Eq. 35) → position_control_law;
+  force_error → S_perp_J_transpose (Eq. 34), plus torque_null_space
+  [I − J⁺J] z_τ (Eq. 36) → force_control_law.
+* ``stable`` (Figure 4): Figure 1 with S → J⁻¹ replaced by SJ_pseudoinverse.
+
+Every scheme shares forward_kinematics (x, ẋ, J from the estimated state),
+the force path's force_error junction and torque_sum.  Signals are stacked as
+Drake stacks states: the position path carries [error; error rate], the force
+path [f_d; f_e; −ẋ] (see ``ForceErrorJunction``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Adder
+
+from hybrid_drake.control_laws import ForceControlLaw, PositionControlLaw, gain_vector
+from hybrid_drake.junctions import ErrorJunction, ForceErrorJunction
+from hybrid_drake.kinematics import TaskKinematics
+from hybrid_drake.mappings import DEFAULT_RCOND, JacobianMapping
+from hybrid_drake.models import ROBOTS, make_parser
+from hybrid_drake.null_space import NullSpaceProjection
+from hybrid_drake.selection import SelectionProjection, complement, validate_projection
+
+# scheme -> (figure, name of the position mapping in hybrid_drake.mappings).
+SCHEMES = {
+    "craig-raibert": ("Figure 1", "jacobian_inverse"),
+    "zhang-paul": ("Figure 2", "zhang_paul"),
+    "generalized": ("Figure 3", "selected_pseudoinverse"),
+    "stable": ("Figure 4", "selected_pseudoinverse"),
+}
+
+# An & Hollerbach's Case 2 (paper Appendix B).
+CASE2_SELECTION = np.diag([0.0, 1.0])
+CASE2_KP = (2500.0, 400.0)
+CASE2_KV = (300.0, 30.0)
+
+
+@dataclass
+class HybridGains:
+    """Gains of the two control laws (diagonal, one entry per joint).
+
+    kp, kv: position law, N·m/rad and N·m·s/rad.  force_kf, force_ki, force_kd:
+    force law's proportional (dimensionless), integral (1/s) and active damping
+    (N·s/m) gains; scalars or one per joint.
+    """
+
+    kp: Sequence[float] = CASE2_KP
+    kv: Sequence[float] = CASE2_KV
+    force_kf: float | Sequence[float] = 0.0
+    force_ki: float | Sequence[float] = 0.0
+    force_kd: float | Sequence[float] = 0.0
+
+
+def check_scheme(scheme: str) -> str:
+    if scheme not in SCHEMES:
+        raise ValueError(f"unknown scheme {scheme!r}; choose one of {', '.join(SCHEMES)}")
+    return scheme
+
+
+@dataclass
+class HybridController:
+    """Handles to a controller diagram built by ``MakeHybridController``."""
+
+    diagram: Diagram
+    scheme: str
+    selection: np.ndarray
+    num_joints: int
+    task_size: int
+    blocks: dict = field(default_factory=dict)
+
+    @property
+    def position_reference(self) -> str:
+        """``desired_joint_state`` for Zhang–Paul, else ``desired_task_state``."""
+        return "desired_joint_state" if self.scheme == "zhang-paul" else "desired_task_state"
+
+    @property
+    def position_mapping(self) -> str:
+        return SCHEMES[self.scheme][1]
+
+    @property
+    def null_space_inputs(self) -> tuple[str, ...]:
+        return ("z_theta", "z_tau") if self.scheme == "generalized" else ()
+
+
+def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
+                         gains: HybridGains | None = None, *,
+                         end_effector_frame: str = "end_effector",
+                         task_axes: Sequence = ("x", "y"),
+                         time_step: float = 0.0,
+                         rcond: float = DEFAULT_RCOND) -> HybridController:
+    """Builds the controller diagram of ``scheme`` for ``plant`` (the arm alone,
+    finalized; the controller keeps its own model of it).
+
+    Input ports: ``estimated_state`` [θ; θ̇]; ``desired_task_state`` [x_d; ẋ_d]
+    (``desired_joint_state`` [θ_d; θ̇_d] for zhang-paul); ``desired_force`` f_d
+    and ``measured_force`` f (world axes, force on the environment);
+    ``z_theta`` (2n, [z_θ; ż_θ]) and ``z_tau`` (n) for generalized.  Output
+    ports: ``actuation`` τ and ``task_state`` [x; ẋ].
+
+    Args:
+        selection: S (m x m orthogonal projection) of the position-controlled
+            directions; S⊥ = I − S are force controlled.
+        time_step: 0 for a continuous controller (for ``Linearize``), or the
+            period of the force law's discrete integrator.
+    """
+    check_scheme(scheme)
+    gains = gains or HybridGains()
+    n = plant.num_velocities()
+    m = len(task_axes)
+    S = validate_projection(selection, m)
+    S_perp = complement(S)
+    kp = gain_vector("kp", gains.kp, n)
+    kv = gain_vector("kv", gains.kv, n)
+
+    builder = DiagramBuilder()
+    blocks: dict = {}
+
+    def add(name, system):
+        system.set_name(name)
+        blocks[name] = builder.AddSystem(system)
+        return system
+
+    kinematics = add("forward_kinematics", TaskKinematics(plant, end_effector_frame, task_axes))
+    builder.ExportInput(kinematics.GetInputPort("estimated_state"), "estimated_state")
+    jacobian = kinematics.GetOutputPort("jacobian")
+    task_state = kinematics.GetOutputPort("task_state")
+
+    generalized = scheme == "generalized"
+    position_law = add("position_control_law", PositionControlLaw(kp, kv, null_space_input=generalized))
+    force_law = add("force_control_law", ForceControlLaw(n, gains.force_kf, gains.force_ki, gains.force_kd,
+                                                         time_step, null_space_input=generalized))
+
+    def connect_mapping(mapping, signal_source):
+        builder.Connect(jacobian, mapping.GetInputPort("jacobian"))
+        if isinstance(signal_source, str):
+            builder.ConnectInput(signal_source, mapping.GetInputPort("signal"))
+        else:
+            builder.Connect(signal_source, mapping.GetInputPort("signal"))
+        return mapping.GetOutputPort("joint_signal")
+
+    # Position path.
+    if scheme == "zhang-paul":
+        joint_error = add("joint_error", ErrorJunction(2 * n))
+        builder.ExportInput(joint_error.GetInputPort("desired"), "desired_joint_state")
+        builder.ConnectInput("estimated_state", joint_error.GetInputPort("measured"))
+        mapping = add("J_inverse_S_J", JacobianMapping("zhang_paul", n, m, S, 2, rcond))
+        selected_joint_error = connect_mapping(mapping, joint_error.GetOutputPort("error"))
+    else:
+        position_error = add("position_error", ErrorJunction(2 * m))
+        builder.ExportInput(position_error.GetInputPort("desired"), "desired_task_state")
+        builder.Connect(task_state, position_error.GetInputPort("measured"))
+        if scheme == "craig-raibert":
+            select = add("S", SelectionProjection(S, 2))
+            builder.Connect(position_error.GetOutputPort("error"), select.GetInputPort("cartesian_signal"))
+            mapping = add("J_inverse", JacobianMapping("jacobian_inverse", n, m, None, 2, rcond))
+            selected_joint_error = connect_mapping(mapping, select.GetOutputPort("selected_cartesian_signal"))
+        else:
+            mapping = add("SJ_pseudoinverse", JacobianMapping("selected_pseudoinverse", n, m, S, 2, rcond))
+            selected_joint_error = connect_mapping(mapping, position_error.GetOutputPort("error"))
+    builder.Connect(selected_joint_error, position_law.GetInputPort("selected_joint_error"))
+
+    # Force path.
+    force_error = add("force_error", ForceErrorJunction(m))
+    builder.ExportInput(force_error.GetInputPort("desired_force"), "desired_force")
+    builder.ExportInput(force_error.GetInputPort("measured_force"), "measured_force")
+    builder.Connect(task_state, force_error.GetInputPort("task_state"))
+    if generalized:
+        mapping = add("S_perp_J_transpose", JacobianMapping("force", n, m, S_perp, 3, rcond))
+        selected_force = connect_mapping(mapping, force_error.GetOutputPort("force_signal"))
+        for name, law, stack in (("position_null_space", position_law, 2), ("torque_null_space", force_law, 1)):
+            null = add(name, NullSpaceProjection(n, m, stack, rcond))
+            builder.ExportInput(null.GetInputPort("signal"), "z_theta" if stack == 2 else "z_tau")
+            builder.Connect(jacobian, null.GetInputPort("jacobian"))
+            builder.Connect(null.GetOutputPort("joint_signal"), law.GetInputPort("null_space_term"))
+    else:
+        select = add("S_perp", SelectionProjection(S_perp, 3))
+        builder.Connect(force_error.GetOutputPort("force_signal"), select.GetInputPort("cartesian_signal"))
+        mapping = add("J_transpose", JacobianMapping("jacobian_transpose", n, m, None, 3, rcond))
+        selected_force = connect_mapping(mapping, select.GetOutputPort("selected_cartesian_signal"))
+    builder.Connect(selected_force, force_law.GetInputPort("selected_joint_force_signal"))
+
+    torque_sum = add("torque_sum", Adder(2, n))
+    builder.Connect(position_law.GetOutputPort("torque"), torque_sum.get_input_port(0))
+    builder.Connect(force_law.GetOutputPort("torque"), torque_sum.get_input_port(1))
+    builder.ExportOutput(torque_sum.get_output_port(), "actuation")
+    builder.ExportOutput(task_state, "task_state")
+
+    diagram = builder.Build()
+    diagram.set_name(f"{scheme}_controller")
+    return HybridController(diagram, scheme, S, n, m, blocks)
+
+
+def MakeArmPlant(url: str, time_step: float = 0.0) -> MultibodyPlant:
+    """A finalized plant holding only the arm at ``url`` (the controller's
+    model of the robot)."""
+    plant = MultibodyPlant(time_step)
+    make_parser(plant).AddModels(url=url)
+    plant.Finalize()
+    return plant
+
+
+def AddHybridController(builder: DiagramBuilder, plant: MultibodyPlant, controller: HybridController):
+    """Adds ``controller`` to ``builder`` and closes the loop with ``plant``:
+    plant state → estimated_state, actuation → plant actuation.  Returns the
+    controller's system in the builder."""
+    system = builder.AddSystem(controller.diagram)
+    builder.Connect(plant.get_state_output_port(), system.GetInputPort("estimated_state"))
+    builder.Connect(system.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    return system
+
+
+@dataclass
+class ClosedLoop:
+    """Handles to a closed loop built by ``BuildClosedLoop``.
+
+    The diagram exports the controller's reference inputs under the same
+    names (``desired_task_state`` or ``desired_joint_state``,
+    ``desired_force``, ``measured_force`` unless a sensor drives it, and the
+    null-space inputs) and outputs ``state``, ``task_state`` and ``actuation``.
+    """
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: object
+    controller: HybridController
+    controller_system: object
+    robot: str
+    extras: dict = field(default_factory=dict)
+
+
+def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains | None = None, *,
+                    robot: str = "two-link", time_step: float = 0.0, rcond: float = DEFAULT_RCOND,
+                    task_axes: Sequence = ("x", "y"), environment=None) -> ClosedLoop:
+    """The closed loop of ``scheme`` around a ``MultibodyPlant`` of ``robot``.
+
+    Args:
+        time_step: 0 for a continuous plant and controller (for analysis), or
+            the discrete plant's step (SAP), also the force law's period.
+        environment: optional callable ``environment(builder, plant,
+            scene_graph) -> dict`` that adds contact geometry before the plant
+            is finalized and may return a ``measured_force`` output port to
+            feed the controller (see ``hybrid_drake.scenarios``).
+    """
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
+    url, frame = ROBOTS[robot]
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    plant.set_name("plant")
+    make_parser(plant).AddModels(url=url)
+    extras = environment.add_geometry(plant, scene_graph) if environment is not None else {}
+    plant.Finalize()
+    controller = MakeHybridController(MakeArmPlant(url), scheme, selection, gains, end_effector_frame=frame,
+                                      task_axes=task_axes, time_step=time_step, rcond=rcond)
+    system = AddHybridController(builder, plant, controller)
+    if environment is not None:
+        extras.update(environment.add_systems(builder, plant, scene_graph, controller, system))
+    for name in (controller.position_reference, "desired_force", *controller.null_space_inputs):
+        builder.ExportInput(system.GetInputPort(name), name)
+    if "force_sensor" not in extras:
+        builder.ExportInput(system.GetInputPort("measured_force"), "measured_force")
+    builder.ExportOutput(plant.get_state_output_port(), "state")
+    builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")
+    builder.ExportOutput(system.GetOutputPort("actuation"), "actuation")
+    diagram = builder.Build()
+    diagram.set_name(f"{scheme}_closed_loop")
+    return ClosedLoop(diagram, plant, scene_graph, controller, system, robot, extras)

@@ -1,0 +1,110 @@
+"""Forward kinematics block: estimated state → task position, velocity, Jacobian.
+
+This is the "Forward Kinematics" and "J" of the paper's Figures 1–4: the
+end-effector position x (Eq. 2 linearises it as x_e = J θ_e), its velocity
+ẋ = J θ̇ and the task Jacobian J, computed with a ``MultibodyPlant_[T]`` so the
+block differentiates under AutoDiffXd.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from hybrid_drake._template import SCALAR_TYPES
+
+TRANSLATIONAL_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def plant_for_scalar(plant, T):
+    """``plant`` itself for T = float, else ``plant.ToScalarType[T]()``."""
+    return plant if T is float else plant.ToScalarType[T]()
+
+
+def task_axis_indices(task_axes: Sequence) -> tuple[int, ...]:
+    """Row indices (0, 1, 2 = x, y, z of the world frame) of the task space."""
+    indices = []
+    for axis in task_axes:
+        index = TRANSLATIONAL_AXES.get(axis, axis) if isinstance(axis, str) else axis
+        if index not in (0, 1, 2):
+            raise ValueError(f"task axis {axis!r} is not one of x, y, z (0, 1, 2); rotational task rows are not supported yet")
+        indices.append(int(index))
+    if len(set(indices)) != len(indices) or not indices:
+        raise ValueError(f"task axes must be distinct and non-empty, got {list(task_axes)}")
+    return tuple(indices)
+
+
+@TemplateSystem.define("TaskKinematics_", T_list=SCALAR_TYPES)
+def TaskKinematics_(T):
+    class Impl(LeafSystem_[T]):
+        """Task-space kinematics of the end-effector frame E of ``plant``.
+
+        Outputs ``task_state`` = [x; ẋ] with x = p_WE (the selected rows of the
+        position of E's origin in the world W, m of them) and ẋ = J θ̇, and
+        ``jacobian`` = J (m x n, flattened row-major), J = ∂x/∂θ (Eq. 2).
+
+        .. pydrake_system::
+
+            name: TaskKinematics
+            input_ports:
+            - estimated_state
+            output_ports:
+            - task_state
+            - jacobian
+
+        Args:
+            plant: a finalized ``MultibodyPlant`` (double) of the arm alone, as
+                in Drake's InverseDynamicsController; the block converts it.
+            end_effector_frame: the name of frame E.
+            task_axes: which world axes form the task space, e.g. ("x", "y").
+        """
+
+        def _construct(self, plant, end_effector_frame: str = "end_effector", task_axes=("x", "y"), converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if plant.num_positions() != plant.num_velocities():
+                raise ValueError("TaskKinematics needs a plant with as many positions as velocities")
+            self.source_plant = plant
+            self.end_effector_frame = end_effector_frame
+            self.task_axes = task_axis_indices(task_axes)
+            self._plant = plant_for_scalar(plant, T)
+            self._plant_context = self._plant.CreateDefaultContext()
+            self._frame_E = self._plant.GetFrameByName(end_effector_frame)
+            self.num_joints = plant.num_velocities()
+            self.task_size = len(self.task_axes)
+            n, m = self.num_joints, self.task_size
+            self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
+            self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state)
+            self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.source_plant, other.end_effector_frame, other.task_axes, converter=converter)
+
+        def _update_plant(self, context):
+            self._plant.SetPositionsAndVelocities(self._plant_context, self._state.Eval(context))
+
+        def _jacobian(self):
+            world = self._plant.world_frame()
+            J = self._plant.CalcJacobianTranslationalVelocity(
+                self._plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3), world, world)
+            return J[list(self.task_axes), :]
+
+        def _calc_task_state(self, context, output):
+            self._update_plant(context)
+            p_WE = self._plant.CalcPointsPositions(
+                self._plant_context, self._frame_E, np.zeros(3), self._plant.world_frame())[:, 0]
+            v = self._plant.GetVelocities(self._plant_context)
+            xdot = self._jacobian() @ v
+            output.SetFromVector(np.concatenate([p_WE[list(self.task_axes)], xdot]))
+
+        def _calc_jacobian(self, context, output):
+            self._update_plant(context)
+            output.SetFromVector(self._jacobian().reshape(-1))
+
+    return Impl
+
+
+TaskKinematics = TaskKinematics_[None]

@@ -1,0 +1,22 @@
+"""Null-space terms [I − J⁺J] z of the generalized scheme (Eqs. 35, 36).
+
+N(J) = I − J⁺J projects an arbitrary joint vector z onto the null space of J,
+so it moves neither the end effector (J N z = 0) nor the contact force.  It is
+non-zero only for redundant arms or at singular configurations.  The position
+term acts on z_θ (stacked with its rate, like the errors), the torque term on
+z_τ.
+"""
+
+from __future__ import annotations
+
+from hybrid_drake.mappings import DEFAULT_RCOND, JacobianMapping, null_space_projector
+
+__all__ = ["NullSpaceProjection", "null_space_projector"]
+
+
+def NullSpaceProjection(num_joints: int, task_size: int, num_stacked: int = 1,
+                        rcond: float = DEFAULT_RCOND) -> JacobianMapping:
+    """The block y = [I − J⁺J] z (Eq. 35 with z = z_θ, Eq. 36 with z = z_τ),
+    applied to each of ``num_stacked`` stacked joint vectors.  Its ports are
+    ``jacobian``, ``signal`` (z) and ``joint_signal``."""
+    return JacobianMapping("null_space", num_joints, task_size, None, num_stacked, rcond)

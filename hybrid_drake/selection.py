@@ -1,0 +1,121 @@
+"""Selection matrices S and S⊥ = I − S (Eqs. 1, 5, 25) and their block.
+
+S is an orthogonal projection of the task space: the axes selected for
+position control in a task (constraint) frame R, ``S = R diag(s) Rᵀ`` with
+``s ∈ {0, 1}``.  Its complement ``S⊥ = I − S`` selects the force-controlled
+axes.  Anything that is not a symmetric, idempotent matrix of the right size is
+refused with a ``ValueError``.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from hybrid_drake._template import SCALAR_TYPES, stacked, unstacked
+
+PROJECTION_TOLERANCE = 1e-9
+
+
+def _finite_matrix(name: str, value) -> np.ndarray:
+    try:
+        matrix = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a numeric matrix") from None
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError(f"{name} contains NaN or infinity")
+    return matrix
+
+
+def selection_matrix(axes: Sequence[float], frame_rotation=None) -> np.ndarray:
+    """S = R diag(s) Rᵀ: the position-controlled ``axes`` (0 or 1 each) of the
+    task frame whose orientation in the world is ``frame_rotation`` (R, m x m
+    orthonormal; identity by default)."""
+    s = _finite_matrix("selection axes", axes)
+    if s.ndim != 1 or s.size == 0:
+        raise ValueError("selection axes must be a non-empty list of 0/1 values")
+    if not np.all((s == 0.0) | (s == 1.0)):
+        raise ValueError(f"selection axes must each be 0 or 1, got {s.tolist()}")
+    m = s.size
+    R = np.eye(m) if frame_rotation is None else _finite_matrix("task frame rotation", frame_rotation)
+    if R.shape != (m, m):
+        raise ValueError(f"task frame rotation must be {m}x{m} to match {m} selection axes, got {R.shape}")
+    if not np.allclose(R.T @ R, np.eye(m), atol=1e-9):
+        raise ValueError("task frame rotation is not orthonormal (RᵀR ≠ I)")
+    return R @ np.diag(s) @ R.T
+
+
+def validate_projection(S, size: int | None = None, name: str = "S") -> np.ndarray:
+    """Returns S as a float array if it is an orthogonal projection (square,
+    symmetric, idempotent, finite, of ``size`` if given); raises ValueError."""
+    S = _finite_matrix(name, S)
+    if S.ndim != 2 or S.shape[0] != S.shape[1]:
+        raise ValueError(f"{name} must be a square matrix, got shape {S.shape}")
+    if size is not None and S.shape[0] != size:
+        raise ValueError(f"{name} is {S.shape[0]}x{S.shape[0]} but the task space has {size} dimensions")
+    if not np.allclose(S, S.T, atol=PROJECTION_TOLERANCE):
+        raise ValueError(f"{name} is not symmetric, so it is not an orthogonal projection")
+    if not np.allclose(S @ S, S, atol=PROJECTION_TOLERANCE):
+        raise ValueError(f"{name} is not idempotent (S·S ≠ S), so it is not a projection")
+    return 0.5 * (S + S.T)
+
+
+def complement(S) -> np.ndarray:
+    """S⊥ = I − S (Eq. 5)."""
+    S = validate_projection(S)
+    return np.eye(S.shape[0]) - S
+
+
+def orthonormal_range(S, tolerance: float = 1e-9) -> np.ndarray:
+    """E with orthonormal columns such that S = E Eᵀ (m x rank S)."""
+    S = validate_projection(S)
+    eigenvalues, vectors = np.linalg.eigh(S)
+    return vectors[:, eigenvalues > 0.5]
+
+
+@TemplateSystem.define("SelectionProjection_", T_list=SCALAR_TYPES)
+def SelectionProjection_(T):
+    class Impl(LeafSystem_[T]):
+        """Applies a projection P (S for position, S⊥ for force) to each part of
+        a stacked Cartesian signal: u = [u_1; ...; u_k] ↦ [P u_1; ...; P u_k]
+        (Eq. 1, x_es = S x_e; Eq. 5, f_es = S⊥ f_e).
+
+        .. pydrake_system::
+
+            name: SelectionProjection
+            input_ports:
+            - cartesian_signal
+            output_ports:
+            - selected_cartesian_signal
+
+        Args:
+            projection: the m x m projection (validated by
+                ``validate_projection``).
+            num_stacked: k, the number of m-vectors stacked in the signal
+                (2 for [error; error rate]).
+        """
+
+        def _construct(self, projection, num_stacked: int = 1, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.projection = validate_projection(projection)
+            self.num_stacked = int(num_stacked)
+            m = self.projection.shape[0]
+            size = m * self.num_stacked
+            self._input = self.DeclareVectorInputPort("cartesian_signal", size)
+            self.DeclareVectorOutputPort("selected_cartesian_signal", size, self._calc)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.projection, other.num_stacked, converter=converter)
+
+        def _calc(self, context, output):
+            m = self.projection.shape[0]
+            u = stacked(self._input.Eval(context), self.num_stacked, m)
+            output.SetFromVector(unstacked(u @ self.projection.T))
+
+    return Impl
+
+
+SelectionProjection = SelectionProjection_[None]
