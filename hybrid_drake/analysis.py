@@ -77,33 +77,32 @@ class ClosedLoopLinearizer:
         self.num_states = self.context.num_continuous_states()
         if self.context.num_discrete_state_groups() or self.num_states == 0:
             raise ValueError("linearization needs a continuous closed loop (time_step = 0)")
+        self._fixed: dict = {}
         kinematics = closed_loop.controller.blocks["forward_kinematics"]
         self._kinematics = kinematics
         self._kinematics_context = kinematics.CreateDefaultContext()
 
     # Equilibria.
-    def free_space_equilibrium(self, q) -> tuple[np.ndarray, dict]:
-        """State and inputs of the free-space equilibrium at joint angles q:
-        zero velocity, the reference equal to the current pose, zero forces
-        and zero null-space inputs."""
+    def free_space_equilibrium(self, q) -> tuple[np.ndarray, dict, np.ndarray]:
+        """State, inputs and task Jacobian of the free-space equilibrium at
+        joint angles q: zero velocity, the reference equal to the current
+        pose, zero forces and zero null-space inputs."""
         q = np.asarray(q, dtype=float)
         controller = self.closed_loop.controller
         n = controller.num_joints
         state = np.concatenate([q, np.zeros(n)])
+        x, J = self.task_state(q)
         if controller.position_reference == "desired_joint_state":
             reference = state
         else:
-            x, _ = self.task_state(q)
             reference = np.concatenate([x, np.zeros(controller.task_size)])
         inputs = {controller.position_reference: reference}
         for i in range(self.diagram.num_input_ports()):
             port = self.diagram.get_input_port(i)
             inputs.setdefault(port.get_name(), np.zeros(port.size()))
-        self.closed_loop.plant.SetPositionsAndVelocities(self.plant_context, state)
-        full_state = self.context.get_continuous_state_vector().CopyToVector()
-        full_state[: 2 * n] = state
-        full_state[2 * n:] = 0.0
-        return full_state, inputs
+        full_state = np.zeros(self.num_states)
+        full_state[: 2 * n] = state       # the plant's state comes first
+        return full_state, inputs, J
 
     def task_state(self, q, v=None) -> tuple[np.ndarray, np.ndarray]:
         """(x, J) of the controller's kinematics at joint angles q."""
@@ -119,8 +118,12 @@ class ClosedLoopLinearizer:
     def state_matrix(self, state, inputs: dict) -> np.ndarray:
         """A = ∂ẋ/∂x of the closed loop at (state, inputs), by AutoDiffXd."""
         for name, value in inputs.items():
-            port = self.diagram_ad.GetInputPort(name)
-            port.FixValue(self.context_ad, np.array([AutoDiffXd(float(v)) for v in value], dtype=object))
+            value = np.asarray(value, dtype=float)
+            last = self._fixed.get(name)
+            if last is None or not np.array_equal(last, value):
+                port = self.diagram_ad.GetInputPort(name)
+                port.FixValue(self.context_ad, np.array([AutoDiffXd(v) for v in value], dtype=object))
+                self._fixed[name] = value.copy()
         self.context_ad.SetContinuousState(InitializeAutoDiff(np.asarray(state, dtype=float)).reshape(-1))
         derivatives = self.diagram_ad.EvalTimeDerivatives(self.context_ad).CopyToVector()
         return ExtractGradient(derivatives).reshape(self.num_states, self.num_states)
@@ -135,19 +138,19 @@ class ClosedLoopLinearizer:
                            output_port_index=OutputPortSelection.kNoOutput)
         return system.A()
 
-    def num_structural_zeros(self, q) -> int:
-        """2(n − rank G) for the position mapping G at q, plus one per force
-        integrator state."""
+    def num_structural_zeros(self, J) -> int:
+        """2(n − rank G) for the position mapping G at the task Jacobian J,
+        plus one per force-integrator state."""
         controller = self.closed_loop.controller
-        _, J = self.task_state(q)
         G = closed_loop_joint_mapping(controller.position_mapping, J, controller.selection)
         n = controller.num_joints
         return 2 * (n - numerical_rank(G)) + (self.num_states - 2 * n)
 
     def eigenanalysis(self, q) -> Eigenanalysis:
-        state, inputs = self.free_space_equilibrium(q)
+        """Closed-loop eigenvalues of the free-space equilibrium at q."""
+        state, inputs, J = self.free_space_equilibrium(q)
         A = self.state_matrix(state, inputs)
-        return Eigenanalysis(np.linalg.eigvals(A), self.num_structural_zeros(q))
+        return Eigenanalysis(np.linalg.eigvals(A), self.num_structural_zeros(J))
 
 
 @dataclass

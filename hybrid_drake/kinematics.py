@@ -12,7 +12,8 @@ from typing import Sequence
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake._template import SCALAR_TYPES
@@ -77,32 +78,34 @@ def TaskKinematics_(T):
             self.task_size = len(self.task_axes)
             n, m = self.num_joints, self.task_size
             self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
-            self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state)
-            self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian)
+            # x, ẋ and J come from one kinematics pass, cached per context.
+            self._cache = self.DeclareCacheEntry(
+                "task kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(None),
+                                                 calc=self._calc_kinematics),
+                {self._state.ticket()})
+            self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state,
+                                         {self._cache.ticket()})
+            self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian, {self._cache.ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.source_plant, other.end_effector_frame, other.task_axes, converter=converter)
 
-        def _update_plant(self, context):
-            self._plant.SetPositionsAndVelocities(self._plant_context, self._state.Eval(context))
-
-        def _jacobian(self):
-            world = self._plant.world_frame()
-            J = self._plant.CalcJacobianTranslationalVelocity(
-                self._plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3), world, world)
-            return J[list(self.task_axes), :]
+        def _calc_kinematics(self, context, value):
+            state = self._state.Eval(context)
+            plant, plant_context, world = self._plant, self._plant_context, self._plant.world_frame()
+            plant.SetPositionsAndVelocities(plant_context, state)
+            rows = list(self.task_axes)
+            p_WE = plant.CalcPointsPositions(plant_context, self._frame_E, np.zeros(3), world)[rows, 0]
+            J = plant.CalcJacobianTranslationalVelocity(
+                plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3), world, world)[rows, :]
+            xdot = J @ state[self.num_joints:]
+            value.set_value((np.concatenate([p_WE, xdot]), J.reshape(-1)))
 
         def _calc_task_state(self, context, output):
-            self._update_plant(context)
-            p_WE = self._plant.CalcPointsPositions(
-                self._plant_context, self._frame_E, np.zeros(3), self._plant.world_frame())[:, 0]
-            v = self._plant.GetVelocities(self._plant_context)
-            xdot = self._jacobian() @ v
-            output.SetFromVector(np.concatenate([p_WE[list(self.task_axes)], xdot]))
+            output.SetFromVector(self._cache.Eval(context)[0])
 
         def _calc_jacobian(self, context, output):
-            self._update_plant(context)
-            output.SetFromVector(self._jacobian().reshape(-1))
+            output.SetFromVector(self._cache.Eval(context)[1])
 
     return Impl
 

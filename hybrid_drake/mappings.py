@@ -30,6 +30,8 @@ rank-truncated pseudoinverse at them (it never divides by zero).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pydrake.math
 from pydrake.autodiffutils import ExtractValue
@@ -58,9 +60,25 @@ def inverse(A):
     return pydrake.math.inv(A)
 
 
+@functools.lru_cache(maxsize=64)
+def _range_basis_cached(key: bytes, size: int) -> np.ndarray:
+    P = np.frombuffer(key).reshape(size, size)
+    eigenvalues, vectors = np.linalg.eigh(P)
+    return vectors[:, eigenvalues > 0.5].copy()
+
+
+def _range_basis(P) -> np.ndarray:
+    """E with orthonormal columns, P = E Eᵀ, for a projection P (cached)."""
+    P = np.ascontiguousarray(P, dtype=float)
+    return _range_basis_cached(P.tobytes(), P.shape[0])
+
+
 def numerical_rank(A, rcond: float = DEFAULT_RCOND) -> int:
     """Number of singular values of A above ``rcond`` times the largest."""
-    s = np.linalg.svd(values_of(A), compute_uv=False)
+    values = values_of(A)
+    if min(values.shape) == 1:          # a single singular value: the norm
+        return int(np.any(values != 0.0))
+    s = np.linalg.svd(values, compute_uv=False)
     if s.size == 0 or s[0] == 0.0:
         return 0
     return int(np.count_nonzero(s > rcond * s[0]))
@@ -112,8 +130,13 @@ def zhang_paul(J, P, rcond=DEFAULT_RCOND):
 
 def selected_pseudoinverse(J, P, rcond=DEFAULT_RCOND):
     """(S J)⁺, applied to the Cartesian errors x_e (Eq. 33; S is implicit by
-    Theorem I, (SJ)⁺S = (SJ)⁺)."""
-    return pseudoinverse(P @ J, rcond)
+    Theorem I, (SJ)⁺S = (SJ)⁺).
+
+    Computed as (EᵀJ)⁺Eᵀ with S = E Eᵀ, E orthonormal columns ((E B)⁺ = B⁺Eᵀ
+    for such E): EᵀJ is only rank S rows, full row rank away from
+    singularities, so its pseudoinverse is (EᵀJ)ᵀ((EᵀJ)(EᵀJ)ᵀ)⁻¹."""
+    E = _range_basis(P)
+    return pseudoinverse(E.T @ J, rcond) @ E.T
 
 
 def jacobian_transpose(J, P, rcond=DEFAULT_RCOND):
