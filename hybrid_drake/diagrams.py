@@ -284,3 +284,11 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     diagram = builder.Build()
     diagram.set_name(f"{scheme}_closed_loop")
     return ClosedLoop(diagram, plant, scene_graph, controller, system, robot, extras)
+
+
+def Connections(diagram: Diagram) -> set[tuple[str, str, str, str]]:
+    """The internal wiring of ``diagram`` as (source block, output port,
+    destination block, input port) names, for checking a figure's wiring."""
+    return {(source.get_name(), source.get_output_port(o).get_name(),
+             destination.get_name(), destination.get_input_port(i).get_name())
+            for (destination, i), (source, o) in diagram.connection_map().items()}

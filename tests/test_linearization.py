@@ -1,0 +1,94 @@
+"""Drake's linearization of the whole closed loop against the analytic Eq. 57."""
+
+import numpy as np
+import pytest
+
+from hybrid_drake import an_hollerbach as ah
+from hybrid_drake.analysis import ClosedLoopLinearizer
+from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, BuildClosedLoop, HybridGains
+
+# Figure -> does Eq. 57 use (SJ)⁺(SJ) (True) or J⁻¹SJ (False)?
+STABLE_MAPPING = {"craig-raibert": False, "zhang-paul": False, "stable": True, "generalized": True}
+
+
+def configurations(seed, count=60):
+    """Seeded configurations away from the singular θ2 = 0, π (J⁻¹ exists)."""
+    rng = np.random.default_rng(seed)
+    theta1 = rng.uniform(-np.pi, np.pi, count)
+    theta2 = rng.uniform(np.radians(8), np.radians(172), count) * rng.choice([-1, 1], count)
+    return np.column_stack([theta1, theta2])
+
+
+def matched_roots(eigenvalues, num_structural):
+    order = np.argsort(np.abs(eigenvalues), kind="stable")
+    return np.sort_complex(eigenvalues[order[num_structural:]])
+
+
+@pytest.mark.parametrize("scheme", list(STABLE_MAPPING))
+def test_linearized_eigenvalues_equal_eq57(linearizers, scheme):
+    linearizer = linearizers[scheme]
+    checked = 0
+    for q in configurations(seed=57):
+        analysis = linearizer.eigenanalysis(q)
+        A57 = ah.closed_loop_matrix(q[0], q[1], CASE2_SELECTION, CASE2_KP, CASE2_KV, STABLE_MAPPING[scheme])
+        expected = np.linalg.eigvals(A57)
+        assert analysis.num_structural == 2       # S has rank 1: one unselected direction
+        roots = np.sort_complex(analysis.roots)
+        reference = matched_roots(expected, 2)
+        np.testing.assert_allclose(roots, reference, rtol=1e-8, atol=0)
+        # The structural pair is a defective double zero: tiny, not a root.
+        assert np.all(np.abs(analysis.structural) < 1e-5)
+        checked += 1
+    assert checked >= 50
+
+
+@pytest.mark.parametrize("scheme", list(STABLE_MAPPING))
+def test_state_matrix_equals_eq57_and_drake_linearize(linearizers, scheme):
+    linearizer = linearizers[scheme]
+    for q in configurations(seed=58, count=4):
+        state, inputs, _ = linearizer.free_space_equilibrium(q)
+        A = linearizer.state_matrix(state, inputs)
+        A57 = ah.closed_loop_matrix(q[0], q[1], CASE2_SELECTION, CASE2_KP, CASE2_KV, STABLE_MAPPING[scheme])
+        np.testing.assert_allclose(A, A57, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(linearizer.drake_linearize(state, inputs), A, rtol=1e-12, atol=1e-12)
+
+
+def test_state_matrix_matches_finite_differences(linearizers):
+    """A second, derivative-free method: central differences of ẋ(x)."""
+    linearizer = linearizers["zhang-paul"]
+    q = np.radians([20.0, 75.0])
+    state, inputs, _ = linearizer.free_space_equilibrium(q)
+    diagram, context = linearizer.diagram, linearizer.context
+    for name, value in inputs.items():
+        diagram.GetInputPort(name).FixValue(context, value)
+
+    def xdot(x):
+        context.SetContinuousState(x)
+        return diagram.EvalTimeDerivatives(context).CopyToVector()
+
+    h = 1e-6
+    A_fd = np.column_stack([(xdot(state + h * e) - xdot(state - h * e)) / (2 * h) for e in np.eye(state.size)])
+    np.testing.assert_allclose(linearizer.state_matrix(state, inputs), A_fd, rtol=1e-6, atol=1e-4)
+
+
+def test_original_scheme_unstable_and_stable_scheme_stable_in_case2(linearizers):
+    """The paper's Figures 6 and 5: J⁻¹SJ has a right-half-plane root at
+    θ2 = 70°, (SJ)⁺ has none over −90°…90° (checked against Eq. 57)."""
+    unstable = linearizers["zhang-paul"].eigenanalysis(np.radians([0.0, 70.0]))
+    assert unstable.max_real_part > 0
+    expected = np.max(ah.eigenvalues(0.0, np.radians(70.0), CASE2_SELECTION, CASE2_KP, CASE2_KV).real)
+    assert unstable.max_real_part == pytest.approx(expected, rel=1e-8)
+    for theta2 in np.linspace(-90, 90, 37):
+        assert linearizers["stable"].eigenanalysis(np.radians([0.0, theta2])).max_real_part < 0
+
+
+def test_force_integrator_adds_only_structural_zeros():
+    """With K_i ≠ 0 the force law's integrator states join the loop; at the
+    free-space operating point they integrate nothing (f = f_d = 0)."""
+    gains = HybridGains(force_kf=0.5, force_ki=2.0)
+    linearizer = ClosedLoopLinearizer(BuildClosedLoop("stable", gains=gains))
+    q = np.radians([10.0, 60.0])
+    analysis = linearizer.eigenanalysis(q)
+    assert linearizer.num_states == 6 and analysis.num_structural == 4
+    expected = matched_roots(ah.eigenvalues(*q, CASE2_SELECTION, CASE2_KP, CASE2_KV, True), 2)
+    np.testing.assert_allclose(np.sort_complex(analysis.roots), expected, rtol=1e-8)
