@@ -22,7 +22,8 @@ from pydrake.systems.primitives import Linearize
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 
 from hybrid_drake.diagrams import ClosedLoop
-from hybrid_drake.mappings import DEFAULT_RCOND, closed_loop_joint_mapping, numerical_rank, pseudoinverse
+from hybrid_drake.mappings import (DEFAULT_RCOND, closed_loop_joint_mapping, numerical_rank, pseudoinverse,
+                                   values_of)
 
 ZERO_TOLERANCE = 1e-9
 
@@ -81,6 +82,15 @@ class ClosedLoopLinearizer:
         kinematics = closed_loop.controller.blocks["forward_kinematics"]
         self._kinematics = kinematics
         self._kinematics_context = kinematics.CreateDefaultContext()
+        controller_ad = self.diagram_ad.GetSubsystemByName(closed_loop.controller_system.get_name())
+        kinematics_ad = controller_ad.GetSubsystemByName("forward_kinematics")
+        self._kinematics_context_ad = kinematics_ad.GetMyContextFromRoot(self.context_ad)
+        self._kinematics_ad = kinematics_ad.GetOutputPort("task_state")
+        self._jacobian_ad = kinematics_ad.GetOutputPort("jacobian")
+        reference = closed_loop.controller.position_reference
+        self._zero_inputs = {self.diagram.get_input_port(i).get_name(): np.zeros(self.diagram.get_input_port(i).size())
+                             for i in range(self.diagram.num_input_ports())
+                             if self.diagram.get_input_port(i).get_name() != reference}
 
     # Equilibria.
     def free_space_equilibrium(self, q) -> tuple[np.ndarray, dict, np.ndarray]:
@@ -90,19 +100,18 @@ class ClosedLoopLinearizer:
         q = np.asarray(q, dtype=float)
         controller = self.closed_loop.controller
         n = controller.num_joints
-        state = np.concatenate([q, np.zeros(n)])
+        state = np.zeros(self.num_states)
+        state[:n] = q                     # the plant's state [q; v] comes first
         x, J = self.task_state(q)
         if controller.position_reference == "desired_joint_state":
-            reference = state
+            reference = state[: 2 * n].copy()
         else:
             reference = np.concatenate([x, np.zeros(controller.task_size)])
         inputs = {controller.position_reference: reference}
         for i in range(self.diagram.num_input_ports()):
             port = self.diagram.get_input_port(i)
             inputs.setdefault(port.get_name(), np.zeros(port.size()))
-        full_state = np.zeros(self.num_states)
-        full_state[: 2 * n] = state       # the plant's state comes first
-        return full_state, inputs, J
+        return state, inputs, J
 
     def task_state(self, q, v=None) -> tuple[np.ndarray, np.ndarray]:
         """(x, J) of the controller's kinematics at joint angles q."""
@@ -115,8 +124,7 @@ class ClosedLoopLinearizer:
         return x, J
 
     # Linearization.
-    def state_matrix(self, state, inputs: dict) -> np.ndarray:
-        """A = ∂ẋ/∂x of the closed loop at (state, inputs), by AutoDiffXd."""
+    def _fix_inputs(self, inputs: dict) -> None:
         for name, value in inputs.items():
             value = np.asarray(value, dtype=float)
             last = self._fixed.get(name)
@@ -124,9 +132,19 @@ class ClosedLoopLinearizer:
                 port = self.diagram_ad.GetInputPort(name)
                 port.FixValue(self.context_ad, np.array([AutoDiffXd(v) for v in value], dtype=object))
                 self._fixed[name] = value.copy()
+
+    def _set_state(self, state) -> None:
         self.context_ad.SetContinuousState(InitializeAutoDiff(np.asarray(state, dtype=float)).reshape(-1))
+
+    def _derivatives_gradient(self) -> np.ndarray:
         derivatives = self.diagram_ad.EvalTimeDerivatives(self.context_ad).CopyToVector()
         return ExtractGradient(derivatives).reshape(self.num_states, self.num_states)
+
+    def state_matrix(self, state, inputs: dict) -> np.ndarray:
+        """A = ∂ẋ/∂x of the closed loop at (state, inputs), by AutoDiffXd."""
+        self._fix_inputs(inputs)
+        self._set_state(state)
+        return self._derivatives_gradient()
 
     def drake_linearize(self, state, inputs: dict) -> np.ndarray:
         """The same A from ``pydrake.systems.primitives.Linearize`` (which
@@ -147,9 +165,24 @@ class ClosedLoopLinearizer:
         return 2 * (n - numerical_rank(G)) + (self.num_states - 2 * n)
 
     def eigenanalysis(self, q) -> Eigenanalysis:
-        """Closed-loop eigenvalues of the free-space equilibrium at q."""
-        state, inputs, J = self.free_space_equilibrium(q)
-        A = self.state_matrix(state, inputs)
+        """Closed-loop eigenvalues of the free-space equilibrium at q.
+
+        The reference x_d = x(q) and J are read off the converted diagram's
+        own kinematics block (its values), whose cached result the time
+        derivatives then reuse: one kinematics pass per configuration."""
+        controller = self.closed_loop.controller
+        n, m = controller.num_joints, controller.task_size
+        state = np.zeros(self.num_states)
+        state[:n] = q
+        self._set_state(state)
+        kinematics = self._kinematics_ad.Eval(self._kinematics_context_ad)
+        J = values_of(self._jacobian_ad.Eval(self._kinematics_context_ad)).reshape(m, n)
+        if controller.position_reference == "desired_joint_state":
+            reference = state[: 2 * n]
+        else:
+            reference = np.concatenate([values_of(kinematics[:m]), np.zeros(m)])
+        self._fix_inputs({controller.position_reference: reference, **self._zero_inputs})
+        A = self._derivatives_gradient()
         return Eigenanalysis(np.linalg.eigvals(A), self.num_structural_zeros(J))
 
 
