@@ -103,7 +103,7 @@ def ForceControlLaw_(T):
         """
 
         def _construct(self, num_joints: int, kf=0.0, ki=0.0, kd=0.0, time_step: float = 0.0,
-                       null_space_input: bool = False, converter=None):
+                       null_space_input: bool = False, integral_limit: float = np.inf, converter=None):
             LeafSystem_[T].__init__(self, converter)
             n = self.num_joints = int(num_joints)
             self.kf = gain_vector("force kf", kf, n)
@@ -113,6 +113,9 @@ def ForceControlLaw_(T):
             if not np.isfinite(self.time_step) or self.time_step < 0:
                 raise ValueError(f"time_step must be >= 0, got {time_step}")
             self.null_space_input = bool(null_space_input)
+            self.integral_limit = float(integral_limit)
+            if not self.integral_limit > 0:
+                raise ValueError(f"force integral limit must be > 0 N·m, got {integral_limit}")
             self._signal = self.DeclareVectorInputPort("selected_joint_force_signal", 3 * n)
             self._null = self.DeclareVectorInputPort("null_space_term", n) if null_space_input else None
             self.has_integral = bool(np.any(self.ki != 0.0))
@@ -125,7 +128,7 @@ def ForceControlLaw_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.num_joints, other.kf, other.ki, other.kd, other.time_step,
-                            other.null_space_input, converter=converter)
+                            other.null_space_input, other.integral_limit, converter=converter)
 
         def _parts(self, context):
             signal = self._signal.Eval(context)
@@ -148,7 +151,10 @@ def ForceControlLaw_(T):
 
         def _update(self, context, discrete_state):
             tau_es = self._parts(context)[1]
-            discrete_state.set_value(self._integral(context) + self.time_step * tau_es)
+            integral = self._integral(context) + self.time_step * tau_es
+            # Anti-windup: |K_i ∫τ_es| stays within integral_limit (N·m).
+            bound = self.integral_limit / np.where(self.ki > 0, self.ki, 1.0)
+            discrete_state.set_value(np.clip(integral, -bound, bound))
 
         def _calc(self, context, output):
             tau_d, tau_es, tau_v = self._parts(context)

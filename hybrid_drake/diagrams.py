@@ -60,7 +60,8 @@ class HybridGains:
 
     kp, kv: position law, N·m/rad and N·m·s/rad.  force_kf, force_ki, force_kd:
     force law's proportional (dimensionless), integral (1/s) and active damping
-    (N·s/m) gains; scalars or one per joint.
+    (N·s/m) gains; scalars or one per joint.  force_integral_limit (N·m)
+    clamps the discrete force integrator (anti-windup).
     """
 
     kp: Sequence[float] = CASE2_KP
@@ -68,6 +69,7 @@ class HybridGains:
     force_kf: float | Sequence[float] = 0.0
     force_ki: float | Sequence[float] = 0.0
     force_kd: float | Sequence[float] = 0.0
+    force_integral_limit: float = float("inf")
 
 
 def check_scheme(scheme: str) -> str:
@@ -147,7 +149,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     generalized = scheme == "generalized"
     position_law = add("position_control_law", PositionControlLaw(kp, kv, null_space_input=generalized))
     force_law = add("force_control_law", ForceControlLaw(n, gains.force_kf, gains.force_ki, gains.force_kd,
-                                                         time_step, null_space_input=generalized))
+                                                         time_step, generalized, gains.force_integral_limit))
 
     def connect_mapping(mapping, signal_source):
         builder.Connect(jacobian, mapping.GetInputPort("jacobian"))
@@ -249,16 +251,19 @@ class ClosedLoop:
 
 def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains | None = None, *,
                     robot: str = "two-link", time_step: float = 0.0, rcond: float = DEFAULT_RCOND,
-                    task_axes: Sequence = ("x", "y"), environment=None) -> ClosedLoop:
+                    task_axes: Sequence = ("x", "y"), environment=None, meshcat=None) -> ClosedLoop:
     """The closed loop of ``scheme`` around a ``MultibodyPlant`` of ``robot``.
 
     Args:
         time_step: 0 for a continuous plant and controller (for analysis), or
             the discrete plant's step (SAP), also the force law's period.
-        environment: optional callable ``environment(builder, plant,
-            scene_graph) -> dict`` that adds contact geometry before the plant
-            is finalized and may return a ``measured_force`` output port to
-            feed the controller (see ``hybrid_drake.scenarios``).
+        environment: optional ``hybrid_drake.scenarios.ContactScenario`` (or
+            any object with its ``add_geometry``/``add_systems`` methods): it
+            adds contact geometry before the plant is finalized and a
+            ``force_sensor`` that drives the controller's measured_force.
+        meshcat: optional ``pydrake.geometry.Meshcat``; adds a
+            ``MeshcatVisualizer`` (extras["visualizer"]).  Keep it out of
+            diagrams meant for ``Linearize``.
     """
     if robot not in ROBOTS:
         raise ValueError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
@@ -273,11 +278,18 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
                                       task_axes=task_axes, time_step=time_step, rcond=rcond)
     system = AddHybridController(builder, plant, controller)
     if environment is not None:
-        extras.update(environment.add_systems(builder, plant, scene_graph, controller, system))
+        extras.update(environment.add_systems(builder, plant, scene_graph, controller, system, extras))
     for name in (controller.position_reference, "desired_force", *controller.null_space_inputs):
         builder.ExportInput(system.GetInputPort(name), name)
     if "force_sensor" not in extras:
         builder.ExportInput(system.GetInputPort("measured_force"), "measured_force")
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        extras["visualizer"] = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    if "force_sensor" in extras:
+        for name in ("measured_force", "contact_force"):
+            builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")
     builder.ExportOutput(system.GetOutputPort("actuation"), "actuation")

@@ -111,3 +111,41 @@ def TaskKinematics_(T):
 
 
 TaskKinematics = TaskKinematics_[None]
+
+
+def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_effector",
+                       task_axes=("x", "y"), tolerance: float = 1e-12, max_iterations: int = 50) -> np.ndarray:
+    """Joint angles whose task position x(θ) is each row of ``targets``, by
+    Newton steps θ ← θ + J⁺(x_target − x), each solve starting from the
+    previous one (so a path keeps its branch).  Raises ValueError if a target
+    is not reached."""
+    from hybrid_drake.mappings import pseudoinverse
+
+    rows = list(task_axis_indices(task_axes))
+    context = plant.CreateDefaultContext()
+    frame, world = plant.GetFrameByName(end_effector_frame), plant.world_frame()
+    q = np.asarray(q_start, dtype=float).copy()
+    solutions = []
+    for target in np.atleast_2d(targets):
+        for _ in range(max_iterations):
+            plant.SetPositions(context, q)
+            x = plant.CalcPointsPositions(context, frame, np.zeros(3), world)[rows, 0]
+            error = target - x
+            if np.linalg.norm(error) < tolerance:
+                break
+            J = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kQDot, frame, np.zeros(3),
+                                                        world, world)[rows, :]
+            q = q + pseudoinverse(J) @ error
+        else:
+            raise ValueError(f"inverse kinematics did not reach {target} (left {np.linalg.norm(error):.2e} m)")
+        solutions.append(q.copy())
+    return np.array(solutions)
+
+
+def forward_kinematics(plant, q, end_effector_frame: str = "end_effector", task_axes=("x", "y")) -> np.ndarray:
+    """x(θ): the task rows of the end-effector position at joint angles q."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    p = plant.CalcPointsPositions(context, plant.GetFrameByName(end_effector_frame), np.zeros(3),
+                                  plant.world_frame())[:, 0]
+    return p[list(task_axis_indices(task_axes))]

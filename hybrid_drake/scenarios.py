@@ -1,0 +1,267 @@
+"""Contact scenarios: compliant surfaces and a rigid spherical tool tip.
+
+A scenario adds, to a robot's ``MultibodyPlant``, half-space surfaces (a wall
+of any pose and normal, a table, an inclined surface) with compliant
+hydroelastic contact, a rigid sphere on the end effector, and a
+``ContactForceSensor`` that feeds the controller's ``measured_force``.  The
+same description builds both plants: discrete (SAP) for simulation and
+continuous for ``Linearize`` — compliant half-space against rigid sphere is
+the pair that converts to AutoDiffXd.
+
+Materials come from ``models/contact_environment.sdf`` and can be overridden
+by name (``hydroelastic_modulus``, ``slab_thickness``,
+``hunt_crossley_dissipation``, ``relaxation_time``, ``friction``).
+
+The contact law of this pair, for a sphere of radius r pressed d into a
+half-space of modulus E and slab thickness h (pressure E·depth/h integrated
+over the cap): F(d) = π E d² (r − d/3) / h, and its stiffness
+k(d) = dF/dd = π E d (2r − d) / h.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from pydrake.geometry import (AddCompliantHydroelasticPropertiesForHalfSpace, AddContactMaterial,
+                              AddRigidHydroelasticProperties, Box, CollisionFilterDeclaration, GeometrySet,
+                              HalfSpace, ProximityProperties, Sphere)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactModel, CoulombFriction, DiscreteContactApproximation
+
+from hybrid_drake.models import resolve_url
+from hybrid_drake.sensing import ContactForceSensor, SensorOptions
+
+MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
+_DRAKE = "{http://drake.mit.edu}"
+
+
+def _positive(name, value, allow_zero=False):
+    value = float(value)
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value}")
+    return value
+
+
+def _read_properties(url: str, collision: str) -> dict:
+    root = ElementTree.parse(resolve_url(url)).getroot()
+    for element in root.iter("collision"):
+        if element.get("name") == collision:
+            properties = element.find(f"{_DRAKE}proximity_properties")
+            return {child.tag.replace(_DRAKE, ""): (child.text or "").strip() for child in properties}
+    raise ValueError(f"no collision named {collision!r} in {url}")
+
+
+@dataclass(frozen=True)
+class ContactMaterial:
+    """A compliant surface's material.  Units: Pa, m, s/m, s, and the Coulomb
+    coefficient (static = dynamic)."""
+
+    hydroelastic_modulus: float
+    slab_thickness: float
+    hunt_crossley_dissipation: float
+    relaxation_time: float
+    friction: float
+
+    def __post_init__(self):
+        _positive("hydroelastic modulus", self.hydroelastic_modulus)
+        _positive("slab thickness", self.slab_thickness)
+        _positive("Hunt-Crossley dissipation", self.hunt_crossley_dissipation, allow_zero=True)
+        _positive("relaxation time", self.relaxation_time, allow_zero=True)
+        _positive("friction coefficient", self.friction, allow_zero=True)
+
+    @classmethod
+    def from_model(cls, url: str = MATERIALS_URL, collision: str = "surface") -> "ContactMaterial":
+        """The material of the collision named ``collision`` in an SDFormat file."""
+        p = _read_properties(url, collision)
+        return cls(float(p["hydroelastic_modulus"]), float(p["hydroelastic_slab_thickness"]),
+                   float(p["hunt_crossley_dissipation"]), float(p["relaxation_time"]), float(p["mu_dynamic"]))
+
+    def replace(self, **overrides) -> "ContactMaterial":
+        """A copy with the named fields replaced (None leaves a field as is)."""
+        return dataclasses.replace(self, **{k: v for k, v in overrides.items() if v is not None})
+
+
+def sphere_contact_force(depth, material: ContactMaterial, radius: float):
+    """F(d) = π E d² (r − d/3)/h: normal force of a rigid sphere pressed d
+    into the compliant half-space (valid for 0 ≤ d ≤ r)."""
+    d = np.maximum(depth, 0.0)
+    return math.pi * material.hydroelastic_modulus * d**2 * (radius - d / 3) / material.slab_thickness
+
+
+def sphere_contact_stiffness(depth, material: ContactMaterial, radius: float):
+    """k(d) = dF/dd = π E d (2r − d)/h."""
+    d = np.maximum(depth, 0.0)
+    return math.pi * material.hydroelastic_modulus * d * (2 * radius - d) / material.slab_thickness
+
+
+def sphere_penetration(force: float, material: ContactMaterial, radius: float) -> float:
+    """The depth d at which F(d) = force (bisection on the monotone F)."""
+    low, high = 0.0, radius
+    if sphere_contact_force(high, material, radius) < force:
+        raise ValueError(f"{force} N presses the tool tip deeper than its radius; stiffen the surface")
+    for _ in range(100):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if sphere_contact_force(middle, material, radius) < force else (low, middle)
+    return 0.5 * (low + high)
+
+
+def modulus_for_stiffness(stiffness: float, force: float, material: ContactMaterial, radius: float) -> float:
+    """The hydroelastic modulus E at which the contact stiffness at ``force``
+    equals ``stiffness`` (N/m): k/F = d(2r − d)/(d²(r − d/3)) fixes d, then E."""
+    _positive("stiffness", stiffness)
+    _positive("force", force)
+    ratio = stiffness / force
+
+    def g(d):
+        return d * (2 * radius - d) / (d**2 * (radius - d / 3)) - ratio
+
+    low, high = 1e-12, radius
+    if g(high) > 0:
+        raise ValueError(f"a stiffness of {stiffness} N/m at {force} N needs a penetration deeper than the tool tip")
+    for _ in range(200):
+        middle = math.sqrt(low * high)
+        low, high = (middle, high) if g(middle) > 0 else (low, middle)
+    d = math.sqrt(low * high)
+    unit = dataclasses.replace(material, hydroelastic_modulus=1.0)
+    return force / sphere_contact_force(d, unit, radius)
+
+
+def _default_surface_material() -> ContactMaterial:
+    return ContactMaterial.from_model()
+
+
+@dataclass
+class Surface:
+    """A compliant half-space.  ``point`` lies on its boundary, ``normal``
+    points out of the solid (towards the robot); world frame, metres."""
+
+    name: str
+    point: Sequence[float]
+    normal: Sequence[float]
+    material: ContactMaterial = field(default_factory=_default_surface_material)
+
+    def __post_init__(self):
+        self.point = np.asarray(self.point, dtype=float).reshape(3)
+        normal = np.asarray(self.normal, dtype=float).reshape(3)
+        if not np.all(np.isfinite(self.point)) or not np.all(np.isfinite(normal)) or np.linalg.norm(normal) == 0:
+            raise ValueError(f"surface {self.name!r} needs a finite point and a non-zero normal")
+        self.normal = normal / np.linalg.norm(normal)
+
+    @property
+    def pose(self) -> RigidTransform:
+        """X_WH: the half-space frame, its z axis the outward normal."""
+        return HalfSpace.MakePose(self.normal, self.point)
+
+    @property
+    def inward_normal(self) -> np.ndarray:
+        """The direction in which the tool presses on the surface."""
+        return -self.normal
+
+
+def Wall(point, normal, name: str = "wall", **material) -> Surface:
+    """A wall through ``point`` whose outward normal is ``normal`` (any pose)."""
+    return Surface(name, point, normal, _default_surface_material().replace(**material))
+
+
+def Table(height: float, name: str = "table", **material) -> Surface:
+    """A horizontal table top at z = ``height``."""
+    return Surface(name, (0.0, 0.0, height), (0.0, 0.0, 1.0), _default_surface_material().replace(**material))
+
+
+def InclinedSurface(point, angle_deg: float, axis: str = "y", name: str = "incline", **material) -> Surface:
+    """A table top through ``point`` tilted by ``angle_deg`` about the world
+    ``axis`` (x or y)."""
+    a = math.radians(angle_deg)
+    normal = {"y": (math.sin(a), 0.0, math.cos(a)), "x": (0.0, -math.sin(a), math.cos(a))}[axis]
+    return Surface(name, point, normal, _default_surface_material().replace(**material))
+
+
+def _default_tool_properties() -> dict:
+    return _read_properties(MATERIALS_URL, "tool_tip")
+
+
+@dataclass
+class ToolTip:
+    """The rigid sphere on the end effector, centred on frame ``frame``."""
+
+    radius: float = 0.02
+    resolution_hint: float = field(default_factory=lambda: float(_default_tool_properties()["mesh_resolution_hint"]))
+    friction: float = field(default_factory=lambda: float(_default_tool_properties()["mu_dynamic"]))
+    frame: str = "end_effector"
+
+    def __post_init__(self):
+        _positive("tool tip radius", self.radius)
+        _positive("mesh resolution hint", self.resolution_hint)
+        _positive("tool friction", self.friction, allow_zero=True)
+
+
+@dataclass
+class ContactScenario:
+    """Surfaces, a tool tip and a force sensor, added to a closed loop by
+    ``BuildClosedLoop(..., environment=scenario)``.
+
+    ``sensor_period``: None samples the sensor at the plant's time step
+    (continuous in a continuous plant)."""
+
+    surfaces: list = field(default_factory=list)
+    tool: ToolTip = field(default_factory=ToolTip)
+    sensor: SensorOptions = field(default_factory=SensorOptions)
+    sensor_period: float | None = None
+    show_surfaces: bool = True
+
+    def add_geometry(self, plant, scene_graph) -> dict:
+        plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
+        if plant.time_step() > 0:
+            plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+        surface_ids = {}
+        for surface in self.surfaces:
+            m = surface.material
+            properties = ProximityProperties()
+            AddCompliantHydroelasticPropertiesForHalfSpace(m.slab_thickness, m.hydroelastic_modulus, properties)
+            AddContactMaterial(dissipation=m.hunt_crossley_dissipation, point_stiffness=None,
+                               friction=CoulombFriction(m.friction, m.friction), properties=properties)
+            properties.AddProperty("material", "relaxation_time", m.relaxation_time)
+            surface_ids[surface.name] = plant.RegisterCollisionGeometry(
+                plant.world_body(), surface.pose, HalfSpace(), surface.name, properties)
+            if self.show_surfaces:
+                plant.RegisterVisualGeometry(plant.world_body(), surface.pose @ RigidTransform([0, 0, -0.005]),
+                                             Box(1.2, 1.2, 0.01), f"{surface.name}_visual",
+                                             np.array([0.55, 0.7, 0.55, 0.35]))
+        tool = ProximityProperties()
+        AddRigidHydroelasticProperties(self.tool.resolution_hint, tool)
+        dissipation = max((s.material.hunt_crossley_dissipation for s in self.surfaces), default=0.0)
+        relaxation = max((s.material.relaxation_time for s in self.surfaces), default=0.0)
+        AddContactMaterial(dissipation=dissipation, point_stiffness=None,
+                           friction=CoulombFriction(self.tool.friction, self.tool.friction), properties=tool)
+        tool.AddProperty("material", "relaxation_time", relaxation)
+        body = plant.GetFrameByName(self.tool.frame).body()
+        X_BE = plant.GetFrameByName(self.tool.frame).GetFixedPoseInBodyFrame()
+        tool_id = plant.RegisterCollisionGeometry(body, X_BE, Sphere(self.tool.radius), "tool_tip", tool)
+        plant.RegisterVisualGeometry(body, X_BE, Sphere(self.tool.radius), "tool_tip_visual",
+                                     np.array([0.2, 0.3, 0.85, 1.0]))
+        return {"surface_ids": surface_ids, "tool_ids": (tool_id,)}
+
+    def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
+        period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
+        task_axes = controller.blocks["forward_kinematics"].task_axes
+        sensor = builder.AddSystem(ContactForceSensor(extras["tool_ids"], task_axes, self.sensor, period))
+        sensor.set_name("force_sensor")
+        builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
+        builder.Connect(sensor.GetOutputPort("measured_force"), controller_system.GetInputPort("measured_force"))
+        return {"force_sensor": sensor}
+
+    def remove_surface(self, closed_loop, root_context, name: str) -> None:
+        """Takes surface ``name`` away in this context (contact loss): its
+        contact with the tool is filtered out from now on."""
+        ids = closed_loop.extras["surface_ids"]
+        if name not in ids:
+            raise ValueError(f"no surface named {name!r}; the scenario has {', '.join(ids)}")
+        scene_graph_context = closed_loop.scene_graph.GetMyMutableContextFromRoot(root_context)
+        manager = closed_loop.scene_graph.collision_filter_manager(scene_graph_context)
+        manager.Apply(CollisionFilterDeclaration().ExcludeBetween(
+            GeometrySet(list(closed_loop.extras["tool_ids"])), GeometrySet([ids[name]])))

@@ -1,0 +1,358 @@
+"""Contact tasks: their references, simulation, and figures of merit.
+
+* ``wall-slide``: press ``force`` N normal to a wall while the tip slides
+  ``slide`` m along it and back.  The two-link arm starts at θ = (0°, 75°),
+  where the free-space analysis finds J⁻¹SJ unstable (θ2 ≤ 79.7°).
+* ``approach``: start ``gap`` m off the wall, approach under force control,
+  impact, regulate the force, then the wall is taken away (contact loss).
+
+The selection follows the wall: S = I − n nᵀ (n its normal in the task
+plane), so the normal is force controlled and the tangent position
+controlled, in a constraint frame of any orientation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGains, MakeArmPlant, check_scheme
+from hybrid_drake.kinematics import forward_kinematics, inverse_kinematics
+from hybrid_drake.models import ROBOTS
+from hybrid_drake.scenarios import ContactScenario, ToolTip, Wall, modulus_for_stiffness
+from hybrid_drake.sensing import SensorOptions
+
+TASKS = ("wall-slide", "approach")
+START_DEGREES = {"two-link": (0.0, 75.0)}
+
+# Position gains of An & Hollerbach's Case 2; force law: feedforward, PI and
+# active damping (kd, N·s/m), with an anti-windup clamp on the integral.
+TASK_GAINS = HybridGains(kp=CASE2_KP, kv=CASE2_KV, force_kf=0.5, force_ki=20.0, force_kd=150.0,
+                         force_integral_limit=5.0)
+
+# Divergence bounds: beyond these a run counts as diverged.
+MAX_JOINT_SPEED = 50.0          # rad/s
+MAX_FORCE_FACTOR = 20.0         # times f_d (or 200 N, whichever is larger)
+
+
+def smooth_step(s):
+    """0 → 1 with zero slope at both ends (cosine), and its derivative."""
+    s = np.clip(s, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * s), 0.5 * np.pi * np.sin(np.pi * s)
+
+
+@dataclass
+class Task:
+    """A contact task: scenario, start, references and metric windows."""
+
+    name: str
+    robot: str
+    scenario: ContactScenario
+    q0: np.ndarray
+    normal: np.ndarray               # unit, task axes: the direction the tool presses
+    tangent: np.ndarray              # unit, task axes: the sliding direction
+    origin: np.ndarray               # tip position (task axes) at first touch
+    force: float
+    duration: float
+    tangential_path: Callable        # t -> (s, ṡ): tangential offset along the wall
+    force_profile: Callable          # t -> f_d magnitude
+    steady_window: tuple
+    tracking_window: tuple
+    events: list = field(default_factory=list)     # (time, name, callable(simulation))
+
+    @property
+    def selection(self) -> np.ndarray:
+        """S = I − n nᵀ: position along the wall, force along its normal."""
+        return np.eye(self.normal.size) - np.outer(self.normal, self.normal)
+
+    def desired_position(self, t):
+        s, s_dot = self.tangential_path(t)
+        return self.origin + s * self.tangent, s_dot * self.tangent
+
+    def desired_force(self, t):
+        return self.force_profile(t) * self.normal
+
+
+def _check_task_arguments(robot, force, stiffness, duration):
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
+    if not (math.isfinite(force) and force > 0):
+        raise ValueError(f"--force must be > 0 N, got {force}")
+    if stiffness is not None and not (math.isfinite(stiffness) and stiffness > 0):
+        raise ValueError(f"--stiffness must be > 0 N/m, got {stiffness}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"--duration must be > 0 s, got {duration}")
+
+
+def _wall_scenario(tip, normal_in_plane, force, stiffness, tool, sensor, friction, show=True):
+    normal3 = np.zeros(3)
+    normal3[: normal_in_plane.size] = normal_in_plane
+    point = np.zeros(3)
+    point[: tip.size] = tip + tool.radius * normal_in_plane       # the sphere just touches the wall
+    wall = Wall(point, -normal3, friction=friction)
+    if stiffness is not None:
+        wall = Wall(point, -normal3, friction=friction,
+                    hydroelastic_modulus=modulus_for_stiffness(stiffness, force, wall.material, tool.radius))
+    return ContactScenario([wall], tool, sensor or SensorOptions(), show_surfaces=show)
+
+
+def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness: float | None = None,
+              duration: float | None = None, *, wall_angle_deg: float = 0.0, slide: float = 0.2,
+              gap: float = 0.03, friction: float | None = None, sensor: SensorOptions | None = None,
+              tool: ToolTip | None = None, start_deg=None) -> Task:
+    """Builds task ``name`` (wall-slide or approach) for ``robot``.
+
+    force: f_d (N).  stiffness: contact stiffness at f_d (N/m); None keeps the
+    material's modulus.  wall_angle_deg: the wall normal's angle from the
+    world x axis in the task plane (the constraint frame's orientation).
+    """
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
+    duration = {"wall-slide": 5.0, "approach": 4.0}[name] if duration is None else duration
+    _check_task_arguments(robot, force, stiffness, duration)
+    tool = tool or ToolTip()
+    url, frame = ROBOTS[robot]
+    plant = MakeArmPlant(url)
+    q_start = np.radians(start_deg if start_deg is not None else START_DEGREES[robot])
+    tip = forward_kinematics(plant, q_start, frame)
+    a = math.radians(wall_angle_deg)
+    normal = np.array([math.cos(a), math.sin(a)])
+    tangent = np.array([-math.sin(a), math.cos(a)])
+    scenario = _wall_scenario(tip, normal, force, stiffness, tool, sensor, friction)
+    T = duration
+
+    if name == "wall-slide":
+        def path(t):
+            out, out_dot = smooth_step((t - 0.1 * T) / (0.4 * T))
+            back, back_dot = smooth_step((t - 0.5 * T) / (0.4 * T))
+            return slide * (out - back), slide * (out_dot - back_dot) / (0.4 * T)
+
+        def profile(t):
+            return force * smooth_step(t / min(0.2, 0.1 * T))[0]
+
+        return Task(name, robot, scenario, q_start, normal, tangent, tip, force, T, path, profile,
+                    steady_window=(0.92 * T, T), tracking_window=(0.1 * T, 0.9 * T))
+
+    # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
+    q_off = inverse_kinematics(plant, [tip - gap * normal], q_start, frame)[0]
+
+    def still(t):
+        return 0.0, 0.0
+
+    def constant(t):
+        return force
+
+    def lose_wall(simulation):
+        simulation.task.scenario.remove_surface(simulation.closed_loop, simulation.loop_context,
+                                                simulation.task.scenario.surfaces[0].name)
+
+    return Task(name, robot, scenario, q_off, normal, tangent, tip, force, T, still, constant,
+                steady_window=(0.5 * T, 0.6 * T), tracking_window=(0.0, 0.6 * T),
+                events=[(0.6 * T, "wall removed", lose_wall)])
+
+
+@dataclass
+class TaskSimulation:
+    """Handles to a task's simulation diagram (``build_task_simulation``)."""
+
+    task: Task
+    scheme: str
+    diagram: object
+    closed_loop: object
+    simulator: Simulator
+    loggers: dict
+    meshcat: object = None
+
+    @property
+    def loop_context(self):
+        return self.closed_loop.diagram.GetMyMutableContextFromRoot(self.simulator.get_mutable_context())
+
+
+def _reference_trajectories(task: Task, scheme: str, plant, frame, step: float = 0.005):
+    times = np.arange(0.0, task.duration + 2 * step, step)
+    x = np.array([task.desired_position(t)[0] for t in times])
+    xdot = np.array([task.desired_position(t)[1] for t in times])
+    f = np.array([task.desired_force(t) for t in times])
+    force = PiecewisePolynomial.FirstOrderHold(times, f.T)
+    if scheme != "zhang-paul":
+        return PiecewisePolynomial.CubicHermite(times, x.T, xdot.T), force
+    # Zhang–Paul takes joint references: θ_d from inverse kinematics, θ̇_d = J⁺ẋ_d.
+    from hybrid_drake.mappings import pseudoinverse
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    q = inverse_kinematics(plant, x, task.q0, frame)
+    context = plant.CreateDefaultContext()
+    qdot = []
+    rows = [0, 1][: x.shape[1]]
+    for qi, vi in zip(q, xdot):
+        plant.SetPositions(context, qi)
+        J = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(frame),
+                                                    np.zeros(3), plant.world_frame(), plant.world_frame())[rows]
+        qdot.append(pseudoinverse(J) @ vi)
+    return PiecewisePolynomial.CubicHermite(times, q.T, np.array(qdot).T), force
+
+
+def build_task_simulation(task: Task, scheme: str, gains: HybridGains = TASK_GAINS, time_step: float = 1e-3,
+                          meshcat=None) -> TaskSimulation:
+    """The task's closed loop (discrete plant, controller at 1/time_step Hz)
+    with its reference sources and loggers."""
+    check_scheme(scheme)
+    if not (math.isfinite(time_step) and time_step > 0):
+        raise ValueError(f"time step must be > 0 s, got {time_step}")
+    loop = BuildClosedLoop(scheme, task.selection, gains, robot=task.robot, time_step=time_step,
+                           environment=task.scenario, meshcat=meshcat)
+    builder = DiagramBuilder()
+    builder.AddSystem(loop.diagram)
+    url, frame = ROBOTS[task.robot]
+    position, force = _reference_trajectories(task, scheme, MakeArmPlant(url), frame)
+    reference = builder.AddSystem(TrajectorySource(position, output_derivative_order=1))
+    reference.set_name("reference")
+    builder.Connect(reference.get_output_port(), loop.diagram.GetInputPort(loop.controller.position_reference))
+    desired_force = builder.AddSystem(TrajectorySource(force))
+    desired_force.set_name("desired_force")
+    builder.Connect(desired_force.get_output_port(), loop.diagram.GetInputPort("desired_force"))
+    for name in loop.controller.null_space_inputs:
+        port = loop.diagram.GetInputPort(name)
+        builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
+    loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
+               for name in ("state", "task_state", "measured_force", "contact_force")}
+    diagram = builder.Build()
+    diagram.set_name(f"{task.name}_{scheme}")
+    simulator = Simulator(diagram)
+    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat)
+    loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
+    return simulation
+
+
+@dataclass
+class TaskResult:
+    """Series and figures of merit of one run."""
+
+    robot: str
+    scheme: str
+    task: str
+    diverged: bool
+    reason: str
+    time: np.ndarray
+    normal_force: np.ndarray
+    tangential_position: np.ndarray
+    desired_tangential_position: np.ndarray
+    joint_angles: np.ndarray
+    force: float
+    force_error_steady_rel: float
+    tracking_rms_m: float
+    force_overshoot_rel: float
+    final_joint_speed: float
+    events: list
+
+    def to_json(self) -> dict:
+        def clean(x):
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        return {
+            "robot": self.robot, "scheme": self.scheme, "task": self.task,
+            "diverged": self.diverged, "divergence_reason": self.reason,
+            "force_desired": self.force,
+            "force_error_steady_rel": clean(self.force_error_steady_rel),
+            "tracking_rms_m": clean(self.tracking_rms_m),
+            "force_overshoot_rel": clean(self.force_overshoot_rel),
+            "final_joint_speed": clean(self.final_joint_speed),
+            "events": self.events,
+            "time": self.time.tolist(),
+            "normal_force": self.normal_force.tolist(),
+            "tangential_position": self.tangential_position.tolist(),
+            "desired_tangential_position": self.desired_tangential_position.tolist(),
+            "joint_angles": self.joint_angles.tolist(),
+        }
+
+
+def _diverged(simulation, bound_force) -> str:
+    context = simulation.loop_context
+    state = simulation.closed_loop.diagram.GetOutputPort("state").Eval(context)
+    force = simulation.closed_loop.diagram.GetOutputPort("contact_force").Eval(context)
+    n = state.size // 2
+    if not (np.all(np.isfinite(state)) and np.all(np.isfinite(force))):
+        return "state or force not finite"
+    if np.max(np.abs(state[n:])) > MAX_JOINT_SPEED:
+        return f"joint speed above {MAX_JOINT_SPEED:g} rad/s"
+    if np.linalg.norm(force) > bound_force:
+        return f"contact force above {bound_force:g} N"
+    return ""
+
+
+def run_task(simulation: TaskSimulation, duration: float | None = None, progress=None,
+             chunks: int = 100) -> TaskResult:
+    """Simulates the task (stopping early if it diverges) and evaluates it."""
+    task = simulation.task
+    duration = task.duration if duration is None else duration
+    simulator = simulation.simulator
+    simulator.set_target_realtime_rate(0.0)
+    simulator.Initialize()
+    bound_force = max(MAX_FORCE_FACTOR * task.force, 200.0)
+    pending = sorted(task.events, key=lambda e: e[0])
+    reason, happened = "", []
+    visualizer = simulation.closed_loop.extras.get("visualizer")
+    if visualizer is not None:
+        visualizer.StartRecording(False)
+    for k in range(1, chunks + 1):
+        target = duration * k / chunks
+        while pending and pending[0][0] <= target:
+            when, name, action = pending.pop(0)
+            try:
+                simulator.AdvanceTo(when)
+            except RuntimeError as error:
+                reason = f"integrator failed: {str(error).splitlines()[0]}"
+                break
+            action(simulation)
+            happened.append({"time": when, "event": name})
+        if reason:
+            break
+        try:
+            simulator.AdvanceTo(target)
+        except RuntimeError as error:
+            reason = f"integrator failed: {str(error).splitlines()[0]}"
+            break
+        reason = _diverged(simulation, bound_force)
+        if progress is not None:
+            progress(target, duration)
+        if reason:
+            break
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+    return evaluate(simulation, reason, happened)
+
+
+def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskResult:
+    """Figures of merit from the loggers."""
+    task = simulation.task
+    context = simulation.simulator.get_context()
+    logs = {name: logger.FindLog(context) for name, logger in simulation.loggers.items()}
+    time = logs["state"].sample_times()
+    state = logs["state"].data()
+    n = state.shape[0] // 2
+    m = task.normal.size
+    x = logs["task_state"].data()[:m]
+    normal_force = task.normal @ logs["contact_force"].data()
+    tangential = task.tangent @ (x - task.origin[:, None])
+    desired = np.array([task.tangential_path(t)[0] for t in time])
+
+    def window(bounds):
+        return (time >= bounds[0] - 1e-12) & (time <= bounds[1] + 1e-12)
+
+    steady = window(task.steady_window)
+    tracking = window(task.tracking_window)
+    force_error = (abs(np.mean(normal_force[steady]) - task.force) / task.force) if steady.any() else float("nan")
+    rms = float(np.sqrt(np.mean((tangential[tracking] - desired[tracking]) ** 2))) if tracking.any() else float("nan")
+    overshoot = max(0.0, (np.max(normal_force) - task.force) / task.force) if normal_force.size else float("nan")
+    speed = float(np.max(np.abs(state[n:, -1]))) if state.size else float("nan")
+    return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
+                      tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
+                      speed, events or [])
