@@ -180,12 +180,80 @@ def run_reproduce(args) -> int:
     return 0
 
 
+def _add_simulate(subparsers):
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks import TASKS
+
+    p = subparsers.add_parser("simulate", help="simulate a contact task (discrete plant, SAP)")
+    p.add_argument("--robot", default="two-link", help=f"one of {', '.join(ROBOTS)}")
+    p.add_argument("--scheme", default="stable", help=f"one of {', '.join(SCHEMES)}, or 'all'")
+    p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
+    p.add_argument("--duration", type=float, default=None, metavar="S")
+    p.add_argument("--force", type=float, default=10.0, metavar="N")
+    p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
+                   help="contact stiffness at the desired force (default: the material's)")
+    p.add_argument("--time-step", type=float, default=1e-3, metavar="S", help="plant and controller period")
+    p.add_argument("--json", metavar="PATH")
+    p.add_argument("--plot", metavar="PATH")
+    p.add_argument("--html", metavar="PATH", help="Meshcat recording as a self-contained HTML page")
+    p.set_defaults(run=run_simulate)
+
+
+def _schemes(text: str) -> list[str]:
+    from hybrid_drake.diagrams import check_scheme
+
+    return list(SCHEMES) if text == "all" else [check_scheme(s) for s in text.split(",")]
+
+
+def run_simulate(args) -> int:
+    from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+
+    schemes = _schemes(args.scheme)
+    task = make_task(args.task, args.robot, args.force, args.stiffness, args.duration)
+    meshcat = None
+    if args.html:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+    results = []
+    for scheme in schemes:
+        if meshcat is not None:
+            meshcat.Delete()
+        simulation = build_task_simulation(task, scheme, time_step=args.time_step, meshcat=meshcat)
+        result = run_task(simulation, progress=Progress(f"simulate {args.task} {scheme}"))
+        results.append(result)
+        if meshcat is not None:
+            path = Path(args.html) if len(schemes) == 1 else _suffixed(Path(args.html), scheme)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(meshcat.StaticHtml())
+    print(f"{args.task}, {args.robot}, f_d = {task.force:g} N, {task.duration:g} s")
+    print(f"{'scheme':<14} {'diverged':<9} {'force err':>9} {'track RMS':>10} {'overshoot':>9}  note")
+    for r in results:
+        def show(x, scale=1.0, unit=""):
+            return "-" if not np.isfinite(x) else f"{x * scale:.3g}{unit}"
+        print(f"{r.scheme:<14} {str(r.diverged):<9} {show(r.force_error_steady_rel, 100, '%'):>9} "
+              f"{show(r.tracking_rms_m, 1e3, ' mm'):>10} {show(r.force_overshoot_rel, 100, '%'):>9}  {r.reason}")
+    if args.json:
+        data = [r.to_json() for r in results]
+        write_json(args.json, data[0] if len(data) == 1 else data)
+    if args.plot:
+        from hybrid_drake.plotting import plot_task_results
+
+        plot_task_results(results, args.plot, f"{args.task}: f_d = {task.force:g} N")
+    return 0
+
+
+def _suffixed(path: Path, scheme: str) -> Path:
+    return path.with_name(f"{path.stem}_{scheme}{path.suffix}")
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hybrid-drake", description="Hybrid position/force control in Drake "
                      "(Fisher & Mujtaba 1991).")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_root_locus(subparsers)
     _add_reproduce(subparsers)
+    _add_simulate(subparsers)
     return parser
 
 

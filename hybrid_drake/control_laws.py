@@ -76,6 +76,10 @@ def PositionControlLaw_(T):
     return Impl
 
 
+# Contact modes of the discrete force law (see ForceControlLaw).
+APPROACH, CONTACT, LOST = 0, 1, 2
+
+
 @TemplateSystem.define("ForceControlLaw_", T_list=SCALAR_TYPES)
 def ForceControlLaw_(T):
     class Impl(LeafSystem_[T]):
@@ -103,7 +107,8 @@ def ForceControlLaw_(T):
         """
 
         def _construct(self, num_joints: int, kf=0.0, ki=0.0, kd=0.0, time_step: float = 0.0,
-                       null_space_input: bool = False, integral_limit: float = np.inf, converter=None):
+                       null_space_input: bool = False, integral_limit: float = np.inf,
+                       contact_fraction: float = 0.0, converter=None):
             LeafSystem_[T].__init__(self, converter)
             n = self.num_joints = int(num_joints)
             self.kf = gain_vector("force kf", kf, n)
@@ -114,21 +119,27 @@ def ForceControlLaw_(T):
                 raise ValueError(f"time_step must be >= 0, got {time_step}")
             self.null_space_input = bool(null_space_input)
             self.integral_limit = float(integral_limit)
+            self.contact_fraction = float(contact_fraction)
+            if not 0.0 <= self.contact_fraction < 1.0:
+                raise ValueError(f"force integral contact fraction must be in [0, 1), got {contact_fraction}")
             if not self.integral_limit > 0:
                 raise ValueError(f"force integral limit must be > 0 N·m, got {integral_limit}")
             self._signal = self.DeclareVectorInputPort("selected_joint_force_signal", 3 * n)
             self._null = self.DeclareVectorInputPort("null_space_term", n) if null_space_input else None
             self.has_integral = bool(np.any(self.ki != 0.0))
+            # Discrete state: [∫τ_es (n); contact mode (1)].
+            self.discrete = self.time_step > 0.0 and (self.has_integral or self.contact_fraction > 0.0)
             if self.has_integral and self.time_step == 0.0:
                 self.DeclareContinuousState(n)
-            elif self.has_integral:
-                self.DeclareDiscreteState(n)
+            elif self.discrete:
+                self.DeclareDiscreteState(n + 1)
                 self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
             self.DeclareVectorOutputPort("torque", n, self._calc)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.num_joints, other.kf, other.ki, other.kd, other.time_step,
-                            other.null_space_input, other.integral_limit, converter=converter)
+                            other.null_space_input, other.integral_limit, other.contact_fraction,
+                            converter=converter)
 
         def _parts(self, context):
             signal = self._signal.Eval(context)
@@ -138,11 +149,16 @@ def ForceControlLaw_(T):
             return tau_d, tau_es, tau_v
 
         def _integral(self, context):
-            if not self.has_integral:
-                return np.zeros(self.num_joints)
-            if self.time_step == 0.0:
+            if self.discrete:
+                return context.get_discrete_state_vector().CopyToVector()[: self.num_joints]
+            if self.has_integral:
                 return context.get_continuous_state_vector().CopyToVector()
-            return context.get_discrete_state_vector().CopyToVector()
+            return np.zeros(self.num_joints)
+
+        def _contact_mode(self, context) -> int:
+            if not self.discrete:
+                return CONTACT
+            return int(round(float(context.get_discrete_state_vector().GetAtIndex(self.num_joints))))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if not (self.has_integral and self.time_step == 0.0):
@@ -150,14 +166,26 @@ def ForceControlLaw_(T):
             derivatives.get_mutable_vector().SetFromVector(self._parts(context)[1])
 
         def _update(self, context, discrete_state):
-            tau_es = self._parts(context)[1]
-            integral = self._integral(context) + self.time_step * tau_es
+            tau_d, tau_es, _ = self._parts(context)
+            # τ_d − τ_es = (S⊥J)ᵀ f: the measured force as joint torques; it
+            # vanishes out of contact.
+            in_contact = np.linalg.norm(tau_d - tau_es) >= self.contact_fraction * np.linalg.norm(tau_d)
+            mode = self._contact_mode(context)
+            mode = CONTACT if in_contact else (LOST if mode in (CONTACT, LOST) else APPROACH)
+            integral = self._integral(context)
+            if mode == CONTACT:
+                integral = integral + self.time_step * tau_es
+            elif mode == LOST:
+                integral = np.zeros(self.num_joints)
             # Anti-windup: |K_i ∫τ_es| stays within integral_limit (N·m).
             bound = self.integral_limit / np.where(self.ki > 0, self.ki, 1.0)
-            discrete_state.set_value(np.clip(integral, -bound, bound))
+            discrete_state.set_value(np.concatenate([np.clip(integral, -bound, bound), [mode]]))
 
         def _calc(self, context, output):
             tau_d, tau_es, tau_v = self._parts(context)
+            if self._contact_mode(context) == LOST:       # contact lost: only damp
+                output.SetFromVector(self.kd * tau_v)
+                return
             output.SetFromVector(tau_d + self.kf * tau_es + self.ki * self._integral(context) + self.kd * tau_v)
 
     return Impl

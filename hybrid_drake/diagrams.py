@@ -61,7 +61,8 @@ class HybridGains:
     kp, kv: position law, N·m/rad and N·m·s/rad.  force_kf, force_ki, force_kd:
     force law's proportional (dimensionless), integral (1/s) and active damping
     (N·s/m) gains; scalars or one per joint.  force_integral_limit (N·m)
-    clamps the discrete force integrator (anti-windup).
+    clamps the discrete force integrator (anti-windup), and with
+    force_integral_contact_fraction > 0 it integrates only in contact.
     """
 
     kp: Sequence[float] = CASE2_KP
@@ -70,6 +71,7 @@ class HybridGains:
     force_ki: float | Sequence[float] = 0.0
     force_kd: float | Sequence[float] = 0.0
     force_integral_limit: float = float("inf")
+    force_integral_contact_fraction: float = 0.0
 
 
 def check_scheme(scheme: str) -> str:
@@ -149,7 +151,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     generalized = scheme == "generalized"
     position_law = add("position_control_law", PositionControlLaw(kp, kv, null_space_input=generalized))
     force_law = add("force_control_law", ForceControlLaw(n, gains.force_kf, gains.force_ki, gains.force_kd,
-                                                         time_step, generalized, gains.force_integral_limit))
+                                                         time_step, generalized, gains.force_integral_limit,
+                                                         gains.force_integral_contact_fraction))
 
     def connect_mapping(mapping, signal_source):
         builder.Connect(jacobian, mapping.GetInputPort("jacobian"))

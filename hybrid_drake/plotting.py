@@ -68,3 +68,40 @@ def plot_time_series(time, panels: Sequence[tuple[str, dict]], path, title: str)
     figure.savefig(path, dpi=120)
     plt.close(figure)
     return path
+
+
+def plot_task_results(results, path, title: str) -> Path:
+    """Normal force, tangential position and joint angles against time, one
+    line per scheme (the schemes side by side on the same task)."""
+    figure, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
+    for r in results:
+        label = r.scheme + (" (diverged)" if r.diverged else "")
+        axes[0].plot(r.time, r.normal_force, label=label, lw=1.1)
+        axes[1].plot(r.time, 1e3 * r.tangential_position, label=label, lw=1.1)
+        for j in range(r.joint_angles.shape[1]):
+            axes[2].plot(r.time, np.degrees(r.joint_angles[:, j]), lw=1.0,
+                         label=f"{r.scheme} θ{j + 1}")
+    if results:
+        r = results[0]
+        axes[0].axhline(r.force, color="k", ls="--", lw=0.8, label="f_d")
+        axes[1].plot(r.time, 1e3 * r.desired_tangential_position, "k--", lw=0.8, label="desired")
+        for event in r.events:
+            for ax in axes:
+                ax.axvline(event["time"], color="0.5", ls=":", lw=0.8)
+    force_limit = 3 * max(r.force for r in results) if results else None
+    if force_limit:
+        axes[0].set_ylim(-0.1 * force_limit, force_limit)
+    axes[0].set_ylabel("normal force (N)")
+    axes[1].set_ylabel("tangential position (mm)")
+    axes[2].set_ylabel("joint angle (deg)")
+    axes[2].set_xlabel("time (s)")
+    axes[0].set_title(title, fontsize=10)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best", ncol=2)
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path

@@ -256,8 +256,9 @@ class ContactScenario:
         return {"force_sensor": sensor}
 
     def remove_surface(self, closed_loop, root_context, name: str) -> None:
-        """Takes surface ``name`` away in this context (contact loss): its
-        contact with the tool is filtered out from now on."""
+        """Takes surface ``name`` away in ``root_context`` (the simulator's
+        context; contact loss): its contact with the tool is filtered out from
+        now on."""
         ids = closed_loop.extras["surface_ids"]
         if name not in ids:
             raise ValueError(f"no surface named {name!r}; the scenario has {', '.join(ids)}")

@@ -32,10 +32,12 @@ from hybrid_drake.sensing import SensorOptions
 TASKS = ("wall-slide", "approach")
 START_DEGREES = {"two-link": (0.0, 75.0)}
 
-# Position gains of An & Hollerbach's Case 2; force law: feedforward, PI and
-# active damping (kd, N·s/m), with an anti-windup clamp on the integral.
-TASK_GAINS = HybridGains(kp=CASE2_KP, kv=CASE2_KV, force_kf=0.5, force_ki=20.0, force_kd=150.0,
-                         force_integral_limit=5.0)
+# Position gains: 4x An & Hollerbach's Case 2 stiffness, 2x its damping (the
+# Case 2 gains track the slide to about 1.7 mm against wall friction); force
+# law: feedforward, PI and active damping (kd, N·s/m), the integral clamped.
+TASK_GAINS = HybridGains(kp=tuple(4 * k for k in CASE2_KP), kv=tuple(2 * k for k in CASE2_KV),
+                         force_kf=1.0, force_ki=20.0, force_kd=100.0, force_integral_limit=5.0,
+                         force_integral_contact_fraction=0.1)
 
 # Divergence bounds: beyond these a run counts as diverged.
 MAX_JOINT_SPEED = 50.0          # rad/s
@@ -150,7 +152,7 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
         return force
 
     def lose_wall(simulation):
-        simulation.task.scenario.remove_surface(simulation.closed_loop, simulation.loop_context,
+        simulation.task.scenario.remove_surface(simulation.closed_loop, simulation.simulator.get_mutable_context(),
                                                 simulation.task.scenario.surfaces[0].name)
 
     return Task(name, robot, scenario, q_off, normal, tangent, tip, force, T, still, constant,
@@ -347,6 +349,13 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     def window(bounds):
         return (time >= bounds[0] - 1e-12) & (time <= bounds[1] + 1e-12)
 
+    if reason:      # keep the record up to where the run left its bounds
+        speeds = np.max(np.abs(state[n:]), axis=0) if state.size else np.zeros(0)
+        bad = ~np.isfinite(speeds) | (speeds > MAX_JOINT_SPEED)
+        end = int(np.argmax(bad)) + 1 if bad.any() else time.size
+        time, state, x = time[:end], state[:, :end], x[:, :end]
+        normal_force, tangential = normal_force[:end], tangential[:end]
+        desired = desired[:end]
     steady = window(task.steady_window)
     tracking = window(task.tracking_window)
     force_error = (abs(np.mean(normal_force[steady]) - task.force) / task.force) if steady.any() else float("nan")

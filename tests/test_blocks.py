@@ -101,8 +101,39 @@ def test_discrete_force_law_integrates_each_period():
     context = simulator.get_mutable_context()
     law.GetInputPort("selected_joint_force_signal").FixValue(context, [0, 0, 2.0, -1.0, 0, 0])
     simulator.AdvanceTo(0.1 + 1e-9)
-    # 11 updates (t = 0, 0.01, ..., 0.1) of x += h·τ_es.
-    np.testing.assert_allclose(context.get_discrete_state_vector().CopyToVector(), [0.22, -0.11], rtol=1e-12)
+    # 11 updates (t = 0, 0.01, ..., 0.1) of x += h·τ_es; the last entry is the
+    # contact mode (1: in contact, as f_d = 0 here).
+    np.testing.assert_allclose(context.get_discrete_state_vector().CopyToVector(), [0.22, -0.11, 1.0], rtol=1e-12)
+
+
+def test_discrete_force_law_contact_modes_clamp_and_release():
+    """Pushes on approach, integrates (clamped) in contact, only damps once the
+    contact is lost."""
+    from pydrake.systems.analysis import Simulator
+    from hybrid_drake.control_laws import APPROACH, CONTACT, LOST
+
+    law = ForceControlLaw(2, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05, contact_fraction=0.1)
+    simulator = Simulator(law)
+    context = simulator.get_mutable_context()
+    port = law.GetInputPort("selected_joint_force_signal")
+    tau_d, tau_v = np.array([1.0, 2.0]), np.array([0.3, -0.1])
+
+    def run(tau_es, until):
+        port.FixValue(context, np.concatenate([tau_d, tau_es, tau_v]))
+        simulator.AdvanceTo(until)
+        state = context.get_discrete_state_vector().CopyToVector()
+        return state[:2], int(state[2]), law.GetOutputPort("torque").Eval(context)
+
+    integral, mode, tau = run(tau_d, 0.05)           # no force measured: τ_es = τ_d
+    assert mode == APPROACH and np.all(integral == 0)
+    np.testing.assert_allclose(tau, tau_d + 0.5 * tau_d + 2.0 * tau_v)
+    integral, mode, tau = run(np.array([0.5, 0.5]), 1.0)    # in contact: integrates up to the clamp
+    assert mode == CONTACT
+    np.testing.assert_allclose(integral, [0.005, 0.005])    # |K_i ∫| ≤ 0.05 N·m
+    np.testing.assert_allclose(tau, tau_d + 0.5 * 0.5 + 10.0 * 0.005 + 2.0 * tau_v)
+    integral, mode, tau = run(tau_d, 1.05)           # the force is gone: contact lost
+    assert mode == LOST and np.all(integral == 0)
+    np.testing.assert_allclose(tau, 2.0 * tau_v)
 
 
 @pytest.mark.parametrize("bad", [{"kp": [1, -1], "kv": [1, 1]}, {"kp": [1, 1, 1], "kv": [1, 1]},
