@@ -169,7 +169,8 @@ def ForceControlLaw_(T):
             tau_d, tau_es, _ = self._parts(context)
             # τ_d − τ_es = (S⊥J)ᵀ f: the measured force as joint torques; it
             # vanishes out of contact.
-            in_contact = np.linalg.norm(tau_d - tau_es) >= self.contact_fraction * np.linalg.norm(tau_d)
+            measured = np.linalg.norm(tau_d - tau_es)
+            in_contact = measured > 0.0 and measured >= self.contact_fraction * np.linalg.norm(tau_d)
             mode = self._contact_mode(context)
             mode = CONTACT if in_contact else (LOST if mode in (CONTACT, LOST) else APPROACH)
             integral = self._integral(context)

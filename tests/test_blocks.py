@@ -102,7 +102,7 @@ def test_discrete_force_law_integrates_each_period():
     law.GetInputPort("selected_joint_force_signal").FixValue(context, [0, 0, 2.0, -1.0, 0, 0])
     simulator.AdvanceTo(0.1 + 1e-9)
     # 11 updates (t = 0, 0.01, ..., 0.1) of x += h·τ_es; the last entry is the
-    # contact mode (1: in contact, as f_d = 0 here).
+    # contact mode (1: in contact, a force is measured: τ_d − τ_es ≠ 0).
     np.testing.assert_allclose(context.get_discrete_state_vector().CopyToVector(), [0.22, -0.11, 1.0], rtol=1e-12)
 
 
