@@ -305,3 +305,40 @@ def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND) -> dict:
         "theorem_III": float(np.linalg.norm(A @ PA_plus - P)) if same_range(A) else None,
         "projection_pseudoinverse": float(np.linalg.norm(pseudoinverse(P, rcond) - P)),
     }
+
+
+def contact_structural_zeros(linearizer: ClosedLoopLinearizer, J) -> int:
+    """Structural zeros in contact: joint directions reached by neither the
+    position mapping G nor the force mapping (S⊥J)ᵀ (each a double zero), and
+    force-integrator directions outside the range of (S⊥J)ᵀ (single zeros:
+    the integral only ever moves along (S⊥J)ᵀ f_e)."""
+    controller = linearizer.closed_loop.controller
+    n = controller.num_joints
+    S = controller.selection
+    G = closed_loop_joint_mapping(controller.position_mapping, J, S)
+    F = ((np.eye(S.shape[0]) - S) @ J).T
+    uncontrolled = n - numerical_rank(np.hstack([G.T, F]))
+    law = controller.blocks["force_control_law"]
+    integrators = n - numerical_rank(F) if (law.has_integral and law.time_step == 0.0) else 0
+    return 2 * uncontrolled + integrators
+
+
+def solve_equilibrium(linearizer: ClosedLoopLinearizer, state, inputs: dict, tolerance: float = 1e-9,
+                      max_iterations: int = 40) -> np.ndarray:
+    """Newton's method on ẋ(x) = 0 from ``state``, each step the minimum-norm
+    solution of A δx = −ẋ with A from the AutoDiffXd linearization (so a
+    manifold of equilibria, e.g. an integrator direction that nothing drives,
+    keeps the starting value).  Raises ValueError if it does not converge."""
+    x = np.asarray(state, dtype=float).copy()
+    linearizer._fix_inputs(inputs)
+    scale = None
+    for _ in range(max_iterations):
+        linearizer._set_state(x)
+        derivatives = linearizer.diagram_ad.EvalTimeDerivatives(linearizer.context_ad).CopyToVector()
+        residual = np.array([d.value() for d in derivatives])
+        A = ExtractGradient(derivatives).reshape(linearizer.num_states, linearizer.num_states)
+        scale = scale or max(1.0, np.max(np.abs(residual)))
+        if np.max(np.abs(residual)) < tolerance * scale:
+            return x
+        x = x - np.linalg.lstsq(A, residual, rcond=1e-12)[0]
+    raise ValueError(f"no equilibrium found near the start (residual {np.max(np.abs(residual)):.2e})")

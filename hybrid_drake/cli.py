@@ -2,6 +2,8 @@
 
     hybrid-drake root-locus --scheme NAME --theta1 DEG --theta2=START:STOP:STEPS ...
     hybrid-drake reproduce [--out DIR]
+    hybrid-drake simulate --robot two-link --scheme NAME|all --task wall-slide|approach ...
+    hybrid-drake stability --robot two-link --scheme NAME|all --task wall-slide --samples N ...
 
 Bad input ends with a one-line message on stderr and exit status 2.
 """
@@ -243,6 +245,57 @@ def run_simulate(args) -> int:
     return 0
 
 
+def _add_stability(subparsers):
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks import TASKS
+
+    p = subparsers.add_parser("stability", help="closed-loop eigenvalues in contact along a task's path")
+    p.add_argument("--robot", default="two-link", help=f"one of {', '.join(ROBOTS)}")
+    p.add_argument("--scheme", default="stable", help=f"one of {', '.join(SCHEMES)}, or 'all'")
+    p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
+    p.add_argument("--samples", type=int, default=11, metavar="N", help="equilibria along the 0.2 m slide")
+    p.add_argument("--force", type=float, default=10.0, metavar="N")
+    p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M")
+    p.add_argument("--friction", type=float, default=0.0, metavar="MU",
+                   help="wall friction in the analysis (default 0: see the README)")
+    p.add_argument("--json", metavar="PATH")
+    p.add_argument("--plot", metavar="PATH")
+    p.set_defaults(run=run_stability)
+
+
+def run_stability(args) -> int:
+    from hybrid_drake.stability import contact_stability
+    from hybrid_drake.tasks import make_task
+
+    schemes = _schemes(args.scheme)
+    if args.samples < 1:
+        raise InputError(f"--samples must be at least 1, got {args.samples}")
+    if not (math.isfinite(args.friction) and args.friction >= 0):
+        raise InputError(f"--friction must be >= 0, got {args.friction}")
+    task = make_task(args.task, args.robot, args.force, args.stiffness, friction=args.friction)
+    results = []
+    for scheme in schemes:
+        result = contact_stability(task, scheme, args.samples,
+                                   progress=Progress(f"stability {scheme}", enabled=args.samples > 5))
+        results.append(result)
+        worst = int(np.argmax(result.max_real_parts))
+        print(f"{scheme}: {args.samples} equilibria in contact, largest real part "
+              f"{result.max_real_parts[worst]:+.4g} at s = {1e3 * result.path_positions[worst]:.0f} mm "
+              f"({'unstable' if result.max_real_parts[worst] >= 0 else 'stable'})")
+    if args.json:
+        data = [r.to_json() for r in results]
+        write_json(args.json, data[0] if len(data) == 1 else data)
+    if args.plot:
+        from hybrid_drake.plotting import plot_root_locus
+
+        paths = [Path(args.plot)] if len(results) == 1 else [_suffixed(Path(args.plot), r.scheme) for r in results]
+        for result, path in zip(results, paths):
+            plot_root_locus(result, 1e3 * result.path_positions, path,
+                            f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N",
+                            parameter_name="position along the wall (mm)")
+    return 0
+
+
 def _suffixed(path: Path, scheme: str) -> Path:
     return path.with_name(f"{path.stem}_{scheme}{path.suffix}")
 
@@ -254,6 +307,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_root_locus(subparsers)
     _add_reproduce(subparsers)
     _add_simulate(subparsers)
+    _add_stability(subparsers)
     return parser
 
 

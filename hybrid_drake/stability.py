@@ -1,0 +1,123 @@
+"""Stability of a contact task: closed-loop eigenvalues in contact.
+
+For ``samples`` points along the task's path, the continuous closed loop (the
+environment's compliance, the sensor filter and the force integrator in it)
+is brought to equilibrium by Newton's method on Drake's own linearization and
+linearized there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hybrid_drake.analysis import (ClosedLoopLinearizer, Eigenanalysis, contact_structural_zeros,
+                                   solve_equilibrium)
+from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant
+from hybrid_drake.kinematics import inverse_kinematics
+from hybrid_drake.models import ROBOTS
+from hybrid_drake.scenarios import sphere_penetration
+from hybrid_drake.tasks import TASK_GAINS, Task
+
+
+@dataclass
+class ContactStability:
+    """In-contact eigenanalysis along a task's path."""
+
+    task: Task
+    scheme: str
+    path_positions: np.ndarray            # tangential offsets s (m)
+    configurations: list = field(default_factory=list)   # joint angles (rad)
+    states: list = field(default_factory=list)           # full equilibrium states
+    analyses: list = field(default_factory=list)
+
+    @property
+    def max_real_parts(self) -> np.ndarray:
+        return np.array([a.max_real_part for a in self.analyses])
+
+    def to_json(self) -> dict:
+        return {
+            "robot": self.task.robot, "scheme": self.scheme, "task": self.task.name,
+            "force": self.task.force,
+            "path_position_m": self.path_positions.tolist(),
+            "configurations": [np.asarray(q).tolist() for q in self.configurations],
+            "eigenvalues": [[[float(z.real), float(z.imag)] for z in a.eigenvalues] for a in self.analyses],
+            "structural_zeros": [[[float(z.real), float(z.imag)] for z in a.structural] for a in self.analyses],
+            "max_real_part": [a.max_real_part for a in self.analyses],
+        }
+
+
+class ContactLinearizer:
+    """A task's continuous closed loop in contact, converted once."""
+
+    def __init__(self, task: Task, scheme: str, gains: HybridGains = TASK_GAINS):
+        self.task = task
+        self.loop = BuildClosedLoop(scheme, task.selection, gains, robot=task.robot, time_step=0.0,
+                                    environment=task.scenario)
+        self.linearizer = ClosedLoopLinearizer(self.loop)
+        url, self.frame = ROBOTS[task.robot]
+        self.arm = MakeArmPlant(url)
+
+    def references(self, s: float) -> dict:
+        """Constant references at tangential offset s: x_d on the wall's
+        surface line, zero velocity, f_d along the normal."""
+        controller = self.loop.controller
+        x_d = self.task.origin + s * self.task.tangent
+        m = x_d.size
+        inputs = {"desired_force": self.task.force * self.task.normal}
+        if controller.position_reference == "desired_joint_state":
+            q_d = inverse_kinematics(self.arm, [x_d], self.task.q0, self.frame)[0]
+            inputs["desired_joint_state"] = np.concatenate([q_d, np.zeros(q_d.size)])
+        else:
+            inputs["desired_task_state"] = np.concatenate([x_d, np.zeros(m)])
+        for name in controller.null_space_inputs:
+            inputs[name] = np.zeros(self.loop.diagram.GetInputPort(name).size())
+        return inputs
+
+    def initial_guess(self, s: float, q_start) -> np.ndarray:
+        """The tip pressed to the depth at which the contact law gives f_d,
+        at rest, the sensor reading f_d, the integrals zero."""
+        material = self.task.scenario.surfaces[0].material
+        depth = sphere_penetration(self.task.force, material, self.task.scenario.tool.radius)
+        target = self.task.origin + s * self.task.tangent + depth * self.task.normal
+        q = inverse_kinematics(self.arm, [target], q_start, self.frame)[0]
+        context = self.linearizer.context
+        plant = self.loop.plant
+        plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), np.concatenate([q, 0 * q]))
+        sensor = self.loop.extras["force_sensor"]
+        sensor.GetMyMutableContextFromRoot(context).SetContinuousState(self.task.force * self.task.normal)
+        law = self.loop.controller.blocks["force_control_law"]
+        if law.has_integral:
+            law.GetMyMutableContextFromRoot(context).SetContinuousState(np.zeros(law.num_joints))
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def analyse(self, s: float, q_start) -> tuple[np.ndarray, Eigenanalysis]:
+        inputs = self.references(s)
+        state = solve_equilibrium(self.linearizer, self.initial_guess(s, q_start), inputs)
+        A = self.linearizer.state_matrix(state, inputs)
+        n = self.loop.controller.num_joints
+        q = state[:n]
+        _, J = self.linearizer.task_state(q)
+        return state, Eigenanalysis(np.linalg.eigvals(A), contact_structural_zeros(self.linearizer, J))
+
+
+def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains = TASK_GAINS,
+                      slide: float = 0.2, progress=None) -> ContactStability:
+    """Eigenvalues at ``samples`` equilibria spread over the task's slide."""
+    if samples < 1:
+        raise ValueError(f"--samples must be at least 1, got {samples}")
+    analysis = ContactLinearizer(task, scheme, gains)
+    positions = np.linspace(0.0, slide, samples)
+    result = ContactStability(task, scheme, positions)
+    q = task.q0
+    n = len(task.q0)
+    for i, s in enumerate(positions):
+        state, eigen = analysis.analyse(s, q)
+        q = state[:n]
+        result.configurations.append(q.copy())
+        result.states.append(state)
+        result.analyses.append(eigen)
+        if progress is not None:
+            progress(i + 1, samples)
+    return result
