@@ -108,7 +108,7 @@ def ForceControlLaw_(T):
 
         def _construct(self, num_joints: int, kf=0.0, ki=0.0, kd=0.0, time_step: float = 0.0,
                        null_space_input: bool = False, integral_limit: float = np.inf,
-                       contact_fraction: float = 0.0, converter=None):
+                       contact_fraction: float = 0.0, contact_loss_time: float = 0.05, converter=None):
             LeafSystem_[T].__init__(self, converter)
             n = self.num_joints = int(num_joints)
             self.kf = gain_vector("force kf", kf, n)
@@ -120,6 +120,9 @@ def ForceControlLaw_(T):
             self.null_space_input = bool(null_space_input)
             self.integral_limit = float(integral_limit)
             self.contact_fraction = float(contact_fraction)
+            self.contact_loss_time = float(contact_loss_time)
+            if not (np.isfinite(self.contact_loss_time) and self.contact_loss_time >= 0):
+                raise ValueError(f"contact loss time must be >= 0 s, got {contact_loss_time}")
             if not 0.0 <= self.contact_fraction < 1.0:
                 raise ValueError(f"force integral contact fraction must be in [0, 1), got {contact_fraction}")
             if not self.integral_limit > 0:
@@ -127,19 +130,19 @@ def ForceControlLaw_(T):
             self._signal = self.DeclareVectorInputPort("selected_joint_force_signal", 3 * n)
             self._null = self.DeclareVectorInputPort("null_space_term", n) if null_space_input else None
             self.has_integral = bool(np.any(self.ki != 0.0))
-            # Discrete state: [∫τ_es (n); contact mode (1)].
+            # Discrete state: [∫τ_es (n); contact mode; time without contact (s)].
             self.discrete = self.time_step > 0.0 and (self.has_integral or self.contact_fraction > 0.0)
             if self.has_integral and self.time_step == 0.0:
                 self.DeclareContinuousState(n)
             elif self.discrete:
-                self.DeclareDiscreteState(n + 1)
+                self.DeclareDiscreteState(n + 2)
                 self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
             self.DeclareVectorOutputPort("torque", n, self._calc)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.num_joints, other.kf, other.ki, other.kd, other.time_step,
                             other.null_space_input, other.integral_limit, other.contact_fraction,
-                            converter=converter)
+                            other.contact_loss_time, converter=converter)
 
         def _parts(self, context):
             signal = self._signal.Eval(context)
@@ -171,16 +174,21 @@ def ForceControlLaw_(T):
             # vanishes out of contact.
             measured = np.linalg.norm(tau_d - tau_es)
             in_contact = measured > 0.0 and measured >= self.contact_fraction * np.linalg.norm(tau_d)
-            mode = self._contact_mode(context)
-            mode = CONTACT if in_contact else (LOST if mode in (CONTACT, LOST) else APPROACH)
+            state = context.get_discrete_state_vector().CopyToVector()
+            mode, without = self._contact_mode(context), state[self.num_joints + 1]
+            without = 0.0 if in_contact else without + self.time_step
+            if in_contact:
+                mode = CONTACT
+            elif mode == CONTACT and without >= self.contact_loss_time - 1e-12:
+                mode = LOST          # lost for longer than a bounce: stop pushing
             integral = self._integral(context)
-            if mode == CONTACT:
+            if in_contact:
                 integral = integral + self.time_step * tau_es
             elif mode == LOST:
                 integral = np.zeros(self.num_joints)
             # Anti-windup: |K_i ∫τ_es| stays within integral_limit (N·m).
             bound = self.integral_limit / np.where(self.ki > 0, self.ki, 1.0)
-            discrete_state.set_value(np.concatenate([np.clip(integral, -bound, bound), [mode]]))
+            discrete_state.set_value(np.concatenate([np.clip(integral, -bound, bound), [mode, without]]))
 
         def _calc(self, context, output):
             tau_d, tau_es, tau_v = self._parts(context)

@@ -62,7 +62,8 @@ class HybridGains:
     force law's proportional (dimensionless), integral (1/s) and active damping
     (N·s/m) gains; scalars or one per joint.  force_integral_limit (N·m)
     clamps the discrete force integrator (anti-windup), and with
-    force_integral_contact_fraction > 0 it integrates only in contact.
+    force_integral_contact_fraction > 0 it integrates only in contact and
+    stops pushing once contact has been lost for force_contact_loss_time (s).
     """
 
     kp: Sequence[float] = CASE2_KP
@@ -72,6 +73,7 @@ class HybridGains:
     force_kd: float | Sequence[float] = 0.0
     force_integral_limit: float = float("inf")
     force_integral_contact_fraction: float = 0.0
+    force_contact_loss_time: float = 0.05
 
 
 def check_scheme(scheme: str) -> str:
@@ -152,7 +154,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     position_law = add("position_control_law", PositionControlLaw(kp, kv, null_space_input=generalized))
     force_law = add("force_control_law", ForceControlLaw(n, gains.force_kf, gains.force_ki, gains.force_kd,
                                                          time_step, generalized, gains.force_integral_limit,
-                                                         gains.force_integral_contact_fraction))
+                                                         gains.force_integral_contact_fraction,
+                                                         gains.force_contact_loss_time))
 
     def connect_mapping(mapping, signal_source):
         builder.Connect(jacobian, mapping.GetInputPort("jacobian"))

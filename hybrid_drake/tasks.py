@@ -30,6 +30,10 @@ from hybrid_drake.scenarios import ContactScenario, ToolTip, Wall, modulus_for_s
 from hybrid_drake.sensing import SensorOptions
 
 TASKS = ("wall-slide", "approach")
+# Each task's timeline (s): wall-slide presses for 0.5 s, slides out in 2 s,
+# back in 2 s and holds 0.5 s; approach loses its wall at 2.4 s.  A shorter
+# or longer --duration runs less or more of the same timeline.
+NOMINAL_DURATION = {"wall-slide": 5.0, "approach": 4.0}
 START_DEGREES = {"two-link": (0.0, 75.0)}
 
 # Position gains: 4x An & Hollerbach's Case 2 stiffness, 2x its damping (the
@@ -112,12 +116,14 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
     """Builds task ``name`` (wall-slide or approach) for ``robot``.
 
     force: f_d (N).  stiffness: contact stiffness at f_d (N/m); None keeps the
-    material's modulus.  wall_angle_deg: the wall normal's angle from the
+    material's modulus.  duration: how long to run (s) of the task's fixed
+    timeline (NOMINAL_DURATION).  wall_angle_deg: the wall normal's angle from the
     world x axis in the task plane (the constraint frame's orientation).
     """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
-    duration = {"wall-slide": 5.0, "approach": 4.0}[name] if duration is None else duration
+    nominal = NOMINAL_DURATION[name]
+    duration = nominal if duration is None else duration
     _check_task_arguments(robot, force, stiffness, duration)
     tool = tool or ToolTip()
     url, frame = ROBOTS[robot]
@@ -128,7 +134,8 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
     normal = np.array([math.cos(a), math.sin(a)])
     tangent = np.array([-math.sin(a), math.cos(a)])
     scenario = _wall_scenario(tip, normal, force, stiffness, tool, sensor, friction)
-    T = duration
+    T = nominal          # the task's timeline; ``duration`` only sets how long to run
+    end = duration
 
     if name == "wall-slide":
         def path(t):
@@ -139,8 +146,8 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
         def profile(t):
             return force * smooth_step(t / min(0.2, 0.1 * T))[0]
 
-        return Task(name, robot, scenario, q_start, normal, tangent, tip, force, T, path, profile,
-                    steady_window=(0.92 * T, T), tracking_window=(0.1 * T, 0.9 * T))
+        return Task(name, robot, scenario, q_start, normal, tangent, tip, force, duration, path, profile,
+                    steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)))
 
     # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
     q_off = inverse_kinematics(plant, [tip - gap * normal], q_start, frame)[0]
@@ -155,9 +162,10 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
         simulation.task.scenario.remove_surface(simulation.closed_loop, simulation.simulator.get_mutable_context(),
                                                 simulation.task.scenario.surfaces[0].name)
 
-    return Task(name, robot, scenario, q_off, normal, tangent, tip, force, T, still, constant,
-                steady_window=(0.5 * T, 0.6 * T), tracking_window=(0.0, 0.6 * T),
-                events=[(0.6 * T, "wall removed", lose_wall)])
+    loss = 0.6 * T
+    return Task(name, robot, scenario, q_off, normal, tangent, tip, force, duration, still, constant,
+                steady_window=(min(0.5 * T, 0.9 * end), min(loss, end)), tracking_window=(0.0, min(loss, end)),
+                events=[(loss, "wall removed", lose_wall)] if loss < end else [])
 
 
 @dataclass

@@ -103,7 +103,8 @@ def test_discrete_force_law_integrates_each_period():
     simulator.AdvanceTo(0.1 + 1e-9)
     # 11 updates (t = 0, 0.01, ..., 0.1) of x += h·τ_es; the last entry is the
     # contact mode (1: in contact, a force is measured: τ_d − τ_es ≠ 0).
-    np.testing.assert_allclose(context.get_discrete_state_vector().CopyToVector(), [0.22, -0.11, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(context.get_discrete_state_vector().CopyToVector(), [0.22, -0.11, 1.0, 0.0],
+                               rtol=1e-12)
 
 
 def test_discrete_force_law_contact_modes_clamp_and_release():
@@ -112,7 +113,8 @@ def test_discrete_force_law_contact_modes_clamp_and_release():
     from pydrake.systems.analysis import Simulator
     from hybrid_drake.control_laws import APPROACH, CONTACT, LOST
 
-    law = ForceControlLaw(2, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05, contact_fraction=0.1)
+    law = ForceControlLaw(2, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05, contact_fraction=0.1,
+                          contact_loss_time=0.05)
     simulator = Simulator(law)
     context = simulator.get_mutable_context()
     port = law.GetInputPort("selected_joint_force_signal")
@@ -131,7 +133,9 @@ def test_discrete_force_law_contact_modes_clamp_and_release():
     assert mode == CONTACT
     np.testing.assert_allclose(integral, [0.005, 0.005])    # |K_i ∫| ≤ 0.05 N·m
     np.testing.assert_allclose(tau, tau_d + 0.5 * 0.5 + 10.0 * 0.005 + 2.0 * tau_v)
-    integral, mode, tau = run(tau_d, 1.05)           # the force is gone: contact lost
+    integral, mode, tau = run(tau_d, 1.03)           # the force is gone: a bounce so far
+    assert mode == CONTACT and np.allclose(integral, [0.005, 0.005])
+    integral, mode, tau = run(tau_d, 1.08)           # gone for longer than 0.05 s: lost
     assert mode == LOST and np.all(integral == 0)
     np.testing.assert_allclose(tau, 2.0 * tau_v)
 

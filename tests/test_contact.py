@@ -1,0 +1,179 @@
+"""Contact: the force sensor against the contact law, in-contact stability,
+and robustness to contact loss, sensor noise and dropouts."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hybrid_drake import an_hollerbach as ah
+from hybrid_drake.cli import main
+from hybrid_drake.scenarios import (ContactMaterial, ToolTip, modulus_for_stiffness, sphere_contact_force,
+                                    sphere_contact_stiffness, sphere_penetration)
+from hybrid_drake.sensing import SensorOptions
+from hybrid_drake.stability import ContactLinearizer, contact_stability
+from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+
+
+def test_contact_law_functions_are_consistent():
+    material = ContactMaterial.from_model()
+    r = 0.02
+    for d in (1e-4, 1e-3, 3e-3, 1e-2):
+        h = 1e-7
+        fd = (sphere_contact_force(d + h, material, r) - sphere_contact_force(d - h, material, r)) / (2 * h)
+        assert sphere_contact_stiffness(d, material, r) == pytest.approx(fd, rel=1e-6)
+        assert sphere_penetration(sphere_contact_force(d, material, r), material, r) == pytest.approx(d, rel=1e-9)
+    E = modulus_for_stiffness(5000.0, 10.0, material, r)
+    stiff = material.replace(hydroelastic_modulus=E)
+    assert sphere_contact_stiffness(sphere_penetration(10.0, stiff, r), stiff, r) == pytest.approx(5000.0, rel=1e-6)
+
+
+def test_materials_are_read_from_the_model_file():
+    material = ContactMaterial.from_model()
+    assert material.hydroelastic_modulus == 1.0e6 and material.slab_thickness == 0.05
+    assert material.friction == 0.2 and material.relaxation_time == 1e-3
+    with pytest.raises(ValueError, match="modulus"):
+        material.replace(hydroelastic_modulus=-1.0)
+
+
+@pytest.fixture(scope="module")
+def fine_task():
+    """wall-slide with a finely meshed tool tip (Drake's hydroelastic force
+    within about 0.6% of the exact sphere law)."""
+    return make_task("wall-slide", friction=0.0, tool=ToolTip(resolution_hint=0.001))
+
+
+def test_equilibrium_force_matches_contact_law_and_desired_force(fine_task):
+    analysis = ContactLinearizer(fine_task, "stable")
+    state, eigen = analysis.analyse(0.0, fine_task.q0)
+    context = analysis.linearizer.context
+    analysis.linearizer.context.SetContinuousState(state)
+    loop = analysis.loop
+    for name, value in analysis.references(0.0).items():
+        loop.diagram.GetInputPort(name).FixValue(context, value)
+    measured = loop.diagram.GetOutputPort("measured_force").Eval(context)
+    contact = loop.diagram.GetOutputPort("contact_force").Eval(context)
+    np.testing.assert_allclose(measured, fine_task.force * fine_task.normal, atol=1e-7)
+    np.testing.assert_allclose(contact, measured, atol=1e-7)          # at rest the filter has settled
+    # Independent: the penetration from the arm's closed-form kinematics and the sphere law.
+    q = state[:2]
+    depth = fine_task.normal @ (ah.tip_position(*q) - fine_task.origin)
+    law = sphere_contact_force(depth, fine_task.scenario.surfaces[0].material, fine_task.scenario.tool.radius)
+    assert fine_task.normal @ contact == pytest.approx(law, rel=0.01)
+    assert eigen.stable
+
+
+def test_stable_scheme_is_stable_in_contact_along_the_slide(fine_task):
+    for task in (fine_task, make_task("wall-slide")):          # frictionless and with friction
+        result = contact_stability(task, "stable", samples=5)
+        assert np.all(result.max_real_parts < 0)
+        assert all(a.num_structural == 1 for a in result.analyses)   # one undriven integrator direction
+        assert all(np.all(np.abs(a.structural) < 1e-6) for a in result.analyses)
+
+
+def test_simulated_contact_force_matches_law_at_rest():
+    task = make_task("wall-slide", duration=0.6, friction=0.0, tool=ToolTip(resolution_hint=0.002))
+    task.tangential_path = lambda t: (0.0, 0.0)              # press and hold
+    simulation = build_task_simulation(task, "stable")
+    result = run_task(simulation)
+    assert not result.diverged
+    assert result.force_error_steady_rel < 0.02
+    q = result.joint_angles[-1]
+    depth = task.normal @ (ah.tip_position(*q) - task.origin)
+    law = sphere_contact_force(depth, task.scenario.surfaces[0].material, task.scenario.tool.radius)
+    # 2 mm mesh: Drake's force is within a few percent below the exact sphere law.
+    assert result.normal_force[-1] == pytest.approx(law, rel=0.04)
+    assert result.normal_force[-1] < law
+
+
+def test_contact_loss_stable_scheme_bounded_and_at_rest():
+    result = run_task(build_task_simulation(make_task("approach", duration=3.0), "stable"))
+    assert not result.diverged
+    assert result.events and result.events[0]["event"] == "wall removed"
+    assert result.normal_force.max() > 0.9 * result.force           # it did press before the loss
+    assert result.normal_force[-1] == 0.0                            # and the wall is gone
+    assert result.final_joint_speed < 1e-3
+    assert np.all(np.abs(result.joint_angles) < 2 * np.pi)
+
+
+def test_sensor_noise_and_dropout_keep_stable_scheme_bounded():
+    sensor = SensorOptions(noise_std=0.5, bias=0.2, dropouts=[(0.3, 0.4)], seed=3)
+    task = make_task("wall-slide", duration=1.0, sensor=sensor)
+    result = run_task(build_task_simulation(task, "stable"))
+    assert not result.diverged
+    assert abs(np.mean(result.normal_force[-200:]) - task.force) < 1.0   # bias 0.2 N, noise averaged
+
+
+def test_sampled_sensor_holds_on_dropout_and_is_seeded():
+    def run(options):
+        task = make_task("wall-slide", duration=1.0, sensor=options)
+        simulation = build_task_simulation(task, "stable")
+        run_task(simulation, duration=0.2)
+        log = simulation.loggers["measured_force"].FindLog(simulation.simulator.get_context())
+        return log.sample_times(), log.data()
+
+    options = SensorOptions(noise_std=0.3, dropouts=[(0.1, 0.15)], seed=11)
+    t, a = run(options)
+    _, b = run(options)
+    np.testing.assert_array_equal(a, b)                        # seeded: the same noise twice
+    held = (t > 0.102) & (t < 0.149)
+    assert np.ptp(a[:, held], axis=1).max() == 0.0             # held constant during the dropout
+    assert np.ptp(a[:, (t > 0.16) & (t < 0.2)], axis=1).max() > 0.1   # noisy again afterwards
+
+
+def test_sensor_options_validation():
+    with pytest.raises(ValueError, match="sampled"):
+        SensorOptions(noise_std=1.0).validate(sampled=False)
+    with pytest.raises(ValueError, match="time constant"):
+        SensorOptions(time_constant=0.0).validate(sampled=True)
+    with pytest.raises(ValueError, match="dropout"):
+        SensorOptions(dropouts=[(0.5, 0.1)]).validate(sampled=True)
+
+
+def test_simulate_cli_json_plot_and_html(tmp_path, capsys):
+    paths = {k: tmp_path / f"run.{k}" for k in ("json", "png", "html")}
+    assert main(["simulate", "--robot", "two-link", "--scheme", "stable", "--task", "wall-slide",
+                 "--duration", "0.3", "--json", str(paths["json"]), "--plot", str(paths["png"]),
+                 "--html", str(paths["html"])]) == 0
+    data = json.loads(paths["json"].read_text())
+    for key in ("robot", "scheme", "task", "diverged", "force_error_steady_rel", "tracking_rms_m",
+                "force_overshoot_rel", "time", "normal_force", "tangential_position"):
+        assert key in data
+    assert data["robot"] == "two-link" and data["diverged"] is False
+    assert len(data["time"]) == len(data["normal_force"]) == len(data["tangential_position"]) > 250
+    assert paths["png"].stat().st_size > 10_000
+    html = paths["html"].read_text()
+    assert "<script" in html and "meshcat" in html.lower() and len(html) > 100_000
+    assert "src=\"http" not in html                            # self-contained: nothing fetched
+    assert "stable" in capsys.readouterr().out
+
+
+def test_stability_cli_json(tmp_path):
+    path = tmp_path / "stability.json"
+    assert main(["stability", "--robot", "two-link", "--scheme", "zhang-paul", "--task", "wall-slide",
+                 "--samples", "3", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    for key in ("robot", "scheme", "task", "configurations", "eigenvalues", "max_real_part"):
+        assert key in data
+    assert len(data["configurations"]) == len(data["eigenvalues"]) == len(data["max_real_part"]) == 3
+    assert data["max_real_part"][-1] > 0      # frictionless sliding: J⁻¹SJ unstable at the slide's end
+
+
+BAD_TASK_INPUTS = [
+    (["simulate", "--task", "polish"], "unknown task"),
+    (["simulate", "--robot", "puma"], "unknown robot"),
+    (["simulate", "--force=-5"], "--force"),
+    (["simulate", "--stiffness=-100"], "--stiffness"),
+    (["simulate", "--duration", "0"], "--duration"),
+    (["simulate", "--scheme", "raibert"], "unknown scheme"),
+    (["stability", "--samples", "0"], "--samples"),
+    (["stability", "--friction=-1"], "--friction"),
+]
+
+
+@pytest.mark.parametrize("argv, message", BAD_TASK_INPUTS)
+def test_bad_task_input_is_one_line(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
