@@ -177,3 +177,30 @@ def test_bad_task_input_is_one_line(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+def test_wall_in_a_rotated_constraint_frame():
+    """A wall whose normal is 30° from x: S = I − n nᵀ is no longer diagonal,
+    and the stable scheme still regulates the force and is stable in contact."""
+    task = make_task("wall-slide", wall_angle_deg=30.0, duration=1.0)
+    c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
+    np.testing.assert_allclose(task.selection, np.outer([-s, c], [-s, c]), atol=1e-15)
+    assert np.all(contact_stability(task, "stable", samples=2, slide=0.05).max_real_parts < 0)
+    result = run_task(build_task_simulation(task, "stable"))
+    assert not result.diverged
+    assert abs(result.normal_force[-1] - task.force) < 0.2
+    assert result.tracking_rms_m < 1e-3
+
+
+def test_table_and_incline_geometry():
+    from hybrid_drake.scenarios import InclinedSurface, Table
+
+    table = Table(0.1)
+    np.testing.assert_allclose(table.normal, [0, 0, 1])
+    np.testing.assert_allclose(table.pose.translation(), [0, 0, 0.1])
+    incline = InclinedSurface((0.5, 0.0, 0.0), 20.0, friction=0.4)
+    np.testing.assert_allclose(incline.normal, [math.sin(math.radians(20)), 0, math.cos(math.radians(20))])
+    np.testing.assert_allclose(incline.pose.rotation().matrix()[:, 2], incline.normal, atol=1e-15)
+    assert incline.material.friction == 0.4
+    with pytest.raises(ValueError, match="non-zero normal"):
+        Table(0.1).__class__("bad", (0, 0, 0), (0, 0, 0))
