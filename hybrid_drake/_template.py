@@ -27,3 +27,9 @@ def jacobian_matrix(flat, num_rows: int, num_columns: int):
 from pydrake.autodiffutils import AutoDiffXd  # noqa: E402
 
 SCALAR_TYPES = [float, AutoDiffXd]
+
+
+def input_values(system, context) -> dict:
+    """Every input port's value, by port name (for a block's ``evaluate``)."""
+    return {system.get_input_port(i).get_name(): system.get_input_port(i).Eval(context)
+            for i in range(system.num_input_ports())}

@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES, stacked
+from hybrid_drake._template import SCALAR_TYPES, input_values, stacked
 
 
 def gain_vector(name: str, value, size: int) -> np.ndarray:
@@ -66,12 +66,15 @@ def PositionControlLaw_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.kp, other.kv, other.null_space_input, converter=converter)
 
-        def _calc(self, context, output):
-            e = self._error.Eval(context)
-            if self._null is not None:
-                e = e + self._null.Eval(context)
+        def evaluate(self, inputs: dict, state=None) -> dict:
+            e = inputs["selected_joint_error"]
+            if self.null_space_input:
+                e = e + inputs["null_space_term"]
             theta_es, theta_dot_es = stacked(e, 2, self.kp.size)
-            output.SetFromVector(self.kp * theta_es + self.kv * theta_dot_es)
+            return {"torque": self.kp * theta_es + self.kv * theta_dot_es}
+
+        def _calc(self, context, output):
+            output.SetFromVector(self.evaluate(input_values(self, context))["torque"])
 
     return Impl
 
@@ -144,58 +147,64 @@ def ForceControlLaw_(T):
                             other.null_space_input, other.integral_limit, other.contact_fraction,
                             other.contact_loss_time, converter=converter)
 
-        def _parts(self, context):
-            signal = self._signal.Eval(context)
-            tau_d, tau_es, tau_v = stacked(signal, 3, self.num_joints)
-            if self._null is not None:
-                tau_es = tau_es + self._null.Eval(context)
+        def _parts(self, inputs: dict):
+            tau_d, tau_es, tau_v = stacked(inputs["selected_joint_force_signal"], 3, self.num_joints)
+            if self.null_space_input:
+                tau_es = tau_es + inputs["null_space_term"]
             return tau_d, tau_es, tau_v
 
-        def _integral(self, context):
+        def state_vector(self, context) -> np.ndarray:
+            """This block's state in ``context`` (empty if it has none)."""
             if self.discrete:
-                return context.get_discrete_state_vector().CopyToVector()[: self.num_joints]
+                return context.get_discrete_state_vector().CopyToVector()
             if self.has_integral:
                 return context.get_continuous_state_vector().CopyToVector()
-            return np.zeros(self.num_joints)
+            return np.zeros(0)
 
-        def _contact_mode(self, context) -> int:
-            if not self.discrete:
-                return CONTACT
-            return int(round(float(context.get_discrete_state_vector().GetAtIndex(self.num_joints))))
+        def _integral(self, state):
+            return state[: self.num_joints] if state.size else np.zeros(self.num_joints)
 
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            if not (self.has_integral and self.time_step == 0.0):
-                return
-            derivatives.get_mutable_vector().SetFromVector(self._parts(context)[1])
+        def _contact_mode(self, state) -> int:
+            return int(round(float(state[self.num_joints]))) if self.discrete else CONTACT
 
-        def _update(self, context, discrete_state):
-            tau_d, tau_es, _ = self._parts(context)
+        def evaluate(self, inputs: dict, state) -> dict:
+            tau_d, tau_es, tau_v = self._parts(inputs)
+            if self._contact_mode(state) == LOST:       # contact lost: only damp
+                return {"torque": self.kd * tau_v}
+            return {"torque": tau_d + self.kf * tau_es + self.ki * self._integral(state) + self.kd * tau_v}
+
+        def update(self, inputs: dict, state) -> np.ndarray:
+            """The discrete state after one period."""
+            tau_d, tau_es, _ = self._parts(inputs)
             # τ_d − τ_es = (S⊥J)ᵀ f: the measured force as joint torques; it
             # vanishes out of contact.
             measured = np.linalg.norm(tau_d - tau_es)
             in_contact = measured > 0.0 and measured >= self.contact_fraction * np.linalg.norm(tau_d)
-            state = context.get_discrete_state_vector().CopyToVector()
-            mode, without = self._contact_mode(context), state[self.num_joints + 1]
+            mode, without = self._contact_mode(state), state[self.num_joints + 1]
             without = 0.0 if in_contact else without + self.time_step
             if in_contact:
                 mode = CONTACT
             elif mode == CONTACT and without >= self.contact_loss_time - 1e-12:
                 mode = LOST          # lost for longer than a bounce: stop pushing
-            integral = self._integral(context)
+            integral = self._integral(state)
             if in_contact:
                 integral = integral + self.time_step * tau_es
             elif mode == LOST:
                 integral = np.zeros(self.num_joints)
             # Anti-windup: |K_i ∫τ_es| stays within integral_limit (N·m).
             bound = self.integral_limit / np.where(self.ki > 0, self.ki, 1.0)
-            discrete_state.set_value(np.concatenate([np.clip(integral, -bound, bound), [mode, without]]))
+            return np.concatenate([np.clip(integral, -bound, bound), [mode, without]])
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            if not (self.has_integral and self.time_step == 0.0):
+                return
+            derivatives.get_mutable_vector().SetFromVector(self._parts(input_values(self, context))[1])
+
+        def _update(self, context, discrete_state):
+            discrete_state.set_value(self.update(input_values(self, context), self.state_vector(context)))
 
         def _calc(self, context, output):
-            tau_d, tau_es, tau_v = self._parts(context)
-            if self._contact_mode(context) == LOST:       # contact lost: only damp
-                output.SetFromVector(self.kd * tau_v)
-                return
-            output.SetFromVector(tau_d + self.kf * tau_es + self.ki * self._integral(context) + self.kd * tau_v)
+            output.SetFromVector(self.evaluate(input_values(self, context), self.state_vector(context))["torque"])
 
     return Impl
 

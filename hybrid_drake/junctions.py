@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES
+from hybrid_drake._template import SCALAR_TYPES, input_values
 
 
 @TemplateSystem.define("ErrorJunction_", T_list=SCALAR_TYPES)
@@ -35,8 +35,11 @@ def ErrorJunction_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.size, converter=converter)
 
+        def evaluate(self, inputs: dict, state=None) -> dict:
+            return {"error": inputs["desired"] - inputs["measured"]}
+
         def _calc(self, context, output):
-            output.SetFromVector(self._desired.Eval(context) - self._measured.Eval(context))
+            output.SetFromVector(self.evaluate(input_values(self, context))["error"])
 
     return Impl
 
@@ -74,11 +77,13 @@ def ForceErrorJunction_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.task_size, converter=converter)
 
+        def evaluate(self, inputs: dict, state=None) -> dict:
+            f_d, f = inputs["desired_force"], inputs["measured_force"]
+            xdot = inputs["task_state"][self.task_size:]
+            return {"force_signal": np.concatenate([f_d, f_d - f, -xdot])}
+
         def _calc(self, context, output):
-            f_d = self._desired.Eval(context)
-            f = self._measured.Eval(context)
-            xdot = self._task_state.Eval(context)[self.task_size:]
-            output.SetFromVector(np.concatenate([f_d, f_d - f, -xdot]))
+            output.SetFromVector(self.evaluate(input_values(self, context))["force_signal"])
 
     return Impl
 

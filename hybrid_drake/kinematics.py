@@ -91,7 +91,11 @@ def TaskKinematics_(T):
             Impl._construct(self, other.source_plant, other.end_effector_frame, other.task_axes, converter=converter)
 
         def _calc_kinematics(self, context, value):
-            state = self._state.Eval(context)
+            result = self.evaluate({"estimated_state": self._state.Eval(context)})
+            value.set_value((result["task_state"], result["jacobian"]))
+
+        def evaluate(self, inputs: dict, state=None) -> dict:
+            state = inputs["estimated_state"]
             plant, plant_context, world = self._plant, self._plant_context, self._plant.world_frame()
             plant.SetPositionsAndVelocities(plant_context, state)
             rows = list(self.task_axes)
@@ -99,7 +103,7 @@ def TaskKinematics_(T):
             J = plant.CalcJacobianTranslationalVelocity(
                 plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3), world, world)[rows, :]
             xdot = J @ state[self.num_joints:]
-            value.set_value((np.concatenate([p_WE, xdot]), J.reshape(-1)))
+            return {"task_state": np.concatenate([p_WE, xdot]), "jacobian": J.reshape(-1)}
 
         def _calc_task_state(self, context, output):
             output.SetFromVector(self._cache.Eval(context)[0])

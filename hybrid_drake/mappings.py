@@ -38,7 +38,7 @@ from pydrake.autodiffutils import ExtractValue
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES, jacobian_matrix, stacked, unstacked
+from hybrid_drake._template import SCALAR_TYPES, input_values, jacobian_matrix, stacked, unstacked
 from hybrid_drake.selection import validate_projection
 
 DEFAULT_RCOND = 1e-6
@@ -221,10 +221,13 @@ def JacobianMapping_(T):
             """G(J, P) for this block's mapping."""
             return self._function(J, self.projection, self.rcond)
 
+        def evaluate(self, inputs: dict, state=None) -> dict:
+            J = jacobian_matrix(inputs["jacobian"], self.task_size, self.num_joints)
+            u = stacked(inputs["signal"], self.num_stacked, self._input_size)
+            return {"joint_signal": unstacked(u @ self.matrix(J).T)}
+
         def _calc(self, context, output):
-            J = jacobian_matrix(self._jacobian.Eval(context), self.task_size, self.num_joints)
-            u = stacked(self._signal.Eval(context), self.num_stacked, self._input_size)
-            output.SetFromVector(unstacked(u @ self.matrix(J).T))
+            output.SetFromVector(self.evaluate(input_values(self, context))["joint_signal"])
 
     return Impl
 

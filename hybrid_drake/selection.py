@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES, stacked, unstacked
+from hybrid_drake._template import SCALAR_TYPES, input_values, stacked, unstacked
 
 PROJECTION_TOLERANCE = 1e-9
 
@@ -110,10 +110,12 @@ def SelectionProjection_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.projection, other.num_stacked, converter=converter)
 
+        def evaluate(self, inputs: dict, state=None) -> dict:
+            u = stacked(inputs["cartesian_signal"], self.num_stacked, self.projection.shape[0])
+            return {"selected_cartesian_signal": unstacked(u @ self.projection.T)}
+
         def _calc(self, context, output):
-            m = self.projection.shape[0]
-            u = stacked(self._input.Eval(context), self.num_stacked, m)
-            output.SetFromVector(unstacked(u @ self.projection.T))
+            output.SetFromVector(self.evaluate(input_values(self, context))["selected_cartesian_signal"])
 
     return Impl
 

@@ -62,7 +62,7 @@ MESH_RESOLUTION = 1e-3           # m; 1.5 mm gives the very same mesh, 0.8 mm a 
 # less force than F(d) at the same depth (CONTACT_FORCE_RTOL below), but at
 # an equilibrium the force is fixed at f_d and what enters the eigenvalues is
 # the stiffness there, and Drake's effective stiffness at f_d is only
-# 0.05–0.09% below k(d) (CONTACT_STIFFNESS_RTOL).  The largest relative
+# ≤ 0.09% below k(d) (CONTACT_STIFFNESS_RTOL).  The largest relative
 # eigenvalue discrepancy measured is 4.5e-4 at these 3 samples and 5.0e-4
 # over 11 samples of the slide (the lightly damped ~76–89 rad/s contact pair:
 # ω ∝ √k turns 0.07% in k into ~0.04%, the rest from the ~10 µm deeper
@@ -71,13 +71,14 @@ MESH_RESOLUTION = 1e-3           # m; 1.5 mm gives the very same mesh, 0.8 mm a 
 # to 0.015%), which is what shows the remaining difference is the mesh.
 EIGENVALUE_RTOL = 1e-3
 CONTACT_FORCE_RTOL = 1e-2        # exact law at Drake's equilibrium depth vs f_d (measured ≤ 0.68%)
-CONTACT_STIFFNESS_RTOL = 2e-3    # Drake's ∂ḟ_m/∂θ vs k(d) nᵀJ/τ_s (measured ≤ 0.09%)
-DEPTH_RTOL = 1e-2                # Drake's equilibrium penetration vs the model's (measured ≤ 0.4%)
-TANGENTIAL_ATOL = 1e-6           # m; both equilibria sit on x_d along the wall (measured < 1e-7)
+CONTACT_STIFFNESS_RTOL = 2e-3    # Drake's ∂ḟ_m/∂θ vs k(d) n nᵀJ/τ_s (measured ≤ 7.6e-4, 8.6e-4 over 11 samples)
+DEPTH_RTOL = 1e-2                # Drake's equilibrium penetration vs the model's (measured ≤ 0.35%)
+TANGENTIAL_ATOL = 1e-6           # m; model's and Drake's tips along the wall (measured ≤ 1.3e-7)
 # Closed-form A vs central differences of the nonlinear model: truncation
-# O(h²) and rounding O(ε/h) with h = 1e-6, relative to each block's scale.
-LINEARIZATION_RTOL = 1e-6
-STRUCTURAL_RTOL = 1e-9           # |structural zero| / max |λ|
+# O(h²) and rounding O(ε/h) with h = 1e-6, relative to each block's scale
+# (measured ≤ 1.5e-9).
+LINEARIZATION_RTOL = 1e-7
+STRUCTURAL_RTOL = 1e-12          # |structural zero| / max |λ| (measured ≤ 3e-17, both)
 
 
 # ----------------------------------------------------------------------------
@@ -283,7 +284,7 @@ def comparison(request, task):
             "X": X, "A_fd": A_fd, "A_linear": model.linear_matrix(X, s),
             "eigenvalues": np.linalg.eigvals(A_fd),
         })
-    return {"scheme": scheme, "model": model, "linearizer": linearizer, "samples": samples}
+    return {"scheme": scheme, "result": drake, "model": model, "linearizer": linearizer, "samples": samples}
 
 
 # ----------------------------------------------------------------------------
@@ -350,15 +351,19 @@ def test_equilibria_agree(comparison):
     contact is within a percent of the exact law in force and a fraction of
     that in stiffness."""
     model = comparison["model"]
-    J_n = None
     for sample in comparison["samples"]:
         X, state = sample["X"], sample["drake_state"]
         x_d, _ = model.references(sample["s"])
         for Y in (X, state):
             np.testing.assert_allclose(Y[2:4], 0.0, atol=1e-9)
             np.testing.assert_allclose(Y[6:8], model.f_d, atol=1e-8)
-            tip = ah.tip_position(*Y[:2])
-            assert abs(model.t @ (tip - x_d)) < TANGENTIAL_ATOL
+        tip_model, tip_drake = ah.tip_position(*X[:2]), ah.tip_position(*state[:2])
+        assert abs(model.t @ (tip_drake - tip_model)) < TANGENTIAL_ATOL
+        if comparison["scheme"] == "stable":
+            # (SJ)⁺(x_d − x) = 0 puts the tip on x_d along the wall.  Zhang–Paul's
+            # J⁻¹SJ(θ_d − θ) = 0 only zeroes the linearized tangential error, so
+            # pressing in by d leaves a second-order offset (≈ 10 µm), in both.
+            assert abs(model.t @ (tip_model - x_d)) < TANGENTIAL_ATOL
         depth_model = model.n @ (ah.tip_position(*X[:2]) - model.origin)
         depth_drake = model.n @ (ah.tip_position(*state[:2]) - model.origin)
         assert depth_model == pytest.approx(model.depth, rel=1e-9)
@@ -396,10 +401,10 @@ def test_eigenvalues_match_drake(comparison):
     print(f"{comparison['scheme']}: max relative eigenvalue discrepancy {worst:.2e}")
 
 
-def test_stable_scheme_roots_in_open_left_half_plane(task, comparison):
+@pytest.mark.parametrize("comparison", ["stable"], indirect=True)
+def test_stable_scheme_roots_in_open_left_half_plane(comparison):
     """Figure 4's scheme is stable in contact at every sampled equilibrium."""
-    if comparison["scheme"] != "stable":
-        pytest.skip("the stability claim is the stable scheme's")
+    assert np.all(comparison["result"].max_real_parts < 0.0)
     for sample in comparison["samples"]:
         analysis = sample["drake"]
         assert analysis.stable and analysis.max_real_part < 0.0
@@ -407,15 +412,16 @@ def test_stable_scheme_roots_in_open_left_half_plane(task, comparison):
         model_roots = without_structural_zero(sample["eigenvalues"])
         assert np.all(model_roots.real < 0.0)
         # Away from the axis by much more than the model–Drake discrepancy.
-        assert np.max(model_roots.real) < -10 * EIGENVALUE_RTOL * np.max(np.abs(model_roots))
+        slowest = model_roots[np.argmax(model_roots.real)]
+        assert slowest.real < -10 * EIGENVALUE_RTOL * abs(slowest)
 
 
+@pytest.mark.parametrize("comparison", ["zhang-paul"], indirect=True)
 def test_zhang_paul_growth_agrees_with_the_model(comparison, record_property):
     """Figure 2's scheme: whatever the sign of its largest real part, Drake and
     the model agree on it at every sample, by a margin above their
-    discrepancy."""
-    if comparison["scheme"] != "zhang-paul":
-        pytest.skip("the sign comparison is Zhang–Paul's")
+    discrepancy.  (Without friction it is positive all along the slide here:
+    ≈ +3.9, +14.0, +51.3 1/s at s = 0, 0.1, 0.2 m.)"""
     report = []
     for sample in comparison["samples"]:
         analysis = sample["drake"]
@@ -423,7 +429,8 @@ def test_zhang_paul_growth_agrees_with_the_model(comparison, record_property):
         model_max, drake_max = float(np.max(model_roots.real)), analysis.max_real_part
         report.append((sample["s"], model_max, drake_max))
         assert np.sign(model_max) == np.sign(drake_max), f"s = {sample['s']}: model {model_max}, Drake {drake_max}"
-        assert abs(model_max) > 10 * EIGENVALUE_RTOL * np.max(np.abs(model_roots))
+        growing = model_roots[np.argmax(model_roots.real)]
+        assert abs(model_max) > 10 * EIGENVALUE_RTOL * abs(growing)
         assert drake_max == pytest.approx(model_max, rel=EIGENVALUE_RTOL)
     record_property("zhang_paul_max_real_part", report)
     print("zhang-paul max real part (s, model, Drake):", report)
