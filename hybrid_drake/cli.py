@@ -182,21 +182,27 @@ def run_reproduce(args) -> int:
     return 0
 
 
-def _add_simulate(subparsers):
+def _add_task_arguments(p) -> None:
+    """The arguments that simulate and stability share."""
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks import TASKS
 
-    p = subparsers.add_parser("simulate", help="simulate a contact task (discrete plant, SAP)")
     p.add_argument("--robot", default="two-link", help=f"one of {', '.join(ROBOTS)}")
     p.add_argument("--scheme", default="stable", help=f"one of {', '.join(SCHEMES)}, or 'all'")
     p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
-    p.add_argument("--duration", type=float, default=None, metavar="S")
     p.add_argument("--force", type=float, default=10.0, metavar="N")
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
                    help="contact stiffness at the desired force (default: the material's)")
-    p.add_argument("--time-step", type=float, default=1e-3, metavar="S", help="plant and controller period")
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--plot", metavar="PATH")
+
+
+def _add_simulate(subparsers):
+    p = subparsers.add_parser("simulate", help="simulate a contact task (discrete plant, SAP)")
+    _add_task_arguments(p)
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="how long to run of the task's timeline (default: all of it)")
+    p.add_argument("--time-step", type=float, default=1e-3, metavar="S", help="plant and controller period")
     p.add_argument("--html", metavar="PATH", help="Meshcat recording as a self-contained HTML page")
     p.set_defaults(run=run_simulate)
 
@@ -246,20 +252,11 @@ def run_simulate(args) -> int:
 
 
 def _add_stability(subparsers):
-    from hybrid_drake.models import ROBOTS
-    from hybrid_drake.tasks import TASKS
-
     p = subparsers.add_parser("stability", help="closed-loop eigenvalues in contact along a task's path")
-    p.add_argument("--robot", default="two-link", help=f"one of {', '.join(ROBOTS)}")
-    p.add_argument("--scheme", default="stable", help=f"one of {', '.join(SCHEMES)}, or 'all'")
-    p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
+    _add_task_arguments(p)
     p.add_argument("--samples", type=int, default=11, metavar="N", help="equilibria along the 0.2 m slide")
-    p.add_argument("--force", type=float, default=10.0, metavar="N")
-    p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M")
     p.add_argument("--friction", type=float, default=0.0, metavar="MU",
                    help="wall friction in the analysis (default 0: see the README)")
-    p.add_argument("--json", metavar="PATH")
-    p.add_argument("--plot", metavar="PATH")
     p.set_defaults(run=run_stability)
 
 

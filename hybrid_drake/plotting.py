@@ -1,4 +1,4 @@
-"""Plots: root loci (the paper's Figures 5 and 6) and time histories."""
+"""Plots: root loci (the paper's Figures 5 and 6) and task time histories."""
 
 from __future__ import annotations
 
@@ -10,6 +10,15 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+
+def _save(figure, path) -> Path:
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
 
 
 def plot_root_locus(locus, parameter_deg: Sequence[float], path, title: str,
@@ -41,33 +50,7 @@ def plot_root_locus(locus, parameter_deg: Sequence[float], path, title: str,
     ax_max.set_ylabel("largest Re λ (1/s)")
     ax_max.set_title("largest real part (structural zeros excluded)", fontsize=10)
     ax_max.grid(alpha=0.3)
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
-
-
-def plot_time_series(time, panels: Sequence[tuple[str, dict]], path, title: str) -> Path:
-    """Stacked panels sharing the time axis; each panel is (y label,
-    {legend label: series})."""
-    figure, axes = plt.subplots(len(panels), 1, figsize=(9, 2.6 * len(panels)), sharex=True)
-    axes = np.atleast_1d(axes)
-    for ax, (label, series) in zip(axes, panels):
-        for name, values in series.items():
-            ax.plot(time, values, label=name, lw=1.2)
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-    axes[-1].set_xlabel("time (s)")
-    axes[0].set_title(title, fontsize=10)
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return _save(figure, path)
 
 
 def plot_task_results(results, path, title: str) -> Path:
@@ -99,9 +82,4 @@ def plot_task_results(results, path, title: str) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best", ncol=2)
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return _save(figure, path)
