@@ -227,6 +227,10 @@ def run_simulate(args) -> int:
     for scheme in schemes:
         if meshcat is not None:
             meshcat.Delete()
+            # Look down on the arm's plane from above and a little in front.
+            target = np.zeros(3)
+            target[: task.origin.size] = 0.5 * task.origin
+            meshcat.SetCameraPose(target + np.array([-0.4, -0.6, 1.4]), target)
         simulation = build_task_simulation(task, scheme, time_step=args.time_step, meshcat=meshcat)
         result = run_task(simulation, progress=Progress(f"simulate {args.task} {scheme}"))
         results.append(result)
