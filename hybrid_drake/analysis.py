@@ -41,6 +41,7 @@ class Eigenanalysis:
 
     eigenvalues: np.ndarray
     num_structural: int
+    jacobian: np.ndarray | None = None
 
     @property
     def order(self) -> np.ndarray:
@@ -183,7 +184,7 @@ class ClosedLoopLinearizer:
             reference = np.concatenate([values_of(kinematics[:m]), np.zeros(m)])
         self._fix_inputs({controller.position_reference: reference, **self._zero_inputs})
         A = self._derivatives_gradient()
-        return Eigenanalysis(np.linalg.eigvals(A), self.num_structural_zeros(J))
+        return Eigenanalysis(np.linalg.eigvals(A), self.num_structural_zeros(J), J)
 
 
 @dataclass
@@ -193,6 +194,7 @@ class RootLocus:
     scheme: str
     configurations: np.ndarray            # joint angles, rad, one row each
     analyses: list = field(default_factory=list)
+    conditions: list = field(default_factory=list)     # KinematicStabilityConditions, if asked for
 
     @property
     def max_real_parts(self) -> np.ndarray:
@@ -206,16 +208,26 @@ class RootLocus:
             "eigenvalues": [[[float(z.real), float(z.imag)] for z in a.eigenvalues] for a in self.analyses],
             "structural_zeros": [[[float(z.real), float(z.imag)] for z in a.structural] for a in self.analyses],
             "max_real_part": [a.max_real_part for a in self.analyses],
+            **({"condition_I": [c.condition_I for c in self.conditions],
+                "condition_II": [c.condition_II for c in self.conditions]} if self.conditions else {}),
         }
 
 
 def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],
-               progress: Callable[[int, int], None] | None = None) -> RootLocus:
-    """Eigenanalysis at each configuration (joint angles, rad)."""
+               progress: Callable[[int, int], None] | None = None, conditions: bool = False) -> RootLocus:
+    """Eigenanalysis at each configuration (joint angles, rad); with
+    ``conditions``, also the paper's Conditions I and II for the scheme's
+    joint mapping there."""
     configurations = np.atleast_2d(np.asarray(list(configurations), dtype=float))
-    result = RootLocus(linearizer.closed_loop.controller.scheme, configurations)
+    controller = linearizer.closed_loop.controller
+    result = RootLocus(controller.scheme, configurations)
     for i, q in enumerate(configurations):
-        result.analyses.append(linearizer.eigenanalysis(q))
+        analysis = linearizer.eigenanalysis(q)
+        result.analyses.append(analysis)
+        if conditions:
+            J, S = analysis.jacobian, controller.selection
+            G = closed_loop_joint_mapping(controller.position_mapping, J, S)
+            result.conditions.append(kinematic_stability_conditions(G, J, S))
         if progress is not None:
             progress(i + 1, len(configurations))
     return result

@@ -92,7 +92,7 @@ def sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection
 
     linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv)))
     configurations = [(math.radians(theta1_deg), math.radians(t)) for t in theta2_deg]
-    return linearizer, root_locus(linearizer, configurations, progress)
+    return linearizer, root_locus(linearizer, configurations, progress, conditions=True)
 
 
 def _add_root_locus(subparsers):
@@ -168,15 +168,18 @@ def run_reproduce(args) -> int:
         if unstable.size and unstable[0] > 0:
             first = unstable[0]
             onset = instability_onset(linearizer, lambda t: np.radians([0.0, t]), theta2[first - 1], theta2[first])
+        met = np.mean([c.satisfied for c in locus.conditions])
         rows.append((scheme, mapping, f"{theta2[0]:g}°→{theta2[-1]:g}°", float(np.max(maxima)),
-                     theta2[int(np.argmax(maxima))], onset, bool(unstable.size)))
+                     theta2[int(np.argmax(maxima))], onset, bool(unstable.size), float(met)))
     print("An & Hollerbach Case 2: S = diag[0, 1], Kp = diag[2500, 400], Kv = diag[300, 30], θ1 = 0°")
-    print(f"{'scheme':<14} {'mapping':<20} {'θ2 range':<12} {'max Re λ':>10} {'at θ2':>8}  unstable from")
-    for scheme, mapping, span, worst, at, onset, any_unstable in rows:
+    print(f"{'scheme':<14} {'mapping':<20} {'θ2 range':<12} {'max Re λ':>10} {'at θ2':>8}  "
+          f"{'unstable from':<14} Conditions I+II met")
+    for scheme, mapping, span, worst, at, onset, any_unstable, met in rows:
         verdict = f"θ2 ≤ {onset:.3f}°" if onset is not None else ("whole range" if any_unstable else "never")
-        print(f"{scheme:<14} {mapping:<20} {span:<12} {worst:>+10.4f} {at:>7.2f}°  {verdict}")
+        print(f"{scheme:<14} {mapping:<20} {span:<12} {worst:>+10.4f} {at:>7.2f}°  {verdict:<14} {met:6.1%}")
     summary = [{"scheme": r[0], "mapping": r[1], "theta2_range": r[2], "max_real_part": r[3],
-                "at_theta2_deg": r[4], "unstable_from_theta2_deg": r[5]} for r in rows]
+                "at_theta2_deg": r[4], "unstable_from_theta2_deg": r[5], "conditions_met_fraction": r[7]}
+               for r in rows]
     write_json(out / "summary.json", summary)
     print(f"wrote {out / 'figure5.png'}, {out / 'figure6.png'} and JSON in {out}/")
     return 0

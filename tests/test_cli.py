@@ -27,6 +27,9 @@ def test_root_locus_json_matches_eq57(tmp_path, capsys):
         assert len(eigenvalues) == 4 and all(len(z) == 2 for z in eigenvalues)
     assert plot.stat().st_size > 10_000
     assert "unstable" in capsys.readouterr().out
+    # Sufficiency (Section 5): where J⁻¹SJ is unstable, a condition fails.
+    for worst, one, two in zip(data["max_real_part"], data["condition_I"], data["condition_II"]):
+        assert worst < 0 or not (one and two)
 
 
 def test_root_locus_with_rotated_frame_and_other_gains(tmp_path):
@@ -50,6 +53,8 @@ def test_reproduce_writes_both_figures_and_the_table(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0
     summary = {row["scheme"]: row for row in json.loads((tmp_path / "summary.json").read_text())}
     assert summary["stable"]["max_real_part"] < 0 and summary["stable"]["unstable_from_theta2_deg"] is None
+    assert summary["stable"]["conditions_met_fraction"] == 1.0          # (SJ)⁺: always met
+    assert summary["zhang-paul"]["conditions_met_fraction"] < 1.0      # J⁻¹SJ: not
     onset = summary["zhang-paul"]["unstable_from_theta2_deg"]
     assert 70 < onset < 90 and "unstable from" in out
     # The onset is where Eq. 57's largest real root crosses zero.
