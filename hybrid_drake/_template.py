@@ -30,6 +30,11 @@ SCALAR_TYPES = [float, AutoDiffXd]
 
 
 def input_values(system, context) -> dict:
-    """Every input port's value, by port name (for a block's ``evaluate``)."""
-    return {system.get_input_port(i).get_name(): system.get_input_port(i).Eval(context)
-            for i in range(system.num_input_ports())}
+    """Every input port's value, by port name (for a block's ``evaluate``).
+    The (name, port) list is looked up once per system."""
+    ports = system.__dict__.get("_named_input_ports")
+    if ports is None:
+        ports = [(system.get_input_port(i).get_name(), system.get_input_port(i))
+                 for i in range(system.num_input_ports())]
+        system._named_input_ports = ports
+    return {name: port.Eval(context) for name, port in ports}

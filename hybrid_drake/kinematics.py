@@ -74,6 +74,7 @@ def TaskKinematics_(T):
             self._plant = plant_for_scalar(plant, T)
             self._plant_context = self._plant.CreateDefaultContext()
             self._frame_E = self._plant.GetFrameByName(end_effector_frame)
+            self._world, self._origin, self._rows = self._plant.world_frame(), np.zeros(3), list(self.task_axes)
             self.num_joints = plant.num_velocities()
             self.task_size = len(self.task_axes)
             n, m = self.num_joints, self.task_size
@@ -96,12 +97,12 @@ def TaskKinematics_(T):
 
         def evaluate(self, inputs: dict, state=None) -> dict:
             state = inputs["estimated_state"]
-            plant, plant_context, world = self._plant, self._plant_context, self._plant.world_frame()
+            plant, plant_context, world, origin = self._plant, self._plant_context, self._world, self._origin
             plant.SetPositionsAndVelocities(plant_context, state)
-            rows = list(self.task_axes)
-            p_WE = plant.CalcPointsPositions(plant_context, self._frame_E, np.zeros(3), world)[rows, 0]
+            rows = self._rows
+            p_WE = plant.CalcPointsPositions(plant_context, self._frame_E, origin, world)[rows, 0]
             J = plant.CalcJacobianTranslationalVelocity(
-                plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3), world, world)[rows, :]
+                plant_context, JacobianWrtVariable.kV, self._frame_E, origin, world, world)[rows, :]
             xdot = J @ state[self.num_joints:]
             return {"task_state": np.concatenate([p_WE, xdot]), "jacobian": J.reshape(-1)}
 

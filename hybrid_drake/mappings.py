@@ -104,6 +104,8 @@ def pseudoinverse(A, rcond: float = DEFAULT_RCOND):
     rank = numerical_rank(A, rcond)
     if rank == 0:
         return A.T * 0.0
+    if rank == m == 1:                  # a single row: a⁺ = aᵀ/(a·aᵀ)
+        return A.T / (A @ A.T)[0, 0]
     if rank == m == n:
         return inverse(A)
     if rank == n:
