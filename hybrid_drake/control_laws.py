@@ -139,7 +139,13 @@ def ForceControlLaw_(T):
                 self.DeclareContinuousState(n)
             elif self.discrete:
                 self.DeclareDiscreteState(n + 2)
-                self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
+                # Unrestricted, not discrete: the discrete MultibodyPlant's step
+                # is applied before discrete updates (seen with drake 1.51), so
+                # a discrete update here would see the stepped plant and evaluate
+                # the whole controller a second time per step.  As an
+                # unrestricted update it integrates the error of the same sample
+                # the plant's actuation came from, from the same cached values.
+                self.DeclarePeriodicUnrestrictedUpdateEvent(self.time_step, 0.0, self._update)
             self.DeclareVectorOutputPort("torque", n, self._calc)
 
         def _construct_copy(self, other, converter=None):
@@ -200,8 +206,9 @@ def ForceControlLaw_(T):
                 return
             derivatives.get_mutable_vector().SetFromVector(self._parts(input_values(self, context))[1])
 
-        def _update(self, context, discrete_state):
-            discrete_state.set_value(self.update(input_values(self, context), self.state_vector(context)))
+        def _update(self, context, state):
+            state.get_mutable_discrete_state().set_value(
+                self.update(input_values(self, context), self.state_vector(context)))
 
         def _calc(self, context, output):
             output.SetFromVector(self.evaluate(input_values(self, context), self.state_vector(context))["torque"])

@@ -112,7 +112,9 @@ def ContactForceSensor_(T):
             self._contact = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults_[T]()))
             if self.period > 0:
                 self._state = self.DeclareDiscreteState(m)
-                self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+                # Unrestricted, as the force law's (see control_laws): sampled
+                # with the plant's step, from the same contact results.
+                self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._sample)
                 self.DeclareVectorOutputPort("measured_force", m, self._output_discrete,
                                              {self.xd_ticket()})
             else:
@@ -145,19 +147,22 @@ def ContactForceSensor_(T):
             derivatives.get_mutable_vector().SetFromVector(
                 (self.contact_force(context) - measured) / self.options.time_constant)
 
-        def _sample(self, context, discrete_state):
+        def _sample(self, context, state):
+            state.get_mutable_discrete_state().set_value(self.sample(context))
+
+        def sample(self, context) -> np.ndarray:
+            """The sensor state after one sampling period."""
             measured = context.get_discrete_state_vector().CopyToVector()
             t = context.get_time()
             if any(start <= t < end for start, end in self.options.dropouts):
-                discrete_state.set_value(measured)          # dropout: hold the last value
-                return
+                return measured                             # dropout: hold the last value
             sample = self.contact_force(context) + self._bias
             if self.options.noise_std > 0:
                 step = int(round(t / self.period))
                 sample = sample + np.random.default_rng([self.options.seed, step]).normal(
                     0.0, self.options.noise_std, sample.size)
             alpha = min(1.0, self.period / self.options.time_constant)
-            discrete_state.set_value(measured + alpha * (sample - measured))
+            return measured + alpha * (sample - measured)
 
     return Impl
 
