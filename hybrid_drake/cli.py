@@ -261,7 +261,8 @@ def run_simulate(args) -> int:
 def _add_stability(subparsers):
     p = subparsers.add_parser("stability", help="closed-loop eigenvalues in contact along a task's path")
     _add_task_arguments(p)
-    p.add_argument("--samples", type=int, default=11, metavar="N", help="equilibria along the 0.2 m slide")
+    p.add_argument("--samples", type=int, default=11, metavar="N",
+                   help="equilibria along the task's path (wall-slide: 0.2 m; approach: its one contact point)")
     p.add_argument("--friction", type=float, default=0.0, metavar="MU",
                    help="wall friction in the analysis (default 0: see the README)")
     p.set_defaults(run=run_stability)
@@ -283,7 +284,7 @@ def run_stability(args) -> int:
                                    progress=Progress(f"stability {scheme}", enabled=args.samples > 5))
         results.append(result)
         worst = int(np.argmax(result.max_real_parts))
-        print(f"{scheme}: {args.samples} equilibria in contact, largest real part "
+        print(f"{scheme}: {len(result.analyses)} equilibria in contact, largest real part "
               f"{result.max_real_parts[worst]:+.4g} at s = {1e3 * result.path_positions[worst]:.0f} mm "
               f"({'unstable' if result.max_real_parts[worst] >= 0 else 'stable'})")
     if args.json:

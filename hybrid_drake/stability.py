@@ -103,12 +103,16 @@ class ContactLinearizer:
 
 
 def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains = TASK_GAINS,
-                      slide: float = 0.2, progress=None) -> ContactStability:
-    """Eigenvalues at ``samples`` equilibria spread over the task's slide."""
+                      slide: float | None = None, progress=None) -> ContactStability:
+    """Eigenvalues at ``samples`` equilibria spread over ``slide`` metres of
+    the wall (default: the task's own path; a task that holds one point, as
+    approach does, has one equilibrium)."""
     if samples < 1:
         raise ValueError(f"--samples must be at least 1, got {samples}")
     analysis = ContactLinearizer(task, scheme, gains)
-    positions = np.linspace(0.0, slide, samples)
+    slide = task.slide if slide is None else slide
+    positions = np.linspace(0.0, slide, samples) if slide > 0 else np.zeros(1)
+    samples = positions.size
     result = ContactStability(task, scheme, positions)
     q = task.q0
     n = len(task.q0)

@@ -72,6 +72,7 @@ class Task:
     steady_window: tuple
     tracking_window: tuple
     events: list = field(default_factory=list)     # (time, name, callable(simulation))
+    slide: float = 0.0               # how far the path runs along the wall (m)
 
     @property
     def selection(self) -> np.ndarray:
@@ -147,7 +148,7 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
             return force * smooth_step(t / min(0.2, 0.1 * T))[0]
 
         return Task(name, robot, scenario, q_start, normal, tangent, tip, force, duration, path, profile,
-                    steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)))
+                    steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)), slide=slide)
 
     # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
     q_off = inverse_kinematics(plant, [tip - gap * normal], q_start, frame)[0]
