@@ -153,9 +153,9 @@ def ForceControlLaw_(T):
                             other.null_space_input, other.integral_limit, other.contact_fraction,
                             other.contact_loss_time, converter=converter)
 
-        def _parts(self, inputs: dict):
+        def _parts(self, inputs: dict, null_space: bool = True):
             tau_d, tau_es, tau_v = stacked(inputs["selected_joint_force_signal"], 3, self.num_joints)
-            if self.null_space_input:
+            if self.null_space_input and null_space:
                 tau_es = tau_es + inputs["null_space_term"]
             return tau_d, tau_es, tau_v
 
@@ -182,9 +182,9 @@ def ForceControlLaw_(T):
         def update(self, inputs: dict, state) -> np.ndarray:
             """The discrete state after one period."""
             tau_d, tau_es, _ = self._parts(inputs)
-            # τ_d − τ_es = (S⊥J)ᵀ f: the measured force as joint torques; it
-            # vanishes out of contact.
-            measured = np.linalg.norm(tau_d - tau_es)
+            # τ_d − τ_es = (S⊥J)ᵀ f (before the null-space term): the measured
+            # force as joint torques; it vanishes out of contact.
+            measured = np.linalg.norm(tau_d - self._parts(inputs, null_space=False)[1])
             in_contact = measured > 0.0 and measured >= self.contact_fraction * np.linalg.norm(tau_d)
             mode, without = self._contact_mode(state), state[self.num_joints + 1]
             without = 0.0 if in_contact else without + self.time_step
