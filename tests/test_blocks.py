@@ -150,3 +150,15 @@ def test_bad_gains_are_refused(bad):
 def test_unknown_mapping_is_refused():
     with pytest.raises(ValueError, match="unknown mapping"):
         JacobianMapping("J_inverse_transpose", 2, 2)
+
+
+def test_force_law_contact_detection_ignores_the_null_space_torque():
+    from hybrid_drake.control_laws import APPROACH, CONTACT
+
+    law = ForceControlLaw(2, ki=1.0, time_step=0.01, null_space_input=True, contact_fraction=0.1)
+    signal = np.array([1.0, 2.0, 1.0, 2.0, 0.0, 0.0])         # τ_es = τ_d: no force measured
+    state = np.zeros(4)
+    assert law.update({"selected_joint_force_signal": signal, "null_space_term": np.array([3.0, -3.0])},
+                      state)[2] == APPROACH
+    signal[2:4] = [0.5, 1.0]                                   # a force is measured
+    assert law.update({"selected_joint_force_signal": signal, "null_space_term": np.zeros(2)}, state)[2] == CONTACT
