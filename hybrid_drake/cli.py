@@ -323,6 +323,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (InputError, ValueError) as error:
         print(f"hybrid-drake: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as error:            # an output path that cannot be written
+        print(f"hybrid-drake: error: {error.strerror or error}: {error.filename}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("hybrid-drake: interrupted", file=sys.stderr)
         return 130

@@ -95,3 +95,11 @@ def test_console_script_runs_as_a_process(tmp_path):
     result = subprocess.run([sys.executable, "-m", "hybrid_drake.cli", "root-locus", "--selection", "2,0"],
                             capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+
+
+def test_unwritable_output_is_one_line(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["root-locus", "--theta2=90:89:2", "--json", str(blocker / "out.json")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hybrid-drake: error:")
