@@ -108,11 +108,7 @@ class ClosedLoopLinearizer:
             reference = state[: 2 * n].copy()
         else:
             reference = np.concatenate([x, np.zeros(controller.task_size)])
-        inputs = {controller.position_reference: reference}
-        for i in range(self.diagram.num_input_ports()):
-            port = self.diagram.get_input_port(i)
-            inputs.setdefault(port.get_name(), np.zeros(port.size()))
-        return state, inputs, J
+        return state, {controller.position_reference: reference, **self._zero_inputs}, J
 
     def task_state(self, q, v=None) -> tuple[np.ndarray, np.ndarray]:
         """(x, J) of the controller's kinematics at joint angles q."""

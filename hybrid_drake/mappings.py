@@ -39,7 +39,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake._template import SCALAR_TYPES, input_values, jacobian_matrix, stacked, unstacked
-from hybrid_drake.selection import validate_projection
+from hybrid_drake.selection import orthonormal_range, validate_projection
 
 DEFAULT_RCOND = 1e-6
 
@@ -62,9 +62,7 @@ def inverse(A):
 
 @functools.lru_cache(maxsize=64)
 def _range_basis_cached(key: bytes, size: int) -> np.ndarray:
-    P = np.frombuffer(key).reshape(size, size)
-    eigenvalues, vectors = np.linalg.eigh(P)
-    return vectors[:, eigenvalues > 0.5].copy()
+    return orthonormal_range(np.frombuffer(key).reshape(size, size))
 
 
 def _range_basis(P) -> np.ndarray:

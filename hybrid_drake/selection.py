@@ -69,7 +69,7 @@ def complement(S) -> np.ndarray:
     return np.eye(S.shape[0]) - S
 
 
-def orthonormal_range(S, tolerance: float = 1e-9) -> np.ndarray:
+def orthonormal_range(S) -> np.ndarray:
     """E with orthonormal columns such that S = E Eᵀ (m x rank S)."""
     S = validate_projection(S)
     eigenvalues, vectors = np.linalg.eigh(S)
