@@ -2,9 +2,24 @@
 
 ``ClosedLoopLinearizer`` converts a closed-loop diagram to AutoDiffXd once and
 then, at each equilibrium, seeds the state with the identity and reads the
-state matrix A = ∂ẋ/∂x off the gradient of ``EvalTimeDerivatives``: the same
-computation as ``pydrake.systems.primitives.Linearize``, without converting the
-diagram again for every configuration of a sweep.
+state matrix off the gradients:
+
+* continuous loop (``time_step`` = 0): A = ∂ẋ/∂x from ``EvalTimeDerivatives``
+  (the same A as ``pydrake.systems.primitives.Linearize``, without converting
+  the diagram again per configuration); eigenvalues λ, stable if Re λ < 0.
+* discrete loop (``time_step`` = h > 0, built as the simulation builds it):
+  A_d = ∂x⁺/∂x from ``EvalUniquePeriodicDiscreteUpdate`` with the stacked
+  discrete state of every group seeded — one simulator step, its delays
+  included; eigenvalues z, stable if |z| < 1, reported also as the s-plane
+  equivalents ln(z)/h.  (``Linearize`` refuses more than one discrete group.)
+  The force law's contact-mode states are logic, not dynamics: their rows
+  and columns vanish in contact and they are left out.
+
+Structural roots are deflated, not picked by size: the known invariant
+subspace V = N_q × N_v of joint directions that no feedback reaches (free
+space: N(G) for the position mapping G; in contact also N(S⊥J)) carries the
+structural zeros (z = 1 discrete); the roots are the eigenvalues of A
+restricted to the complement, Wᵀ A W with [V W] orthonormal.
 
 Also here: the paper's sufficient conditions for kinematic stability
 (Conditions I and II, Eqs. 37–39, 44–56) and Appendix A's Theorems I–III as
@@ -17,70 +32,161 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.primitives import Linearize
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 
 from hybrid_drake.diagrams import ClosedLoop
-from hybrid_drake.mappings import (DEFAULT_RCOND, closed_loop_joint_mapping, numerical_rank, pseudoinverse,
-                                   values_of)
+from hybrid_drake.mappings import closed_loop_joint_mapping, numerical_rank, pseudoinverse, values_of
+from hybrid_drake.pseudoinverse import DEFAULT_RCOND
 
 ZERO_TOLERANCE = 1e-9
+SUBSPACE_RCOND = 1e-9
+
+
+def null_basis(A, rcond: float = SUBSPACE_RCOND) -> np.ndarray:
+    """Orthonormal basis (columns) of N(A), from the SVD."""
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[1]
+    if A.size == 0:
+        return np.eye(n)
+    _, s, Vt = np.linalg.svd(A)
+    scale = s[0] if s.size and s[0] > 0 else 1.0
+    rank = int(np.count_nonzero(s > rcond * scale))
+    return Vt[rank:].T
+
+
+def deflate(A: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(roots, structural): eigenvalues of A on the complement of the
+    invariant subspace span(V) and on span(V)."""
+    N = A.shape[0]
+    if V.shape[1] == 0:
+        return np.linalg.eigvals(A), np.zeros(0, dtype=complex)
+    Q, _ = np.linalg.qr(np.hstack([V, np.eye(N)]))
+    k = V.shape[1]
+    V, W = Q[:, :k], Q[:, k:N]
+    return np.linalg.eigvals(W.T @ A @ W), np.linalg.eigvals(V.T @ A @ V)
 
 
 @dataclass
 class Eigenanalysis:
     """Closed-loop eigenvalues at one equilibrium.
 
-    ``structural`` are the eigenvalues that the structure forces to zero (a
-    direction without position feedback, an integrator with nothing to
-    integrate), identified by count from the mapping's rank and taken as the
-    ones nearest the origin; ``roots`` are the others, and ``max_real_part``
-    the largest real part among the roots.
+    ``roots`` are the eigenvalues of the deflated system, ``structural`` the
+    ones on the known invariant subspace (see the module doc).  For a discrete
+    loop (``time_step`` h > 0) both are z-plane values; ``s_plane`` gives
+    ln(z)/h.  ``max_real_part`` is that of the (s-plane) roots, ``max_abs_z``
+    the largest |z| (discrete only).
     """
 
-    eigenvalues: np.ndarray
-    num_structural: int
+    roots: np.ndarray
+    structural: np.ndarray
+    time_step: float = 0.0
     jacobian: np.ndarray | None = None
+    invariant_residual: float = 0.0
 
     @property
-    def order(self) -> np.ndarray:
-        return np.argsort(np.abs(self.eigenvalues), kind="stable")
+    def eigenvalues(self) -> np.ndarray:
+        return np.concatenate([self.roots, self.structural])
 
     @property
-    def structural(self) -> np.ndarray:
-        return self.eigenvalues[self.order[: self.num_structural]]
+    def num_structural(self) -> int:
+        return int(self.structural.size)
 
     @property
-    def roots(self) -> np.ndarray:
-        return self.eigenvalues[self.order[self.num_structural:]]
+    def discrete(self) -> bool:
+        return self.time_step > 0
+
+    def to_s_plane(self, z) -> np.ndarray:
+        z = np.asarray(z, dtype=complex)
+        if not self.discrete:
+            return z
+        with np.errstate(divide="ignore"):
+            return np.log(z) / self.time_step
+
+    @property
+    def s_plane_roots(self) -> np.ndarray:
+        return self.to_s_plane(self.roots)
 
     @property
     def max_real_part(self) -> float:
-        roots = self.roots
+        roots = self.s_plane_roots
         return float(np.max(roots.real)) if roots.size else float("nan")
 
     @property
+    def max_abs_z(self) -> float:
+        if not self.discrete:
+            return float("nan")
+        return float(np.max(np.abs(self.roots))) if self.roots.size else float("nan")
+
+    @property
     def stable(self) -> bool:
-        """All roots in the open left half plane."""
+        """All roots in the open left half plane (inside the unit circle)."""
+        if self.discrete:
+            return self.max_abs_z < 1.0
         return self.max_real_part < 0.0
+
+    def to_json(self) -> dict:
+        def pairs(values):
+            return [[float(v.real), float(v.imag)] for v in np.asarray(values, dtype=complex)]
+
+        data = {"eigenvalues": pairs(self.eigenvalues), "structural_zeros": pairs(self.structural),
+                "max_real_part": self.max_real_part}
+        if self.discrete:
+            data["s_plane_eigenvalues"] = pairs(self.to_s_plane(self.eigenvalues))
+            data["max_abs_z"] = self.max_abs_z
+        return data
+
+
+def _sentinel_indices(diagram, fill: Callable, discrete: bool) -> dict:
+    """Where each part of the state sits in the stacked state vector: ``fill``
+    writes distinct marker values into a scratch context and returns
+    {name: markers}; the markers are then found in the stacked vector."""
+    context = diagram.CreateDefaultContext()
+    markers = fill(context)
+    stacked = stacked_state(context, discrete)
+    return {name: np.array([int(np.flatnonzero(stacked == v)[0]) for v in values]) for name, values in markers.items()}
+
+
+def stacked_state(context, discrete: bool) -> np.ndarray:
+    """The state the linearization seeds: the continuous state, or every
+    discrete group stacked in order."""
+    if not discrete:
+        return context.get_continuous_state_vector().CopyToVector()
+    state = context.get_discrete_state()
+    return np.concatenate([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
 
 
 class ClosedLoopLinearizer:
-    """Linearizes a ``ClosedLoop`` at equilibria (diagram converted once)."""
+    """Linearizes a ``ClosedLoop`` at equilibria (diagram converted once),
+    continuous or discrete (see the module doc)."""
 
     def __init__(self, closed_loop: ClosedLoop):
         self.closed_loop = closed_loop
         self.diagram = closed_loop.diagram
         self.context = self.diagram.CreateDefaultContext()
         self.plant_context = closed_loop.plant.GetMyContextFromRoot(self.context)
+        self.time_step = float(closed_loop.plant.time_step())
+        self.discrete = self.time_step > 0
+        if self.discrete and self.context.num_continuous_states():
+            raise ValueError("a discrete closed loop must not have continuous states")
         self.diagram_ad = self.diagram.ToAutoDiffXd()
         self.context_ad = self.diagram_ad.CreateDefaultContext()
-        self.num_states = self.context.num_continuous_states()
-        if self.context.num_discrete_state_groups() or self.num_states == 0:
-            raise ValueError("linearization needs a continuous closed loop (time_step = 0)")
+        if self.discrete:
+            self.context_ad.SetTimeStateAndParametersFrom(self.context)
+            group_sizes = [self.context.get_discrete_state().get_vector(i).size()
+                           for i in range(self.context.num_discrete_state_groups())]
+            self._group_offsets = np.concatenate([[0], np.cumsum(group_sizes)]).astype(int)
+        self.num_all_states = stacked_state(self.context, self.discrete).size
+        if self.num_all_states == 0:
+            raise ValueError("the closed loop has no state to linearize")
         self._fixed: dict = {}
-        kinematics = closed_loop.controller.blocks["forward_kinematics"]
+        controller = closed_loop.controller
+        self._layout = self._find_layout()
+        logic = self._layout.get("logic", np.zeros(0, dtype=int))
+        self.kept = np.setdiff1d(np.arange(self.num_all_states), logic)
+        self.num_states = self.kept.size
+        kinematics = controller.blocks["forward_kinematics"]
         self._kinematics = kinematics
         self._kinematics_context = kinematics.CreateDefaultContext()
         controller_ad = self.diagram_ad.GetSubsystemByName(closed_loop.controller_system.get_name())
@@ -88,10 +194,58 @@ class ClosedLoopLinearizer:
         self._kinematics_context_ad = kinematics_ad.GetMyContextFromRoot(self.context_ad)
         self._kinematics_ad = kinematics_ad.GetOutputPort("task_state")
         self._jacobian_ad = kinematics_ad.GetOutputPort("jacobian")
-        reference = closed_loop.controller.position_reference
+        reference = controller.position_reference
         self._zero_inputs = {self.diagram.get_input_port(i).get_name(): np.zeros(self.diagram.get_input_port(i).size())
                              for i in range(self.diagram.num_input_ports())
                              if self.diagram.get_input_port(i).get_name() != reference}
+
+    # State layout.
+    def _find_layout(self) -> dict:
+        plant = self.closed_loop.plant
+        law = self.closed_loop.controller.blocks["force_control_law"]
+        n = plant.num_positions()
+        law_system = self.closed_loop.controller_system
+
+        def fill(context):
+            plant_context = plant.GetMyMutableContextFromRoot(context)
+            q, v = 1000.0 + np.arange(n), 2000.0 + np.arange(n)
+            plant.SetPositionsAndVelocities(plant_context, np.concatenate([q, v]))
+            markers = {"q": q, "v": v}
+            law_context = law.GetMyMutableContextFromRoot(context) if law_system is not None else None
+            if law_context is not None and getattr(law, "has_modes", False):
+                logic = np.array([3000.0, 3001.0])
+                law_context.SetDiscreteState(law._mode_group, logic)
+                markers["logic"] = logic
+            return markers
+
+        return _sentinel_indices(self.diagram, fill, self.discrete)
+
+    @property
+    def position_indices(self) -> np.ndarray:
+        """Where q sits among the kept (linearized) states."""
+        return np.searchsorted(self.kept, self._layout["q"])
+
+    @property
+    def velocity_indices(self) -> np.ndarray:
+        return np.searchsorted(self.kept, self._layout["v"])
+
+    def full_state(self, state) -> np.ndarray:
+        """A kept-state vector placed into the whole stacked state (logic
+        states from ``self.logic_state``)."""
+        full = np.zeros(self.num_all_states)
+        if "logic" in self._layout:
+            full[self._layout["logic"]] = self.logic_state
+        full[self.kept] = state
+        return full
+
+    # The force law's contact mode during linearization: in contact.
+    logic_state = np.array([1.0, 0.0])
+
+    def default_state(self, q) -> np.ndarray:
+        """Kept state with the plant at q, at rest, everything else zero."""
+        state = np.zeros(self.num_states)
+        state[self.position_indices] = q
+        return state
 
     # Equilibria.
     def free_space_equilibrium(self, q) -> tuple[np.ndarray, dict, np.ndarray]:
@@ -101,11 +255,10 @@ class ClosedLoopLinearizer:
         q = np.asarray(q, dtype=float)
         controller = self.closed_loop.controller
         n = controller.num_joints
-        state = np.zeros(self.num_states)
-        state[:n] = q                     # the plant's state [q; v] comes first
+        state = self.default_state(q)
         x, J = self.task_state(q)
         if controller.position_reference == "desired_joint_state":
-            reference = state[: 2 * n].copy()
+            reference = np.concatenate([q, np.zeros(n)])
         else:
             reference = np.concatenate([x, np.zeros(controller.task_size)])
         return state, {controller.position_reference: reference, **self._zero_inputs}, J
@@ -131,21 +284,51 @@ class ClosedLoopLinearizer:
                 self._fixed[name] = value.copy()
 
     def _set_state(self, state) -> None:
-        self.context_ad.SetContinuousState(InitializeAutoDiff(np.asarray(state, dtype=float)).reshape(-1))
+        full = self.full_state(np.asarray(state, dtype=float))
+        gradient = np.zeros((self.num_all_states, self.num_states))
+        gradient[self.kept, np.arange(self.num_states)] = 1.0
+        seeded = InitializeAutoDiff(full.reshape(-1, 1), gradient).reshape(-1)
+        if not self.discrete:
+            self.context_ad.SetContinuousState(seeded)
+            return
+        for i in range(len(self._group_offsets) - 1):
+            self.context_ad.SetDiscreteState(i, seeded[self._group_offsets[i]:self._group_offsets[i + 1]])
 
-    def _derivatives_gradient(self) -> np.ndarray:
-        derivatives = self.diagram_ad.EvalTimeDerivatives(self.context_ad).CopyToVector()
-        return ExtractGradient(derivatives).reshape(self.num_states, self.num_states)
+    def _evaluate(self) -> tuple[np.ndarray, np.ndarray]:
+        """(residual, A) at the seeded state: ẋ and ∂ẋ/∂x (continuous), or
+        x⁺ − x and ∂x⁺/∂x (discrete), over the kept states."""
+        if self.discrete:
+            values = self.diagram_ad.EvalUniquePeriodicDiscreteUpdate(self.context_ad)
+            result = np.concatenate([values.get_vector(i).CopyToVector() for i in range(values.num_groups())])
+        else:
+            result = self.diagram_ad.EvalTimeDerivatives(self.context_ad).CopyToVector()
+        result = result[self.kept]
+        value = np.asarray(ExtractValue(result), dtype=float).reshape(-1)
+        A = ExtractGradient(result).reshape(self.num_states, self.num_states)
+        if self.discrete:
+            state = np.asarray(ExtractValue(stacked_state(self.context_ad, True)[self.kept]), dtype=float).reshape(-1)
+            value = value - state
+        return value, A
 
     def state_matrix(self, state, inputs: dict) -> np.ndarray:
-        """A = ∂ẋ/∂x of the closed loop at (state, inputs), by AutoDiffXd."""
+        """A = ∂ẋ/∂x (continuous) or ∂x⁺/∂x (discrete) of the closed loop at
+        (state, inputs), by AutoDiffXd."""
         self._fix_inputs(inputs)
         self._set_state(state)
-        return self._derivatives_gradient()
+        return self._evaluate()[1]
+
+    def residual(self, state, inputs: dict) -> np.ndarray:
+        """ẋ (continuous) or x⁺ − x (discrete): zero at an equilibrium."""
+        self._fix_inputs(inputs)
+        self._set_state(state)
+        return self._evaluate()[0]
 
     def drake_linearize(self, state, inputs: dict) -> np.ndarray:
         """The same A from ``pydrake.systems.primitives.Linearize`` (which
-        converts the diagram on every call): a second method for tests."""
+        converts the diagram on every call; continuous loops only): a second
+        method for tests."""
+        if self.discrete:
+            raise ValueError("Linearize refuses a loop with several discrete state groups")
         for name, value in inputs.items():
             self.diagram.GetInputPort(name).FixValue(self.context, np.asarray(value, dtype=float))
         self.context.SetContinuousState(np.asarray(state, dtype=float))
@@ -153,34 +336,53 @@ class ClosedLoopLinearizer:
                            output_port_index=OutputPortSelection.kNoOutput)
         return system.A()
 
-    def num_structural_zeros(self, J) -> int:
-        """2(n − rank G) for the position mapping G at the task Jacobian J,
-        plus one per force-integrator state."""
+    def invariant_subspace(self, J, in_contact: bool = False) -> np.ndarray:
+        """V (kept states x k): the joint directions no feedback reaches (see
+        the module doc), as [δq; 0] and [0; δv] columns."""
         controller = self.closed_loop.controller
-        G = closed_loop_joint_mapping(controller.position_mapping, J, controller.selection)
-        n = controller.num_joints
-        return 2 * (n - numerical_rank(G)) + (self.num_states - 2 * n)
+        S = controller.selection
+        G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy)
+        force_rows = (np.eye(S.shape[0]) - S) @ J
+        law = controller.blocks["force_control_law"]
+        N_G = null_basis(G)
+        N_GF = null_basis(np.vstack([G, force_rows]))
+        damped = bool(np.any(law.kd > 0))
+        N_q = N_GF if in_contact else N_G
+        N_v = N_GF if (in_contact or damped) else N_G
+        V = np.zeros((self.num_states, N_q.shape[1] + N_v.shape[1]))
+        V[self.position_indices, :N_q.shape[1]] = N_q
+        V[self.velocity_indices, N_q.shape[1]:] = N_v
+        return V
+
+    def analyse(self, A: np.ndarray, J, in_contact: bool = False) -> Eigenanalysis:
+        """Deflated eigenanalysis of A (see the module doc)."""
+        V = self.invariant_subspace(J, in_contact)
+        residual = 0.0
+        if V.shape[1]:
+            residual = float(np.linalg.norm(A @ V - V @ (V.T @ A @ V)) / max(1.0, np.linalg.norm(A)))
+            if residual > 1e-6:        # not invariant (an unmodelled coupling): do not deflate
+                V = V[:, :0]
+        roots, structural = deflate(A, V)
+        return Eigenanalysis(roots, structural, self.time_step, J, residual)
 
     def eigenanalysis(self, q) -> Eigenanalysis:
         """Closed-loop eigenvalues of the free-space equilibrium at q.
 
         The reference x_d = x(q) and J are read off the converted diagram's
-        own kinematics block (its values), whose cached result the time
-        derivatives then reuse: one kinematics pass per configuration."""
+        own kinematics block (its values), whose cached result the linearization
+        then reuses: one kinematics pass per configuration."""
         controller = self.closed_loop.controller
         n, m = controller.num_joints, controller.task_size
-        state = np.zeros(self.num_states)
-        state[:n] = q
+        state = self.default_state(q)
         self._set_state(state)
         kinematics = self._kinematics_ad.Eval(self._kinematics_context_ad)
         J = values_of(self._jacobian_ad.Eval(self._kinematics_context_ad)).reshape(m, n)
         if controller.position_reference == "desired_joint_state":
-            reference = state[: 2 * n]
+            reference = np.concatenate([np.asarray(q, dtype=float), np.zeros(n)])
         else:
             reference = np.concatenate([values_of(kinematics[:m]), np.zeros(m)])
         self._fix_inputs({controller.position_reference: reference, **self._zero_inputs})
-        A = self._derivatives_gradient()
-        return Eigenanalysis(np.linalg.eigvals(A), self.num_structural_zeros(J), J)
+        return self.analyse(self._evaluate()[1], J)
 
 
 @dataclass
@@ -201,12 +403,20 @@ class RootLocus:
             "scheme": self.scheme,
             "theta1_deg": float(theta1_deg),
             "theta2_deg": [float(t) for t in theta2_deg],
-            "eigenvalues": [[[float(z.real), float(z.imag)] for z in a.eigenvalues] for a in self.analyses],
-            "structural_zeros": [[[float(z.real), float(z.imag)] for z in a.structural] for a in self.analyses],
-            "max_real_part": [a.max_real_part for a in self.analyses],
+            **analyses_json(self.analyses),
             **({"condition_I": [c.condition_I for c in self.conditions],
                 "condition_II": [c.condition_II for c in self.conditions]} if self.conditions else {}),
         }
+
+
+def analyses_json(analyses) -> dict:
+    """Per-configuration lists of each ``Eigenanalysis.to_json`` key, plus
+    ``time_step``."""
+    records = [a.to_json() for a in analyses]
+    keys = records[0].keys() if records else ("eigenvalues", "structural_zeros", "max_real_part")
+    data = {key: [r[key] for r in records] for key in keys}
+    data["time_step"] = analyses[0].time_step if analyses else 0.0
+    return data
 
 
 def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],
@@ -222,7 +432,7 @@ def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequen
         result.analyses.append(analysis)
         if conditions:
             J, S = analysis.jacobian, controller.selection
-            G = closed_loop_joint_mapping(controller.position_mapping, J, S)
+            G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy)
             result.conditions.append(kinematic_stability_conditions(G, J, S))
         if progress is not None:
             progress(i + 1, len(configurations))
@@ -315,38 +525,22 @@ def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND) -> dict:
     }
 
 
-def contact_structural_zeros(linearizer: ClosedLoopLinearizer, J) -> int:
-    """Structural zeros in contact: joint directions reached by neither the
-    position mapping G nor the force mapping (S⊥J)ᵀ (each a double zero), and
-    force-integrator directions outside the range of (S⊥J)ᵀ (single zeros:
-    the integral only ever moves along (S⊥J)ᵀ f_e)."""
-    controller = linearizer.closed_loop.controller
-    n = controller.num_joints
-    S = controller.selection
-    G = closed_loop_joint_mapping(controller.position_mapping, J, S)
-    F = ((np.eye(S.shape[0]) - S) @ J).T
-    uncontrolled = n - numerical_rank(np.hstack([G.T, F]))
-    law = controller.blocks["force_control_law"]
-    integrators = n - numerical_rank(F) if (law.has_integral and law.time_step == 0.0) else 0
-    return 2 * uncontrolled + integrators
-
-
 def solve_equilibrium(linearizer: ClosedLoopLinearizer, state, inputs: dict, tolerance: float = 1e-9,
                       max_iterations: int = 40) -> np.ndarray:
-    """Newton's method on ẋ(x) = 0 from ``state``, each step the minimum-norm
-    solution of A δx = −ẋ with A from the AutoDiffXd linearization (so a
-    manifold of equilibria, e.g. an integrator direction that nothing drives,
-    keeps the starting value).  Raises ValueError if it does not converge."""
+    """Newton's method on the residual r(x) = ẋ (continuous) or x⁺ − x
+    (discrete) from ``state``, each step the minimum-norm solution of
+    (∂r/∂x) δx = −r with the Jacobian from the AutoDiffXd linearization (so a
+    manifold of equilibria keeps the starting value along it).  Raises
+    ValueError if it does not converge."""
     x = np.asarray(state, dtype=float).copy()
     linearizer._fix_inputs(inputs)
     scale = None
+    identity = np.eye(linearizer.num_states) if linearizer.discrete else 0.0
     for _ in range(max_iterations):
         linearizer._set_state(x)
-        derivatives = linearizer.diagram_ad.EvalTimeDerivatives(linearizer.context_ad).CopyToVector()
-        residual = np.array([d.value() for d in derivatives])
-        A = ExtractGradient(derivatives).reshape(linearizer.num_states, linearizer.num_states)
+        residual, A = linearizer._evaluate()
         scale = scale or max(1.0, np.max(np.abs(residual)))
         if np.max(np.abs(residual)) < tolerance * scale:
             return x
-        x = x - np.linalg.lstsq(A, residual, rcond=1e-12)[0]
+        x = x - np.linalg.lstsq(A - identity, residual, rcond=1e-12)[0]
     raise ValueError(f"no equilibrium found near the start (residual {np.max(np.abs(residual)):.2e})")

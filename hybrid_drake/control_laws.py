@@ -1,9 +1,21 @@
-"""The position and force control laws of Figures 1–4, in joint space.
+"""The position and force control laws of Figures 1–4.
 
-Both laws act on signals already mapped to the joints by the blocks of
-``hybrid_drake.mappings``; in the generalized scheme (Figure 3) they also take
-the null-space term (Eqs. 35, 36), added to the selected joint error at the
-law's input.
+* Position law (joint space, after the position mapping): PD on the selected
+  joint errors, τ = Kp θ_es + Kv θ̇_es, plus Figure 3's null-space term
+  [I − J⁺J][z_θ; ż_θ] added at its input (Eq. 35).  Linear: a ``LinearBlock``.
+* Force law (task space, before the force mapping (S⊥J)ᵀ of Eq. 34, or Jᵀ
+  after S⊥ in Figure 1): feedforward, PI and active damping **in the
+  force-controlled directions**, w = E⊥(E⊥ᵀf_d + K_f E⊥ᵀf_e + K_i ξ +
+  K_d E⊥ᵀẋ_e) with S⊥ = E⊥E⊥ᵀ and ξ̇ = E⊥ᵀ f_e, one integrator per
+  force-controlled direction.  Its gains are N/N, 1/s and N·s/m, and since
+  the mapping after it is (S⊥J)ᵀ = JᵀS⊥, the joint torque it produces stays in
+  the range of (S⊥J)ᵀ whatever gains are set.  Figure 3's null-space torque
+  [I − J⁺J] z_τ (Eq. 36) is added after the law, at the torque sum, and is not
+  integrated.
+
+Discretization (one rule for every block with state: zero-order hold of its
+continuous form over the period h): the integrator ξ̇ = u becomes
+ξ_{k+1} = ξ_k + h u_k, exact for an input held over the period.
 """
 
 from __future__ import annotations
@@ -12,10 +24,12 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES, input_values, stacked
+from hybrid_drake._template import SCALAR_TYPES
+from hybrid_drake.linear_blocks import LinearBlock
+from hybrid_drake.selection import orthonormal_range, validate_projection
 
 
-def gain_vector(name: str, value, size: int) -> np.ndarray:
+def gain_vector(name: str, value, size: int, what: str = "joints") -> np.ndarray:
     """A diagonal gain as a length-``size`` vector (a scalar is broadcast);
     raises ValueError for a wrong size, NaN or a negative entry."""
     try:
@@ -25,7 +39,7 @@ def gain_vector(name: str, value, size: int) -> np.ndarray:
     if gain.size == 1:
         gain = np.full(size, gain[0])
     if gain.size != size:
-        raise ValueError(f"{name} has {gain.size} entries but the arm has {size} joints")
+        raise ValueError(f"{name} has {gain.size} entries but there are {size} {what}")
     if not np.all(np.isfinite(gain)):
         raise ValueError(f"{name} contains NaN or infinity")
     if np.any(gain < 0):
@@ -33,94 +47,124 @@ def gain_vector(name: str, value, size: int) -> np.ndarray:
     return gain
 
 
-@TemplateSystem.define("PositionControlLaw_", T_list=SCALAR_TYPES)
-def PositionControlLaw_(T):
-    class Impl(LeafSystem_[T]):
-        """PD on the selected joint errors: τ = Kp θ_es + Kv θ̇_es.
+def position_law_matrix(kp, kv, null_space_input: bool = False) -> np.ndarray:
+    """[Kp, Kv] acting on [θ_es; θ̇_es] (and again on [N z_θ; N ż_θ])."""
+    D = np.hstack([np.diag(kp), np.diag(kv)])
+    return np.hstack([D, D]) if null_space_input else D
 
-        θ̇_es is mapped exactly as θ_es is (the stacked ``selected_joint_error``
-        = [θ_es; θ̇_es]), which at an equilibrium gives An & Hollerbach's
-        Eq. 57.  With ``null_space_input`` (Figure 3) the stacked
-        [I − J⁺J][z_θ; ż_θ] is added first (Eq. 35).
 
-        .. pydrake_system::
+def PositionControlLaw(kp, kv, null_space_input: bool = False, name: str = "position_control_law"):
+    """PD on the selected joint errors: τ = Kp θ_es + Kv θ̇_es.
 
-            name: PositionControlLaw
-            input_ports:
-            - selected_joint_error
-            - null_space_term (optional)
-            output_ports:
-            - torque
-        """
+    θ̇_es is mapped exactly as θ_es is (the stacked ``selected_joint_error``
+    = [θ_es; θ̇_es]), which at an equilibrium gives An & Hollerbach's
+    Eq. 57.  With ``null_space_input`` (Figure 3) the stacked
+    [I − J⁺J][z_θ; ż_θ] is added first (Eq. 35).  Stateless: its discrete form
+    is itself.
 
-        def _construct(self, kp, kv, null_space_input: bool = False, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.kp = gain_vector("kp", kp, np.size(kp))
-            n = self.kp.size
-            self.kv = gain_vector("kv", kv, n)
-            self.null_space_input = bool(null_space_input)
-            self._error = self.DeclareVectorInputPort("selected_joint_error", 2 * n)
-            self._null = self.DeclareVectorInputPort("null_space_term", 2 * n) if null_space_input else None
-            self.DeclareVectorOutputPort("torque", n, self._calc)
+    .. pydrake_system::
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.kp, other.kv, other.null_space_input, converter=converter)
-
-        def evaluate(self, inputs: dict, state=None) -> dict:
-            e = inputs["selected_joint_error"]
-            if self.null_space_input:
-                e = e + inputs["null_space_term"]
-            theta_es, theta_dot_es = stacked(e, 2, self.kp.size)
-            return {"torque": self.kp * theta_es + self.kv * theta_dot_es}
-
-        def _calc(self, context, output):
-            output.SetFromVector(self.evaluate(input_values(self, context))["torque"])
-
-    return Impl
+        name: PositionControlLaw
+        input_ports:
+        - selected_joint_error
+        - null_space_term (optional)
+        output_ports:
+        - torque
+    """
+    kp = gain_vector("kp", kp, np.size(kp))
+    kv = gain_vector("kv", kv, kp.size)
+    n = kp.size
+    inputs = [("selected_joint_error", 2 * n)] + ([("null_space_term", 2 * n)] if null_space_input else [])
+    block = LinearBlock(name, inputs, "torque", position_law_matrix(kp, kv, null_space_input))
+    block.kp, block.kv, block.null_space_input = kp, kv, bool(null_space_input)
+    return block
 
 
 # Contact modes of the discrete force law (see ForceControlLaw).
 APPROACH, CONTACT, LOST = 0, 1, 2
 
 
+def force_command(E, kf, ki, kd, f_d, f_e, xdot_e, integral, lost: bool = False):
+    """w = E(Eᵀf_d + K_f Eᵀf_e + K_i ξ + K_d Eᵀẋ_e); after contact loss only
+    the damping E K_d Eᵀẋ_e."""
+    damping = kd * (E.T @ xdot_e)
+    if lost:
+        return E @ damping
+    return E @ (E.T @ f_d + kf * (E.T @ f_e) + ki * integral + damping)
+
+
+def in_contact(E, f_d, f_e, fraction: float) -> bool:
+    """Contact is a measured force Eᵀf = Eᵀ(f_d − f_e) of at least
+    ``fraction`` of the desired one (and not zero)."""
+    measured = float(np.linalg.norm(E.T @ (f_d - f_e)))
+    return measured > 0.0 and measured >= fraction * float(np.linalg.norm(E.T @ f_d))
+
+
+def force_law_step(E, ki, h: float, limit: float, fraction: float, loss_time: float,
+                   f_d, f_e, integral, mode: int, without: float):
+    """One period of the discrete law: (ξ, mode, time without contact) after
+    it.  The integral grows by h Eᵀf_e only in contact, is reset once contact
+    is lost for ``loss_time`` (then the law stops pushing), and
+    |K_i ξ| ≤ ``limit`` (N) per direction (anti-windup)."""
+    touching = in_contact(E, f_d, f_e, fraction)
+    without = 0.0 if touching else without + h
+    if touching:
+        mode = CONTACT
+    elif mode == CONTACT and without >= loss_time - 1e-12:
+        mode = LOST
+    if touching:
+        integral = integral + h * (E.T @ f_e)
+    elif mode == LOST:
+        integral = 0.0 * integral
+    bound = limit / np.where(ki > 0, ki, 1.0)
+    return np.clip(integral, -bound, bound), mode, without
+
+
 @TemplateSystem.define("ForceControlLaw_", T_list=SCALAR_TYPES)
 def ForceControlLaw_(T):
     class Impl(LeafSystem_[T]):
-        """Feedforward plus PI on the selected force error, with active damping:
-        τ = τ_d + K_f τ_es + K_i ∫τ_es dt + K_d τ_v.
-
-        The input is the force path after (S⊥J)ᵀ (Eq. 34) or S⊥ then Jᵀ
-        (Eqs. 5, 7), stacked: [τ_d; τ_es; τ_v] = (S⊥J)ᵀ [f_d; f_e; −ẋ].  With
-        ``null_space_input`` (Figure 3) the term [I − J⁺J] z_τ is added to τ_es
-        (Eq. 36).  The integral is a state only when K_i ≠ 0: continuous for
-        ``time_step`` = 0 (linearizable), otherwise a discrete state updated
-        every ``time_step`` seconds.
+        """Feedforward, PI and active damping in the force-controlled
+        directions (see the module doc): ``force_signal`` = [f_d; f_e; ẋ_e]
+        (from the force error junction, or after S⊥) ↦ ``force_command`` w,
+        a task-space force in the range of S⊥.
 
         .. pydrake_system::
 
             name: ForceControlLaw
             input_ports:
-            - selected_joint_force_signal
-            - null_space_term (optional)
+            - force_signal
             output_ports:
-            - torque
+            - force_command
 
-        Gains: ``kf`` (dimensionless), ``ki`` (1/s), ``kd`` (N·s/m: τ_v is
-        Jᵀ S⊥ times a velocity); each a scalar or one per joint.
+        Args:
+            force_projection: S⊥ (m x m); its range is spanned by E⊥, whose
+                columns (``orthonormal_range``) order the per-direction gains.
+            kf, ki, kd: gains per force-controlled direction (N/N, 1/s,
+                N·s/m), a scalar or one per direction.
+            time_step: 0 for a continuous integrator (for linearization), or
+                the period h of the discrete law (zero-order hold).
+            integral_limit: anti-windup bound on |K_i ξ| (N), discrete law.
+            contact_fraction: > 0 enables the contact modes of the discrete
+                law: integrate only in contact, and once contact has been lost
+                for ``contact_loss_time`` s stop pushing and only damp.  The
+                modes are a second discrete state group, [mode, time without
+                contact], with no continuous counterpart.
         """
 
-        def _construct(self, num_joints: int, kf=0.0, ki=0.0, kd=0.0, time_step: float = 0.0,
-                       null_space_input: bool = False, integral_limit: float = np.inf,
-                       contact_fraction: float = 0.0, contact_loss_time: float = 0.05, converter=None):
+        def _construct(self, force_projection, kf=0.0, ki=0.0, kd=0.0, time_step: float = 0.0,
+                       integral_limit: float = np.inf, contact_fraction: float = 0.0,
+                       contact_loss_time: float = 0.05, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            n = self.num_joints = int(num_joints)
-            self.kf = gain_vector("force kf", kf, n)
-            self.ki = gain_vector("force ki", ki, n)
-            self.kd = gain_vector("force kd", kd, n)
+            self.force_projection = validate_projection(force_projection, name="S⊥")
+            self.E = orthonormal_range(self.force_projection)
+            m, r = self.E.shape
+            self.task_size, self.num_directions = m, r
+            self.kf = gain_vector("force kf", kf, r, "force-controlled directions")
+            self.ki = gain_vector("force ki", ki, r, "force-controlled directions")
+            self.kd = gain_vector("force kd", kd, r, "force-controlled directions")
             self.time_step = float(time_step)
             if not np.isfinite(self.time_step) or self.time_step < 0:
                 raise ValueError(f"time_step must be >= 0, got {time_step}")
-            self.null_space_input = bool(null_space_input)
             self.integral_limit = float(integral_limit)
             self.contact_fraction = float(contact_fraction)
             self.contact_loss_time = float(contact_loss_time)
@@ -129,92 +173,74 @@ def ForceControlLaw_(T):
             if not 0.0 <= self.contact_fraction < 1.0:
                 raise ValueError(f"force integral contact fraction must be in [0, 1), got {contact_fraction}")
             if not self.integral_limit > 0:
-                raise ValueError(f"force integral limit must be > 0 N·m, got {integral_limit}")
-            self._signal = self.DeclareVectorInputPort("selected_joint_force_signal", 3 * n)
-            self._null = self.DeclareVectorInputPort("null_space_term", n) if null_space_input else None
-            self.has_integral = bool(np.any(self.ki != 0.0))
-            # Discrete state: [∫τ_es (n); contact mode; time without contact (s)].
-            self.discrete = self.time_step > 0.0 and (self.has_integral or self.contact_fraction > 0.0)
-            if self.has_integral and self.time_step == 0.0:
-                self.DeclareContinuousState(n)
-            elif self.discrete:
-                self.DeclareDiscreteState(n + 2)
-                # Unrestricted, not discrete: the discrete MultibodyPlant's step
-                # is applied before discrete updates (seen with drake 1.51), so
-                # a discrete update here would see the stepped plant and evaluate
-                # the whole controller a second time per step.  As an
-                # unrestricted update it integrates the error of the same sample
-                # the plant's actuation came from, from the same cached values.
-                self.DeclarePeriodicUnrestrictedUpdateEvent(self.time_step, 0.0, self._update)
-            self.DeclareVectorOutputPort("torque", n, self._calc)
+                raise ValueError(f"force integral limit must be > 0 N, got {integral_limit}")
+            self._signal = self.DeclareVectorInputPort("force_signal", 3 * m)
+            self.has_integral = bool(np.any(self.ki != 0.0)) and r > 0
+            self.discrete = self.time_step > 0.0
+            self.has_modes = self.discrete and self.contact_fraction > 0.0
+            self._integral_group = self._mode_group = None
+            if self.has_integral and not self.discrete:
+                self.DeclareContinuousState(r)
+            if self.discrete and self.has_integral:
+                self._integral_group = self.DeclareDiscreteState(r)
+            if self.has_modes:
+                self._mode_group = self.DeclareDiscreteState(2)
+            if self.discrete and (self.has_integral or self.has_modes):
+                self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
+            self.DeclareVectorOutputPort("force_command", m, self._calc)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.num_joints, other.kf, other.ki, other.kd, other.time_step,
-                            other.null_space_input, other.integral_limit, other.contact_fraction,
-                            other.contact_loss_time, converter=converter)
+            Impl._construct(self, other.force_projection, other.kf, other.ki, other.kd, other.time_step,
+                            other.integral_limit, other.contact_fraction, other.contact_loss_time,
+                            converter=converter)
 
-        def _parts(self, inputs: dict, null_space: bool = True):
-            tau_d, tau_es, tau_v = stacked(inputs["selected_joint_force_signal"], 3, self.num_joints)
-            if self.null_space_input and null_space:
-                tau_es = tau_es + inputs["null_space_term"]
-            return tau_d, tau_es, tau_v
+        def _signals(self, context):
+            m = self.task_size
+            u = self._signal.Eval(context)
+            return u[:m], u[m:2 * m], u[2 * m:]
 
-        def state_vector(self, context) -> np.ndarray:
-            """This block's state in ``context`` (empty if it has none)."""
+        def integral(self, context):
+            """ξ in ``context`` (zeros without an integrator)."""
+            if not self.has_integral:
+                return np.zeros(self.num_directions)
             if self.discrete:
-                return context.get_discrete_state_vector().CopyToVector()
-            if self.has_integral:
-                return context.get_continuous_state_vector().CopyToVector()
-            return np.zeros(0)
+                return context.get_discrete_state(self._integral_group).value()
+            return context.get_continuous_state_vector().CopyToVector()
 
-        def _integral(self, state):
-            return state[: self.num_joints] if state.size else np.zeros(self.num_joints)
-
-        def _contact_mode(self, state) -> int:
-            return int(round(float(state[self.num_joints]))) if self.discrete else CONTACT
-
-        def evaluate(self, inputs: dict, state) -> dict:
-            tau_d, tau_es, tau_v = self._parts(inputs)
-            if self._contact_mode(state) == LOST:       # contact lost: only damp
-                return {"torque": self.kd * tau_v}
-            return {"torque": tau_d + self.kf * tau_es + self.ki * self._integral(state) + self.kd * tau_v}
-
-        def update(self, inputs: dict, state) -> np.ndarray:
-            """The discrete state after one period."""
-            tau_d, tau_es, _ = self._parts(inputs)
-            # τ_d − τ_es = (S⊥J)ᵀ f (before the null-space term): the measured
-            # force as joint torques; it vanishes out of contact.
-            measured = np.linalg.norm(tau_d - self._parts(inputs, null_space=False)[1])
-            in_contact = measured > 0.0 and measured >= self.contact_fraction * np.linalg.norm(tau_d)
-            mode, without = self._contact_mode(state), state[self.num_joints + 1]
-            without = 0.0 if in_contact else without + self.time_step
-            if in_contact:
-                mode = CONTACT
-            elif mode == CONTACT and without >= self.contact_loss_time - 1e-12:
-                mode = LOST          # lost for longer than a bounce: stop pushing
-            integral = self._integral(state)
-            if in_contact:
-                integral = integral + self.time_step * tau_es
-            elif mode == LOST:
-                integral = np.zeros(self.num_joints)
-            # Anti-windup: |K_i ∫τ_es| stays within integral_limit (N·m).
-            bound = self.integral_limit / np.where(self.ki > 0, self.ki, 1.0)
-            return np.concatenate([np.clip(integral, -bound, bound), [mode, without]])
-
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            if not (self.has_integral and self.time_step == 0.0):
-                return
-            derivatives.get_mutable_vector().SetFromVector(self._parts(input_values(self, context))[1])
-
-        def _update(self, context, state):
-            state.get_mutable_discrete_state().set_value(
-                self.update(input_values(self, context), self.state_vector(context)))
+        def mode(self, context) -> int:
+            if not self.has_modes:
+                return CONTACT
+            return int(round(float(context.get_discrete_state(self._mode_group).value()[0])))
 
         def _calc(self, context, output):
-            output.SetFromVector(self.evaluate(input_values(self, context), self.state_vector(context))["torque"])
+            f_d, f_e, xdot_e = self._signals(context)
+            output.SetFromVector(force_command(self.E, self.kf, self.ki, self.kd, f_d, f_e, xdot_e,
+                                               self.integral(context), self.mode(context) == LOST))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            if self.has_integral and not self.discrete:
+                f_d, f_e, _ = self._signals(context)
+                derivatives.get_mutable_vector().SetFromVector(self.E.T @ f_e)
+
+        def _update(self, context, discrete_state):
+            f_d, f_e, _ = self._signals(context)
+            if self.has_modes:
+                mode, without = context.get_discrete_state(self._mode_group).value()
+                mode = int(round(float(mode)))
+                fraction = self.contact_fraction
+            else:
+                mode, without, fraction = CONTACT, 0.0, 0.0
+            integral, mode, without = force_law_step(
+                self.E, self.ki, self.time_step, self.integral_limit, fraction, self.contact_loss_time,
+                f_d, f_e, self.integral(context), mode, without)
+            if self.has_integral:
+                discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
+            if self.has_modes:
+                discrete_state.get_mutable_vector(self._mode_group).SetFromVector(
+                    np.array([T(float(mode)), T(0.0) + without], dtype=object) if T is not float
+                    else np.array([float(mode), float(without)]))
 
     return Impl
 
 
-PositionControlLaw = PositionControlLaw_[None]
 ForceControlLaw = ForceControlLaw_[None]

@@ -6,20 +6,32 @@ arm; ``AddHybridController`` wires it to a ``MultibodyPlant`` in a builder and
 Subsystems are named after the figures' blocks:
 
 * ``craig-raibert`` (Figure 1): position_error → S → J_inverse →
-  position_control_law; force_error → S_perp → J_transpose →
-  force_control_law; torque_sum.
+  position_control_law; force_error → S_perp → force_control_law →
+  J_transpose; torque_sum.
 * ``zhang-paul`` (Figure 2): joint_error (θ_d − θ) → J_inverse_S_J (Eq. 8) →
   position_control_law; the force path of Figure 1.
 * ``generalized`` (Figure 3): position_error → SJ_pseudoinverse (Eq. 33), plus
   position_null_space [I − J⁺J] z_θ (Eq. 35) → position_control_law;
-  force_error → S_perp_J_transpose (Eq. 34), plus torque_null_space
-  [I − J⁺J] z_τ (Eq. 36) → force_control_law.
+  force_error → force_control_law → S_perp_J_transpose (Eq. 34), plus
+  torque_null_space [I − J⁺J] z_τ (Eq. 36) at the torque sum.
 * ``stable`` (Figure 4): Figure 1 with S → J⁻¹ replaced by SJ_pseudoinverse.
 
 Every scheme shares forward_kinematics (x, ẋ, J from the estimated state),
 the force path's force_error junction and torque_sum.  Signals are stacked as
 Drake stacks states: the position path carries [error; error rate], the force
-path [f_d; f_e; −ẋ] (see ``ForceErrorJunction``).
+path [f_d; f_e; −ẋ] (see ``ForceErrorJunction``).  The force law works in
+the force-controlled task directions, before the force mapping (see
+``hybrid_drake.control_laws``), so (S⊥J)ᵀ = JᵀS⊥ is the last thing the force
+path does and its torque stays in that range.  The linear blocks (junctions,
+S, S⊥, the PD law, the torque sum) are Drake C++ primitives behind named
+ports; the blocks that need J are Python ``LeafSystem``s.
+
+Discrete loops (``time_step`` > 0) are built so that one periodic discrete
+update of the whole diagram is one control period: the plant without sampled
+output ports, every controller and sensor state a periodic *discrete* update
+at the plant's period.  ``EvalUniquePeriodicDiscreteUpdate`` of that diagram
+is exactly the step the simulator takes, which is what
+``hybrid_drake.analysis`` linearizes.
 """
 
 from __future__ import annotations
@@ -35,9 +47,10 @@ from pydrake.systems.primitives import Adder
 from hybrid_drake.control_laws import ForceControlLaw, PositionControlLaw, gain_vector
 from hybrid_drake.junctions import ErrorJunction, ForceErrorJunction
 from hybrid_drake.kinematics import TaskKinematics
-from hybrid_drake.mappings import DEFAULT_RCOND, JacobianMapping
+from hybrid_drake.mappings import JacobianMapping
 from hybrid_drake.models import ROBOTS, make_parser
 from hybrid_drake.null_space import NullSpaceProjection
+from hybrid_drake.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
 from hybrid_drake.selection import SelectionProjection, complement, validate_projection
 
 # scheme -> (figure, name of the position mapping in hybrid_drake.mappings).
@@ -58,10 +71,11 @@ CASE2_KV = (300.0, 30.0)
 class HybridGains:
     """Gains of the two control laws (diagonal, one entry per joint).
 
-    kp, kv: position law, N·m/rad and N·m·s/rad.  force_kf, force_ki, force_kd:
-    force law's proportional (dimensionless), integral (1/s) and active damping
-    (N·s/m) gains; scalars or one per joint.  force_integral_limit (N·m)
-    clamps the discrete force integrator (anti-windup), and with
+    kp, kv: position law, N·m/rad and N·m·s/rad, one per joint.  force_kf,
+    force_ki, force_kd: force law's proportional (N/N), integral (1/s) and
+    active damping (N·s/m) gains in the force-controlled task directions;
+    scalars or one per direction.  force_integral_limit (N) clamps the
+    discrete force integrator (anti-windup), and with
     force_integral_contact_fraction > 0 it integrates only in contact and
     stops pushing once contact has been lost for force_contact_loss_time (s).
     """
@@ -92,6 +106,7 @@ class HybridController:
     num_joints: int
     task_size: int
     blocks: dict = field(default_factory=dict)
+    policy: SingularityPolicy = DEFAULT_POLICY
 
     @property
     def position_reference(self) -> str:
@@ -112,24 +127,27 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                          end_effector_frame: str = "end_effector",
                          task_axes: Sequence = ("x", "y"),
                          time_step: float = 0.0,
-                         rcond: float = DEFAULT_RCOND) -> HybridController:
+                         policy: SingularityPolicy | None = None) -> HybridController:
     """Builds the controller diagram of ``scheme`` for ``plant`` (the arm alone,
     finalized; the controller keeps its own model of it).
 
     Input ports: ``estimated_state`` [θ; θ̇]; ``desired_task_state`` [x_d; ẋ_d]
     (``desired_joint_state`` [θ_d; θ̇_d] for zhang-paul); ``desired_force`` f_d
-    and ``measured_force`` f (world axes, force on the environment);
+    and ``measured_force`` f (task axes, force on the environment);
     ``z_theta`` (2n, [z_θ; ż_θ]) and ``z_tau`` (n) for generalized.  Output
     ports: ``actuation`` τ and ``task_state`` [x; ẋ].
 
     Args:
         selection: S (m x m orthogonal projection) of the position-controlled
             directions; S⊥ = I − S are force controlled.
-        time_step: 0 for a continuous controller (for ``Linearize``), or the
-            period of the force law's discrete integrator.
+        time_step: 0 for a continuous controller (for linearization), or the
+            period of the force law's discrete integrator and modes.
+        policy: how every mapping inverts J near singularities
+            (``hybrid_drake.pseudoinverse``; default ``DEFAULT_POLICY``).
     """
     check_scheme(scheme)
     gains = gains or HybridGains()
+    policy = as_policy(policy)
     n = plant.num_velocities()
     m = len(task_axes)
     S = validate_projection(selection, m)
@@ -152,26 +170,26 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
 
     generalized = scheme == "generalized"
     position_law = add("position_control_law", PositionControlLaw(kp, kv, null_space_input=generalized))
-    force_law = add("force_control_law", ForceControlLaw(n, gains.force_kf, gains.force_ki, gains.force_kd,
-                                                         time_step, generalized, gains.force_integral_limit,
+    force_law = add("force_control_law", ForceControlLaw(S_perp, gains.force_kf, gains.force_ki, gains.force_kd,
+                                                         time_step, gains.force_integral_limit,
                                                          gains.force_integral_contact_fraction,
                                                          gains.force_contact_loss_time))
 
-    def connect_mapping(mapping, signal_source):
-        builder.Connect(jacobian, mapping.GetInputPort("jacobian"))
+    def mapping_block(name, mapping, projection, num_stacked, signal_source):
+        block = add(name, JacobianMapping(mapping, n, m, projection, num_stacked, policy))
+        builder.Connect(jacobian, block.GetInputPort("jacobian"))
         if isinstance(signal_source, str):
-            builder.ConnectInput(signal_source, mapping.GetInputPort("signal"))
+            builder.ExportInput(block.GetInputPort("signal"), signal_source)
         else:
-            builder.Connect(signal_source, mapping.GetInputPort("signal"))
-        return mapping.GetOutputPort("joint_signal")
+            builder.Connect(signal_source, block.GetInputPort("signal"))
+        return block.GetOutputPort("joint_signal")
 
     # Position path.
     if scheme == "zhang-paul":
         joint_error = add("joint_error", ErrorJunction(2 * n))
         builder.ExportInput(joint_error.GetInputPort("desired"), "desired_joint_state")
         builder.ConnectInput("estimated_state", joint_error.GetInputPort("measured"))
-        mapping = add("J_inverse_S_J", JacobianMapping("zhang_paul", n, m, S, 2, rcond))
-        selected_joint_error = connect_mapping(mapping, joint_error.GetOutputPort("error"))
+        selected_joint_error = mapping_block("J_inverse_S_J", "zhang_paul", S, 2, joint_error.GetOutputPort("error"))
     else:
         position_error = add("position_error", ErrorJunction(2 * m))
         builder.ExportInput(position_error.GetInputPort("desired"), "desired_task_state")
@@ -179,42 +197,42 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
         if scheme == "craig-raibert":
             select = add("S", SelectionProjection(S, 2))
             builder.Connect(position_error.GetOutputPort("error"), select.GetInputPort("cartesian_signal"))
-            mapping = add("J_inverse", JacobianMapping("jacobian_inverse", n, m, None, 2, rcond))
-            selected_joint_error = connect_mapping(mapping, select.GetOutputPort("selected_cartesian_signal"))
+            selected_joint_error = mapping_block("J_inverse", "jacobian_inverse", None, 2,
+                                                 select.GetOutputPort("selected_cartesian_signal"))
         else:
-            mapping = add("SJ_pseudoinverse", JacobianMapping("selected_pseudoinverse", n, m, S, 2, rcond))
-            selected_joint_error = connect_mapping(mapping, position_error.GetOutputPort("error"))
+            selected_joint_error = mapping_block("SJ_pseudoinverse", "selected_pseudoinverse", S, 2,
+                                                 position_error.GetOutputPort("error"))
     builder.Connect(selected_joint_error, position_law.GetInputPort("selected_joint_error"))
 
-    # Force path.
+    # Force path: the law in the force-controlled directions, then the mapping.
     force_error = add("force_error", ForceErrorJunction(m))
     builder.ExportInput(force_error.GetInputPort("desired_force"), "desired_force")
     builder.ExportInput(force_error.GetInputPort("measured_force"), "measured_force")
     builder.Connect(task_state, force_error.GetInputPort("task_state"))
+    torques = [position_law.GetOutputPort("torque")]
     if generalized:
-        mapping = add("S_perp_J_transpose", JacobianMapping("force", n, m, S_perp, 3, rcond))
-        selected_force = connect_mapping(mapping, force_error.GetOutputPort("force_signal"))
-        for name, law, stack in (("position_null_space", position_law, 2), ("torque_null_space", force_law, 1)):
-            null = add(name, NullSpaceProjection(n, m, stack, rcond))
-            builder.ExportInput(null.GetInputPort("signal"), "z_theta" if stack == 2 else "z_tau")
-            builder.Connect(jacobian, null.GetInputPort("jacobian"))
-            builder.Connect(null.GetOutputPort("joint_signal"), law.GetInputPort("null_space_term"))
+        builder.Connect(force_error.GetOutputPort("force_signal"), force_law.GetInputPort("force_signal"))
+        torques.append(mapping_block("S_perp_J_transpose", "force", S_perp, 1,
+                                     force_law.GetOutputPort("force_command")))
+        null_theta = mapping_block("position_null_space", "null_space", None, 2, "z_theta")
+        builder.Connect(null_theta, position_law.GetInputPort("null_space_term"))
+        torques.append(mapping_block("torque_null_space", "null_space", None, 1, "z_tau"))
     else:
         select = add("S_perp", SelectionProjection(S_perp, 3))
         builder.Connect(force_error.GetOutputPort("force_signal"), select.GetInputPort("cartesian_signal"))
-        mapping = add("J_transpose", JacobianMapping("jacobian_transpose", n, m, None, 3, rcond))
-        selected_force = connect_mapping(mapping, select.GetOutputPort("selected_cartesian_signal"))
-    builder.Connect(selected_force, force_law.GetInputPort("selected_joint_force_signal"))
+        builder.Connect(select.GetOutputPort("selected_cartesian_signal"), force_law.GetInputPort("force_signal"))
+        torques.append(mapping_block("J_transpose", "jacobian_transpose", None, 1,
+                                     force_law.GetOutputPort("force_command")))
 
-    torque_sum = add("torque_sum", Adder(2, n))
-    builder.Connect(position_law.GetOutputPort("torque"), torque_sum.get_input_port(0))
-    builder.Connect(force_law.GetOutputPort("torque"), torque_sum.get_input_port(1))
+    torque_sum = add("torque_sum", Adder(len(torques), n))
+    for i, torque in enumerate(torques):
+        builder.Connect(torque, torque_sum.get_input_port(i))
     builder.ExportOutput(torque_sum.get_output_port(), "actuation")
     builder.ExportOutput(task_state, "task_state")
 
     diagram = builder.Build()
     diagram.set_name(f"{scheme}_controller")
-    return HybridController(diagram, scheme, S, n, m, blocks)
+    return HybridController(diagram, scheme, S, n, m, blocks, policy)
 
 
 def MakeArmPlant(url: str, time_step: float = 0.0) -> MultibodyPlant:
@@ -256,17 +274,19 @@ class ClosedLoop:
 
 
 def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains | None = None, *,
-                    robot: str = "two-link", time_step: float = 0.0, rcond: float = DEFAULT_RCOND,
+                    robot: str = "two-link", time_step: float = 0.0, policy: SingularityPolicy | None = None,
                     task_axes: Sequence = ("x", "y"), environment=None, meshcat=None) -> ClosedLoop:
     """The closed loop of ``scheme`` around a ``MultibodyPlant`` of ``robot``.
 
     Args:
-        time_step: 0 for a continuous plant and controller (for analysis), or
-            the discrete plant's step (SAP), also the force law's period.
+        time_step: 0 for a continuous plant and controller, or the discrete
+            plant's step, also the controller's and the sensor's period.
+        policy: the singularity policy of every mapping.
         environment: optional ``hybrid_drake.scenarios.ContactScenario`` (or
             any object with its ``add_geometry``/``add_systems`` methods): it
-            adds contact geometry before the plant is finalized and a
-            ``force_sensor`` that drives the controller's measured_force.
+            adds contact geometry and the tool before the plant is finalized,
+            and the ``force_sensor`` that drives the controller's
+            measured_force.
         meshcat: optional ``pydrake.geometry.Meshcat``; adds a
             ``MeshcatVisualizer`` (extras["visualizer"]).  Keep it out of
             diagrams meant for ``Linearize``.
@@ -277,11 +297,13 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     plant.set_name("plant")
+    if time_step > 0:
+        plant.SetUseSampledOutputPorts(False)     # one discrete update = one period
     make_parser(plant).AddModels(url=url)
     extras = environment.add_geometry(plant, scene_graph) if environment is not None else {}
     plant.Finalize()
     controller = MakeHybridController(MakeArmPlant(url), scheme, selection, gains, end_effector_frame=frame,
-                                      task_axes=task_axes, time_step=time_step, rcond=rcond)
+                                      task_axes=task_axes, time_step=time_step, policy=policy)
     system = AddHybridController(builder, plant, controller)
     if environment is not None:
         extras.update(environment.add_systems(builder, plant, scene_graph, controller, system, extras))
@@ -294,7 +316,8 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
 
         extras["visualizer"] = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     if "force_sensor" in extras:
-        for name in ("measured_force", "contact_force"):
+        builder.ExportOutput(extras["sensor_filter"].get_output_port(), "measured_force")
+        for name in ("contact_force", "wrench"):
             builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")

@@ -14,18 +14,12 @@ mapping                   matrix             acts on  paper
 ``null_space``            I − J⁺ J           joint    Eqs. 35–36
 ========================  =================  =======  ==============
 
-All of them run on float and AutoDiffXd arrays (no ``np.linalg.inv``/``pinv``
-on AutoDiff), so Drake's linearization differentiates through them.
-
-Pseudoinverse near singularities: a **rank threshold** (no damping).  Singular
-values below ``rcond`` times the largest are treated as zero; the rank-r
-pseudoinverse is then formed exactly from a rank factorisation A ≈ C R (C: r
-independent columns of A chosen by pivoted Gram–Schmidt on the values), as
-A⁺ = Rᵀ(R Rᵀ)⁻¹(CᵀC)⁻¹Cᵀ.  It equals the Moore–Penrose pseudoinverse of
-every matrix whose rank is r, and its derivative is that of the rank-r
-pseudoinverse.  A square full-rank J uses ``inv`` directly, so J⁻¹ of
-Craig–Raibert is the true inverse away from singularities and the
-rank-truncated pseudoinverse at them (it never divides by zero).
+All of them run on float and AutoDiffXd arrays, so Drake's linearization
+differentiates through them.  Every inverse (J⁻¹ included: for a square J it
+is the pseudoinverse, equal to the inverse away from singularities) follows
+one ``SingularityPolicy`` (``hybrid_drake.pseudoinverse``): a rank threshold
+relative to σ_max(J) and optional damped least squares.  The null-space
+projector uses the same threshold without damping, so it stays a projector.
 """
 
 from __future__ import annotations
@@ -33,31 +27,14 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import pydrake.math
-from pydrake.autodiffutils import ExtractValue
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES, input_values, jacobian_matrix, stacked, unstacked
+from hybrid_drake._template import SCALAR_TYPES
+from hybrid_drake.pseudoinverse import (DEFAULT_POLICY, DEFAULT_RCOND, SingularityPolicy, as_policy,  # noqa: F401
+                                        inverse, largest_singular_value, numerical_rank, pseudoinverse,
+                                        values_of)
 from hybrid_drake.selection import orthonormal_range, validate_projection
-
-DEFAULT_RCOND = 1e-6
-
-
-def values_of(A) -> np.ndarray:
-    """The float values of a float or AutoDiffXd array."""
-    A = np.asarray(A)
-    if A.dtype != object:
-        return A.astype(float)
-    return np.asarray(ExtractValue(A), dtype=float).reshape(A.shape)
-
-
-def inverse(A):
-    """A⁻¹ for float (numpy) or AutoDiffXd (``pydrake.math.inv``) arrays."""
-    A = np.asarray(A)
-    if A.dtype != object:
-        return np.linalg.inv(A)
-    return pydrake.math.inv(A)
 
 
 @functools.lru_cache(maxsize=64)
@@ -71,89 +48,52 @@ def _range_basis(P) -> np.ndarray:
     return _range_basis_cached(P.tobytes(), P.shape[0])
 
 
-def numerical_rank(A, rcond: float = DEFAULT_RCOND) -> int:
-    """Number of singular values of A above ``rcond`` times the largest."""
-    values = values_of(A)
-    if min(values.shape) == 1:          # a single singular value: the norm
-        return int(np.any(values != 0.0))
-    s = np.linalg.svd(values, compute_uv=False)
-    if s.size == 0 or s[0] == 0.0:
-        return 0
-    return int(np.count_nonzero(s > rcond * s[0]))
+def arm_scale(J) -> float:
+    """σ_max(J): the scale of every rank threshold (a property of the arm at
+    this configuration, not of the rows S selects)."""
+    return largest_singular_value(J)
 
 
-def _independent_columns(values: np.ndarray, rank: int) -> list[int]:
-    residual = values.copy()
-    chosen: list[int] = []
-    for _ in range(rank):
-        norms = np.linalg.norm(residual, axis=0)
-        norms[chosen] = -1.0
-        j = int(np.argmax(norms))
-        chosen.append(j)
-        q = residual[:, j] / norms[j]
-        residual = residual - np.outer(q, q @ residual)
-    return sorted(chosen)
+# The mapping matrices.  Each takes J (m x n), a projection P (m x m) and the
+# singularity policy.
 
-
-def pseudoinverse(A, rcond: float = DEFAULT_RCOND):
-    """Moore–Penrose pseudoinverse A⁺ with a rank threshold (see module doc)."""
-    A = np.asarray(A)
-    m, n = A.shape
-    rank = numerical_rank(A, rcond)
-    if rank == 0:
-        return A.T * 0.0
-    if rank == m == 1:                  # a single row: a⁺ = aᵀ/(a·aᵀ)
-        return A.T / (A @ A.T)[0, 0]
-    if rank == m == n:
-        return inverse(A)
-    if rank == n:
-        return inverse(A.T @ A) @ A.T
-    if rank == m:
-        return A.T @ inverse(A @ A.T)
-    C = A[:, _independent_columns(values_of(A), rank)]
-    CtC_inverse = inverse(C.T @ C)
-    R = CtC_inverse @ (C.T @ A)
-    return R.T @ inverse(R @ R.T) @ CtC_inverse @ C.T
-
-
-# The mapping matrices.  Each takes J (m x n) and a projection P (m x m).
-
-def jacobian_inverse(J, P, rcond=DEFAULT_RCOND):
+def jacobian_inverse(J, P, policy=DEFAULT_POLICY):
     """J⁻¹, applied after S to the selected Cartesian errors (Eq. 4)."""
-    return pseudoinverse(J, rcond)
+    return pseudoinverse(J, policy, arm_scale(J))
 
 
-def zhang_paul(J, P, rcond=DEFAULT_RCOND):
+def zhang_paul(J, P, policy=DEFAULT_POLICY):
     """J⁻¹ S J, applied to joint errors θ_e (Eq. 8)."""
-    return pseudoinverse(J, rcond) @ (P @ J)
+    return pseudoinverse(J, policy, arm_scale(J)) @ (P @ J)
 
 
-def selected_pseudoinverse(J, P, rcond=DEFAULT_RCOND):
+def selected_pseudoinverse(J, P, policy=DEFAULT_POLICY):
     """(S J)⁺, applied to the Cartesian errors x_e (Eq. 33; S is implicit by
     Theorem I, (SJ)⁺S = (SJ)⁺).
 
     Computed as (EᵀJ)⁺Eᵀ with S = E Eᵀ, E orthonormal columns ((E B)⁺ = B⁺Eᵀ
-    for such E): EᵀJ is only rank S rows, full row rank away from
-    singularities, so its pseudoinverse is (EᵀJ)ᵀ((EᵀJ)(EᵀJ)ᵀ)⁻¹."""
+    for such E): EᵀJ has only rank S rows.  Its rank threshold is relative to
+    σ_max(J), so a single selected row is truncated near a singularity too."""
     E = _range_basis(P)
-    return pseudoinverse(E.T @ J, rcond) @ E.T
+    return pseudoinverse(E.T @ J, policy, arm_scale(J)) @ E.T
 
 
-def jacobian_transpose(J, P, rcond=DEFAULT_RCOND):
+def jacobian_transpose(J, P, policy=DEFAULT_POLICY):
     """Jᵀ, applied after S⊥ to the selected Cartesian forces (Eq. 7)."""
     return J.T
 
 
-def force_mapping(J, P, rcond=DEFAULT_RCOND):
+def force_mapping(J, P, policy=DEFAULT_POLICY):
     """(S⊥ J)ᵀ = Jᵀ S⊥, applied to the Cartesian force signals (Eq. 34); here
     P is S⊥."""
     return (P @ J).T
 
 
-def null_space_projector(J, P=None, rcond=DEFAULT_RCOND):
-    """I − J⁺ J, the projector onto the null space of J (Eqs. 35, 36)."""
+def null_space_projector(J, P=None, policy=DEFAULT_POLICY):
+    """I − J⁺ J, the projector onto the null space of J (Eqs. 35, 36), with
+    the policy's rank threshold and no damping."""
     n = J.shape[1]
-    return np.eye(n) - pseudoinverse(J, rcond) @ J
+    return np.eye(n) - pseudoinverse(J, as_policy(policy).undamped, arm_scale(J)) @ J
 
 
 # name -> (matrix function, whether it acts on a task-space signal).
@@ -166,13 +106,19 @@ MAPPINGS = {
     "null_space": (null_space_projector, False),
 }
 
-# The joint-error mapping θ_es = G θ_e that each position scheme produces at
-# equilibrium (Eq. 57 uses G = J⁻¹SJ; the stable scheme gives (SJ)⁺(SJ)).
-def closed_loop_joint_mapping(mapping: str, J, S, rcond=DEFAULT_RCOND):
-    """G such that θ_es = G θ_e to first order, for a position mapping."""
+
+def closed_loop_joint_mapping(mapping: str, J, S, policy=DEFAULT_POLICY):
+    """G such that θ_es = G θ_e to first order, for a position mapping (Eq. 57
+    uses G = J⁻¹SJ; the stable scheme gives (SJ)⁺(SJ))."""
     function, acts_on_task = MAPPINGS[mapping]
-    G = function(J, S, rcond)
+    G = function(J, S, as_policy(policy))
     return G @ (S @ J) if mapping == "jacobian_inverse" else (G @ J if acts_on_task else G)
+
+
+def apply_mapping(G, signal, num_stacked: int):
+    """[G u_1; ...; G u_k] for the stacked signal [u_1; ...; u_k]."""
+    u = np.asarray(signal).reshape(num_stacked, -1)
+    return (u @ G.T).reshape(-1)
 
 
 @TemplateSystem.define("JacobianMapping_", T_list=SCALAR_TYPES)
@@ -180,7 +126,8 @@ def JacobianMapping_(T):
     class Impl(LeafSystem_[T]):
         """Applies the mapping matrix G(J, P) named ``mapping`` (see the module
         table) to each part of a stacked signal u = [u_1; ...; u_k]:
-        y = [G u_1; ...; G u_k].  G is computed once per evaluation.
+        y = [G u_1; ...; G u_k].  G is computed once per evaluation.  The block
+        has no state; its discrete form (zero-order hold) is itself.
 
         .. pydrake_system::
 
@@ -197,7 +144,7 @@ def JacobianMapping_(T):
         """
 
         def _construct(self, mapping: str, num_joints: int, task_size: int, projection=None,
-                       num_stacked: int = 1, rcond: float = DEFAULT_RCOND, converter=None):
+                       num_stacked: int = 1, policy: SingularityPolicy | None = None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if mapping not in MAPPINGS:
                 raise ValueError(f"unknown mapping {mapping!r}; choose one of {', '.join(MAPPINGS)}")
@@ -206,7 +153,7 @@ def JacobianMapping_(T):
             self.projection = (np.eye(self.task_size) if projection is None
                                else validate_projection(projection, self.task_size))
             self.num_stacked = int(num_stacked)
-            self.rcond = float(rcond)
+            self.policy = as_policy(policy)
             self._function, acts_on_task = MAPPINGS[mapping]
             self._input_size = self.task_size if acts_on_task else self.num_joints
             self._jacobian = self.DeclareVectorInputPort("jacobian", self.task_size * self.num_joints)
@@ -215,19 +162,19 @@ def JacobianMapping_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.mapping, other.num_joints, other.task_size, other.projection,
-                            other.num_stacked, other.rcond, converter=converter)
+                            other.num_stacked, other.policy, converter=converter)
 
         def matrix(self, J):
             """G(J, P) for this block's mapping."""
-            return self._function(J, self.projection, self.rcond)
+            return self._function(J, self.projection, self.policy)
 
         def evaluate(self, inputs: dict, state=None) -> dict:
-            J = jacobian_matrix(inputs["jacobian"], self.task_size, self.num_joints)
-            u = stacked(inputs["signal"], self.num_stacked, self._input_size)
-            return {"joint_signal": unstacked(u @ self.matrix(J).T)}
+            J = np.asarray(inputs["jacobian"]).reshape(self.task_size, self.num_joints)
+            return {"joint_signal": apply_mapping(self.matrix(J), inputs["signal"], self.num_stacked)}
 
         def _calc(self, context, output):
-            output.SetFromVector(self.evaluate(input_values(self, context))["joint_signal"])
+            J = self._jacobian.Eval(context).reshape(self.task_size, self.num_joints)
+            output.SetFromVector(apply_mapping(self.matrix(J), self._signal.Eval(context), self.num_stacked))
 
     return Impl
 

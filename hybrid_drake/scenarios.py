@@ -1,12 +1,18 @@
 """Contact scenarios: compliant surfaces and a rigid spherical tool tip.
 
 A scenario adds, to a robot's ``MultibodyPlant``, half-space surfaces (a wall
-of any pose and normal, a table, an inclined surface) with compliant
-hydroelastic contact, a rigid sphere on the end effector, and a
-``ContactForceSensor`` that feeds the controller's ``measured_force``.  The
-same description builds both plants: discrete (SAP) for simulation and
-continuous for ``Linearize`` — compliant half-space against rigid sphere is
-the pair that converts to AutoDiffXd.
+of any pose and normal, a table, an inclined surface), a spherical tool — its
+own body, welded to the end-effector frame — and a wrist force/torque sensor
+on that weld (``hybrid_drake.sensing``) that feeds the controller's
+``measured_force``.  The same description builds both plants: discrete for
+simulation and its analysis, continuous for the continuous analysis.
+
+Contact is chosen by name (``ContactSettings``, ``CONTACT_SETTINGS``): point
+contact or hydroelastic (compliant half-space, rigid sphere meshed at a
+resolution), under the discrete solvers TAMSI, SAP or lagged.  Point contact
+gets the stiffness of the hydroelastic law at the task's force, so every
+setting models the same wall.  Only hydroelastic contact converts to
+AutoDiffXd in a continuous plant.
 
 Materials come from ``models/contact_environment.sdf`` and can be overridden
 by name (``hydroelastic_modulus``, ``slab_thickness``,
@@ -32,9 +38,10 @@ from pydrake.geometry import (AddCompliantHydroelasticPropertiesForHalfSpace, Ad
                               HalfSpace, ProximityProperties, Sphere)
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactModel, CoulombFriction, DiscreteContactApproximation
+from pydrake.multibody.tree import SpatialInertia
 
 from hybrid_drake.models import resolve_url
-from hybrid_drake.sensing import ContactForceSensor, SensorOptions
+from hybrid_drake.sensing import AddForceSensor, SensorOptions
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
 _DRAKE = "{http://drake.mit.edu}"
@@ -187,43 +194,98 @@ def _default_tool_properties() -> dict:
 
 @dataclass
 class ToolTip:
-    """The rigid sphere on the end effector, centred on frame ``frame``."""
+    """The rigid sphere on the end effector, centred on frame ``frame`` (its
+    mesh resolution is part of the ``ContactSettings``)."""
 
     radius: float = 0.02
-    resolution_hint: float = field(default_factory=lambda: float(_default_tool_properties()["mesh_resolution_hint"]))
     friction: float = field(default_factory=lambda: float(_default_tool_properties()["mu_dynamic"]))
     frame: str = "end_effector"
 
     def __post_init__(self):
         _positive("tool tip radius", self.radius)
-        _positive("mesh resolution hint", self.resolution_hint)
         _positive("tool friction", self.friction, allow_zero=True)
+
+
+@dataclass(frozen=True)
+class ContactSettings:
+    """How the plant computes contact.  model: ``point`` or ``hydroelastic``;
+    solver: the discrete plant's contact approximation (``tamsi``, ``sap``,
+    ``lagged``); mesh: the tool sphere's resolution hint (m, hydroelastic)."""
+
+    model: str = "point"
+    solver: str = "tamsi"
+    mesh: float = 0.005
+
+    def __post_init__(self):
+        if self.model not in ("point", "hydroelastic"):
+            raise ValueError(f"unknown contact model {self.model!r}; choose point or hydroelastic")
+        if self.solver not in _SOLVERS:
+            raise ValueError(f"unknown contact solver {self.solver!r}; choose one of {', '.join(_SOLVERS)}")
+        _positive("mesh resolution", self.mesh)
+
+    @property
+    def name(self) -> str:
+        mesh = f"-{self.mesh * 1e3:g}mm" if self.model == "hydroelastic" else ""
+        return f"{self.model}-{self.solver}{mesh}"
+
+
+_SOLVERS = {"tamsi": DiscreteContactApproximation.kTamsi, "sap": DiscreteContactApproximation.kSap,
+            "lagged": DiscreteContactApproximation.kLagged}
+
+
+def parse_contact(name: str) -> ContactSettings:
+    """``point-tamsi``, ``hydroelastic-sap-5mm``, ...: model-solver[-mesh]."""
+    parts = str(name).split("-")
+    try:
+        if parts[0] == "point" and len(parts) == 2:
+            return ContactSettings("point", parts[1])
+        if parts[0] == "hydroelastic" and len(parts) == 3 and parts[2].endswith("mm"):
+            return ContactSettings("hydroelastic", parts[1], float(parts[2][:-2]) * 1e-3)
+    except ValueError as error:
+        raise ValueError(f"contact {name!r}: {error}") from None
+    raise ValueError(f"unknown contact {name!r}; use point-SOLVER or hydroelastic-SOLVER-MESHmm "
+                     f"(solvers {', '.join(_SOLVERS)}), e.g. {DEFAULT_CONTACT}")
+
+
+# Chosen by the convergence study (benchmarks/contact_convergence.py, README).
+DEFAULT_CONTACT = "point-tamsi"
+
+TOOL_MASS = 0.05        # kg: the spherical tool's own body, beyond the F/T sensor
 
 
 @dataclass
 class ContactScenario:
-    """Surfaces, a tool tip and a force sensor, added to a closed loop by
+    """Surfaces, a tool and a force sensor, added to a closed loop by
     ``BuildClosedLoop(..., environment=scenario)``.
 
     ``sensor_period``: None samples the sensor at the plant's time step
-    (continuous in a continuous plant)."""
+    (continuous in a continuous plant).  ``point_stiffness`` (N/m) is the
+    surfaces' stiffness under point contact."""
 
     surfaces: list = field(default_factory=list)
     tool: ToolTip = field(default_factory=ToolTip)
     sensor: SensorOptions = field(default_factory=SensorOptions)
     sensor_period: float | None = None
     show_surfaces: bool = True
+    contact: ContactSettings = field(default_factory=lambda: parse_contact(DEFAULT_CONTACT))
+    point_stiffness: float = 1e4
 
     def add_geometry(self, plant, scene_graph) -> dict:
-        plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
+        point = self.contact.model == "point"
         if plant.time_step() > 0:
-            plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+            plant.set_discrete_contact_approximation(_SOLVERS[self.contact.solver])
+        elif point:
+            raise ValueError("a continuous plant (time step 0) needs hydroelastic contact: point contact "
+                             "does not convert to AutoDiffXd there; choose a hydroelastic --contact")
+        plant.set_contact_model(ContactModel.kPoint if point else ContactModel.kHydroelasticWithFallback)
         surface_ids = {}
         for surface in self.surfaces:
             m = surface.material
             properties = ProximityProperties()
-            AddCompliantHydroelasticPropertiesForHalfSpace(m.slab_thickness, m.hydroelastic_modulus, properties)
-            AddContactMaterial(dissipation=m.hunt_crossley_dissipation, point_stiffness=None,
+            if not point:
+                AddCompliantHydroelasticPropertiesForHalfSpace(m.slab_thickness, m.hydroelastic_modulus, properties)
+            AddContactMaterial(dissipation=m.hunt_crossley_dissipation,
+                               point_stiffness=2.0 * self.point_stiffness if point else None,
                                friction=CoulombFriction(m.friction, m.friction), properties=properties)
             properties.AddProperty("material", "relaxation_time", m.relaxation_time)
             surface_ids[surface.name] = plant.RegisterCollisionGeometry(
@@ -233,27 +295,32 @@ class ContactScenario:
                                              Box(1.2, 1.2, 0.01), f"{surface.name}_visual",
                                              np.array([0.55, 0.7, 0.55, 0.35]))
         tool = ProximityProperties()
-        AddRigidHydroelasticProperties(self.tool.resolution_hint, tool)
+        if not point:
+            AddRigidHydroelasticProperties(self.contact.mesh, tool)
         dissipation = max((s.material.hunt_crossley_dissipation for s in self.surfaces), default=0.0)
         relaxation = max((s.material.relaxation_time for s in self.surfaces), default=0.0)
-        AddContactMaterial(dissipation=dissipation, point_stiffness=None,
+        # Point contact: Drake combines the two stiffnesses in series; the
+        # surfaces carry 2k and the tool 2k, so the pair has k.
+        AddContactMaterial(dissipation=dissipation, point_stiffness=2.0 * self.point_stiffness if point else None,
                            friction=CoulombFriction(self.tool.friction, self.tool.friction), properties=tool)
         tool.AddProperty("material", "relaxation_time", relaxation)
-        body = plant.GetFrameByName(self.tool.frame).body()
-        X_BE = plant.GetFrameByName(self.tool.frame).GetFixedPoseInBodyFrame()
-        tool_id = plant.RegisterCollisionGeometry(body, X_BE, Sphere(self.tool.radius), "tool_tip", tool)
-        plant.RegisterVisualGeometry(body, X_BE, Sphere(self.tool.radius), "tool_tip_visual",
+        frame = plant.GetFrameByName(self.tool.frame)
+        instance = frame.body().model_instance()
+        body = plant.AddRigidBody("tool", instance,
+                                  SpatialInertia.SolidSphereWithMass(TOOL_MASS, self.tool.radius))
+        weld = plant.WeldFrames(frame, body.body_frame())
+        tool_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip", tool)
+        plant.RegisterVisualGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip_visual",
                                      np.array([0.2, 0.3, 0.85, 1.0]))
-        return {"surface_ids": surface_ids, "tool_ids": (tool_id,)}
+        return {"surface_ids": surface_ids, "tool_ids": (tool_id,), "tool_body": body, "tool_weld": weld}
 
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
         task_axes = controller.blocks["forward_kinematics"].task_axes
-        sensor = builder.AddSystem(ContactForceSensor(extras["tool_ids"], task_axes, self.sensor, period))
-        sensor.set_name("force_sensor")
-        builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
-        builder.Connect(sensor.GetOutputPort("measured_force"), controller_system.GetInputPort("measured_force"))
-        return {"force_sensor": sensor}
+        sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"],
+                                               task_axes, self.sensor, period)
+        builder.Connect(sensor_filter.get_output_port(), controller_system.GetInputPort("measured_force"))
+        return {"force_sensor": sensor, "sensor_filter": sensor_filter}
 
     def remove_surface(self, closed_loop, root_context, name: str) -> None:
         """Takes surface ``name`` away in ``root_context`` (the simulator's

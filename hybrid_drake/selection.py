@@ -12,10 +12,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
-
-from hybrid_drake._template import SCALAR_TYPES, input_values, stacked, unstacked
+from hybrid_drake.linear_blocks import LinearBlock
 
 PROJECTION_TOLERANCE = 1e-9
 
@@ -76,48 +73,28 @@ def orthonormal_range(S) -> np.ndarray:
     return vectors[:, eigenvalues > 0.5]
 
 
-@TemplateSystem.define("SelectionProjection_", T_list=SCALAR_TYPES)
-def SelectionProjection_(T):
-    class Impl(LeafSystem_[T]):
-        """Applies a projection P (S for position, S⊥ for force) to each part of
-        a stacked Cartesian signal: u = [u_1; ...; u_k] ↦ [P u_1; ...; P u_k]
-        (Eq. 1, x_es = S x_e; Eq. 5, f_es = S⊥ f_e).
-
-        .. pydrake_system::
-
-            name: SelectionProjection
-            input_ports:
-            - cartesian_signal
-            output_ports:
-            - selected_cartesian_signal
-
-        Args:
-            projection: the m x m projection (validated by
-                ``validate_projection``).
-            num_stacked: k, the number of m-vectors stacked in the signal
-                (2 for [error; error rate]).
-        """
-
-        def _construct(self, projection, num_stacked: int = 1, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            self.projection = validate_projection(projection)
-            self.num_stacked = int(num_stacked)
-            m = self.projection.shape[0]
-            size = m * self.num_stacked
-            self._input = self.DeclareVectorInputPort("cartesian_signal", size)
-            self.DeclareVectorOutputPort("selected_cartesian_signal", size, self._calc)
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.projection, other.num_stacked, converter=converter)
-
-        def evaluate(self, inputs: dict, state=None) -> dict:
-            u = stacked(inputs["cartesian_signal"], self.num_stacked, self.projection.shape[0])
-            return {"selected_cartesian_signal": unstacked(u @ self.projection.T)}
-
-        def _calc(self, context, output):
-            output.SetFromVector(self.evaluate(input_values(self, context))["selected_cartesian_signal"])
-
-    return Impl
+def stacked_projection(projection, num_stacked: int) -> np.ndarray:
+    """blockdiag(P, ..., P): P applied to each of ``num_stacked`` stacked
+    m-vectors."""
+    return np.kron(np.eye(int(num_stacked)), validate_projection(projection))
 
 
-SelectionProjection = SelectionProjection_[None]
+def SelectionProjection(projection, num_stacked: int = 1, name: str = "selection"):
+    """Applies a projection P (S for position, S⊥ for force) to each part of a
+    stacked Cartesian signal: u = [u_1; ...; u_k] ↦ [P u_1; ...; P u_k]
+    (Eq. 1, x_es = S x_e; Eq. 5, f_es = S⊥ f_e).  A ``LinearBlock`` (C++);
+    ``projection`` is validated by ``validate_projection``.
+
+    .. pydrake_system::
+
+        name: SelectionProjection
+        input_ports:
+        - cartesian_signal
+        output_ports:
+        - selected_cartesian_signal
+    """
+    P = validate_projection(projection)
+    block = LinearBlock(name, [("cartesian_signal", P.shape[0] * int(num_stacked))],
+                        "selected_cartesian_signal", stacked_projection(P, num_stacked))
+    block.projection = P
+    return block

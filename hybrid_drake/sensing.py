@@ -1,31 +1,46 @@
-"""Force sensing: the contact force at the tool, from Drake's ``ContactResults``.
+"""Force sensing: a wrist force/torque sensor from Drake's own ports.
 
-``ContactForceSensor`` sums, over every contact that involves a tool geometry,
-the force the tool exerts on the environment (world axes, the task rows), and
-passes it through a first-order sensor filter of time constant τ_s.  The
-filter is the sensor's bandwidth, and it is also what keeps the loop causal:
-in a continuous plant the contact results depend directly on the actuation,
-so an unfiltered force fed back to the controller would be an algebraic loop.
+The tool is its own body, welded to the arm's end-effector frame; the weld's
+reaction wrench (``MultibodyPlant.get_reaction_forces_output_port``, C++ and
+scalar-convertible) is what a wrist F/T sensor measures.  The sensor block
+turns it into the wrench the tool exerts on the environment, at the tool
+point in world axes, [moment; force] (Drake's spatial order), with the tool's
+weight tared as an F/T sensor's is; its ``task_axes`` force rows feed the
+controller.
 
-* ``period = 0``: continuous, ḟ_m = (f − f_m)/τ_s; scalar-convertible, for
-  ``Linearize``.
-* ``period = h > 0``: sampled every h seconds with optional seeded Gaussian
-  noise, a constant bias and dropouts (time intervals during which the output
-  holds its last value), f_m ← f_m + min(1, h/τ_s)(f + bias + noise − f_m).
+The sensor's bandwidth is a first-order filter of time constant τ_s, a
+Drake ``LinearSystem`` (C++):
+
+* continuous (time_step 0): ḟ_m = (f − f_m)/τ_s.  It is also what keeps the
+  continuous loop causal (the reaction force depends directly on the
+  actuation).
+* discrete, period h: its zero-order-hold form, the one rule every block's
+  discrete form follows, f_m ← a f_m + (1 − a) f with a = e^(−h/τ_s).
+
+A sampled sensor can add a constant bias, Gaussian noise (Drake's
+``RandomSource``, seeded once through the diagram's random context, see
+``seed_sensor_noise``) and dropouts (time intervals during which the filter
+holds its last value: the sample is replaced by the filter's own output).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
+from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.plant import ContactResults_
-from pydrake.systems.framework import LeafSystem_
+from pydrake.math import RigidTransform_
+from pydrake.multibody.math import SpatialForce_
+from pydrake.systems.framework import DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import LinearSystem, RandomSource
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake._template import SCALAR_TYPES
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
 @dataclass
@@ -50,121 +65,150 @@ class SensorOptions:
         for start, end in self.dropouts:
             if not (0 <= start <= end):
                 raise ValueError(f"sensor dropout ({start}, {end}) is not an interval of times >= 0")
-        faults = self.noise_std > 0 or np.any(np.asarray(self.bias, dtype=float) != 0) or len(self.dropouts) > 0
-        if faults and not sampled:
+        if self.has_faults and not sampled:
             raise ValueError("sensor noise, bias and dropouts need a sampled sensor (period > 0)")
 
-
-def force_on_environment(contact_results, tool_ids, T=float) -> np.ndarray:
-    """Total force (world, 3-vector) that the tool geometries exert on the
-    rest of the world, from ``ContactResults``: hydroelastic ``F_Ac_W`` is
-    the force on the body of ``id_M``; point-pair ``contact_force()`` the
-    force on the body of ``id_B``."""
-    f = np.zeros(3, dtype=object if T is not float else float)
-    if T is not float:
-        f[:] = [T(0.0)] * 3
-    for i in range(contact_results.num_hydroelastic_contacts()):
-        info = contact_results.hydroelastic_contact_info(i)
-        surface = info.contact_surface()
-        if surface.id_M() in tool_ids:
-            f = f - info.F_Ac_W().translational()
-        elif surface.id_N() in tool_ids:
-            f = f + info.F_Ac_W().translational()
-    for i in range(contact_results.num_point_pair_contacts()):
-        info = contact_results.point_pair_contact_info(i)
-        pair = info.point_pair()
-        if pair.id_B in tool_ids:
-            f = f - info.contact_force()
-        elif pair.id_A in tool_ids:
-            f = f + info.contact_force()
-    return f
+    @property
+    def has_faults(self) -> bool:
+        return bool(self.noise_std > 0 or np.any(np.asarray(self.bias, dtype=float) != 0) or len(self.dropouts) > 0)
 
 
-@TemplateSystem.define("ContactForceSensor_", T_list=SCALAR_TYPES)
-def ContactForceSensor_(T):
+def filter_pole(period: float, time_constant: float) -> float:
+    """a = e^(−h/τ): the zero-order-hold pole of ḟ_m = (f − f_m)/τ."""
+    return math.exp(-period / time_constant)
+
+
+def SensorFilter(size: int, time_constant: float, period: float = 0.0):
+    """The first-order sensor filter as a Drake ``LinearSystem``: continuous
+    for ``period`` = 0, else its zero-order-hold discretization."""
+    I = np.eye(size)
+    if period > 0:
+        a = filter_pole(period, time_constant)
+        system = LinearSystem(a * I, (1.0 - a) * I, I, 0 * I, period)
+    else:
+        system = LinearSystem(-I / time_constant, I / time_constant, I, 0 * I)
+    system.set_name("sensor_filter")
+    return system
+
+
+def tool_wrench(F_CJc_Jc, R_WC, tool_mass: float) -> np.ndarray:
+    """[moment; force] that the tool exerts on the environment, at the tool
+    point (the weld's child frame origin), world axes, tool weight tared:
+    the weld's reaction on the tool, rotated to the world, plus m g."""
+    moment = R_WC @ F_CJc_Jc.rotational()
+    force = R_WC @ F_CJc_Jc.translational() + tool_mass * (-GRAVITY)
+    return np.concatenate([moment, force])
+
+
+def sensor_sample(force, bias, noise_std: float, noise, held, dropped: bool):
+    """What the filter receives: the force plus bias and noise, or, during a
+    dropout, the filter's own output (so it holds)."""
+    if dropped:
+        return held
+    sample = force + bias
+    if noise_std > 0:
+        sample = sample + noise_std * noise
+    return sample
+
+
+@TemplateSystem.define("WristForceTorqueSensor_", T_list=SCALAR_TYPES)
+def WristForceTorqueSensor_(T):
     class Impl(LeafSystem_[T]):
-        """Measured contact force at the tool (see the module doc).
+        """The wrench the tool exerts on the environment, from the weld's
+        reaction (see the module doc).
 
         .. pydrake_system::
 
-            name: ContactForceSensor
+            name: WristForceTorqueSensor
             input_ports:
-            - contact_results
+            - reaction_forces
+            - body_poses
+            - noise (with noise)
+            - held_force (with dropouts)
             output_ports:
-            - measured_force
+            - wrench
             - contact_force
+            - sample
 
-        ``measured_force`` is the filtered (and, if sampled, faulty) force, a
-        function of the sensor state only; ``contact_force`` the true force
-        now, for logging.  Both are the ``task_axes`` rows of world axes.
+        ``wrench`` (6) is [moment; force]; ``contact_force`` its task rows
+        (the true force, for logging); ``sample`` what the filter gets.
         """
 
-        def _construct(self, tool_geometry_ids, task_axes=(0, 1), options: SensorOptions | None = None,
-                       period: float = 0.0, converter=None):
+        def _construct(self, weld_index: int, tool_body_index: int, tool_mass: float, task_axes=(0, 1),
+                       options: SensorOptions | None = None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self.tool_geometry_ids = tuple(tool_geometry_ids)
+            self.weld_index, self.tool_body_index = int(weld_index), int(tool_body_index)
+            self.tool_mass = float(tool_mass)
             self.task_axes = tuple(int(a) for a in task_axes)
             self.options = options or SensorOptions()
-            self.period = float(period)
-            self.options.validate(self.period > 0)
             m = len(self.task_axes)
+            self._rows = [3 + a for a in self.task_axes]
             self._bias = np.broadcast_to(np.asarray(self.options.bias, dtype=float), (m,)).copy()
-            self._contact = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults_[T]()))
-            if self.period > 0:
-                self._state = self.DeclareDiscreteState(m)
-                # Unrestricted, as the force law's (see control_laws): sampled
-                # with the plant's step, from the same contact results.
-                self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._sample)
-                self.DeclareVectorOutputPort("measured_force", m, self._output_discrete,
-                                             {self.xd_ticket()})
-            else:
-                self.DeclareContinuousState(m)
-                self.DeclareVectorOutputPort("measured_force", m, self._output_continuous,
-                                             {self.xc_ticket()})
-            self.DeclareVectorOutputPort("contact_force", m, self._output_contact)
+            self._reaction = self.DeclareAbstractInputPort("reaction_forces",
+                                                           AbstractValue.Make([SpatialForce_[T]()]))
+            self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform_[T]()]))
+            self._noise = self.DeclareVectorInputPort("noise", m) if self.options.noise_std > 0 else None
+            self._held = self.DeclareVectorInputPort("held_force", m) if self.options.dropouts else None
+            self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
+            self.DeclareVectorOutputPort("contact_force", m, self._calc_force)
+            self.DeclareVectorOutputPort("sample", m, self._calc_sample)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.tool_geometry_ids, other.task_axes, other.options, other.period,
-                            converter=converter)
+            Impl._construct(self, other.weld_index, other.tool_body_index, other.tool_mass, other.task_axes,
+                            other.options, converter=converter)
 
-        def contact_force(self, context):
-            f = force_on_environment(self._contact.Eval(context), self.tool_geometry_ids, T)
-            return f[list(self.task_axes)]
+        def wrench(self, context):
+            F = self._reaction.Eval(context)[self.weld_index]
+            R_WC = self._poses.Eval(context)[self.tool_body_index].rotation().matrix()
+            return tool_wrench(F, R_WC, self.tool_mass)
 
-        def _output_contact(self, context, output):
-            output.SetFromVector(self.contact_force(context))
+        def _calc_wrench(self, context, output):
+            output.SetFromVector(self.wrench(context))
 
-        def _output_continuous(self, context, output):
-            output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+        def _calc_force(self, context, output):
+            output.SetFromVector(self.wrench(context)[self._rows])
 
-        def _output_discrete(self, context, output):
-            output.SetFromVector(context.get_discrete_state_vector().CopyToVector())
-
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            if self.period > 0:
+        def _calc_sample(self, context, output):
+            force = self.wrench(context)[self._rows]
+            if not self.options.has_faults:
+                output.SetFromVector(force)
                 return
-            measured = context.get_continuous_state_vector().CopyToVector()
-            derivatives.get_mutable_vector().SetFromVector(
-                (self.contact_force(context) - measured) / self.options.time_constant)
-
-        def _sample(self, context, state):
-            state.get_mutable_discrete_state().set_value(self.sample(context))
-
-        def sample(self, context) -> np.ndarray:
-            """The sensor state after one sampling period."""
-            measured = context.get_discrete_state_vector().CopyToVector()
             t = context.get_time()
-            if any(start <= t < end for start, end in self.options.dropouts):
-                return measured                             # dropout: hold the last value
-            sample = self.contact_force(context) + self._bias
-            if self.options.noise_std > 0:
-                step = int(round(t / self.period))
-                sample = sample + np.random.default_rng([self.options.seed, step]).normal(
-                    0.0, self.options.noise_std, sample.size)
-            alpha = min(1.0, self.period / self.options.time_constant)
-            return measured + alpha * (sample - measured)
+            dropped = any(start <= t < end for start, end in self.options.dropouts)
+            noise = self._noise.Eval(context) if self._noise is not None else None
+            held = self._held.Eval(context) if self._held is not None else None
+            output.SetFromVector(sensor_sample(force, self._bias, self.options.noise_std, noise, held, dropped))
 
     return Impl
 
 
-ContactForceSensor = ContactForceSensor_[None]
+WristForceTorqueSensor = WristForceTorqueSensor_[None]
+
+
+def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, options: SensorOptions,
+                   period: float):
+    """Adds the wrist F/T sensor, its filter and (if asked) its noise source
+    to ``builder``; returns (sensor, filter).  ``measured_force`` is the
+    filter's output, ``contact_force`` the sensor's."""
+    options.validate(period > 0)
+    sensor = builder.AddSystem(WristForceTorqueSensor(int(weld.index()), int(tool_body.index()),
+                                                      tool_body.default_mass(), task_axes, options))
+    sensor.set_name("force_sensor")
+    builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+    m = len(task_axes)
+    filt = builder.AddSystem(SensorFilter(m, options.time_constant, period))
+    builder.Connect(sensor.GetOutputPort("sample"), filt.get_input_port())
+    if options.noise_std > 0:
+        noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, m, period))
+        noise.set_name("sensor_noise")
+        builder.Connect(noise.get_output_port(), sensor.GetInputPort("noise"))
+    if options.dropouts:
+        builder.Connect(filt.get_output_port(), sensor.GetInputPort("held_force"))
+    return sensor, filt
+
+
+def seed_sensor_noise(diagram, context, seed: int) -> None:
+    """Seeds every random source of ``diagram`` in ``context`` from one
+    generator (the same seed gives the same noise)."""
+    diagram.SetRandomContext(context, RandomGenerator(int(seed)))

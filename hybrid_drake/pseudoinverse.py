@@ -1,0 +1,225 @@
+"""The pseudoinverse of hybrid control, one policy for every mapping.
+
+Every mapping that inverts a Jacobian — J⁻¹ (Eq. 4), J⁻¹SJ (Eq. 8), (SJ)⁺
+(Eq. 33), the null-space projector I − J⁺J (Eqs. 35, 36) — goes through
+``pseudoinverse(A, policy, scale)``, with A = J or EᵀJ (S = EEᵀ) and
+``scale`` = σ_max(J), a property of the arm at this configuration, not of the
+rows that S selects.  With A = U diag(σ) Vᵀ:
+
+    A⁺ = V diag(g(σ)) Uᵀ,   g(σ) = σ / (σ² + λ²)  if σ > rcond·σ_max(J),  else 0.
+
+* **Rank threshold** ``rcond``: singular values below ``rcond`` times σ_max(J)
+  are treated as zero.  Without damping A⁺ is then bounded by
+  1/(rcond·σ_max(J)) however close the arm is to a singularity (it still jumps
+  to zero there).
+* **Damped least squares** ``damping`` = λ (units of A's singular values, m/rad
+  for translational rows): g(σ) = σ/(σ² + λ²) is continuous through σ = 0 and
+  bounded by 1/(2λ).  With ``damping_threshold`` = ε > 0 the damping grows only
+  near the singularity: λ² = λ_max²(1 − (σ_min/ε)²) while σ_min < ε, else 0,
+  so away from it A⁺ is the exact Moore–Penrose pseudoinverse.
+* **Float**: from the SVD (one row: aᵀ g(‖a‖)/‖a‖, exact; a square 2×2 with no
+  damping active: its adjugate), never from normal equations, so it is as
+  accurate as the SVD (the condition number is not squared).
+* **AutoDiffXd**: the value as in float, and the exact derivative of the map
+  A ↦ V g(Σ) Uᵀ (rotation of the singular subspaces included, the damping's
+  dependence on σ_min too), computed from the SVD on value and gradient
+  arrays; valid wherever the set of retained singular values does not change.
+
+The default policy, ``DEFAULT_POLICY``, is the rank threshold 1e-6 and damping
+that grows only near the singularity (λ_max = 0.02, ε = 0.04): away from
+singular configurations every mapping is the exact pseudoinverse of the paper.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pydrake.math
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+
+DEFAULT_RCOND = 1e-6
+DEFAULT_DAMPING = 0.02
+DEFAULT_DAMPING_THRESHOLD = 0.04
+
+
+@dataclass(frozen=True)
+class SingularityPolicy:
+    """How every mapping inverts a Jacobian near singular configurations
+    (see the module doc).  ``rcond`` ≥ 0 relative to σ_max(J); ``damping`` λ
+    ≥ 0 and ``damping_threshold`` ε ≥ 0 in units of the singular values
+    (ε = 0: constant damping λ)."""
+
+    rcond: float = DEFAULT_RCOND
+    damping: float = DEFAULT_DAMPING
+    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD
+
+    def __post_init__(self):
+        for name in ("rcond", "damping", "damping_threshold"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name.replace('_', ' ')} must be a finite number >= 0, got {value!r}")
+        if self.rcond >= 1:
+            raise ValueError(f"rcond must be < 1, got {self.rcond}")
+
+    def replace(self, **changes) -> "SingularityPolicy":
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    @property
+    def undamped(self) -> "SingularityPolicy":
+        """The same threshold without damping (for the null-space projector,
+        which must stay a projector)."""
+        return dataclasses.replace(self, damping=0.0, damping_threshold=0.0)
+
+    def damping_squared(self, sigma_min: float) -> tuple[float, float]:
+        """λ² at the smallest singular value σ_min, and dλ²/dσ_min."""
+        lam2 = self.damping ** 2
+        if lam2 == 0.0:
+            return 0.0, 0.0
+        eps = self.damping_threshold
+        if eps == 0.0:
+            return lam2, 0.0
+        if sigma_min >= eps:
+            return 0.0, 0.0
+        return lam2 * (1.0 - (sigma_min / eps) ** 2), -2.0 * lam2 * sigma_min / eps ** 2
+
+
+UNDAMPED = SingularityPolicy(damping=0.0, damping_threshold=0.0)
+DEFAULT_POLICY = SingularityPolicy()
+
+
+def as_policy(policy) -> SingularityPolicy:
+    """``policy`` itself, the default for None, or an rcond given as a number."""
+    if policy is None:
+        return DEFAULT_POLICY
+    if isinstance(policy, SingularityPolicy):
+        return policy
+    return SingularityPolicy(rcond=float(policy), damping=0.0, damping_threshold=0.0)
+
+
+def values_of(A) -> np.ndarray:
+    """The float values of a float or AutoDiffXd array."""
+    A = np.asarray(A)
+    if A.dtype != object:
+        return A.astype(float)
+    return np.asarray(ExtractValue(A), dtype=float).reshape(A.shape)
+
+
+def inverse(A):
+    """A⁻¹ for float (numpy) or AutoDiffXd (``pydrake.math.inv``) arrays."""
+    A = np.asarray(A)
+    if A.dtype != object:
+        return np.linalg.inv(A)
+    return pydrake.math.inv(A)
+
+
+def largest_singular_value(A) -> float:
+    """σ_max of a float array (closed form for one or two rows)."""
+    A = values_of(A)
+    m = A.shape[0]
+    if m == 1 or A.shape[1] == 1:
+        return float(math.sqrt(float(np.sum(A * A))))
+    if m == 2:
+        a, b, c = float(A[0] @ A[0]), float(A[0] @ A[1]), float(A[1] @ A[1])
+        return math.sqrt(0.5 * (a + c) + math.hypot(0.5 * (a - c), b))
+    return float(np.linalg.svd(A, compute_uv=False)[0])
+
+
+def singular_gains(s: np.ndarray, policy: SingularityPolicy, scale: float):
+    """g(σ) for the singular values s (descending), the retained mask, λ² and
+    dλ²/dσ_min."""
+    retained = s > policy.rcond * scale
+    sigma_min = float(s[-1]) if s.size else 0.0
+    lam2, dlam2 = policy.damping_squared(sigma_min)
+    denominator = s * s + lam2
+    g = np.where(retained, s / np.where(denominator > 0, denominator, 1.0), 0.0)
+    return g, retained, lam2, dlam2
+
+
+def _pseudoinverse_values(A: np.ndarray, policy: SingularityPolicy, scale: float) -> np.ndarray:
+    m, n = A.shape
+    if m == 1:                                  # one row: σ = ‖a‖, A⁺ = aᵀ g(σ)/σ
+        sigma = math.sqrt(float(A[0] @ A[0]))
+        g = singular_gains(np.array([sigma]), policy, scale)[0][0]
+        return A.T * (g / sigma) if g != 0.0 else np.zeros((n, 1))
+    if m == n == 2 and policy.damping == 0.0:
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        smax = largest_singular_value(A)
+        if smax > 0 and abs(det) / smax > policy.rcond * scale:   # σ_min = |det|/σ_max retained
+            return np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / det
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    g = singular_gains(s, policy, scale)[0]
+    return (Vt.T * g) @ U.T
+
+
+def _pseudoinverse_autodiff(A: np.ndarray, policy: SingularityPolicy, scale: float) -> np.ndarray:
+    """Value and exact derivative of A ↦ V g(Σ) Uᵀ (see the module doc)."""
+    m, n = A.shape
+    value = values_of(A)
+    gradient = ExtractGradient(A)                               # (m·n, k), column-major
+    k = gradient.shape[1]
+    result_value = _pseudoinverse_values(value, policy, scale)
+    if k == 0:
+        return InitializeAutoDiff(result_value, np.zeros((n * m, 0)))
+    dA = gradient.reshape(n, m, k).transpose(1, 0, 2)           # dA[a, b, :]
+    U, s, Vt = np.linalg.svd(value, full_matrices=True)
+    V = Vt.T
+    p = min(m, n)
+    g, retained, lam2, dlam2 = singular_gains(s, policy, scale)
+    P = np.einsum("ai,abk,bj->ijk", U, dA, V)                   # Uᵀ dA V, (m, n, k)
+    C = np.zeros((n, m, k))
+    h = np.where(retained, 1.0 / np.where(s * s + lam2 > 0, s * s + lam2, 1.0), 0.0)
+    Ppp, PppT = P[:p, :p], P[:p, :p].transpose(1, 0, 2)
+    both = np.outer(retained, retained)
+    alpha = np.where(both, -np.outer(s * h, s * h), 0.0)
+    beta = np.where(both, lam2 * np.outer(h, h), 0.0)
+    one = np.logical_xor.outer(retained, retained)              # exactly one of i, j retained
+    if one.any():
+        gi, gj = np.meshgrid(g, g, indexing="ij")
+        si, sj = np.meshgrid(s, s, indexing="ij")
+        gk = np.where(retained[:, None], gi, gj)                # the retained one's g
+        sk = np.where(retained[:, None], si, sj)
+        so = np.where(retained[:, None], sj, si)
+        difference = sk * sk - so * so
+        safe = np.where(one & (difference != 0), difference, 1.0)
+        alpha = np.where(one, gk * so / safe, alpha)
+        beta = np.where(one, gk * sk / safe, beta)
+    C[:p, :p] = alpha[:, :, None] * Ppp + beta[:, :, None] * PppT
+    if dlam2 != 0.0:                                            # damping follows σ_min
+        dsigma_min = P[p - 1, p - 1]
+        dg_dlam2 = np.where(retained, -s * h * h, 0.0)
+        C[np.arange(p), np.arange(p)] += dg_dlam2[:, None] * dlam2 * dsigma_min[None, :]
+    if n > m:                                                   # wide: V's extra columns
+        C[m:, :m] = h[None, :, None] * P[:m, m:].transpose(1, 0, 2)
+    elif m > n:                                                 # tall: U's extra columns
+        C[:n, n:] = h[:, None, None] * P[n:, :n].transpose(1, 0, 2)
+    dB = np.einsum("ai,ijk,bj->abk", V, C, U)                   # (n, m, k)
+    return InitializeAutoDiff(result_value, dB.transpose(1, 0, 2).reshape(n * m, k))
+
+
+def pseudoinverse(A, policy=None, scale: float | None = None):
+    """A⁺ under ``policy`` (a ``SingularityPolicy``; None: the default; a
+    number: an rcond without damping), the threshold relative to ``scale``
+    (σ_max(J); default σ_max(A)).  Float or AutoDiffXd."""
+    policy = as_policy(policy)
+    A = np.asarray(A)
+    if A.ndim != 2:
+        raise ValueError(f"pseudoinverse needs a matrix, got shape {A.shape}")
+    scale = largest_singular_value(A) if scale is None else float(scale)
+    if A.dtype == object:
+        return _pseudoinverse_autodiff(A, policy, scale)
+    return _pseudoinverse_values(A.astype(float), policy, scale)
+
+
+def numerical_rank(A, rcond: float = DEFAULT_RCOND, scale: float | None = None) -> int:
+    """Singular values of A above ``rcond`` times ``scale`` (default σ_max(A))."""
+    values = values_of(A)
+    if values.size == 0:
+        return 0
+    s = np.linalg.svd(values, compute_uv=False)
+    reference = s[0] if scale is None else scale
+    if reference == 0.0:
+        return 0
+    return int(np.count_nonzero(s > rcond * reference))
