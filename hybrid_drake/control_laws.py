@@ -26,6 +26,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake._template import SCALAR_TYPES
 from hybrid_drake.linear_blocks import LinearBlock
+from hybrid_drake.pseudoinverse import values_of
 from hybrid_drake.selection import orthonormal_range, validate_projection
 
 
@@ -96,8 +97,9 @@ def force_command(E, kf, ki, kd, f_d, f_e, xdot_e, integral, lost: bool = False)
 def in_contact(E, f_d, f_e, fraction: float) -> bool:
     """Contact is a measured force Eᵀf = Eᵀ(f_d − f_e) of at least
     ``fraction`` of the desired one (and not zero)."""
-    measured = float(np.linalg.norm(E.T @ (f_d - f_e)))
-    return measured > 0.0 and measured >= fraction * float(np.linalg.norm(E.T @ f_d))
+    measured, desired = values_of(E.T @ (f_d - f_e)), values_of(E.T @ f_d)
+    measured2 = float(measured @ measured)
+    return measured2 > 0.0 and measured2 >= fraction * fraction * float(desired @ desired)
 
 
 def force_law_step(E, ki, h: float, limit: float, fraction: float, loss_time: float,
@@ -204,13 +206,13 @@ def ForceControlLaw_(T):
             if not self.has_integral:
                 return np.zeros(self.num_directions)
             if self.discrete:
-                return context.get_discrete_state(self._integral_group).value()
+                return context.get_discrete_state(self._integral_group).CopyToVector()
             return context.get_continuous_state_vector().CopyToVector()
 
         def mode(self, context) -> int:
             if not self.has_modes:
                 return CONTACT
-            return int(round(float(context.get_discrete_state(self._mode_group).value()[0])))
+            return _mode_of(context.get_discrete_state(self._mode_group).GetAtIndex(0))
 
         def _calc(self, context, output):
             f_d, f_e, xdot_e = self._signals(context)
@@ -225,8 +227,8 @@ def ForceControlLaw_(T):
         def _update(self, context, discrete_state):
             f_d, f_e, _ = self._signals(context)
             if self.has_modes:
-                mode, without = context.get_discrete_state(self._mode_group).value()
-                mode = int(round(float(mode)))
+                mode, without = context.get_discrete_state(self._mode_group).CopyToVector()
+                mode = _mode_of(mode)
                 fraction = self.contact_fraction
             else:
                 mode, without, fraction = CONTACT, 0.0, 0.0
@@ -240,7 +242,13 @@ def ForceControlLaw_(T):
                     np.array([T(float(mode)), T(0.0) + without], dtype=object) if T is not float
                     else np.array([float(mode), float(without)]))
 
+
     return Impl
+
+
+def _mode_of(value) -> int:
+    """The contact mode stored in a float or AutoDiffXd state entry."""
+    return int(round(value.value() if hasattr(value, "value") else float(value)))
 
 
 ForceControlLaw = ForceControlLaw_[None]

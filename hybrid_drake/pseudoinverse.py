@@ -117,14 +117,25 @@ def inverse(A):
 
 def largest_singular_value(A) -> float:
     """σ_max of a float array (closed form for one or two rows)."""
-    A = values_of(A)
+    if A.dtype == object:
+        A = values_of(A)
     m = A.shape[0]
-    if m == 1 or A.shape[1] == 1:
-        return float(math.sqrt(float(np.sum(A * A))))
+    if m == 1:
+        row = A[0]
+        return math.sqrt(float(row @ row))
     if m == 2:
-        a, b, c = float(A[0] @ A[0]), float(A[0] @ A[1]), float(A[1] @ A[1])
+        r0, r1 = A[0], A[1]
+        a, b, c = float(r0 @ r0), float(r0 @ r1), float(r1 @ r1)
         return math.sqrt(0.5 * (a + c) + math.hypot(0.5 * (a - c), b))
     return float(np.linalg.svd(A, compute_uv=False)[0])
+
+
+def _gain(sigma: float, policy: "SingularityPolicy", scale: float) -> float:
+    """g(σ) of a matrix whose only singular value is σ."""
+    if not sigma > policy.rcond * scale:
+        return 0.0
+    lam2 = policy.damping_squared(sigma)[0]
+    return sigma / (sigma * sigma + lam2)
 
 
 def singular_gains(s: np.ndarray, policy: SingularityPolicy, scale: float):
@@ -142,7 +153,7 @@ def _pseudoinverse_values(A: np.ndarray, policy: SingularityPolicy, scale: float
     m, n = A.shape
     if m == 1:                                  # one row: σ = ‖a‖, A⁺ = aᵀ g(σ)/σ
         sigma = math.sqrt(float(A[0] @ A[0]))
-        g = singular_gains(np.array([sigma]), policy, scale)[0][0]
+        g = _gain(sigma, policy, scale)
         return A.T * (g / sigma) if g != 0.0 else np.zeros((n, 1))
     if m == n == 2 and policy.damping == 0.0:
         det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
@@ -203,14 +214,15 @@ def pseudoinverse(A, policy=None, scale: float | None = None):
     """A⁺ under ``policy`` (a ``SingularityPolicy``; None: the default; a
     number: an rcond without damping), the threshold relative to ``scale``
     (σ_max(J); default σ_max(A)).  Float or AutoDiffXd."""
-    policy = as_policy(policy)
+    if type(policy) is not SingularityPolicy:
+        policy = as_policy(policy)
     A = np.asarray(A)
     if A.ndim != 2:
         raise ValueError(f"pseudoinverse needs a matrix, got shape {A.shape}")
     scale = largest_singular_value(A) if scale is None else float(scale)
     if A.dtype == object:
         return _pseudoinverse_autodiff(A, policy, scale)
-    return _pseudoinverse_values(A.astype(float), policy, scale)
+    return _pseudoinverse_values(A if A.dtype == np.float64 else A.astype(float), policy, scale)
 
 
 def numerical_rank(A, rcond: float = DEFAULT_RCOND, scale: float | None = None) -> int:

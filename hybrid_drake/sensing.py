@@ -131,7 +131,8 @@ def WristForceTorqueSensor_(T):
             - sample
 
         ``wrench`` (6) is [moment; force]; ``contact_force`` its task rows
-        (the true force, for logging); ``sample`` what the filter gets.
+        (the true force, for logging and, without faults, the filter's
+        input); ``sample`` (with faults only) what the filter gets.
         """
 
         def _construct(self, weld_index: int, tool_body_index: int, tool_mass: float, task_axes=(0, 1),
@@ -149,9 +150,11 @@ def WristForceTorqueSensor_(T):
             self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform_[T]()]))
             self._noise = self.DeclareVectorInputPort("noise", m) if self.options.noise_std > 0 else None
             self._held = self.DeclareVectorInputPort("held_force", m) if self.options.dropouts else None
-            self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
-            self.DeclareVectorOutputPort("contact_force", m, self._calc_force)
-            self.DeclareVectorOutputPort("sample", m, self._calc_sample)
+            self._faults = self.options.has_faults
+            self._wrench = self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
+            self._force = self.DeclareVectorOutputPort("contact_force", m, self._calc_force)
+            if self._faults:        # without faults the filter reads contact_force itself
+                self.DeclareVectorOutputPort("sample", m, self._calc_sample, {self.all_sources_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.weld_index, other.tool_body_index, other.tool_mass, other.task_axes,
@@ -166,13 +169,10 @@ def WristForceTorqueSensor_(T):
             output.SetFromVector(self.wrench(context))
 
         def _calc_force(self, context, output):
-            output.SetFromVector(self.wrench(context)[self._rows])
+            output.SetFromVector(self._wrench.Eval(context)[self._rows])
 
         def _calc_sample(self, context, output):
-            force = self.wrench(context)[self._rows]
-            if not self.options.has_faults:
-                output.SetFromVector(force)
-                return
+            force = self._force.Eval(context)
             t = context.get_time()
             dropped = any(start <= t < end for start, end in self.options.dropouts)
             noise = self._noise.Eval(context) if self._noise is not None else None
@@ -198,7 +198,7 @@ def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, o
     builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
     m = len(task_axes)
     filt = builder.AddSystem(SensorFilter(m, options.time_constant, period))
-    builder.Connect(sensor.GetOutputPort("sample"), filt.get_input_port())
+    builder.Connect(sensor.GetOutputPort("sample" if options.has_faults else "contact_force"), filt.get_input_port())
     if options.noise_std > 0:
         noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, m, period))
         noise.set_name("sensor_noise")

@@ -1,9 +1,13 @@
 """Stability of a contact task: closed-loop eigenvalues in contact.
 
-For ``samples`` points along the task's path, the continuous closed loop (the
+For ``samples`` points along the task's path, the closed loop (the
 environment's compliance, the sensor filter and the force integrator in it)
 is brought to equilibrium by Newton's method on Drake's own linearization and
-linearized there.
+linearized there.  With ``time_step`` h > 0 (the default, 1 ms) it is the
+discrete loop exactly as ``simulate`` builds and steps it — same plant,
+contact, sensor and controller diagram, same delays — and the eigenvalues are
+z-plane values (stable: |z| < 1); with h = 0 the continuous loop (hydroelastic
+contact only).
 """
 
 from __future__ import annotations
@@ -12,11 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybrid_drake.analysis import (ClosedLoopLinearizer, Eigenanalysis, contact_structural_zeros,
-                                   solve_equilibrium)
+from hybrid_drake.analysis import ClosedLoopLinearizer, Eigenanalysis, analyses_json, solve_equilibrium
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant
 from hybrid_drake.kinematics import inverse_kinematics
 from hybrid_drake.models import ROBOTS
+from hybrid_drake.pseudoinverse import SingularityPolicy
 from hybrid_drake.scenarios import sphere_penetration
 from hybrid_drake.tasks import TASK_GAINS, Task
 
@@ -36,25 +40,29 @@ class ContactStability:
     def max_real_parts(self) -> np.ndarray:
         return np.array([a.max_real_part for a in self.analyses])
 
+    @property
+    def max_abs_z(self) -> np.ndarray:
+        return np.array([a.max_abs_z for a in self.analyses])
+
     def to_json(self) -> dict:
         return {
             "robot": self.task.robot, "scheme": self.scheme, "task": self.task.name,
-            "force": self.task.force,
+            "force": self.task.force, "contact": self.task.scenario.contact.name,
             "path_position_m": self.path_positions.tolist(),
             "configurations": [np.asarray(q).tolist() for q in self.configurations],
-            "eigenvalues": [[[float(z.real), float(z.imag)] for z in a.eigenvalues] for a in self.analyses],
-            "structural_zeros": [[[float(z.real), float(z.imag)] for z in a.structural] for a in self.analyses],
-            "max_real_part": [a.max_real_part for a in self.analyses],
+            **analyses_json(self.analyses),
         }
 
 
 class ContactLinearizer:
-    """A task's continuous closed loop in contact, converted once."""
+    """A task's closed loop in contact (continuous, or discrete at
+    ``time_step`` as simulated), converted once."""
 
-    def __init__(self, task: Task, scheme: str, gains: HybridGains = TASK_GAINS):
+    def __init__(self, task: Task, scheme: str, gains: HybridGains = TASK_GAINS, time_step: float = 1e-3,
+                 policy: SingularityPolicy | None = None):
         self.task = task
-        self.loop = BuildClosedLoop(scheme, task.selection, gains, robot=task.robot, time_step=0.0,
-                                    environment=task.scenario)
+        self.loop = BuildClosedLoop(scheme, task.selection, gains, robot=task.robot, time_step=time_step,
+                                    environment=task.scenario, policy=policy)
         self.linearizer = ClosedLoopLinearizer(self.loop)
         url, self.frame = ROBOTS[task.robot]
         self.arm = MakeArmPlant(url)
@@ -77,39 +85,46 @@ class ContactLinearizer:
 
     def initial_guess(self, s: float, q_start) -> np.ndarray:
         """The tip pressed to the depth at which the contact law gives f_d,
-        at rest, the sensor reading f_d, the integrals zero."""
+        at rest, the sensor reading f_d, the integrals zero (kept states)."""
         material = self.task.scenario.surfaces[0].material
         depth = sphere_penetration(self.task.force, material, self.task.scenario.tool.radius)
+        if self.task.scenario.contact.model == "point":
+            depth = self.task.force / self.task.scenario.point_stiffness
         target = self.task.origin + s * self.task.tangent + depth * self.task.normal
         q = inverse_kinematics(self.arm, [target], q_start, self.frame)[0]
-        context = self.linearizer.context
+        linearizer = self.linearizer
+        context = self.loop.diagram.CreateDefaultContext()
         plant = self.loop.plant
         plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), np.concatenate([q, 0 * q]))
-        sensor = self.loop.extras["force_sensor"]
-        sensor.GetMyMutableContextFromRoot(context).SetContinuousState(self.task.force * self.task.normal)
-        law = self.loop.controller.blocks["force_control_law"]
-        if law.has_integral:
-            law.GetMyMutableContextFromRoot(context).SetContinuousState(np.zeros(law.num_joints))
-        return context.get_continuous_state_vector().CopyToVector()
+        sensor_filter = self.loop.extras["sensor_filter"]
+        f = self.task.force * self.task.normal
+        filter_context = sensor_filter.GetMyMutableContextFromRoot(context)
+        if linearizer.discrete:
+            filter_context.SetDiscreteState(f)
+        else:
+            filter_context.SetContinuousState(f)
+        from hybrid_drake.analysis import stacked_state
+
+        return stacked_state(context, linearizer.discrete)[linearizer.kept]
 
     def analyse(self, s: float, q_start) -> tuple[np.ndarray, Eigenanalysis]:
         inputs = self.references(s)
         state = solve_equilibrium(self.linearizer, self.initial_guess(s, q_start), inputs)
         A = self.linearizer.state_matrix(state, inputs)
-        n = self.loop.controller.num_joints
-        q = state[:n]
+        q = state[self.linearizer.position_indices]
         _, J = self.linearizer.task_state(q)
-        return state, Eigenanalysis(np.linalg.eigvals(A), contact_structural_zeros(self.linearizer, J))
+        return state, self.linearizer.analyse(A, J, in_contact=True)
 
 
 def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains = TASK_GAINS,
-                      slide: float | None = None, progress=None) -> ContactStability:
+                      slide: float | None = None, progress=None, time_step: float = 1e-3,
+                      policy: SingularityPolicy | None = None) -> ContactStability:
     """Eigenvalues at ``samples`` equilibria spread over ``slide`` metres of
     the wall (default: the task's own path; a task that holds one point, as
-    approach does, has one equilibrium)."""
+    approach does, has one equilibrium), of the loop at ``time_step``."""
     if samples < 1:
         raise ValueError(f"--samples must be at least 1, got {samples}")
-    analysis = ContactLinearizer(task, scheme, gains)
+    analysis = ContactLinearizer(task, scheme, gains, time_step, policy)
     slide = task.slide if slide is None else slide
     positions = np.linspace(0.0, slide, samples) if slide > 0 else np.zeros(1)
     samples = positions.size
@@ -118,7 +133,7 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
     n = len(task.q0)
     for i, s in enumerate(positions):
         state, eigen = analysis.analyse(s, q)
-        q = state[:n]
+        q = state[analysis.linearizer.position_indices]
         result.configurations.append(q.copy())
         result.states.append(state)
         result.analyses.append(eigen)

@@ -5,6 +5,10 @@
   where the free-space analysis finds J⁻¹SJ unstable (θ2 ≤ 79.7°).
 * ``approach``: start ``gap`` m off the wall, approach under force control,
   impact, regulate the force, then the wall is taken away (contact loss).
+* ``stretch``: the wall's surface contains the base's joint axis, so sliding
+  along it is radial; the tip presses ``force`` N while its reference slides
+  outward to 5 mm beyond full reach, so (SJ)⁺ meets the stretched singularity
+  in the position-controlled direction (start θ = (0°, 60°)).
 
 The selection follows the wall: S = I − n nᵀ (n its normal in the task
 plane), so the normal is force controlled and the tangent position
@@ -26,21 +30,26 @@ from pydrake.trajectories import PiecewisePolynomial
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGains, MakeArmPlant, check_scheme
 from hybrid_drake.kinematics import forward_kinematics, inverse_kinematics
 from hybrid_drake.models import ROBOTS
-from hybrid_drake.scenarios import ContactScenario, ToolTip, Wall, modulus_for_stiffness
-from hybrid_drake.sensing import SensorOptions
+from hybrid_drake.pseudoinverse import SingularityPolicy
+from hybrid_drake.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, ToolTip, Wall,
+                                    modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
+                                    sphere_penetration)
+from hybrid_drake.sensing import SensorOptions, seed_sensor_noise
 
-TASKS = ("wall-slide", "approach")
+TASKS = ("wall-slide", "approach", "stretch")
 # Each task's timeline (s): wall-slide presses for 0.5 s, slides out in 2 s,
 # back in 2 s and holds 0.5 s; approach loses its wall at 2.4 s.  A shorter
 # or longer --duration runs less or more of the same timeline.
-NOMINAL_DURATION = {"wall-slide": 5.0, "approach": 4.0}
-START_DEGREES = {"two-link": (0.0, 75.0)}
+NOMINAL_DURATION = {"wall-slide": 5.0, "approach": 4.0, "stretch": 4.0}
+START_DEGREES = {"wall-slide": {"two-link": (0.0, 75.0)}, "approach": {"two-link": (0.0, 75.0)},
+                 "stretch": {"two-link": (0.0, 60.0)}}
+STRETCH_BEYOND_REACH = 0.005     # m
 
 # Position gains: 4x An & Hollerbach's Case 2 stiffness, 2x its damping (the
 # Case 2 gains track the slide to about 1.7 mm against wall friction); force
 # law: feedforward, PI and active damping (kd, N·s/m), the integral clamped.
 TASK_GAINS = HybridGains(kp=tuple(4 * k for k in CASE2_KP), kv=tuple(2 * k for k in CASE2_KV),
-                         force_kf=1.0, force_ki=20.0, force_kd=100.0, force_integral_limit=5.0,
+                         force_kf=1.0, force_ki=20.0, force_kd=100.0, force_integral_limit=10.0,
                          force_integral_contact_fraction=0.1)
 
 # Divergence bounds: beyond these a run counts as diverged.
@@ -98,7 +107,7 @@ def _check_task_arguments(robot, force, stiffness, duration):
         raise ValueError(f"--duration must be > 0 s, got {duration}")
 
 
-def _wall_scenario(tip, normal_in_plane, force, stiffness, tool, sensor, friction, show=True):
+def _wall_scenario(tip, normal_in_plane, force, stiffness, tool, sensor, friction, contact, show=True):
     normal3 = np.zeros(3)
     normal3[: normal_in_plane.size] = normal_in_plane
     point = np.zeros(3)
@@ -107,19 +116,35 @@ def _wall_scenario(tip, normal_in_plane, force, stiffness, tool, sensor, frictio
     if stiffness is not None:
         wall = Wall(point, -normal3, friction=friction,
                     hydroelastic_modulus=modulus_for_stiffness(stiffness, force, wall.material, tool.radius))
-    return ContactScenario([wall], tool, sensor or SensorOptions(), show_surfaces=show)
+    # Point contact gets the hydroelastic law's stiffness at f_d: the same wall.
+    k = sphere_contact_stiffness(sphere_penetration(force, wall.material, tool.radius), wall.material, tool.radius)
+    return ContactScenario([wall], tool, sensor or SensorOptions(), show_surfaces=show, contact=contact,
+                           point_stiffness=float(k))
+
+
+def _stretch_wall(tip, tool_radius):
+    """Press direction n and tangent t of a wall through the base's axis (the
+    origin) with the tool centre at ``tip`` one radius off it, t outward."""
+    distance = float(np.linalg.norm(tip))
+    alpha = math.atan2(tip[1], tip[0])
+    beta = alpha - math.acos(tool_radius / distance)          # angle of the wall's outward normal
+    normal = -np.array([math.cos(beta), math.sin(beta)])
+    tangent = np.array([-normal[1], normal[0]])
+    return normal, (tangent if tangent @ tip > 0 else -tangent)
 
 
 def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness: float | None = None,
               duration: float | None = None, *, wall_angle_deg: float = 0.0, slide: float = 0.2,
               gap: float = 0.03, friction: float | None = None, sensor: SensorOptions | None = None,
-              tool: ToolTip | None = None, start_deg=None) -> Task:
-    """Builds task ``name`` (wall-slide or approach) for ``robot``.
+              tool: ToolTip | None = None, start_deg=None,
+              contact: str | ContactSettings = DEFAULT_CONTACT) -> Task:
+    """Builds task ``name`` (wall-slide, approach or stretch) for ``robot``.
 
     force: f_d (N).  stiffness: contact stiffness at f_d (N/m); None keeps the
     material's modulus.  duration: how long to run (s) of the task's fixed
     timeline (NOMINAL_DURATION).  wall_angle_deg: the wall normal's angle from the
     world x axis in the task plane (the constraint frame's orientation).
+    contact: the contact model by name (``hybrid_drake.scenarios.parse_contact``).
     """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
@@ -129,12 +154,15 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
     tool = tool or ToolTip()
     url, frame = ROBOTS[robot]
     plant = MakeArmPlant(url)
-    q_start = np.radians(start_deg if start_deg is not None else START_DEGREES[robot])
+    contact = contact if isinstance(contact, ContactSettings) else parse_contact(contact)
+    q_start = np.radians(start_deg if start_deg is not None else START_DEGREES[name][robot])
     tip = forward_kinematics(plant, q_start, frame)
     a = math.radians(wall_angle_deg)
     normal = np.array([math.cos(a), math.sin(a)])
     tangent = np.array([-math.sin(a), math.cos(a)])
-    scenario = _wall_scenario(tip, normal, force, stiffness, tool, sensor, friction)
+    if name == "stretch":
+        normal, tangent = _stretch_wall(tip, tool.radius)
+    scenario = _wall_scenario(tip, normal, force, stiffness, tool, sensor, friction, contact)
     T = nominal          # the task's timeline; ``duration`` only sets how long to run
     end = duration
 
@@ -149,6 +177,24 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
 
         return Task(name, robot, scenario, q_start, normal, tangent, tip, force, duration, path, profile,
                     steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)), slide=slide)
+
+    if name == "stretch":
+        # Out to 5 mm beyond full reach along the wall, in 2.5 s after the press.
+        reach = float(np.sum(np.linalg.norm(np.diff(_link_points(plant, frame), axis=0), axis=1)))
+        b = float(tip @ tangent)
+        c = float(tip @ tip) - reach ** 2
+        slide = -b + math.sqrt(b * b - c) + STRETCH_BEYOND_REACH
+
+        def stretch_path(t):
+            out, out_dot = smooth_step((t - 0.125 * T) / (0.625 * T))
+            return slide * out, slide * out_dot / (0.625 * T)
+
+        def stretch_profile(t):
+            return force * smooth_step(t / min(0.2, 0.1 * T))[0]
+
+        return Task(name, robot, scenario, q_start, normal, tangent, tip, force, duration, stretch_path,
+                    stretch_profile, steady_window=(0.8 * end, end), tracking_window=(0.1 * T, min(0.75 * T, end)),
+                    slide=slide)
 
     # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
     q_off = inverse_kinematics(plant, [tip - gap * normal], q_start, frame)[0]
@@ -167,6 +213,20 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
     return Task(name, robot, scenario, q_off, normal, tangent, tip, force, duration, still, constant,
                 steady_window=(min(0.5 * T, 0.9 * end), min(loss, end)), tracking_window=(0.0, min(loss, end)),
                 events=[(loss, "wall removed", lose_wall)] if loss < end else [])
+
+
+def _link_points(plant, frame: str) -> np.ndarray:
+    """Origins of the joints' child frames and of the end effector (world),
+    at the zero configuration: the arm's links laid out, whose lengths sum to
+    its full reach."""
+    context = plant.CreateDefaultContext()
+    points = []
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_positions() == 1:
+            points.append(joint.frame_on_child().CalcPoseInWorld(context).translation())
+    points.append(plant.GetFrameByName(frame).CalcPoseInWorld(context).translation())
+    return np.array(points)
 
 
 @dataclass
@@ -211,14 +271,16 @@ def _reference_trajectories(task: Task, scheme: str, plant, frame, step: float =
 
 
 def build_task_simulation(task: Task, scheme: str, gains: HybridGains = TASK_GAINS, time_step: float = 1e-3,
-                          meshcat=None) -> TaskSimulation:
-    """The task's closed loop (discrete plant, controller at 1/time_step Hz)
-    with its reference sources and loggers."""
+                          meshcat=None, policy: SingularityPolicy | None = None) -> TaskSimulation:
+    """The task's closed loop (discrete plant, controller and sensor at
+    1/time_step Hz, one discrete update per period: the loop that
+    ``stability --time-step`` linearizes) with its reference sources and
+    loggers."""
     check_scheme(scheme)
     if not (math.isfinite(time_step) and time_step > 0):
         raise ValueError(f"time step must be > 0 s, got {time_step}")
     loop = BuildClosedLoop(scheme, task.selection, gains, robot=task.robot, time_step=time_step,
-                           environment=task.scenario, meshcat=meshcat)
+                           environment=task.scenario, meshcat=meshcat, policy=policy)
     builder = DiagramBuilder()
     builder.AddSystem(loop.diagram)
     url, frame = ROBOTS[task.robot]
@@ -233,10 +295,11 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains = TASK_GAI
         port = loop.diagram.GetInputPort(name)
         builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
     loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
-               for name in ("state", "task_state", "measured_force", "contact_force")}
+               for name in ("state", "task_state", "measured_force", "contact_force", "actuation")}
     diagram = builder.Build()
     diagram.set_name(f"{task.name}_{scheme}")
     simulator = Simulator(diagram)
+    seed_sensor_noise(diagram, simulator.get_mutable_context(), task.scenario.sensor.seed)
     simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat)
     loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
     return simulation
@@ -262,6 +325,10 @@ class TaskResult:
     force_overshoot_rel: float
     final_joint_speed: float
     events: list
+    peak_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    peak_joint_speed: float = float("nan")
+    contact_lost: float | None = None           # first loss after contact was made (s)
+    contact_regained: bool = False
 
     def to_json(self) -> dict:
         def clean(x):
@@ -275,6 +342,10 @@ class TaskResult:
             "tracking_rms_m": clean(self.tracking_rms_m),
             "force_overshoot_rel": clean(self.force_overshoot_rel),
             "final_joint_speed": clean(self.final_joint_speed),
+            "peak_torque": [clean(t) for t in self.peak_torque],
+            "peak_joint_speed": clean(self.peak_joint_speed),
+            "contact_lost": clean(self.contact_lost),
+            "contact_regained": self.contact_regained,
             "events": self.events,
             "time": self.time.tolist(),
             "normal_force": self.normal_force.tolist(),
@@ -371,6 +442,34 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     rms = float(np.sqrt(np.mean((tangential[tracking] - desired[tracking]) ** 2))) if tracking.any() else float("nan")
     overshoot = max(0.0, (np.max(normal_force) - task.force) / task.force) if normal_force.size else float("nan")
     speed = float(np.max(np.abs(state[n:, -1]))) if state.size else float("nan")
+    torque = logs["actuation"].data()[:, :time.size]
+    peak_torque = np.max(np.abs(torque), axis=1) if torque.size else np.full(n, np.nan)
+    peak_speed = float(np.max(np.abs(state[n:]))) if state.size else float("nan")
+    lost, regained = contact_loss(time, normal_force, task.force)
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
                       tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
-                      speed, events or [])
+                      speed, events or [], peak_torque, peak_speed, lost, regained)
+
+
+CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this
+CONTACT_GONE = 0.05         # of f_d: and lost when it stays below this ...
+CONTACT_LOSS_TIME = 0.02    # ... for this long (s), so an impact's bounce is not a loss
+
+
+def contact_loss(time, normal_force, force: float) -> tuple[float | None, bool]:
+    """(first time contact was lost after it was made, whether it came back
+    above CONTACT_MADE · f_d afterwards); (None, False) if it never was."""
+    made = np.flatnonzero(normal_force >= CONTACT_MADE * force)
+    if made.size == 0:
+        return None, False
+    gone = normal_force < CONTACT_GONE * force
+    start = None
+    for k in range(made[0], time.size):
+        if gone[k]:
+            start = k if start is None else start
+            if time[k] - time[start] >= CONTACT_LOSS_TIME - 1e-12:
+                back = np.flatnonzero(normal_force[k:] >= CONTACT_MADE * force)
+                return float(time[start]), bool(back.size)
+        else:
+            start = None
+    return None, False
