@@ -216,6 +216,13 @@ class ClosedLoopLinearizer:
                 logic = np.array([3000.0, 3001.0])
                 law_context.SetDiscreteState(law._mode_group, logic)
                 markers["logic"] = logic
+            if law_context is not None and law.has_integral:
+                integral = 4000.0 + np.arange(law.num_directions)
+                if law.discrete:
+                    law_context.SetDiscreteState(law._integral_group, integral)
+                else:
+                    law_context.SetContinuousState(integral)
+                markers["integral"] = integral
             return markers
 
         return _sentinel_indices(self.diagram, fill, self.discrete)
@@ -355,15 +362,24 @@ class ClosedLoopLinearizer:
         return V
 
     def analyse(self, A: np.ndarray, J, in_contact: bool = False) -> Eigenanalysis:
-        """Deflated eigenanalysis of A (see the module doc)."""
-        V = self.invariant_subspace(J, in_contact)
+        """Deflated eigenanalysis of A (see the module doc).  Out of contact
+        the force integrator integrates a constant (f = f_d = 0 here): its
+        rows are those of a free integrator, so its states are deflated too
+        (A is block triangular with them last)."""
+        undriven = np.zeros(0, dtype=int)
+        if not in_contact and "integral" in self._layout:
+            undriven = np.searchsorted(self.kept, self._layout["integral"])
+        keep = np.setdiff1d(np.arange(A.shape[0]), undriven)
+        free = np.diag(A)[undriven].astype(complex)
+        A = A[np.ix_(keep, keep)]
+        V = self.invariant_subspace(J, in_contact)[keep]
         residual = 0.0
         if V.shape[1]:
             residual = float(np.linalg.norm(A @ V - V @ (V.T @ A @ V)) / max(1.0, np.linalg.norm(A)))
             if residual > 1e-6:        # not invariant (an unmodelled coupling): do not deflate
                 V = V[:, :0]
         roots, structural = deflate(A, V)
-        return Eigenanalysis(roots, structural, self.time_step, J, residual)
+        return Eigenanalysis(roots, np.concatenate([structural, free]), self.time_step, J, residual)
 
     def eigenanalysis(self, q) -> Eigenanalysis:
         """Closed-loop eigenvalues of the free-space equilibrium at q.

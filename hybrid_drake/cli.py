@@ -86,11 +86,14 @@ def write_json(path, data) -> None:
     path.write_text(json.dumps(data, indent=1))
 
 
-def sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection, kp, kv, progress=None):
-    """Root locus of ``scheme``'s closed loop over θ2 at fixed θ1 (degrees)."""
+def sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection, kp, kv, progress=None,
+          time_step: float = 0.0, policy=None):
+    """Root locus of ``scheme``'s closed loop over θ2 at fixed θ1 (degrees),
+    continuous (``time_step`` 0) or the discrete loop at that period."""
     from hybrid_drake.analysis import ClosedLoopLinearizer, root_locus
 
-    linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv)))
+    linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv),
+                                                      time_step=time_step, policy=policy))
     configurations = [(math.radians(theta1_deg), math.radians(t)) for t in theta2_deg]
     return linearizer, root_locus(linearizer, configurations, progress, conditions=True)
 
@@ -107,7 +110,35 @@ def _add_root_locus(subparsers):
     p.add_argument("--kv", default=",".join(str(k) for k in CASE2_KV))
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--plot", metavar="PATH")
+    p.add_argument("--time-step", type=float, default=0.0, metavar="H",
+                   help="0: the continuous loop (the paper's figures); H > 0: the discrete loop at period H s "
+                        "(z-plane eigenvalues)")
+    _add_policy_arguments(p)
     p.set_defaults(run=run_root_locus)
+
+
+def _add_policy_arguments(p) -> None:
+    """The singularity policy of every mapping (hybrid_drake.pseudoinverse)."""
+    from hybrid_drake.pseudoinverse import DEFAULT_DAMPING, DEFAULT_DAMPING_THRESHOLD, DEFAULT_RCOND
+
+    p.add_argument("--rcond", type=float, default=DEFAULT_RCOND,
+                   help="rank threshold, relative to σ_max(J)")
+    p.add_argument("--damping", type=float, default=DEFAULT_DAMPING, metavar="λ",
+                   help="damped least squares λ (m/rad); 0 for none")
+    p.add_argument("--damping-threshold", type=float, default=DEFAULT_DAMPING_THRESHOLD, metavar="ε",
+                   help="damping grows only where σ_min < ε (m/rad); 0: constant damping λ")
+
+
+def _policy(args):
+    from hybrid_drake.pseudoinverse import SingularityPolicy
+
+    return SingularityPolicy(args.rcond, args.damping, args.damping_threshold)
+
+
+def _time_step(value: float, allow_zero: bool) -> float:
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise InputError(f"--time-step must be {'>= 0' if allow_zero else '> 0'} s, got {value}")
+    return float(value)
 
 
 def run_root_locus(args) -> int:
@@ -119,7 +150,8 @@ def run_root_locus(args) -> int:
     selection = parse_selection(args.selection, args.frame_angle)
     kp, kv = parse_numbers(args.kp, "--kp"), parse_numbers(args.kv, "--kv")
     _, locus = sweep(args.scheme, args.theta1, theta2, selection, kp, kv,
-                     Progress(f"root-locus {args.scheme}", enabled=len(theta2) > 50))
+                     Progress(f"root-locus {args.scheme}", enabled=len(theta2) > 50),
+                     _time_step(args.time_step, allow_zero=True), _policy(args))
     data = locus.to_json(args.theta1, theta2)
     worst = int(np.nanargmax(locus.max_real_parts))
     print(f"{args.scheme}: {len(theta2)} configurations, largest real part {locus.max_real_parts[worst]:+.6g} "
@@ -188,6 +220,7 @@ def run_reproduce(args) -> int:
 def _add_task_arguments(p) -> None:
     """The arguments that simulate and stability share."""
     from hybrid_drake.models import ROBOTS
+    from hybrid_drake.scenarios import DEFAULT_CONTACT
     from hybrid_drake.tasks import TASKS
 
     p.add_argument("--robot", default="two-link", help=f"one of {', '.join(ROBOTS)}")
@@ -196,8 +229,11 @@ def _add_task_arguments(p) -> None:
     p.add_argument("--force", type=float, default=10.0, metavar="N")
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
                    help="contact stiffness at the desired force (default: the material's)")
+    p.add_argument("--contact", default=DEFAULT_CONTACT,
+                   help="contact model: point-SOLVER or hydroelastic-SOLVER-MESHmm (solvers tamsi, sap, lagged)")
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--plot", metavar="PATH")
+    _add_policy_arguments(p)
 
 
 def _add_simulate(subparsers):
@@ -220,7 +256,7 @@ def run_simulate(args) -> int:
     from hybrid_drake.tasks import build_task_simulation, make_task, run_task
 
     schemes = _schemes(args.scheme)
-    task = make_task(args.task, args.robot, args.force, args.stiffness, args.duration)
+    task = make_task(args.task, args.robot, args.force, args.stiffness, args.duration, contact=args.contact)
     meshcat = None
     if args.html:
         from pydrake.geometry import Meshcat
@@ -234,7 +270,8 @@ def run_simulate(args) -> int:
             target = np.zeros(3)
             target[: task.origin.size] = 0.5 * task.origin
             meshcat.SetCameraPose(target + np.array([-0.4, -0.6, 1.4]), target)
-        simulation = build_task_simulation(task, scheme, time_step=args.time_step, meshcat=meshcat)
+        simulation = build_task_simulation(task, scheme, time_step=_time_step(args.time_step, allow_zero=False),
+                                           meshcat=meshcat, policy=_policy(args))
         result = run_task(simulation, progress=Progress(f"simulate {args.task} {scheme}"))
         results.append(result)
         if meshcat is not None:
@@ -265,6 +302,9 @@ def _add_stability(subparsers):
                    help="equilibria along the task's path (wall-slide: 0.2 m; approach: its one contact point)")
     p.add_argument("--friction", type=float, default=0.0, metavar="MU",
                    help="wall friction in the analysis (default 0: see the README)")
+    p.add_argument("--time-step", type=float, default=1e-3, metavar="H",
+                   help="H > 0: the discrete loop exactly as simulate runs it (z-plane eigenvalues); "
+                        "0: the continuous loop (hydroelastic contact only)")
     p.set_defaults(run=run_stability)
 
 
@@ -277,16 +317,23 @@ def run_stability(args) -> int:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
     if not (math.isfinite(args.friction) and args.friction >= 0):
         raise InputError(f"--friction must be >= 0, got {args.friction}")
-    task = make_task(args.task, args.robot, args.force, args.stiffness, friction=args.friction)
+    time_step = _time_step(args.time_step, allow_zero=True)
+    task = make_task(args.task, args.robot, args.force, args.stiffness, friction=args.friction, contact=args.contact)
     results = []
     for scheme in schemes:
         result = contact_stability(task, scheme, args.samples,
-                                   progress=Progress(f"stability {scheme}", enabled=args.samples > 5))
+                                   progress=Progress(f"stability {scheme}", enabled=args.samples > 5),
+                                   time_step=time_step, policy=_policy(args))
         results.append(result)
         worst = int(np.argmax(result.max_real_parts))
-        print(f"{scheme}: {len(result.analyses)} equilibria in contact, largest real part "
-              f"{result.max_real_parts[worst]:+.4g} at s = {1e3 * result.path_positions[worst]:.0f} mm "
-              f"({'unstable' if result.max_real_parts[worst] >= 0 else 'stable'})")
+        where = f"at s = {1e3 * result.path_positions[worst]:.0f} mm"
+        verdict = "stable" if result.analyses[worst].stable else "unstable"
+        if time_step > 0:
+            print(f"{scheme}: {len(result.analyses)} equilibria in contact, {1e3 * time_step:g} ms loop, largest |z| "
+                  f"{result.max_abs_z[worst]:.6f} (ln|z|/h = {result.max_real_parts[worst]:+.4g} 1/s) {where} ({verdict})")
+        else:
+            print(f"{scheme}: {len(result.analyses)} equilibria in contact, continuous loop, largest real part "
+                  f"{result.max_real_parts[worst]:+.4g} 1/s {where} ({verdict})")
     if args.json:
         data = [r.to_json() for r in results]
         write_json(args.json, data[0] if len(data) == 1 else data)

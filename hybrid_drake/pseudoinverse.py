@@ -26,7 +26,9 @@ rows that S selects.  With A = U diag(σ) Vᵀ:
   arrays; valid wherever the set of retained singular values does not change.
 
 The default policy, ``DEFAULT_POLICY``, is the rank threshold 1e-6 and damping
-that grows only near the singularity (λ_max = 0.02, ε = 0.04): away from
+that grows only near the singularity (λ_max = 0.05, ε = 0.1; chosen on the
+stretch task, where it keeps the stable scheme bounded through the stretched
+singularity): away from
 singular configurations every mapping is the exact pseudoinverse of the paper.
 """
 
@@ -41,8 +43,8 @@ import pydrake.math
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
 DEFAULT_RCOND = 1e-6
-DEFAULT_DAMPING = 0.02
-DEFAULT_DAMPING_THRESHOLD = 0.04
+DEFAULT_DAMPING = 0.05
+DEFAULT_DAMPING_THRESHOLD = 0.1
 
 
 @dataclass(frozen=True)
@@ -211,11 +213,12 @@ def _pseudoinverse_autodiff(A: np.ndarray, policy: SingularityPolicy, scale: flo
 
 
 def pseudoinverse(A, policy=None, scale: float | None = None):
-    """A⁺ under ``policy`` (a ``SingularityPolicy``; None: the default; a
-    number: an rcond without damping), the threshold relative to ``scale``
-    (σ_max(J); default σ_max(A)).  Float or AutoDiffXd."""
+    """A⁺ under ``policy`` (a ``SingularityPolicy``; None: the Moore–Penrose
+    pseudoinverse with the default rank threshold, ``UNDAMPED``; a number: that
+    rcond without damping), the threshold relative to ``scale`` (σ_max(J);
+    default σ_max(A)).  Float or AutoDiffXd."""
     if type(policy) is not SingularityPolicy:
-        policy = as_policy(policy)
+        policy = UNDAMPED if policy is None else as_policy(policy)
     A = np.asarray(A)
     if A.ndim != 2:
         raise ValueError(f"pseudoinverse needs a matrix, got shape {A.shape}")

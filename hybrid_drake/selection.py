@@ -70,7 +70,10 @@ def orthonormal_range(S) -> np.ndarray:
     """E with orthonormal columns such that S = E Eᵀ (m x rank S)."""
     S = validate_projection(S)
     eigenvalues, vectors = np.linalg.eigh(S)
-    return vectors[:, eigenvalues > 0.5]
+    E = vectors[:, eigenvalues > 0.5]
+    # A definite sign: each column's largest entry positive.
+    signs = np.sign(E[np.argmax(np.abs(E), axis=0), np.arange(E.shape[1])]) if E.size else np.ones(0)
+    return E * np.where(signs == 0, 1.0, signs)
 
 
 def stacked_projection(projection, num_stacked: int) -> np.ndarray:

@@ -80,31 +80,70 @@ def test_position_law_is_pd():
     law = PositionControlLaw([2500, 400], [300, 30])
     tau = evaluate(law, {"selected_joint_error": [0.01, -0.02, 0.1, 0.2]}, "torque")
     np.testing.assert_allclose(tau, [2500 * 0.01 + 300 * 0.1, 400 * -0.02 + 30 * 0.2])
+    with_null = PositionControlLaw([2500, 400], [300, 30], null_space_input=True)
+    tau = evaluate(with_null, {"selected_joint_error": [0.01, -0.02, 0.1, 0.2],
+                               "null_space_term": [0.003, 0.004, -0.05, 0.07]}, "torque")
+    np.testing.assert_allclose(tau, [2500 * 0.013 + 300 * 0.05, 400 * -0.016 + 30 * 0.27])
+
+
+def _rank1_force_projection(angle=0.4):
+    """S⊥ = n nᵀ, and n as the law's own basis E⊥ orients it (largest entry
+    positive, here n itself)."""
+    n = np.array([np.cos(angle), np.sin(angle)])
+    return np.outer(n, n), n
 
 
 def test_force_law_feedforward_pi_and_damping():
-    law = ForceControlLaw(2, kf=0.5, ki=4.0, kd=2.0)
+    """Continuous law, one force-controlled direction n: w = n(n·f_d + K_f n·f_e
+    + K_i ξ + K_d n·ẋ_e), ξ̇ = n·f_e."""
+    S_perp, n = _rank1_force_projection()
+    law = ForceControlLaw(S_perp, kf=0.5, ki=4.0, kd=2.0)
     context = law.CreateDefaultContext()
-    law.GetInputPort("selected_joint_force_signal").FixValue(context, [1, 2, 0.1, 0.2, -0.3, 0.4])
-    context.SetContinuousState([0.05, -0.05])
-    tau = law.GetOutputPort("torque").Eval(context)
-    np.testing.assert_allclose(tau, np.array([1, 2]) + 0.5 * np.array([0.1, 0.2]) + 4.0 * np.array([0.05, -0.05])
-                               + 2.0 * np.array([-0.3, 0.4]))
-    np.testing.assert_allclose(law.EvalTimeDerivatives(context).CopyToVector(), [0.1, 0.2])
+    f_d, f_e, xdot_e = np.array([1.0, 2.0]), np.array([0.1, 0.2]), np.array([-0.3, 0.4])
+    law.GetInputPort("force_signal").FixValue(context, np.concatenate([f_d, f_e, xdot_e]))
+    assert context.num_continuous_states() == 1              # one integrator per force direction
+    context.SetContinuousState([0.05])
+    w = law.GetOutputPort("force_command").Eval(context)
+    expected = n * (n @ f_d + 0.5 * (n @ f_e) + 4.0 * 0.05 + 2.0 * (n @ xdot_e))
+    np.testing.assert_allclose(w, expected, rtol=1e-12)
+    np.testing.assert_allclose(law.EvalTimeDerivatives(context).CopyToVector(), [n @ f_e], rtol=1e-12)
+
+
+def test_force_law_gains_act_per_direction_and_output_stays_in_range():
+    """Non-uniform gains along two force directions of a 3-D task: each
+    direction gets its own gain, and w stays in the range of S⊥ (so the
+    torque (S⊥J)ᵀw is in the range of (S⊥J)ᵀ)."""
+    rng = np.random.default_rng(SEED + 5)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    S = selection_matrix([1, 0, 0], R)                    # R's 2nd and 3rd axes force controlled
+    S_perp = np.eye(3) - S
+    law = ForceControlLaw(S_perp, kf=[1.0, 7.0], kd=[3.0, 0.5])
+    E = law.E
+    np.testing.assert_allclose(E @ E.T, S_perp, atol=1e-12)
+    f_d, f_e, xdot_e = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+    w = evaluate(law, {"force_signal": np.concatenate([f_d, f_e, xdot_e])}, "force_command")
+    np.testing.assert_allclose(S @ w, 0.0, atol=1e-12)
+    expected = E @ (E.T @ f_d + np.array([1.0, 7.0]) * (E.T @ f_e) + np.array([3.0, 0.5]) * (E.T @ xdot_e))
+    np.testing.assert_allclose(w, expected, rtol=1e-12)
+    J = rng.normal(size=(3, 4))
+    tau = (S_perp @ J).T @ w
+    coefficients = np.linalg.lstsq((S_perp @ J).T, tau, rcond=None)[0]
+    np.testing.assert_allclose((S_perp @ J).T @ coefficients, tau, atol=1e-12)
 
 
 def test_discrete_force_law_integrates_each_period():
+    """Zero-order hold of ξ̇ = n·f_e: ξ += h n·f_e at each of the 11 updates
+    t = 0, 0.01, ..., 0.1."""
     from pydrake.systems.analysis import Simulator
 
-    law = ForceControlLaw(2, ki=1.0, time_step=0.01)
+    S_perp, n = _rank1_force_projection()
+    law = ForceControlLaw(S_perp, ki=1.0, time_step=0.01)
     simulator = Simulator(law)
     context = simulator.get_mutable_context()
-    law.GetInputPort("selected_joint_force_signal").FixValue(context, [0, 0, 2.0, -1.0, 0, 0])
+    f_d, f_e = 3.0 * n, np.array([2.0, -1.0])
+    law.GetInputPort("force_signal").FixValue(context, np.concatenate([f_d, f_e, [0, 0]]))
     simulator.AdvanceTo(0.1 + 1e-9)
-    # 11 updates (t = 0, 0.01, ..., 0.1) of x += h·τ_es; the last entry is the
-    # contact mode (1: in contact, a force is measured: τ_d − τ_es ≠ 0).
-    np.testing.assert_allclose(context.get_discrete_state_vector().CopyToVector(), [0.22, -0.11, 1.0, 0.0],
-                               rtol=1e-12)
+    np.testing.assert_allclose(law.integral(context), [11 * 0.01 * (n @ f_e)], rtol=1e-12)
 
 
 def test_discrete_force_law_contact_modes_clamp_and_release():
@@ -113,31 +152,47 @@ def test_discrete_force_law_contact_modes_clamp_and_release():
     from pydrake.systems.analysis import Simulator
     from hybrid_drake.control_laws import APPROACH, CONTACT, LOST
 
-    law = ForceControlLaw(2, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05, contact_fraction=0.1,
-                          contact_loss_time=0.05)
+    S_perp, n = _rank1_force_projection()
+    law = ForceControlLaw(S_perp, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05,
+                          contact_fraction=0.1, contact_loss_time=0.05)
     simulator = Simulator(law)
     context = simulator.get_mutable_context()
-    port = law.GetInputPort("selected_joint_force_signal")
-    tau_d, tau_v = np.array([1.0, 2.0]), np.array([0.3, -0.1])
+    port = law.GetInputPort("force_signal")
+    f_d, xdot_e = 2.0 * n, np.array([0.3, -0.1])
 
-    def run(tau_es, until):
-        port.FixValue(context, np.concatenate([tau_d, tau_es, tau_v]))
+    def run(f, until):                                   # f: the measured force
+        port.FixValue(context, np.concatenate([f_d, f_d - f, xdot_e]))
         simulator.AdvanceTo(until)
-        state = context.get_discrete_state_vector().CopyToVector()
-        return state[:2], int(state[2]), law.GetOutputPort("torque").Eval(context)
+        return law.integral(context)[0], law.mode(context), law.GetOutputPort("force_command").Eval(context)
 
-    integral, mode, tau = run(tau_d, 0.05)           # no force measured: τ_es = τ_d
-    assert mode == APPROACH and np.all(integral == 0)
-    np.testing.assert_allclose(tau, tau_d + 0.5 * tau_d + 2.0 * tau_v)
-    integral, mode, tau = run(np.array([0.5, 0.5]), 1.0)    # in contact: integrates up to the clamp
+    integral, mode, w = run(np.zeros(2), 0.05)           # no force measured
+    assert mode == APPROACH and integral == 0.0
+    np.testing.assert_allclose(w, n * (2.0 + 0.5 * 2.0 + 2.0 * (n @ xdot_e)), rtol=1e-12)
+    integral, mode, w = run(0.1 * n, 0.095)              # a force below 10 % of f_d: still approaching
+    assert mode == APPROACH and integral == 0.0
+    integral, mode, w = run(1.5 * n, 1.0)                # in contact: integrates up to the clamp
     assert mode == CONTACT
-    np.testing.assert_allclose(integral, [0.005, 0.005])    # |K_i ∫| ≤ 0.05 N·m
-    np.testing.assert_allclose(tau, tau_d + 0.5 * 0.5 + 10.0 * 0.005 + 2.0 * tau_v)
-    integral, mode, tau = run(tau_d, 1.03)           # the force is gone: a bounce so far
-    assert mode == CONTACT and np.allclose(integral, [0.005, 0.005])
-    integral, mode, tau = run(tau_d, 1.08)           # gone for longer than 0.05 s: lost
-    assert mode == LOST and np.all(integral == 0)
-    np.testing.assert_allclose(tau, 2.0 * tau_v)
+    np.testing.assert_allclose(integral, 0.005)          # |K_i ξ| ≤ 0.05 N
+    np.testing.assert_allclose(w, n * (2.0 + 0.5 * 0.5 + 10.0 * 0.005 + 2.0 * (n @ xdot_e)), rtol=1e-12)
+    integral, mode, w = run(5.0 * n, 1.2)                # pressing too hard: the lower clamp holds too
+    assert mode == CONTACT and np.isclose(integral, -0.005)
+    integral, mode, w = run(np.zeros(2), 1.23)           # the force is gone: a bounce so far
+    assert mode == CONTACT and np.isclose(integral, -0.005)
+    integral, mode, w = run(np.zeros(2), 1.28)           # gone for longer than 0.05 s: lost
+    assert mode == LOST and integral == 0.0
+    np.testing.assert_allclose(w, 2.0 * n * (n @ xdot_e), rtol=1e-12)
+
+
+def test_force_law_defaults_and_copy_keep_every_setting():
+    S_perp, _ = _rank1_force_projection()
+    law = ForceControlLaw(S_perp, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05,
+                          contact_fraction=0.1, contact_loss_time=0.07)
+    copy = law.ToAutoDiffXd()
+    for name in ("kf", "ki", "kd", "time_step", "integral_limit", "contact_fraction", "contact_loss_time"):
+        np.testing.assert_array_equal(getattr(copy, name), getattr(law, name), err_msg=name)
+    plain = ForceControlLaw(S_perp)
+    assert plain.contact_loss_time == 0.05 and plain.contact_fraction == 0.0 and not plain.has_integral
+    assert np.isinf(plain.integral_limit)
 
 
 @pytest.mark.parametrize("bad", [{"kp": [1, -1], "kv": [1, 1]}, {"kp": [1, 1, 1], "kv": [1, 1]},
@@ -152,13 +207,3 @@ def test_unknown_mapping_is_refused():
         JacobianMapping("J_inverse_transpose", 2, 2)
 
 
-def test_force_law_contact_detection_ignores_the_null_space_torque():
-    from hybrid_drake.control_laws import APPROACH, CONTACT
-
-    law = ForceControlLaw(2, ki=1.0, time_step=0.01, null_space_input=True, contact_fraction=0.1)
-    signal = np.array([1.0, 2.0, 1.0, 2.0, 0.0, 0.0])         # τ_es = τ_d: no force measured
-    state = np.zeros(4)
-    assert law.update({"selected_joint_force_signal": signal, "null_space_term": np.array([3.0, -3.0])},
-                      state)[2] == APPROACH
-    signal[2:4] = [0.5, 1.0]                                   # a force is measured
-    assert law.update({"selected_joint_force_signal": signal, "null_space_term": np.zeros(2)}, state)[2] == CONTACT

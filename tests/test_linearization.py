@@ -12,10 +12,11 @@ STABLE_MAPPING = {"craig-raibert": False, "zhang-paul": False, "stable": True, "
 
 
 def configurations(seed, count=60):
-    """Seeded configurations away from the singular θ2 = 0, π (J⁻¹ exists)."""
+    """Seeded configurations away from the singular θ2 = 0, π: σ_min(J) above
+    the default policy's damping threshold, where every mapping is exact."""
     rng = np.random.default_rng(seed)
     theta1 = rng.uniform(-np.pi, np.pi, count)
-    theta2 = rng.uniform(np.radians(8), np.radians(172), count) * rng.choice([-1, 1], count)
+    theta2 = rng.uniform(np.radians(30), np.radians(150), count) * rng.choice([-1, 1], count)
     return np.column_stack([theta1, theta2])
 
 
@@ -36,8 +37,9 @@ def test_linearized_eigenvalues_equal_eq57(linearizers, scheme):
         roots = np.sort_complex(analysis.roots)
         reference = matched_roots(expected, 2)
         np.testing.assert_allclose(roots, reference, rtol=1e-8, atol=0)
-        # The structural pair is a defective double zero: tiny, not a root.
-        assert np.all(np.abs(analysis.structural) < 1e-5)
+        # The structural pair, deflated on N(G) x N(G): a defective double zero
+        # (±√(round-off) numerically), kept apart from the roots.
+        assert np.all(np.abs(analysis.structural) < 1e-6)
         checked += 1
     assert checked >= 50
 
@@ -89,6 +91,7 @@ def test_force_integrator_adds_only_structural_zeros():
     linearizer = ClosedLoopLinearizer(BuildClosedLoop("stable", gains=gains))
     q = np.radians([10.0, 60.0])
     analysis = linearizer.eigenanalysis(q)
-    assert linearizer.num_states == 6 and analysis.num_structural == 4
+    # One integrator per force-controlled direction (S⊥ has rank 1), free here.
+    assert linearizer.num_states == 5 and analysis.num_structural == 3
     expected = matched_roots(ah.eigenvalues(*q, CASE2_SELECTION, CASE2_KP, CASE2_KV, True), 2)
     np.testing.assert_allclose(np.sort_complex(analysis.roots), expected, rtol=1e-8)

@@ -9,6 +9,7 @@ from hybrid_drake.analysis import kinematic_stability_conditions, theorem_residu
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
 from hybrid_drake.mappings import (closed_loop_joint_mapping, null_space_projector, pseudoinverse,
                                    selected_pseudoinverse)
+from hybrid_drake.pseudoinverse import UNDAMPED
 from hybrid_drake.selection import complement, orthonormal_range, selection_matrix, validate_projection
 
 SEED = 1991
@@ -81,7 +82,7 @@ def test_selected_pseudoinverse_equals_pinv_of_SJ():
     for m, n, rank in [(2, 2, 1), (3, 3, 2), (6, 7, 3), (6, 6, 5)]:
         S = random_projection(rng, m, rank)
         J = rng.normal(size=(m, n))
-        np.testing.assert_allclose(selected_pseudoinverse(J, S), np.linalg.pinv(S @ J), atol=1e-10)
+        np.testing.assert_allclose(selected_pseudoinverse(J, S, UNDAMPED), np.linalg.pinv(S @ J), atol=1e-10)
 
 
 def test_theorems_and_projection_identities():
