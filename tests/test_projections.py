@@ -144,11 +144,11 @@ def test_conditions_met_by_pseudoinverse_and_violated_where_original_is_unstable
     for theta1, theta2 in zip(rng.uniform(-np.pi, np.pi, 80), rng.uniform(np.radians(5), np.radians(175), 80)):
         J = ah.jacobian(theta1, theta2)
         stable = kinematic_stability_conditions(
-            closed_loop_joint_mapping("selected_pseudoinverse", J, CASE2_SELECTION), J, CASE2_SELECTION)
+            closed_loop_joint_mapping("selected_pseudoinverse", J, CASE2_SELECTION, UNDAMPED), J, CASE2_SELECTION)
         assert stable.satisfied
         assert stable.condition_II_gain == pytest.approx(1.0)   # a projection: norm one
         original = kinematic_stability_conditions(
-            closed_loop_joint_mapping("zhang_paul", J, CASE2_SELECTION), J, CASE2_SELECTION)
+            closed_loop_joint_mapping("zhang_paul", J, CASE2_SELECTION, UNDAMPED), J, CASE2_SELECTION)
         if np.max(ah.eigenvalues(theta1, theta2, CASE2_SELECTION, CASE2_KP, CASE2_KV).real) > 1e-9:
             assert not original.satisfied   # sufficiency: unstable ⇒ a condition fails
             violated_when_unstable += 1
