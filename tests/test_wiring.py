@@ -11,11 +11,12 @@ KIN, LAW_P, LAW_F = "forward_kinematics", "position_control_law", "force_control
 FORCE_PATH_FIGURE_1 = {
     (KIN, "task_state", "force_error", "task_state"),
     ("force_error", "force_signal", "S_perp", "cartesian_signal"),
-    ("S_perp", "selected_cartesian_signal", "J_transpose", "signal"),
+    ("S_perp", "selected_cartesian_signal", LAW_F, "force_signal"),
+    (LAW_F, "force_command", "J_transpose", "signal"),
     (KIN, "jacobian", "J_transpose", "jacobian"),
-    ("J_transpose", "joint_signal", LAW_F, "selected_joint_force_signal"),
+    ("J_transpose", "joint_signal", "torque_sum", "u1"),
 }
-TORQUES = {(LAW_P, "torque", "torque_sum", "u0"), (LAW_F, "torque", "torque_sum", "u1")}
+TORQUES = {(LAW_P, "torque", "torque_sum", "u0")}
 EXPECTED = {
     "craig-raibert": {
         (KIN, "task_state", "position_error", "measured"),
@@ -37,11 +38,12 @@ EXPECTED = {
         (KIN, "jacobian", "position_null_space", "jacobian"),
         ("position_null_space", "joint_signal", LAW_P, "null_space_term"),
         (KIN, "task_state", "force_error", "task_state"),
-        ("force_error", "force_signal", "S_perp_J_transpose", "signal"),
+        ("force_error", "force_signal", LAW_F, "force_signal"),
+        (LAW_F, "force_command", "S_perp_J_transpose", "signal"),
         (KIN, "jacobian", "S_perp_J_transpose", "jacobian"),
-        ("S_perp_J_transpose", "joint_signal", LAW_F, "selected_joint_force_signal"),
+        ("S_perp_J_transpose", "joint_signal", "torque_sum", "u1"),
         (KIN, "jacobian", "torque_null_space", "jacobian"),
-        ("torque_null_space", "joint_signal", LAW_F, "null_space_term"),
+        ("torque_null_space", "joint_signal", "torque_sum", "u2"),
     } | TORQUES,
     "stable": {
         (KIN, "task_state", "position_error", "measured"),
@@ -90,17 +92,27 @@ def test_every_block_converts_to_autodiff(controllers, scheme):
         assert converted.num_input_ports() == system.num_input_ports()
         for i in range(system.num_output_ports()):
             assert converted.get_output_port(i).size() == system.get_output_port(i).size()
-    converted = controllers[scheme].diagram.ToAutoDiffXd()
-    context = converted.CreateDefaultContext()
+    diagram = controllers[scheme].diagram
+    converted = diagram.ToAutoDiffXd()
+    context, context_ad = diagram.CreateDefaultContext(), converted.CreateDefaultContext()
     for i in range(converted.num_input_ports()):
-        port = converted.get_input_port(i)
-        port.FixValue(context, np.array([AutoDiffXd(0.1 * (k + 1)) for k in range(port.size())], dtype=object))
-    torque = converted.GetOutputPort("actuation").Eval(context)
-    assert torque.shape == (2,) and isinstance(torque[0], AutoDiffXd)
+        values = np.array([0.1 * (k + 1) + 0.05 * i for k in range(converted.get_input_port(i).size())])
+        diagram.get_input_port(i).FixValue(context, values)
+        converted.get_input_port(i).FixValue(context_ad, np.array([AutoDiffXd(v) for v in values], dtype=object))
+    torque_ad = converted.GetOutputPort("actuation").Eval(context_ad)
+    assert torque_ad.shape == (2,) and isinstance(torque_ad[0], AutoDiffXd)
+    np.testing.assert_allclose([t.value() for t in torque_ad], diagram.GetOutputPort("actuation").Eval(context),
+                               rtol=1e-12, atol=1e-12)
+
+
+def _fix(diagram, context, values):
+    for name, value in values.items():
+        diagram.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
 
 
 def test_controller_output_matches_hand_computation(arm_plant):
-    """Figure 3 at one state, every path active, against numpy."""
+    """Figure 3 at one state, every path active, against numpy: the force law
+    in the force-controlled direction (S⊥ = diag(1, 0): x), then (S⊥J)ᵀ."""
     gains_kp, gains_kv = np.array([2500.0, 400.0]), np.array([300.0, 30.0])
     controller = MakeHybridController(arm_plant, "generalized", CASE2_SELECTION,
                                       HybridGains(force_kf=0.7, force_kd=3.0))
@@ -109,19 +121,50 @@ def test_controller_output_matches_hand_computation(arm_plant):
     q, v = np.array([0.2, 1.1]), np.array([0.3, -0.4])
     x_d, xdot_d = np.array([0.5, 0.6]), np.array([0.01, 0.02])
     f_d, f = np.array([1.0, -2.0]), np.array([0.5, 0.5])
-    z_theta, z_tau = np.array([0.1, 0.2, 0.3, 0.4]), np.array([5.0, -3.0])
-    for name, value in {"estimated_state": np.concatenate([q, v]), "desired_task_state": np.concatenate([x_d, xdot_d]),
-                        "desired_force": f_d, "measured_force": f, "z_theta": z_theta, "z_tau": z_tau}.items():
-        diagram.GetInputPort(name).FixValue(context, value)
+    _fix(diagram, context, {"estimated_state": np.concatenate([q, v]), "desired_task_state": np.concatenate([x_d, xdot_d]),
+                            "desired_force": f_d, "measured_force": f, "z_theta": [0.1, 0.2, 0.3, 0.4],
+                            "z_tau": [5.0, -3.0]})
     J = ah.jacobian(*q)
     S = CASE2_SELECTION
     S_perp = np.eye(2) - S
     SJ_plus = np.linalg.pinv(S @ J)
-    N = np.eye(2) - np.linalg.pinv(J) @ J          # zero here: J is square and regular
-    theta_es = SJ_plus @ (x_d - ah.tip_position(*q)) + N @ z_theta[:2]
-    theta_dot_es = SJ_plus @ (xdot_d - J @ v) + N @ z_theta[2:]
+    theta_es = SJ_plus @ (x_d - ah.tip_position(*q))      # N = 0: J is square and regular
+    theta_dot_es = SJ_plus @ (xdot_d - J @ v)
     tau_position = gains_kp * theta_es + gains_kv * theta_dot_es
-    F = (S_perp @ J).T
-    tau_force = F @ f_d + 0.7 * (F @ (f_d - f) + N @ z_tau) + 3.0 * (F @ (-J @ v))
+    e = np.array([1.0, 0.0])
+    w = e * (e @ f_d + 0.7 * (e @ (f_d - f)) + 3.0 * (e @ (-J @ v)))
+    tau_force = (S_perp @ J).T @ w
     np.testing.assert_allclose(diagram.GetOutputPort("actuation").Eval(context), tau_position + tau_force,
                                rtol=1e-10, atol=1e-10)
+
+
+def test_null_space_terms_of_a_redundant_task(arm_plant):
+    """A one-axis task (x only) makes the two-link arm redundant, so
+    N = I − J⁺J ≠ 0: z_θ enters the position law through N (Eq. 35) and z_τ
+    the torque sum through N, unintegrated (Eq. 36)."""
+    kp, kv = np.array([2500.0, 400.0]), np.array([300.0, 30.0])
+    controller = MakeHybridController(arm_plant, "generalized", [[1.0]], HybridGains(kp=kp, kv=kv),
+                                      task_axes=("x",), time_step=0.01)
+    diagram = controller.diagram
+    context = diagram.CreateDefaultContext()
+    q, v = np.array([0.2, 1.1]), np.array([0.3, -0.4])
+    z_theta, z_tau = np.array([0.1, -0.2, 0.3, 0.4]), np.array([5.0, -3.0])
+    x_d = np.array([0.5, 0.01])
+    _fix(diagram, context, {"estimated_state": np.concatenate([q, v]), "desired_task_state": x_d,
+                            "desired_force": [0.0], "measured_force": [0.0], "z_theta": z_theta, "z_tau": z_tau})
+    J = ah.jacobian(*q)[:1]
+    J_plus = np.linalg.pinv(J)
+    N = np.eye(2) - J_plus @ J
+    assert np.linalg.norm(N) > 0.5
+    theta_es = J_plus @ (x_d[:1] - ah.tip_position(*q)[:1]) + N @ z_theta[:2]
+    theta_dot_es = J_plus @ (x_d[1:] - J @ v) + N @ z_theta[2:]
+    expected = kp * theta_es + kv * theta_dot_es + N @ z_tau
+    np.testing.assert_allclose(diagram.GetOutputPort("actuation").Eval(context), expected, rtol=1e-10, atol=1e-10)
+    # The null-space terms move no task coordinate: J N z = 0.
+    np.testing.assert_allclose(J @ (N @ z_tau), 0.0, atol=1e-12)
+    # z_τ is added after the law, not integrated: the torque does not ramp.
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(diagram, context)
+    simulator.AdvanceTo(0.5)
+    np.testing.assert_allclose(diagram.GetOutputPort("actuation").Eval(context), expected, rtol=1e-10, atol=1e-10)
