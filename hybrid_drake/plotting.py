@@ -1,4 +1,11 @@
-"""Plots: root loci (the paper's Figures 5 and 6) and task time histories."""
+"""Plots: root loci (the paper's Figures 5 and 6, continuous or discrete)
+and task time histories.
+
+Every scheme has one style in every panel and figure (``scheme_style``):
+``stable`` is a wide solid line and ``generalized`` a dashed one drawn on
+top of it, so that the two stay visible where their curves coincide (in
+free space, with z = 0, they are the same loop).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +17,25 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import Normalize  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+SCHEME_STYLES = {
+    "craig-raibert": {"color": "tab:red", "ls": "-", "lw": 1.3, "zorder": 3},
+    "zhang-paul": {"color": "tab:orange", "ls": "-", "lw": 1.3, "zorder": 3},
+    "stable": {"color": "tab:blue", "ls": "-", "lw": 3.0, "zorder": 2},
+    "generalized": {"color": "tab:green", "ls": "--", "lw": 1.4, "zorder": 4},
+}
+_OTHER_STYLE = {"color": "0.35", "ls": "-", "lw": 1.2, "zorder": 3}
+UNSTABLE_COLOUR = "tab:red"
+UNSTABLE_ALPHA = 0.08
+FORCE_AXIS_FACTOR = 3.0      # the force axis shows up to this many times f_d
+MAX_MARKED_SAMPLES = 30      # sweeps this short get a marker per sample
+
+
+def scheme_style(scheme: str) -> dict:
+    """Line colour, style, width and z-order of ``scheme`` in every plot."""
+    return dict(SCHEME_STYLES.get(scheme, _OTHER_STYLE))
 
 
 def _save(figure, path) -> Path:
@@ -21,65 +47,226 @@ def _save(figure, path) -> Path:
     return path
 
 
-def plot_root_locus(locus, parameter_deg: Sequence[float], path, title: str,
-                    parameter_name: str = "θ2 (deg)") -> Path:
-    """Root locus (roots coloured by the swept parameter, structural zeros as
-    grey crosses) beside the largest real part against the parameter."""
-    parameter_deg = np.asarray(parameter_deg, dtype=float)
-    figure, (ax_locus, ax_max) = plt.subplots(1, 2, figsize=(11, 4.5), gridspec_kw={"width_ratios": [1.4, 1]})
-    roots = [a.roots for a in locus.analyses]
-    colours = np.concatenate([np.full(r.size, p) for r, p in zip(roots, parameter_deg)])
-    points = np.concatenate(roots)
-    scatter = ax_locus.scatter(points.real, points.imag, c=colours, cmap="viridis", s=9)
-    structural = np.concatenate([a.structural for a in locus.analyses])
-    if structural.size:
-        ax_locus.scatter(structural.real, structural.imag, marker="x", color="0.6", s=14,
-                         label="structural zeros")
-        ax_locus.legend(loc="lower left", fontsize=8)
-    ax_locus.axvline(0.0, color="k", lw=0.8)
-    right = max(points.real.max(), 1.0) * 1.1
-    ax_locus.axvspan(0.0, right, color="tab:red", alpha=0.08)
-    ax_locus.set_xlim(min(points.real.min() * 1.05, -1.0), right)
-    ax_locus.set_xlabel("Re λ (1/s)")
-    ax_locus.set_ylabel("Im λ (1/s)")
-    ax_locus.set_title(title, fontsize=10)
-    figure.colorbar(scatter, ax=ax_locus, label=parameter_name)
-    ax_max.plot(parameter_deg, locus.max_real_parts, color="tab:blue")
-    ax_max.axhline(0.0, color="k", lw=0.8)
-    ax_max.set_xlabel(parameter_name)
-    ax_max.set_ylabel("largest Re λ (1/s)")
-    ax_max.set_title("largest real part (structural zeros excluded)", fontsize=10)
-    ax_max.grid(alpha=0.3)
+# Root loci.
+
+def plot_root_locus(locus, parameter: Sequence[float], path, title: str,
+                    parameter_name: str = "θ2 (deg)", onset: float | None = None) -> Path:
+    """Root locus beside its worst root against the swept parameter.
+
+    ``locus``: anything with ``analyses`` (``Eigenanalysis`` per sample) and
+    ``scheme``.  Continuous analyses: the s plane, the right half plane
+    shaded unstable, and the largest Re λ against the parameter.  Discrete
+    ones: the z plane with the unit circle, outside it shaded unstable, and
+    the largest |z| against the parameter with a line at 1.  Roots are
+    coloured by the parameter; a sweep over both signs (θ2 from −90° to 90°)
+    is coloured by its magnitude, negative values as rings and positive ones
+    as dots inside them, so that mirror-image configurations (which have the
+    same roots) both show.  Structural roots are grey crosses.  ``onset``: a
+    parameter value where the loop turns unstable, marked in both panels.
+    """
+    parameter = np.asarray(parameter, dtype=float)
+    analyses = list(locus.analyses)
+    discrete = bool(analyses) and bool(analyses[0].discrete)
+    scheme = getattr(locus, "scheme", "")
+    figure, (ax_roots, ax_worst) = plt.subplots(1, 2, figsize=(11.5, 4.8), gridspec_kw={"width_ratios": [1.4, 1]})
+    points = _draw_roots(figure, ax_roots, analyses, parameter, parameter_name)
+    if discrete:
+        _z_plane(ax_roots, points)
+    else:
+        _s_plane(ax_roots, points)
+    worst = np.array([a.max_abs_z if discrete else a.max_real_part for a in analyses])
+    _draw_worst(ax_worst, parameter, worst, discrete, parameter_name, scheme)
+    if onset is not None:
+        _mark_onset(ax_roots, ax_worst, analyses, parameter, onset, parameter_name)
+    ax_roots.set_title(title, fontsize=10)
+    ax_roots.legend(loc="lower left", fontsize=7, framealpha=0.9)
     return _save(figure, path)
 
+
+def _draw_roots(figure, ax, analyses, parameter, parameter_name) -> np.ndarray:
+    """Scatters the roots coloured by the parameter; returns them all."""
+    roots = [np.asarray(a.roots, dtype=complex) for a in analyses]
+    points = np.concatenate(roots) if roots else np.zeros(0, dtype=complex)
+    values = np.concatenate([np.full(r.size, p) for r, p in zip(roots, parameter)]) if roots else np.zeros(0)
+    name = parameter_name.split(" (")[0]
+    if np.unique(parameter).size <= 1:         # one sample: no colour scale to read
+        label = f"roots, {name} = {parameter[0]:g}" if parameter.size else "roots"
+        ax.scatter(points.real, points.imag, s=22, color="tab:blue", zorder=3, label=label)
+    elif parameter.min() < 0 < parameter.max():
+        norm = Normalize(0.0, float(np.max(np.abs(parameter))))
+        cmap = plt.get_cmap("viridis")
+        negative = values < 0
+        ax.scatter(points.real[negative], points.imag[negative], s=30, facecolors="none",
+                   edgecolors=cmap(norm(-values[negative])), linewidths=0.9, zorder=3, label=f"{name} < 0 (rings)")
+        ax.scatter(points.real[~negative], points.imag[~negative], s=5, c=cmap(norm(values[~negative])),
+                   zorder=4, label=f"{name} ≥ 0 (dots)")
+        unit = parameter_name[len(name):]
+        figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=f"|{name}|{unit}")
+    else:
+        scatter = ax.scatter(points.real, points.imag, c=values, cmap="viridis", s=7, alpha=0.85, zorder=3,
+                             label="roots")
+        figure.colorbar(scatter, ax=ax, label=parameter_name)
+    structural = np.concatenate([np.asarray(a.structural, dtype=complex) for a in analyses]) if analyses else []
+    if len(structural):
+        ax.scatter(np.real(structural), np.imag(structural), marker="x", color="0.55", s=16, zorder=2,
+                   label="structural roots")
+    return points
+
+
+def _s_plane(ax, points) -> None:
+    real = points.real if points.size else np.zeros(1)
+    right = max(real.max(), 1.0) * 1.1
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.axvspan(0.0, right, color=UNSTABLE_COLOUR, alpha=UNSTABLE_ALPHA, label="unstable: Re λ > 0")
+    ax.set_xlim(min(real.min() * 1.05, -1.0), right)
+    ax.text(0.98, 0.97, "unstable\n(Re λ > 0)", transform=ax.transAxes, ha="right", va="top",
+            color=UNSTABLE_COLOUR, fontsize=8)
+    ax.set_xlabel("Re λ (1/s)")
+    ax.set_ylabel("Im λ (1/s)")
+
+
+def _z_plane(ax, points) -> None:
+    """Unit circle; everything outside it shaded unstable.  The view spans
+    the roots and z = 1 (where the roots of a fast-sampled loop crowd)."""
+    ax.set_facecolor((*matplotlib.colors.to_rgb(UNSTABLE_COLOUR), UNSTABLE_ALPHA))
+    ax.add_patch(Circle((0.0, 0.0), 1.0, facecolor="white", edgecolor="k", lw=0.9, zorder=1))
+    ax.plot([], [], color="k", lw=0.9, label="unit circle |z| = 1")
+    ax.fill([], [], color=UNSTABLE_COLOUR, alpha=2 * UNSTABLE_ALPHA, label="unstable: |z| > 1 (outside)")
+    span = np.concatenate([points, [1.0 + 0j]]) if points.size else np.array([1.0 + 0j, -1.0 + 0j])
+    low, high = span.real.min(), span.real.max()
+    margin = max(0.1 * max(high - low, np.ptp(span.imag), 1e-3), 5e-3)
+    ax.set_xlim(low - margin, max(high, 1.0) + 2 * margin)
+    top = max(np.abs(span.imag).max(), margin) + margin
+    ax.set_ylim(-top, top)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.text(0.98, 0.97, "unstable\n(|z| > 1)", transform=ax.transAxes, ha="right", va="top",
+            color=UNSTABLE_COLOUR, fontsize=8, zorder=5)
+    ax.ticklabel_format(useOffset=False)
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+
+
+def _draw_worst(ax, parameter, worst, discrete: bool, parameter_name: str, scheme: str) -> None:
+    """The worst root against the parameter, with the stability boundary."""
+    style = scheme_style(scheme)
+    marker = "o" if parameter.size <= MAX_MARKED_SAMPLES else None
+    ax.plot(parameter, worst, color=style["color"], lw=1.3, marker=marker, ms=4, label=scheme or None)
+    boundary = 1.0 if discrete else 0.0
+    ax.axhline(boundary, color="k", lw=0.8, label="|z| = 1" if discrete else "Re λ = 0")
+    finite = worst[np.isfinite(worst)]
+    if finite.size:
+        low, high = min(finite.min(), boundary), max(finite.max(), boundary)
+        pad = 0.08 * (high - low) if high > low else (1e-3 if discrete else 1.0)
+        ax.set_ylim(low - pad, high + pad)
+        ax.axhspan(boundary, high + pad, color=UNSTABLE_COLOUR, alpha=UNSTABLE_ALPHA, label="unstable")
+    if parameter.size == 1 and finite.size:      # one sample: say its value
+        ax.annotate(f"{worst[0]:.6g}", (parameter[0], worst[0]), textcoords="offset points", xytext=(8, 6),
+                    fontsize=8)
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.set_xlabel(parameter_name)
+    ax.set_ylabel("largest |z|" if discrete else "largest Re λ (1/s)")
+    ax.set_title(f"largest {'|z|' if discrete else 'real part'} (structural roots excluded)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+
+
+def _mark_onset(ax_roots, ax_worst, analyses, parameter, onset: float, parameter_name: str) -> None:
+    """A vertical line at the onset in the right panel; in the root locus,
+    where the worst root crosses the boundary (interpolated between the two
+    samples around the onset)."""
+    name = parameter_name.split(" (")[0]
+    unit = "°" if "deg" in parameter_name else ""
+    label = f"turns unstable at {name} = {onset:.2f}{unit}"
+    ax_worst.axvline(onset, color=UNSTABLE_COLOUR, ls=":", lw=1.2, label=label)
+    ax_worst.legend(fontsize=7, loc="best")
+    order = np.argsort(parameter)
+    p = parameter[order]
+    k = int(np.searchsorted(p, onset))
+    if not 0 < k < p.size:
+        return
+    before, after = analyses[order[k - 1]], analyses[order[k]]
+    r0 = before.roots[np.argmax(np.asarray(before.s_plane_roots).real)]
+    r1 = after.roots[np.argmax(np.asarray(after.s_plane_roots).real)]
+    w = (onset - p[k - 1]) / (p[k] - p[k - 1])
+    crossing = r0 + w * (r1 - r0)
+    ax_roots.scatter([crossing.real] * 2, [crossing.imag, -crossing.imag], s=70, marker="*",
+                     color=UNSTABLE_COLOUR, edgecolors="k", linewidths=0.5, zorder=6, label=label)
+
+
+# Task time histories.
 
 def plot_task_results(results, path, title: str) -> Path:
-    """Normal force, tangential position and joint angles against time, one
-    line per scheme (the schemes side by side on the same task)."""
-    figure, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True)
+    """Normal force, tangential position and each joint angle against time,
+    one line per scheme in its own style (``scheme_style``).  The force
+    axis shows up to FORCE_AXIS_FACTOR · f_d; a run that goes beyond it is
+    marked at the edge with its peak written in the panel.  Task events
+    (the wall taken away) are dotted lines, contact losses crosses."""
+    joints = results[0].joint_angles.shape[1] if results else 0
+    figure, axes = plt.subplots(2 + joints, 1, figsize=(9, 3.2 + 2.2 * joints), sharex=True)
+    force_ax, position_ax, joint_axes = axes[0], axes[1], axes[2:]
     for r in results:
+        style = scheme_style(r.scheme)
         label = r.scheme + (" (diverged)" if r.diverged else "")
-        axes[0].plot(r.time, r.normal_force, label=label, lw=1.1)
-        axes[1].plot(r.time, 1e3 * r.tangential_position, label=label, lw=1.1)
-        for j in range(r.joint_angles.shape[1]):
-            axes[2].plot(r.time, np.degrees(r.joint_angles[:, j]), lw=1.0,
-                         label=f"{r.scheme} θ{j + 1}")
+        force_ax.plot(r.time, r.normal_force, label=label, **style)
+        position_ax.plot(r.time, 1e3 * r.tangential_position, **style)
+        for j, ax in enumerate(joint_axes):
+            ax.plot(r.time, np.degrees(r.joint_angles[:, j]), **style)
     if results:
         r = results[0]
-        axes[0].axhline(r.force, color="k", ls="--", lw=0.8, label="f_d")
-        axes[1].plot(r.time, 1e3 * r.desired_tangential_position, "k--", lw=0.8, label="desired")
-        for event in r.events:
-            for ax in axes:
-                ax.axvline(event["time"], color="0.5", ls=":", lw=0.8)
-    force_limit = 3 * max(r.force for r in results) if results else None
-    if force_limit:
-        axes[0].set_ylim(-0.1 * force_limit, force_limit)
-    axes[0].set_ylabel("normal force (N)")
-    axes[1].set_ylabel("tangential position (mm)")
-    axes[2].set_ylabel("joint angle (deg)")
-    axes[2].set_xlabel("time (s)")
-    axes[0].set_title(title, fontsize=10)
+        force_ax.axhline(r.force, color="k", ls="--", lw=0.8, label="f_d")
+        position_ax.plot(r.time, 1e3 * r.desired_tangential_position, "k--", lw=0.8, label="desired")
+        _draw_events(axes, results)
+        _draw_contact_losses(force_ax, results)
+        _limit_force_axis(force_ax, results)
+    force_ax.set_ylabel("normal force (N)")
+    position_ax.set_ylabel("tangential position (mm)")
+    for j, ax in enumerate(joint_axes):
+        ax.set_ylabel(f"θ{j + 1} (deg)")
+    axes[-1].set_xlabel("time (s)")
+    force_ax.set_title(title, fontsize=10)
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best", ncol=2)
+    force_ax.legend(fontsize=7, loc="upper right", ncol=2, framealpha=0.9)
+    position_ax.legend(fontsize=7, loc="best")
     return _save(figure, path)
+
+
+def _draw_events(axes, results) -> None:
+    """A dotted line per task event in every panel, labelled in the first."""
+    events = sorted({(float(e["time"]), str(e["event"])) for r in results for e in r.events})
+    for time, name in events:
+        for i, ax in enumerate(axes):
+            ax.axvline(time, color="0.4", ls=":", lw=1.0, label=f"{name} ({time:g} s)" if i == 0 else None)
+
+
+def _draw_contact_losses(ax, results) -> None:
+    for r in results:
+        if r.contact_lost is not None:
+            ax.plot([r.contact_lost], [0.0], marker="X", ms=8, ls="none", color=scheme_style(r.scheme)["color"],
+                    markeredgecolor="k", markeredgewidth=0.5, zorder=6,
+                    label=f"{r.scheme}: contact lost{', back' if r.contact_regained else ''}")
+
+
+def _limit_force_axis(ax, results) -> None:
+    """Shows up to FORCE_AXIS_FACTOR · f_d; says so, and marks and writes
+    each clipped run's peak, where a run goes beyond it."""
+    top = FORCE_AXIS_FACTOR * max(r.force for r in results)
+    bottom = -0.1 * top
+    ax.set_ylim(bottom, top)
+    notes = []
+    for r in results:
+        force = np.asarray(r.normal_force, dtype=float)
+        if not force.size:
+            continue
+        k = int(np.nanargmax(np.abs(force))) if np.isfinite(force).any() else 0
+        peak = force[k]
+        if bottom <= peak <= top:
+            continue
+        edge = top if peak > top else bottom
+        ax.plot([r.time[k]], [edge], marker="^" if peak > top else "v", ms=8, ls="none", clip_on=False,
+                color=scheme_style(r.scheme)["color"], zorder=7)
+        notes.append(f"{r.scheme}: {peak:.4g} N at {r.time[k]:.3g} s")
+    if notes:
+        ax.text(0.01, 0.97, f"axis clipped to {bottom:g}…{top:g} N; peaks beyond it (▲):\n" + "\n".join(notes),
+                transform=ax.transAxes, ha="left", va="top", fontsize=7,
+                bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"})

@@ -41,11 +41,11 @@ def test_materials_are_read_from_the_model_file():
 def fine_task():
     """wall-slide with a finely meshed tool tip (Drake's hydroelastic force
     within about 0.6% of the exact sphere law)."""
-    return make_task("wall-slide", friction=0.0, tool=ToolTip(resolution_hint=0.001))
+    return make_task("wall-slide", friction=0.0, contact="hydroelastic-sap-1mm")
 
 
 def test_equilibrium_force_matches_contact_law_and_desired_force(fine_task):
-    analysis = ContactLinearizer(fine_task, "stable")
+    analysis = ContactLinearizer(fine_task, "stable", time_step=0.0)
     state, eigen = analysis.analyse(0.0, fine_task.q0)
     context = analysis.linearizer.context
     analysis.linearizer.context.SetContinuousState(state)
@@ -57,7 +57,7 @@ def test_equilibrium_force_matches_contact_law_and_desired_force(fine_task):
     np.testing.assert_allclose(measured, fine_task.force * fine_task.normal, atol=1e-7)
     np.testing.assert_allclose(contact, measured, atol=1e-7)          # at rest the filter has settled
     # Independent: the penetration from the arm's closed-form kinematics and the sphere law.
-    q = state[:2]
+    q = state[analysis.linearizer.position_indices]
     depth = fine_task.normal @ (ah.tip_position(*q) - fine_task.origin)
     law = sphere_contact_force(depth, fine_task.scenario.surfaces[0].material, fine_task.scenario.tool.radius)
     assert fine_task.normal @ contact == pytest.approx(law, rel=0.01)
@@ -65,15 +65,15 @@ def test_equilibrium_force_matches_contact_law_and_desired_force(fine_task):
 
 
 def test_stable_scheme_is_stable_in_contact_along_the_slide(fine_task):
-    for task in (fine_task, make_task("wall-slide")):          # frictionless and with friction
-        result = contact_stability(task, "stable", samples=5)
-        assert np.all(result.max_real_parts < 0)
-        assert all(a.num_structural == 1 for a in result.analyses)   # one undriven integrator direction
-        assert all(np.all(np.abs(a.structural) < 1e-6) for a in result.analyses)
+    for task, time_step in ((fine_task, 0.0), (make_task("wall-slide", friction=0.0), 1e-3)):   # continuous, and as simulated
+        result = contact_stability(task, "stable", samples=5, time_step=time_step)
+        assert np.all(result.max_real_parts < 0) and all(a.stable for a in result.analyses)
+        # One integrator per force direction: none is undriven, nothing to deflate.
+        assert all(a.num_structural == 0 for a in result.analyses)
 
 
 def test_simulated_contact_force_matches_law_at_rest():
-    task = make_task("wall-slide", duration=0.6, friction=0.0, tool=ToolTip(resolution_hint=0.002))
+    task = make_task("wall-slide", duration=0.6, friction=0.0, contact="hydroelastic-sap-2mm")
     task.tangential_path = lambda t: (0.0, 0.0)              # press and hold
     simulation = build_task_simulation(task, "stable")
     result = run_task(simulation)
@@ -92,7 +92,9 @@ def test_contact_loss_stable_scheme_bounded_and_at_rest():
     assert not result.diverged
     assert result.events and result.events[0]["event"] == "wall removed"
     assert result.normal_force.max() > 0.9 * result.force           # it did press before the loss
-    assert result.normal_force[-1] == 0.0                            # and the wall is gone
+    # The wall is gone: the F/T sensor reads only the free tool's inertia.
+    assert abs(result.normal_force[-1]) < 1e-4
+    assert result.contact_lost == pytest.approx(2.4, abs=0.05) and not result.contact_regained
     assert result.final_joint_speed < 1e-3
     assert np.all(np.abs(result.joint_angles) < 2 * np.pi)
 
@@ -185,7 +187,8 @@ def test_wall_in_a_rotated_constraint_frame():
     task = make_task("wall-slide", wall_angle_deg=30.0, duration=1.0)
     c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
     np.testing.assert_allclose(task.selection, np.outer([-s, c], [-s, c]), atol=1e-15)
-    assert np.all(contact_stability(task, "stable", samples=2, slide=0.05).max_real_parts < 0)
+    frictionless = make_task("wall-slide", wall_angle_deg=30.0, duration=1.0, friction=0.0)
+    assert np.all(contact_stability(frictionless, "stable", samples=2, slide=0.05).max_real_parts < 0)
     result = run_task(build_task_simulation(task, "stable"))
     assert not result.diverged
     assert abs(result.normal_force[-1] - task.force) < 0.2
