@@ -46,7 +46,7 @@ import numpy as np
 import pytest
 
 from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.scenarios import ToolTip
+from hybrid_drake.scenarios import TOOL_MASS
 from hybrid_drake.stability import ContactLinearizer, contact_stability
 from hybrid_drake.tasks import TASK_GAINS, make_task
 
@@ -139,6 +139,9 @@ class ContactLoopModel:
         self.Kp, self.Kv = np.diag(TASK_GAINS.kp), np.diag(TASK_GAINS.kv)
         self.kf, self.ki, self.kd = TASK_GAINS.force_kf, TASK_GAINS.force_ki, TASK_GAINS.force_kd
         self.f_d = task.force * task.normal
+        self.e = self.n if np.max(self.n) >= -np.min(self.n) else -self.n    # the law's force direction E⊥
+        self.m_tool = TOOL_MASS
+        self.I_tool = 0.4 * TOOL_MASS * self.r ** 2                   # solid sphere about its centre
         self.scheme = scheme
         self.depth = penetration(task.force, self.E, self.h, self.r)
 
@@ -148,9 +151,14 @@ class ContactLoopModel:
         return x_d, inverse_kinematics(x_d)
 
     def start(self, s):
-        """Tip pressed to the depth where F = f_d, at rest, f_m = f_d, z = 0."""
+        """Tip pressed to the depth where F = f_d, at rest, f_m = f_d, ξ = 0."""
         x_d, _ = self.references(s)
-        return np.concatenate([inverse_kinematics(x_d + self.depth * self.n), np.zeros(4), self.f_d])
+        return np.concatenate([inverse_kinematics(x_d + self.depth * self.n), np.zeros(3), self.f_d])
+
+    def mass_matrix(self, q):
+        """Eq. 60 plus the tool: a sphere of mass m at the tip, on link 2."""
+        J = ah.jacobian(*q)
+        return ah.mass_matrix(q[1]) + self.m_tool * J.T @ J + self.I_tool * np.ones((2, 2))
 
     def selected_pseudoinverse(self, J):
         """(SJ)⁺ = (t tᵀJ)⁺ = Jᵀt tᵀ/‖Jᵀt‖² (a rank-one SJ)."""
@@ -161,7 +169,7 @@ class ContactLoopModel:
         return np.linalg.solve(J, self.S @ J)
 
     def derivatives(self, X, s):
-        q, v, z, f_m = X[0:2], X[2:4], X[4:6], X[6:8]
+        q, v, xi, f_m = X[0:2], X[2:4], X[4], X[5:7]
         x_d, q_d = self.references(s)
         J = ah.jacobian(*q)
         x, xdot = ah.tip_position(*q), J @ v
@@ -172,15 +180,19 @@ class ContactLoopModel:
         else:
             G = self.zhang_paul_mapping(J)
             tau = self.Kp @ G @ (q_d - q) + self.Kv @ G @ (np.zeros(2) - v)
-        JF = (self.S_perp @ J).T
-        tau = tau + JF @ self.f_d + self.kf * JF @ (self.f_d - f_m) + self.ki * z + self.kd * JF @ (-xdot)
-        qddot = np.linalg.solve(ah.mass_matrix(q[1]), tau - J.T @ f_wall)
-        return np.concatenate([v, qddot, JF @ (self.f_d - f_m), (f_wall - f_m) / self.tau_s])
+        e = self.e
+        w = e * (e @ self.f_d + self.kf * (e @ (self.f_d - f_m)) + self.ki * xi + self.kd * (e @ (-xdot)))
+        tau = tau + (self.S_perp @ J).T @ w
+        qddot = np.linalg.solve(self.mass_matrix(q), tau - J.T @ f_wall)
+        # The wrist F/T sensor reads the force on the wall plus the tool's m a
+        # (a = J q̈ at rest, to first order).
+        sensed = f_wall + self.m_tool * (J @ qddot)
+        return np.concatenate([v, qddot, [e @ (self.f_d - f_m)], (sensed - f_m) / self.tau_s])
 
     def finite_difference_matrix(self, X, s, step=1e-6):
-        A = np.zeros((8, 8))
-        for i in range(8):
-            e = np.zeros(8)
+        A = np.zeros((7, 7))
+        for i in range(7):
+            e = np.zeros(7)
             e[i] = step * max(1.0, abs(X[i]))
             A[:, i] = (self.derivatives(X + e, s) - self.derivatives(X - e, s)) / (2.0 * e[i])
         return A
@@ -200,12 +212,12 @@ class ContactLoopModel:
     def linear_matrix(self, X, s):
         """Closed-form A at an equilibrium X: the arm on a linear spring of
         stiffness k = k(d), with the control laws linearized."""
-        q, f_m = X[0:2], X[6:8]
+        q, xi, f_m = X[0:2], X[4], X[5:7]
         x_d, q_d = self.references(s)
         J, dJ = ah.jacobian(*q), jacobian_derivatives(q)
         d = self.n @ (ah.tip_position(*q) - self.origin)
         F, k = contact_force(d, self.E, self.h, self.r), contact_stiffness(d, self.E, self.h, self.r)
-        M_inv = np.linalg.inv(ah.mass_matrix(q[1]))
+        M_inv = np.linalg.inv(self.mass_matrix(q))
         n, S_perp = self.n, self.S_perp
         if self.scheme == "stable":
             # τ_p = Kp P(θ)(x_d − x(θ)) + Kv P(θ)(−J θ̇), P = (SJ)⁺ = w tᵀ/(wᵀw), w = Jᵀt.
@@ -223,25 +235,27 @@ class ContactLoopModel:
             dG = [np.linalg.solve(J, -dJj @ G + self.S @ dJj) for dJj in dJ]
             d_position = self.Kp @ (np.column_stack([dGj @ e_q for dGj in dG]) - G)
             d_velocity = -self.Kv @ G
-        # Force law and wall: Jᵀ S⊥[(1 + kf) f_d − kf f_m − kd J θ̇] + ki z − Jᵀ n F(d(θ)).
-        pushed = S_perp @ ((1.0 + self.kf) * self.f_d - self.kf * f_m) - n * F
+        # Force law and wall: Jᵀ[e(e·((1 + kf) f_d − kf f_m) + ki ξ − kd e·Jθ̇)] − Jᵀ n F(d(θ)).
+        e = self.e
+        pushed = e * (e @ ((1.0 + self.kf) * self.f_d - self.kf * f_m) + self.ki * xi) - n * F
         d_force = np.column_stack([dJj.T @ pushed for dJj in dJ]) - k * np.outer(J.T @ n, n @ J)
-        A = np.zeros((8, 8))
+        A = np.zeros((7, 7))
         A[0:2, 2:4] = np.eye(2)
         A[2:4, 0:2] = M_inv @ (d_position + d_force)
         A[2:4, 2:4] = M_inv @ (d_velocity - self.kd * J.T @ S_perp @ J)
-        A[2:4, 4:6] = M_inv * self.ki
-        A[2:4, 6:8] = -self.kf * M_inv @ J.T @ S_perp
-        A[4:6, 0:2] = np.column_stack([dJj.T @ S_perp @ (self.f_d - f_m) for dJj in dJ])
-        A[4:6, 6:8] = -J.T @ S_perp
-        A[6:8, 0:2] = k * np.outer(n, n @ J) / self.tau_s
-        A[6:8, 6:8] = -np.eye(2) / self.tau_s
+        A[2:4, 4] = M_inv @ J.T @ e * self.ki
+        A[2:4, 5:7] = -self.kf * M_inv @ J.T @ S_perp
+        A[4, 5:7] = -e
+        # Sensor: ḟ_m = (F n + m J q̈ − f_m)/τ_s, q̈ linear in the state (rows 2:4).
+        A[5:7, :] = self.m_tool * J @ A[2:4, :] / self.tau_s
+        A[5:7, 0:2] += k * np.outer(n, n @ J) / self.tau_s
+        A[5:7, 5:7] += -np.eye(2) / self.tau_s
         return A
 
 
 def without_structural_zero(eigenvalues):
-    """The roots: all but the one eigenvalue nearest the origin."""
-    return eigenvalues[np.argsort(np.abs(eigenvalues), kind="stable")[1:]]
+    """The roots: every eigenvalue (the loop has no structural zero in contact)."""
+    return eigenvalues
 
 
 def paired(model, drake):
@@ -260,7 +274,7 @@ def paired(model, drake):
 
 @pytest.fixture(scope="module")
 def task():
-    task = make_task("wall-slide", friction=0.0, tool=ToolTip(resolution_hint=MESH_RESOLUTION))
+    task = make_task("wall-slide", friction=0.0, contact=f"hydroelastic-sap-{MESH_RESOLUTION * 1e3:g}mm")
     wall = task.scenario.surfaces[0]
     wall.material = wall.material.replace(hunt_crossley_dissipation=0.0)
     assert wall.material.hunt_crossley_dissipation == 0.0 and wall.material.friction == 0.0
@@ -270,8 +284,8 @@ def task():
 @pytest.fixture(scope="module", params=SCHEMES)
 def comparison(request, task):
     scheme = request.param
-    drake = contact_stability(task, scheme, samples=SAMPLES)
-    linearizer = ContactLinearizer(task, scheme)
+    drake = contact_stability(task, scheme, samples=SAMPLES, time_step=0.0)
+    linearizer = ContactLinearizer(task, scheme, time_step=0.0)
     model = ContactLoopModel(task, scheme)
     samples = []
     for s, state, analysis in zip(drake.path_positions, drake.states, drake.analyses):
@@ -291,16 +305,17 @@ def comparison(request, task):
 # Tests.
 
 def test_drake_state_layout_is_joints_rates_integral_sensor(task):
-    """Drake's continuous state is [θ (2), θ̇ (2), z (2), f_m (2)]."""
-    linearizer = ContactLinearizer(task, "stable")
+    """Drake's continuous state is [θ (2), θ̇ (2), ξ (1: one force direction), f_m (2)]."""
+    linearizer = ContactLinearizer(task, "stable", time_step=0.0)
     loop = linearizer.loop
     context = loop.diagram.CreateDefaultContext()
     loop.plant.GetMyMutableContextFromRoot(context).SetContinuousState([1.0, 2.0, 3.0, 4.0])
     law = loop.controller.blocks["force_control_law"]
-    law.GetMyMutableContextFromRoot(context).SetContinuousState([5.0, 6.0])
-    loop.extras["force_sensor"].GetMyMutableContextFromRoot(context).SetContinuousState([7.0, 8.0])
-    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), np.arange(1.0, 9.0))
+    law.GetMyMutableContextFromRoot(context).SetContinuousState([5.0])
+    loop.extras["sensor_filter"].GetMyMutableContextFromRoot(context).SetContinuousState([6.0, 7.0])
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), np.arange(1.0, 8.0))
     assert loop.extras["force_sensor"].options.time_constant == task.scenario.sensor.time_constant
+    np.testing.assert_allclose(loop.extras["sensor_filter"].A(), -np.eye(2) / task.scenario.sensor.time_constant)
 
 
 def test_contact_law_formulas_against_a_numerical_cap_integral(task):
@@ -338,8 +353,8 @@ def test_model_linearization_equals_its_closed_form(comparison):
     model (arm + spring k(d) + control laws), block by block."""
     for sample in comparison["samples"]:
         A_fd, A = sample["A_fd"], sample["A_linear"]
-        for rows in (slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8)):
-            for cols in (slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8)):
+        for rows in (slice(0, 2), slice(2, 4), slice(4, 5), slice(5, 7)):
+            for cols in (slice(0, 2), slice(2, 4), slice(4, 5), slice(5, 7)):
                 scale = max(np.max(np.abs(A[rows, cols])), np.max(np.abs(A[rows])) * 1e-6, 1e-12)
                 np.testing.assert_allclose(A_fd[rows, cols], A[rows, cols], rtol=0,
                                            atol=LINEARIZATION_RTOL * scale, err_msg=f"s = {sample['s']}")
@@ -356,7 +371,7 @@ def test_equilibria_agree(comparison):
         x_d, _ = model.references(sample["s"])
         for Y in (X, state):
             np.testing.assert_allclose(Y[2:4], 0.0, atol=1e-9)
-            np.testing.assert_allclose(Y[6:8], model.f_d, atol=1e-8)
+            np.testing.assert_allclose(Y[5:7], model.f_d, atol=1e-8)
         tip_model, tip_drake = ah.tip_position(*X[:2]), ah.tip_position(*state[:2])
         assert abs(model.t @ (tip_drake - tip_model)) < TANGENTIAL_ATOL
         if comparison["scheme"] == "stable":
@@ -370,23 +385,21 @@ def test_equilibria_agree(comparison):
         assert depth_drake == pytest.approx(depth_model, rel=DEPTH_RTOL)
         assert contact_force(depth_drake, model.E, model.h, model.r) == pytest.approx(
             np.linalg.norm(model.f_d), rel=CONTACT_FORCE_RTOL)
-        # Drake's ∂ḟ_m/∂θ = k_Drake n (nᵀJ)/τ_s: its stiffness at f_d.
-        J_n = model.n @ ah.jacobian(*state[:2])
-        expected = contact_stiffness(depth_model, model.E, model.h, model.r) * np.outer(model.n, J_n) / model.tau_s
-        np.testing.assert_allclose(sample["drake_A"][6:8, 0:2], expected, rtol=0,
+        # Drake's ∂ḟ_m/∂θ = (k_Drake n (nᵀJ) + m J ∂q̈/∂θ)/τ_s: its stiffness at f_d.
+        J = ah.jacobian(*state[:2])
+        expected = (contact_stiffness(depth_model, model.E, model.h, model.r) * np.outer(model.n, model.n @ J)
+                    + model.m_tool * J @ sample["drake_A"][2:4, 0:2]) / model.tau_s
+        np.testing.assert_allclose(sample["drake_A"][5:7, 0:2], expected, rtol=0,
                                    atol=CONTACT_STIFFNESS_RTOL * np.max(np.abs(expected)))
 
 
 def test_eigenvalues_match_drake(comparison):
-    """Drake's in-contact eigenvalues = the model's, root by root, except the
-    one structural zero (the undriven integrator direction)."""
+    """Drake's in-contact eigenvalues = the model's, root by root (one
+    integrator per force direction: no structural zero)."""
     worst = 0.0
     for sample in comparison["samples"]:
         analysis, eigenvalues = sample["drake"], sample["eigenvalues"]
-        assert analysis.num_structural == 1
-        scale = np.max(np.abs(eigenvalues))
-        assert np.min(np.abs(eigenvalues)) < STRUCTURAL_RTOL * scale
-        assert np.max(np.abs(analysis.structural)) < STRUCTURAL_RTOL * scale
+        assert analysis.num_structural == 0
         drake_roots = analysis.roots
         model_roots = paired(without_structural_zero(eigenvalues), drake_roots)
         relative = np.abs(model_roots - drake_roots) / np.abs(drake_roots)
@@ -396,8 +409,7 @@ def test_eigenvalues_match_drake(comparison):
         # The closed-form linear model gives the same roots.
         linear_roots = paired(without_structural_zero(np.linalg.eigvals(sample["A_linear"])), drake_roots)
         assert np.all(np.abs(linear_roots - drake_roots) < EIGENVALUE_RTOL * np.abs(drake_roots))
-        # The tangential sensor channel is decoupled: −1/τ_s exactly.
-        assert np.min(np.abs(drake_roots + 1.0 / comparison["model"].tau_s)) < 1e-9 / comparison["model"].tau_s
+
     print(f"{comparison['scheme']}: max relative eigenvalue discrepancy {worst:.2e}")
 
 

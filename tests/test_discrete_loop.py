@@ -1,0 +1,82 @@
+"""The discrete loop that is simulated is the loop that is analysed."""
+
+import numpy as np
+import pytest
+
+from hybrid_drake import an_hollerbach as ah
+from hybrid_drake.analysis import ClosedLoopLinearizer
+from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, BuildClosedLoop
+from hybrid_drake.stability import ContactLinearizer, contact_stability
+from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+
+
+@pytest.mark.parametrize("scheme", ["stable", "zhang-paul"])
+def test_discrete_eigenvalues_approach_the_continuous_ones(scheme):
+    """ln(z)/H → λ as H → 0 (free space, Case 2 at θ2 = 75°), at first order
+    in H; both against the analytic Eq. 57."""
+    q = np.radians([0.0, 75.0])
+    exact = ah.eigenvalues(*q, CASE2_SELECTION, CASE2_KP, CASE2_KV, stable=scheme == "stable")
+    exact = np.sort_complex(exact[np.argsort(np.abs(exact))[2:]])
+    errors = []
+    for H in (1e-3, 1e-4):
+        analysis = ClosedLoopLinearizer(BuildClosedLoop(scheme, time_step=H)).eigenanalysis(q)
+        assert analysis.discrete and analysis.num_structural == 2
+        np.testing.assert_allclose(analysis.structural, 1.0, atol=1e-6)      # z = 1: s = 0
+        errors.append(np.max(np.abs(np.sort_complex(analysis.s_plane_roots) - exact) / np.abs(exact)))
+    assert errors[1] < 0.2 * errors[0] and errors[1] < 2e-3
+
+
+def test_a_perturbed_equilibrium_decays_at_the_rate_of_the_largest_z():
+    """Simulate the 1 ms loop from its in-contact equilibrium plus a small
+    push along the slowest mode: the mode's amplitude, read with its left
+    eigenvector off the simulated states, shrinks by |z| per step."""
+    task = make_task("wall-slide", friction=0.0, duration=1.0)
+    analysis = ContactLinearizer(task, "stable", time_step=1e-3)
+    linearizer = analysis.linearizer
+    inputs = analysis.references(0.0)
+    from hybrid_drake.analysis import solve_equilibrium
+
+    x_star = solve_equilibrium(linearizer, analysis.initial_guess(0.0, task.q0), inputs)
+    A = linearizer.state_matrix(x_star, inputs)
+    z, right = np.linalg.eig(A)
+    k = int(np.argmax(np.abs(z)))
+    left = np.linalg.inv(right)[k]
+    push = 1e-6 * np.real(right[:, k]) / np.max(np.abs(np.real(right[:, k])))
+    # The same loop, stepped by its own discrete update with the references held.
+    diagram, context = linearizer.diagram, linearizer.diagram.CreateDefaultContext()
+    for name, value in inputs.items():
+        diagram.GetInputPort(name).FixValue(context, value)
+    x = linearizer.full_state(x_star + push)
+    amplitudes = []
+    for step in range(400):
+        groups = context.get_discrete_state()
+        offset = 0
+        for i in range(groups.num_groups()):
+            size = groups.get_vector(i).size()
+            context.SetDiscreteState(i, x[offset:offset + size])
+            offset += size
+        amplitudes.append(abs(left @ (x[linearizer.kept] - x_star)))
+        values = diagram.EvalUniquePeriodicDiscreteUpdate(context)
+        x = np.concatenate([values.get_vector(i).CopyToVector() for i in range(values.num_groups())])
+    rate = (amplitudes[-1] / amplitudes[100]) ** (1.0 / (len(amplitudes) - 101))
+    assert np.log(rate) == pytest.approx(np.log(abs(z[k])), rel=0.05)
+    # And the simulator takes exactly that step: one simulated period.
+    simulation = build_task_simulation(task, "stable")
+    assert simulation.closed_loop.plant.time_step() == linearizer.time_step
+
+
+def test_the_schemes_that_lose_the_wall_are_unstable_where_they_lose_it():
+    """Zhang–Paul's J⁻¹SJ loses the wall in the 1 ms simulation; the 1 ms
+    analysis has |z| > 1 at the path position where it does, and the stable
+    scheme has |z| < 1 all along."""
+    task = make_task("wall-slide", friction=0.0, duration=2.5)
+    result = run_task(build_task_simulation(task, "zhang-paul"))
+    assert result.contact_lost is not None
+    lost_at = float(task.tangential_path(result.contact_lost)[0])
+    analysis = contact_stability(task, "zhang-paul", samples=2, slide=lost_at)   # s = 0 and s = lost_at
+    stability = contact_stability(task, "zhang-paul", samples=3, slide=task.slide)
+    assert analysis.max_abs_z[-1] > 1.0
+    assert np.all(stability.max_abs_z[-2:] > 1.0)
+    assert np.all(contact_stability(task, "stable", samples=3).max_abs_z < 1.0)
+    stable = run_task(build_task_simulation(task, "stable"))
+    assert stable.contact_lost is None and not stable.diverged
