@@ -85,41 +85,61 @@ def PositionControlLaw(kp, kv, null_space_input: bool = False, name: str = "posi
 APPROACH, CONTACT, LOST = 0, 1, 2
 
 
-def force_command(E, kf, ki, kd, f_d, f_e, xdot_e, integral, lost: bool = False):
+def force_law_matrices(E, kf, ki, kd) -> dict:
+    """The force law as matrices on u = [f_d; f_e; ẋ_e] (3m) and ξ (r):
+    w = W_u u + W_ξ ξ in contact, w = W_lost u after contact loss (only the
+    damping); [Eᵀf; Eᵀf_d] = C_contact u, ξ̇ = C_error u."""
+    Et = E.T
+    Z = np.zeros_like(Et)
+    return {
+        "W_u": E @ np.hstack([Et, kf[:, None] * Et, kd[:, None] * Et]),
+        "W_xi": E * ki[None, :],
+        "W_lost": E @ np.hstack([Z, Z, kd[:, None] * Et]),
+        "C_contact": np.vstack([np.hstack([Et, -Et, Z]), np.hstack([Et, Z, Z])]),
+        "C_error": np.hstack([Z, Et, Z]),
+    }
+
+
+def force_command(matrices: dict, u, integral, lost: bool = False):
     """w = E(Eᵀf_d + K_f Eᵀf_e + K_i ξ + K_d Eᵀẋ_e); after contact loss only
-    the damping E K_d Eᵀẋ_e."""
-    damping = kd * (E.T @ xdot_e)
+    the damping E K_d Eᵀẋ_e (``matrices`` from ``force_law_matrices``)."""
     if lost:
-        return E @ damping
-    return E @ (E.T @ f_d + kf * (E.T @ f_e) + ki * integral + damping)
+        return matrices["W_lost"] @ u
+    return matrices["W_u"] @ u + matrices["W_xi"] @ integral
 
 
-def in_contact(E, f_d, f_e, fraction: float) -> bool:
+def in_contact(matrices: dict, u, fraction: float) -> bool:
     """Contact is a measured force Eᵀf = Eᵀ(f_d − f_e) of at least
     ``fraction`` of the desired one (and not zero)."""
-    measured, desired = values_of(E.T @ (f_d - f_e)), values_of(E.T @ f_d)
-    measured2 = float(measured @ measured)
-    return measured2 > 0.0 and measured2 >= fraction * fraction * float(desired @ desired)
+    forces = matrices["C_contact"] @ (u if u.dtype != object else values_of(u))   # [Eᵀf; Eᵀf_d]
+    r = forces.size // 2
+    measured2, desired2 = float(forces[:r] @ forces[:r]), float(forces[r:] @ forces[r:])
+    return measured2 > 0.0 and measured2 >= fraction * fraction * desired2
 
 
-def force_law_step(E, ki, h: float, limit: float, fraction: float, loss_time: float,
-                   f_d, f_e, integral, mode: int, without: float):
+def force_law_step(matrices: dict, bound, h: float, fraction: float, loss_time: float,
+                   u, integral, mode: int, without: float):
     """One period of the discrete law: (ξ, mode, time without contact) after
-    it.  The integral grows by h Eᵀf_e only in contact, is reset once contact
-    is lost for ``loss_time`` (then the law stops pushing), and
-    |K_i ξ| ≤ ``limit`` (N) per direction (anti-windup)."""
-    touching = in_contact(E, f_d, f_e, fraction)
+    it.  The integral grows by h Eᵀf_e only in contact (the zero-order hold of
+    ξ̇ = Eᵀf_e), is reset once contact is lost for ``loss_time`` (then the law
+    stops pushing), and |ξ| ≤ ``bound`` (|K_i ξ| ≤ the integral limit, N) per
+    direction (anti-windup)."""
+    touching = in_contact(matrices, u, fraction)
     without = 0.0 if touching else without + h
     if touching:
         mode = CONTACT
     elif mode == CONTACT and without >= loss_time - 1e-12:
         mode = LOST
     if touching:
-        integral = integral + h * (E.T @ f_e)
+        integral = integral + h * (matrices["C_error"] @ u)
     elif mode == LOST:
         integral = 0.0 * integral
-    bound = limit / np.where(ki > 0, ki, 1.0)
-    return np.clip(integral, -bound, bound), mode, without
+    return np.minimum(np.maximum(integral, -bound), bound), mode, without
+
+
+def integral_bound(limit: float, ki) -> np.ndarray:
+    """|ξ| ≤ limit / K_i per direction (no bound where K_i = 0)."""
+    return np.where(ki > 0, limit / np.where(ki > 0, ki, 1.0), np.inf)
 
 
 @TemplateSystem.define("ForceControlLaw_", T_list=SCALAR_TYPES)
@@ -177,6 +197,8 @@ def ForceControlLaw_(T):
             if not self.integral_limit > 0:
                 raise ValueError(f"force integral limit must be > 0 N, got {integral_limit}")
             self._signal = self.DeclareVectorInputPort("force_signal", 3 * m)
+            self.matrices = force_law_matrices(self.E, self.kf, self.ki, self.kd)
+            self._bound = integral_bound(self.integral_limit, self.ki)
             self.has_integral = bool(np.any(self.ki != 0.0)) and r > 0
             self.discrete = self.time_step > 0.0
             self.has_modes = self.discrete and self.contact_fraction > 0.0
@@ -196,11 +218,6 @@ def ForceControlLaw_(T):
                             other.integral_limit, other.contact_fraction, other.contact_loss_time,
                             converter=converter)
 
-        def _signals(self, context):
-            m = self.task_size
-            u = self._signal.Eval(context)
-            return u[:m], u[m:2 * m], u[2 * m:]
-
         def integral(self, context):
             """ξ in ``context`` (zeros without an integrator)."""
             if not self.has_integral:
@@ -215,17 +232,15 @@ def ForceControlLaw_(T):
             return _mode_of(context.get_discrete_state(self._mode_group).GetAtIndex(0))
 
         def _calc(self, context, output):
-            f_d, f_e, xdot_e = self._signals(context)
-            output.SetFromVector(force_command(self.E, self.kf, self.ki, self.kd, f_d, f_e, xdot_e,
-                                               self.integral(context), self.mode(context) == LOST))
+            output.SetFromVector(force_command(self.matrices, self._signal.Eval(context), self.integral(context),
+                                               self.has_modes and self.mode(context) == LOST))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self.has_integral and not self.discrete:
-                f_d, f_e, _ = self._signals(context)
-                derivatives.get_mutable_vector().SetFromVector(self.E.T @ f_e)
+                derivatives.get_mutable_vector().SetFromVector(self.matrices["C_error"] @ self._signal.Eval(context))
 
         def _update(self, context, discrete_state):
-            f_d, f_e, _ = self._signals(context)
+            u = self._signal.Eval(context)
             if self.has_modes:
                 mode, without = context.get_discrete_state(self._mode_group).CopyToVector()
                 mode = _mode_of(mode)
@@ -233,8 +248,8 @@ def ForceControlLaw_(T):
             else:
                 mode, without, fraction = CONTACT, 0.0, 0.0
             integral, mode, without = force_law_step(
-                self.E, self.ki, self.time_step, self.integral_limit, fraction, self.contact_loss_time,
-                f_d, f_e, self.integral(context), mode, without)
+                self.matrices, self._bound, self.time_step, fraction, self.contact_loss_time,
+                u, self.integral(context), mode, without)
             if self.has_integral:
                 discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
             if self.has_modes:
@@ -248,7 +263,7 @@ def ForceControlLaw_(T):
 
 def _mode_of(value) -> int:
     """The contact mode stored in a float or AutoDiffXd state entry."""
-    return int(round(value.value() if hasattr(value, "value") else float(value)))
+    return int(round(value if type(value) is float else (value.value() if hasattr(value, "value") else float(value))))
 
 
 ForceControlLaw = ForceControlLaw_[None]

@@ -75,6 +75,10 @@ def TaskKinematics_(T):
             self._plant_context = self._plant.CreateDefaultContext()
             self._frame_E = self._plant.GetFrameByName(end_effector_frame)
             self._world, self._origin, self._rows = self._plant.world_frame(), np.zeros(3), list(self.task_axes)
+            # Contiguous rows (x, y) are a basic slice: no index array per call.
+            first = self.task_axes[0]
+            contiguous = list(self.task_axes) == list(range(first, first + len(self.task_axes)))
+            self._rows = slice(first, first + len(self.task_axes)) if contiguous else self._rows
             self.num_joints = plant.num_velocities()
             self.task_size = len(self.task_axes)
             n, m = self.num_joints, self.task_size
@@ -92,19 +96,14 @@ def TaskKinematics_(T):
             Impl._construct(self, other.source_plant, other.end_effector_frame, other.task_axes, converter=converter)
 
         def _calc_kinematics(self, context, value):
-            result = self.evaluate({"estimated_state": self._state.Eval(context)})
-            value.set_value((result["task_state"], result["jacobian"]))
+            task_state, J = task_kinematics(self._plant, self._plant_context, self._frame_E, self._rows,
+                                            self._state.Eval(context), self.num_joints)
+            value.set_value((task_state, J.reshape(-1)))
 
         def evaluate(self, inputs: dict, state=None) -> dict:
-            state = inputs["estimated_state"]
-            plant, plant_context, world, origin = self._plant, self._plant_context, self._world, self._origin
-            plant.SetPositionsAndVelocities(plant_context, state)
-            rows = self._rows
-            p_WE = plant.CalcPointsPositions(plant_context, self._frame_E, origin, world)[rows, 0]
-            J = plant.CalcJacobianTranslationalVelocity(
-                plant_context, JacobianWrtVariable.kV, self._frame_E, origin, world, world)[rows, :]
-            xdot = J @ state[self.num_joints:]
-            return {"task_state": np.concatenate([p_WE, xdot]), "jacobian": J.reshape(-1)}
+            task_state, J = task_kinematics(self._plant, self._plant_context, self._frame_E, self._rows,
+                                            inputs["estimated_state"], self.num_joints)
+            return {"task_state": task_state, "jacobian": J.reshape(-1)}
 
         def _calc_task_state(self, context, output):
             output.SetFromVector(self._cache.Eval(context)[0])
@@ -116,6 +115,18 @@ def TaskKinematics_(T):
 
 
 TaskKinematics = TaskKinematics_[None]
+
+
+def task_kinematics(plant, plant_context, frame_E, rows, state, num_joints: int):
+    """([x; ẋ], J): the ``rows`` of p_WE and J = ∂p_WE/∂θ at ``state``, and
+    ẋ = J θ̇."""
+    world = plant.world_frame()
+    origin = np.zeros(3)
+    plant.SetPositionsAndVelocities(plant_context, state)
+    p_WE = plant.CalcPointsPositions(plant_context, frame_E, origin, world)[rows, 0]
+    J = plant.CalcJacobianTranslationalVelocity(plant_context, JacobianWrtVariable.kV, frame_E, origin, world,
+                                                world)[rows, :]
+    return np.concatenate([p_WE, J @ state[num_joints:]]), J
 
 
 def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_effector",

@@ -126,8 +126,9 @@ def closed_loop_joint_mapping(mapping: str, J, S, policy=DEFAULT_POLICY):
 
 def apply_mapping(G, signal, num_stacked: int):
     """[G u_1; ...; G u_k] for the stacked signal [u_1; ...; u_k]."""
-    u = np.asarray(signal).reshape(num_stacked, -1)
-    return (u @ G.T).reshape(-1)
+    if num_stacked == 1:
+        return G @ signal
+    return (np.reshape(signal, (num_stacked, -1)) @ G.T).reshape(-1)
 
 
 @TemplateSystem.define("JacobianMapping_", T_list=SCALAR_TYPES)

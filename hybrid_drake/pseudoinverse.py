@@ -104,6 +104,8 @@ def as_policy(policy) -> SingularityPolicy:
 def values_of(A) -> np.ndarray:
     """The float values of a float or AutoDiffXd array."""
     A = np.asarray(A)
+    if A.dtype == np.float64:
+        return A
     if A.dtype != object:
         return A.astype(float)
     return np.asarray(ExtractValue(A), dtype=float).reshape(A.shape)
@@ -125,6 +127,10 @@ def largest_singular_value(A) -> float:
     if m == 1:
         row = A[0]
         return math.sqrt(float(row @ row))
+    if m == 2 and A.shape[1] == 2:
+        (p, q), (r, s) = A.tolist()
+        a, b, c = p * p + q * q, p * r + q * s, r * r + s * s
+        return math.sqrt(0.5 * (a + c) + math.hypot(0.5 * (a - c), b))
     if m == 2:
         r0, r1 = A[0], A[1]
         a, b, c = float(r0 @ r0), float(r0 @ r1), float(r1 @ r1)

@@ -95,9 +95,9 @@ def tool_wrench(F_CJc_Jc, R_WC, tool_mass: float) -> np.ndarray:
     """[moment; force] that the tool exerts on the environment, at the tool
     point (the weld's child frame origin), world axes, tool weight tared:
     the weld's reaction on the tool, rotated to the world, plus m g."""
-    moment = R_WC @ F_CJc_Jc.rotational()
-    force = R_WC @ F_CJc_Jc.translational() + tool_mass * (-GRAVITY)
-    return np.concatenate([moment, force])
+    in_world = (R_WC @ F_CJc_Jc.get_coeffs().reshape(2, 3).T).T.reshape(-1)     # [R τ; R f]
+    in_world[3:] -= tool_mass * GRAVITY
+    return in_world
 
 
 def sensor_sample(force, bias, noise_std: float, noise, held, dropped: bool):
