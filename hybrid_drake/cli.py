@@ -1,19 +1,27 @@
 """The ``hybrid-drake`` command line.
 
-    hybrid-drake root-locus --scheme NAME --theta1 DEG --theta2=START:STOP:STEPS ...
+    hybrid-drake root-locus --scheme NAME[,NAME...]|all --theta1 DEG --theta2=START:STOP:STEPS ...
     hybrid-drake reproduce [--out DIR]
-    hybrid-drake simulate --robot two-link --scheme NAME|all --task wall-slide|approach ...
-    hybrid-drake stability --robot two-link --scheme NAME|all --task wall-slide --samples N ...
+    hybrid-drake simulate --robot two-link --scheme NAME[,NAME...]|all --task wall-slide|approach|stretch ...
+    hybrid-drake stability --robot two-link --scheme NAME[,NAME...]|all --task wall-slide --samples N ...
 
-Bad input ends with a one-line message on stderr and exit status 2.
+Bad input — including an output path that cannot be written, and a run
+larger than the limits below — ends with one line on stderr and exit status
+2, before anything is computed or written.  Every file written is reported
+as a ``wrote PATH`` line on stdout; progress goes to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
+import logging
 import math
+import os
+import re
 import sys
+import textwrap
 from pathlib import Path
 from typing import Sequence
 
@@ -25,14 +33,67 @@ from hybrid_drake.selection import selection_matrix, validate_projection
 
 EXIT_BAD_INPUT = 2
 
+# Size limits: larger runs are refused (memory and time grow with them).
+MAX_DURATION = 3600.0           # s simulated
+MAX_STEPS = 3_600_000           # simulated time steps (3600 s at 1 ms)
+MAX_POINTS = 100_000            # root-locus configurations per scheme
+MAX_SAMPLES = 1000              # stability equilibria per scheme
+CHECK_INTERVAL = 0.05           # s simulated between divergence checks and progress reports
+
 
 class InputError(ValueError):
     """Bad command-line input; reported as one line."""
 
 
+# Argument parsing.
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends "(default: …)" to every option that has a default to show."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+    def _split_lines(self, text, width):       # keep zhang-paul, hydroelastic-sap-5mm whole
+        return textwrap.wrap(re.sub(r"\s+", " ", text).strip(), width, break_on_hyphens=False)
+
+
+class _CommandsFormatter(_HelpFormatter):
+    """Aligns the list of commands: argparse measures the commands without
+    the indent it then prints them with."""
+
+    def add_argument(self, action):
+        super().add_argument(action)
+        if isinstance(action, argparse._SubParsersAction):
+            self._action_max_length += 4
+
+
+# Values such as -90:90:11 or -1,1 start like an option; these are values.
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage dump
+    """One-line errors (no usage dump); an argument that starts with a
+    minus and a digit is a value (``--theta2 -90:90:11``, ``--kp -1,1``)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_VALUE
+
+    def error(self, message):
         raise InputError(message)
+
+
+def package_version() -> str:
+    """The installed distribution's version (or the package's own)."""
+    try:
+        return importlib.metadata.version("hybrid-drake")
+    except importlib.metadata.PackageNotFoundError:
+        import hybrid_drake
+
+        return getattr(hybrid_drake, "__version__", "unknown")
 
 
 def parse_numbers(text: str, name: str) -> list[float]:
@@ -47,8 +108,8 @@ def parse_numbers(text: str, name: str) -> list[float]:
     return values
 
 
-def parse_range(text: str, name: str = "--theta2") -> np.ndarray:
-    """START:STOP:STEPS (degrees; STEPS ≥ 1 points, ends included)."""
+def parse_range(text: str, name: str = "--theta2", max_steps: int = MAX_POINTS) -> np.ndarray:
+    """START:STOP:STEPS (degrees; 1 ≤ STEPS ≤ ``max_steps`` points, ends included)."""
     parts = text.split(":")
     if len(parts) != 3:
         raise InputError(f"{name} must be START:STOP:STEPS, got {text!r}")
@@ -59,13 +120,19 @@ def parse_range(text: str, name: str = "--theta2") -> np.ndarray:
         raise InputError(f"{name} STEPS must be a whole number, got {parts[2]!r}") from None
     if steps < 1:
         raise InputError(f"{name} STEPS must be at least 1, got {steps}")
+    if steps > max_steps:
+        raise InputError(f"{name} STEPS must be at most {max_steps}, got {steps}")
     return np.linspace(start, stop, steps)
 
 
 def parse_selection(text: str, frame_deg: float = 0.0) -> np.ndarray:
     """'0,1' → diag(0, 1) in a task frame rotated by ``frame_deg`` about z;
-    'a,b;c,d' → the full matrix (validated as a projection)."""
+    'a,b;c,d' → the full matrix in world axes (validated as a projection;
+    a frame angle is refused with it, since it would be ignored)."""
     if ";" in text:
+        if frame_deg != 0.0:
+            raise InputError("--frame-angle rotates a diagonal --selection only; a matrix --selection is "
+                             "already in world axes (write R diag(s) Rᵀ)")
         rows = [parse_numbers(row, "--selection row") for row in text.split(";")]
         if len({len(r) for r in rows}) != 1:
             raise InputError("--selection rows have different lengths")
@@ -80,11 +147,127 @@ def parse_selection(text: str, frame_deg: float = 0.0) -> np.ndarray:
     return selection_matrix(axes, R)
 
 
-def write_json(path, data) -> None:
+def _require_position_axis(selection: np.ndarray) -> None:
+    """S = 0 in free space: no feedback at all, every root structural."""
+    if not np.any(np.abs(selection) > 1e-12):
+        raise InputError("--selection selects no position-controlled axis (S = 0): in free space the loop then "
+                         "has no feedback and every eigenvalue is a structural zero; select at least one axis")
+
+
+def _finite(value: float, name: str) -> float:
+    if not math.isfinite(value):
+        raise InputError(f"{name} must be finite, got {value}")
+    return value
+
+
+def _time_step(value: float, allow_zero: bool) -> float:
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise InputError(f"--time-step must be {'>= 0' if allow_zero else '> 0'} s, got {value}")
+    return float(value)
+
+
+def _schemes(text: str) -> list[str]:
+    """'all', one scheme, or a comma list (duplicates dropped)."""
+    from hybrid_drake.diagrams import check_scheme
+
+    if text.strip() == "all":
+        return list(SCHEMES)
+    names = [name.strip() for name in text.split(",")]
+    if not all(names):
+        raise InputError(f"--scheme has an empty entry: {text!r}")
+    return list(dict.fromkeys(check_scheme(name) for name in names))
+
+
+def _policy(args):
+    from hybrid_drake.pseudoinverse import SingularityPolicy
+
+    return SingularityPolicy(args.rcond, args.damping, args.damping_threshold)
+
+
+# Output files: checked before anything is computed.
+
+def check_writable(path, option: str) -> Path:
+    """``path`` if a file can be written there (its folder existing or
+    creatable); InputError otherwise.  Creates nothing."""
+    path = Path(path)
+    if str(path) in ("", "."):
+        raise InputError(f"{option} needs a file name")
+    if path.is_dir():
+        raise InputError(f"cannot write {option} {path}: it is a directory")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise InputError(f"cannot write {option} {path}: permission denied")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise InputError(f"cannot write {option} {path}: {folder} is not a directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write {option} {path}: permission denied in {folder}")
+    return path
+
+
+def suffixed(path: Path, scheme: str) -> Path:
+    """PATH_<scheme>.EXT: one file per scheme."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}_{scheme}{path.suffix}")
+
+
+def _outputs(path, option: str, schemes: Sequence[str] | None = None) -> list[Path]:
+    """The checked files an option writes: none without it; one; or, with
+    several ``schemes``, one per scheme (``suffixed``)."""
+    if path is None:
+        return []
+    if schemes is None or len(schemes) == 1:
+        return [check_writable(path, option)]
+    return [check_writable(suffixed(Path(path), scheme), option) for scheme in schemes]
+
+
+def write_json(path, data) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=1))
+    return path
 
+
+def wrote(path) -> None:
+    print(f"wrote {path}")
+
+
+# Numbers a person can read.
+
+def format_fixed(value, digits: int = 3, max_decimals: int = 3) -> str:
+    """``value`` to ``digits`` significant digits in fixed-point notation,
+    never an exponent (1712.3 → '1712', 17.123 → '17.1', 0.6123 → '0.612'),
+    at most ``max_decimals`` decimals ('<0.001' below them); '-' for None
+    and NaN."""
+    if value is None or not math.isfinite(value):
+        return "-"
+    if value == 0:
+        return "0"
+    smallest = 10.0 ** -max_decimals
+    if abs(value) < 0.5 * smallest:
+        return f"<{smallest:.{max_decimals}f}" if value > 0 else f">-{smallest:.{max_decimals}f}"
+    rounded = float(f"{value:.{digits - 1}e}")         # 99.97 → 100: three digits, not four
+    magnitude = math.floor(math.log10(abs(rounded)))
+    decimals = min(max(0, digits - 1 - magnitude), max_decimals)
+    return f"{value:.{decimals}f}"
+
+
+def format_percent(fraction) -> str:
+    """A relative value as a percentage: 17.1 → '1710%', 0.0061 → '0.610%'."""
+    if fraction is None or not math.isfinite(fraction):
+        return "-"
+    return format_fixed(100.0 * fraction) + "%"
+
+
+def format_contact_loss(lost, regained: bool) -> str:
+    """'-' (never lost), '1.91 s' (lost for good) or '1.91 s, back'."""
+    if lost is None:
+        return "-"
+    return f"{lost:.2f} s" + (", back" if regained else "")
+
+
+# root-locus.
 
 def sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection, kp, kv, progress=None,
           time_step: float = 0.0, policy=None):
@@ -95,25 +278,40 @@ def sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection
     linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv),
                                                       time_step=time_step, policy=policy))
     configurations = [(math.radians(theta1_deg), math.radians(t)) for t in theta2_deg]
+    if progress is not None:
+        progress.start(len(configurations))
     return linearizer, root_locus(linearizer, configurations, progress, conditions=True)
 
 
+_SCHEME_HELP = f"one of {', '.join(SCHEMES)}; a comma list of them; or all"
+
+
 def _add_root_locus(subparsers):
-    p = subparsers.add_parser("root-locus", help="closed-loop eigenvalues over a sweep of θ2 (free space)")
-    p.add_argument("--scheme", default="zhang-paul", choices=list(SCHEMES))
-    p.add_argument("--theta1", type=float, default=0.0, metavar="DEG")
-    p.add_argument("--theta2", default="90:70:201", metavar="START:STOP:STEPS")
-    p.add_argument("--selection", default="0,1", help="diagonal of S ('0,1') or a matrix ('a,b;c,d')")
+    p = subparsers.add_parser(
+        "root-locus", help="closed-loop eigenvalues over a sweep of θ2 (free space)",
+        description="Builds each scheme's free-space closed loop, linearizes it at equilibria along a θ2 sweep "
+                    "(x_d = the tip, at rest) and reports the eigenvalues; defaults are An & Hollerbach's Case 2.")
+    p.add_argument("--scheme", default="zhang-paul",
+                   help=_SCHEME_HELP + " (several: --json/--plot write PATH_<scheme>.EXT per scheme)")
+    p.add_argument("--theta1", type=float, default=0.0, metavar="DEG", help="the fixed angle θ1 (degrees)")
+    p.add_argument("--theta2", default="90:70:201", metavar="START:STOP:STEPS",
+                   help=f"θ2 sweep (degrees): STEPS points from START to STOP, ends included, at most "
+                        f"{MAX_POINTS}; negative values work (--theta2 -90:90:11)")
+    p.add_argument("--selection", default="0,1",
+                   help="S: its diagonal in the task frame ('0,1': x force, y position) or a whole matrix "
+                        "('a,b;c,d', world axes); at least one position-controlled axis")
     p.add_argument("--frame-angle", type=float, default=0.0, metavar="DEG",
                    help="rotation of the task frame about z (diagonal --selection only)")
-    p.add_argument("--kp", default=",".join(str(k) for k in CASE2_KP))
-    p.add_argument("--kv", default=",".join(str(k) for k in CASE2_KV))
-    p.add_argument("--json", metavar="PATH")
-    p.add_argument("--plot", metavar="PATH")
+    p.add_argument("--kp", default=",".join(f"{k:g}" for k in CASE2_KP),
+                   help="position gains Kp, one per joint (N·m/rad), non-negative")
+    p.add_argument("--kv", default=",".join(f"{k:g}" for k in CASE2_KV),
+                   help="velocity gains Kv, one per joint (N·m·s/rad), non-negative")
     p.add_argument("--time-step", type=float, default=0.0, metavar="H",
                    help="0: the continuous loop (the paper's figures); H > 0: the discrete loop at period H s "
-                        "(z-plane eigenvalues)")
+                        "(z-plane eigenvalues, stable iff |z| < 1)")
     _add_policy_arguments(p)
+    p.add_argument("--json", metavar="PATH", help="write the eigenvalues and Conditions I/II as JSON")
+    p.add_argument("--plot", metavar="PATH", help="write the root locus as an image (PNG, PDF or SVG)")
     p.set_defaults(run=run_root_locus)
 
 
@@ -122,52 +320,81 @@ def _add_policy_arguments(p) -> None:
     from hybrid_drake.pseudoinverse import DEFAULT_DAMPING, DEFAULT_DAMPING_THRESHOLD, DEFAULT_RCOND
 
     p.add_argument("--rcond", type=float, default=DEFAULT_RCOND,
-                   help="rank threshold, relative to σ_max(J)")
+                   help="singularity policy: rank threshold of every pseudoinverse, relative to σ_max(J)")
     p.add_argument("--damping", type=float, default=DEFAULT_DAMPING, metavar="λ",
-                   help="damped least squares λ (m/rad); 0 for none")
+                   help="singularity policy: damped least squares λ (m/rad); 0 for none")
     p.add_argument("--damping-threshold", type=float, default=DEFAULT_DAMPING_THRESHOLD, metavar="ε",
-                   help="damping grows only where σ_min < ε (m/rad); 0: constant damping λ")
+                   help="singularity policy: damping grows only where σ_min < ε (m/rad); 0: constant damping λ")
 
 
-def _policy(args):
-    from hybrid_drake.pseudoinverse import SingularityPolicy
+def _worst(values: np.ndarray) -> int | None:
+    """Index of the largest finite value, None if there is none."""
+    finite = np.isfinite(values)
+    return int(np.argmax(np.where(finite, values, -np.inf))) if finite.any() else None
 
-    return SingularityPolicy(args.rcond, args.damping, args.damping_threshold)
 
-
-def _time_step(value: float, allow_zero: bool) -> float:
-    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-        raise InputError(f"--time-step must be {'>= 0' if allow_zero else '> 0'} s, got {value}")
-    return float(value)
+def _locus_summary(scheme: str, locus, theta2: np.ndarray, time_step: float) -> str:
+    analyses = locus.analyses
+    head = f"{scheme}: {len(theta2)} configurations"
+    worst = _worst(np.array([a.max_abs_z if time_step > 0 else a.max_real_part for a in analyses]))
+    if worst is None:
+        return f"{head}, no roots besides structural ones"
+    verdict = "stable" if analyses[worst].stable else "unstable"
+    where = f"at θ2 = {theta2[worst]:.4g}° ({verdict})"
+    if time_step > 0:
+        return (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {analyses[worst].max_abs_z:.6f} "
+                f"(ln|z|/h = {analyses[worst].max_real_part:+.4g} 1/s) {where}")
+    return f"{head}, largest real part {analyses[worst].max_real_part:+.6g} {where}"
 
 
 def run_root_locus(args) -> int:
+    schemes = _schemes(args.scheme)
     theta2 = parse_range(args.theta2)
-    if not math.isfinite(args.theta1):
-        raise InputError("--theta1 must be finite")
-    if not math.isfinite(args.frame_angle):
-        raise InputError("--frame-angle must be finite")
+    _finite(args.theta1, "--theta1")
+    _finite(args.frame_angle, "--frame-angle")
     selection = parse_selection(args.selection, args.frame_angle)
+    _require_position_axis(selection)
     kp, kv = parse_numbers(args.kp, "--kp"), parse_numbers(args.kv, "--kv")
-    _, locus = sweep(args.scheme, args.theta1, theta2, selection, kp, kv,
-                     Progress(f"root-locus {args.scheme}", enabled=len(theta2) > 50),
-                     _time_step(args.time_step, allow_zero=True), _policy(args))
-    data = locus.to_json(args.theta1, theta2)
-    worst = int(np.nanargmax(locus.max_real_parts))
-    print(f"{args.scheme}: {len(theta2)} configurations, largest real part {locus.max_real_parts[worst]:+.6g} "
-          f"at θ2 = {theta2[worst]:.4g}° ({'unstable' if locus.max_real_parts[worst] >= 0 else 'stable'})")
-    if args.json:
-        write_json(args.json, data)
-    if args.plot:
-        from hybrid_drake.plotting import plot_root_locus
+    time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
+    json_paths, plot_paths = _outputs(args.json, "--json", schemes), _outputs(args.plot, "--plot", schemes)
+    for i, scheme in enumerate(schemes):
+        _, locus = sweep(scheme, args.theta1, theta2, selection, kp, kv,
+                         Progress(f"root-locus {scheme}", enabled=len(theta2) > 50), time_step, policy)
+        print(_locus_summary(scheme, locus, theta2, time_step))
+        if json_paths:
+            wrote(write_json(json_paths[i], locus.to_json(args.theta1, theta2)))
+        if plot_paths:
+            from hybrid_drake.plotting import plot_root_locus
 
-        plot_root_locus(locus, theta2, args.plot, f"{args.scheme}: root locus, θ1 = {args.theta1:g}°")
+            loop = f"discrete, h = {1e3 * time_step:g} ms" if time_step > 0 else "continuous"
+            wrote(plot_root_locus(locus, theta2, plot_paths[i],
+                                  f"{scheme}: root locus, θ1 = {args.theta1:g}° ({loop})"))
     return 0
 
 
+# reproduce.
+
+_FIGURE6 = ("figure6", (90.0, 70.0, 201))
+_FIGURE5 = ("figure5", (-90.0, 90.0, 1801))
+_REPRODUCE_RUNS = [  # (scheme, mapping, figure)
+    ("zhang-paul", "J⁻¹SJ", _FIGURE6),
+    ("craig-raibert", "J⁻¹S", _FIGURE6),
+    ("stable", "(SJ)⁺", _FIGURE5),
+    ("generalized", "(SJ)⁺ + N z, z = 0", _FIGURE5),
+]
+_REPRODUCE_PLOTS = {
+    ("zhang-paul", "figure6"): "Figure 6: θ_es = J⁻¹SJ θ_e (An & Hollerbach Case 2), θ2 90°→70°",
+    ("stable", "figure5"): "Figure 5: θ_es = (SJ)⁺ x_e, θ2 −90°→90°",
+}
+
+
 def _add_reproduce(subparsers):
-    p = subparsers.add_parser("reproduce", help="the paper's Figures 5 and 6 (An & Hollerbach Case 2)")
-    p.add_argument("--out", default="reproduce-output", metavar="DIR")
+    p = subparsers.add_parser(
+        "reproduce", help="the paper's Figures 5 and 6 (An & Hollerbach Case 2)",
+        description="Root loci of the four schemes for An & Hollerbach's Case 2, the paper's Figures 5 and 6, "
+                    "a table and JSON.")
+    p.add_argument("--out", default="reproduce-output", metavar="DIR",
+                   help="folder for figure5.png, figure6.png, figure<N>_<scheme>.json and summary.json")
     p.set_defaults(run=run_reproduce)
 
 
@@ -176,30 +403,25 @@ def run_reproduce(args) -> int:
     from hybrid_drake.plotting import plot_root_locus
 
     out = Path(args.out)
+    names = [f"{figure}_{scheme}.json" for scheme, _, (figure, _) in _REPRODUCE_RUNS]
+    names += [f"{figure}.png" for _, figure in _REPRODUCE_PLOTS] + ["summary.json"]
+    for name in names:
+        check_writable(out / name, "--out")
     S = np.diag([0.0, 1.0])
-    figure6 = np.linspace(90.0, 70.0, 201)
-    figure5 = np.linspace(-90.0, 90.0, 1801)
-    runs = [  # (scheme, mapping, θ2 range, figure)
-        ("zhang-paul", "J⁻¹SJ", figure6, "figure6"),
-        ("craig-raibert", "J⁻¹S", figure6, "figure6"),
-        ("stable", "(SJ)⁺", figure5, "figure5"),
-        ("generalized", "(SJ)⁺ + N z, z = 0", figure5, "figure5"),
-    ]
-    rows = []
-    for scheme, mapping, theta2, figure in runs:
+    rows, written = [], []
+    for scheme, mapping, (figure, span) in _REPRODUCE_RUNS:
+        theta2 = np.linspace(*span)
         linearizer, locus = sweep(scheme, 0.0, theta2, S, CASE2_KP, CASE2_KV, Progress(f"reproduce {scheme}"))
-        stem = f"{figure}_{scheme}"
-        write_json(out / f"{stem}.json", locus.to_json(0.0, theta2))
-        if (scheme, figure) in {("zhang-paul", "figure6"), ("stable", "figure5")}:
-            title = {"figure6": "Figure 6: θ_es = J⁻¹SJ θ_e (An & Hollerbach Case 2), θ2 90°→70°",
-                     "figure5": "Figure 5: θ_es = (SJ)⁺ x_e, θ2 −90°→90°"}[figure]
-            plot_root_locus(locus, theta2, out / f"{figure}.png", title)
+        written.append(write_json(out / f"{figure}_{scheme}.json", locus.to_json(0.0, theta2)))
         maxima = locus.max_real_parts
         onset = None
         unstable = np.flatnonzero(maxima >= 0.0)
         if unstable.size and unstable[0] > 0:
             first = unstable[0]
             onset = instability_onset(linearizer, lambda t: np.radians([0.0, t]), theta2[first - 1], theta2[first])
+        if (scheme, figure) in _REPRODUCE_PLOTS:
+            written.append(plot_root_locus(locus, theta2, out / f"{figure}.png", _REPRODUCE_PLOTS[scheme, figure],
+                                           onset=onset))
         met = np.mean([c.satisfied for c in locus.conditions])
         rows.append((scheme, mapping, f"{theta2[0]:g}°→{theta2[-1]:g}°", float(np.max(maxima)),
                      theta2[int(np.argmax(maxima))], onset, bool(unstable.size), float(met)))
@@ -208,103 +430,191 @@ def run_reproduce(args) -> int:
           f"{'unstable from':<14} Conditions I+II met")
     for scheme, mapping, span, worst, at, onset, any_unstable, met in rows:
         verdict = f"θ2 ≤ {onset:.3f}°" if onset is not None else ("whole range" if any_unstable else "never")
-        print(f"{scheme:<14} {mapping:<20} {span:<12} {worst:>+10.4f} {at:>7.2f}°  {verdict:<14} {met:6.1%}")
+        print(f"{scheme:<14} {mapping:<20} {span:<12} {worst:>+10.4f} {at:>7.2f}°  {verdict:<14} "
+              f"{format_percent(met):>6}")
     summary = [{"scheme": r[0], "mapping": r[1], "theta2_range": r[2], "max_real_part": r[3],
                 "at_theta2_deg": r[4], "unstable_from_theta2_deg": r[5], "conditions_met_fraction": r[7]}
                for r in rows]
-    write_json(out / "summary.json", summary)
-    print(f"wrote {out / 'figure5.png'}, {out / 'figure6.png'} and JSON in {out}/")
+    written.append(write_json(out / "summary.json", summary))
+    for path in written:
+        wrote(path)
     return 0
 
 
-def _add_task_arguments(p) -> None:
+# simulate and stability.
+
+def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     """The arguments that simulate and stability share."""
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.scenarios import DEFAULT_CONTACT
     from hybrid_drake.tasks import TASKS
 
-    p.add_argument("--robot", default="two-link", help=f"one of {', '.join(ROBOTS)}")
-    p.add_argument("--scheme", default="stable", help=f"one of {', '.join(SCHEMES)}, or 'all'")
-    p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
-    p.add_argument("--force", type=float, default=10.0, metavar="N")
+    p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
+    p.add_argument("--scheme", default="stable", help=_SCHEME_HELP)
+    p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)} (see the README)")
+    p.add_argument("--force", type=float, default=10.0, metavar="N", help="desired normal force f_d (N), > 0")
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
-                   help="contact stiffness at the desired force (default: the material's)")
+                   help="contact stiffness at the desired force (N/m; default: the material's)")
     p.add_argument("--contact", default=DEFAULT_CONTACT,
-                   help="contact model: point-SOLVER or hydroelastic-SOLVER-MESHmm (solvers tamsi, sap, lagged)")
-    p.add_argument("--json", metavar="PATH")
-    p.add_argument("--plot", metavar="PATH")
+                   help="contact model: point-SOLVER or hydroelastic-SOLVER-MESHmm, solvers tamsi, sap, lagged "
+                        "(e.g. hydroelastic-sap-5mm)")
     _add_policy_arguments(p)
+    p.add_argument("--json", metavar="PATH", help=json_help)
+    p.add_argument("--plot", metavar="PATH", help=plot_help)
 
 
 def _add_simulate(subparsers):
-    p = subparsers.add_parser("simulate", help="simulate a contact task (discrete plant, SAP)")
-    _add_task_arguments(p)
+    from hybrid_drake.tasks import NOMINAL_DURATION
+
+    p = subparsers.add_parser(
+        "simulate", help="simulate a contact task (discrete plant and controller)",
+        description="Runs a contact task for each scheme and prints its figures of merit: divergence, when "
+                    "contact was lost, the steady force error, the tracking error, the force overshoot and the "
+                    "peak joint torque.")
+    _add_task_arguments(p, "write the figures of merit and time series as JSON (a list for several schemes)",
+                        "write the time histories of every scheme in one image")
+    timeline = ", ".join(f"{task} {seconds:g} s" for task, seconds in NOMINAL_DURATION.items())
     p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="how long to run of the task's timeline (default: all of it)")
-    p.add_argument("--time-step", type=float, default=1e-3, metavar="S", help="plant and controller period")
-    p.add_argument("--html", metavar="PATH", help="Meshcat recording as a self-contained HTML page")
+                   help=f"how long to run of the task's timeline (default: all of it: {timeline}); at most "
+                        f"{MAX_DURATION:g} s and {MAX_STEPS} time steps")
+    p.add_argument("--time-step", type=float, default=1e-3, metavar="S", help="plant and controller period (s)")
+    p.add_argument("--html", metavar="PATH", help="write a Meshcat recording as a self-contained HTML page "
+                                                  "(several schemes: PATH_<scheme>.html per scheme)")
     p.set_defaults(run=run_simulate)
 
 
-def _schemes(text: str) -> list[str]:
-    from hybrid_drake.diagrams import check_scheme
+def _duration(duration: float | None, task: str, time_step: float) -> float:
+    """The simulated time, within MAX_DURATION and MAX_STEPS."""
+    from hybrid_drake.tasks import NOMINAL_DURATION, TASKS
 
-    return list(SCHEMES) if text == "all" else [check_scheme(s) for s in text.split(",")]
+    if task not in NOMINAL_DURATION:
+        raise InputError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
+    duration = NOMINAL_DURATION[task] if duration is None else duration
+    if not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"--duration must be > 0 s, got {duration}")
+    if duration > MAX_DURATION:
+        raise InputError(f"--duration must be at most {MAX_DURATION:g} s, got {duration:g}")
+    if time_step >= duration:
+        raise InputError(f"--time-step ({time_step:g} s) must be shorter than --duration ({duration:g} s)")
+    steps = duration / time_step
+    if steps > MAX_STEPS:
+        raise InputError(f"--duration / --time-step is {steps:.3g} steps; at most {MAX_STEPS} are allowed")
+    return float(duration)
 
 
 def run_simulate(args) -> int:
-    from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+    from hybrid_drake.tasks import make_task
 
     schemes = _schemes(args.scheme)
-    task = make_task(args.task, args.robot, args.force, args.stiffness, args.duration, contact=args.contact)
+    time_step = _time_step(args.time_step, allow_zero=False)
+    duration = _duration(args.duration, args.task, time_step)
+    policy = _policy(args)
+    json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
+    html_paths = _outputs(args.html, "--html", schemes)
+    task = make_task(args.task, args.robot, args.force, args.stiffness, duration, contact=args.contact)
+    results, written = _simulate_schemes(task, schemes, time_step, policy, html_paths)
+    print(f"{args.task}, {args.robot}, f_d = {task.force:g} N, {task.duration:g} s, {task.scenario.contact.name} "
+          f"contact, {1e3 * time_step:g} ms step")
+    for line in task_table(results):
+        print(line)
+    if json_paths:
+        data = [r.to_json() for r in results]
+        written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
+    if plot_paths:
+        from hybrid_drake.plotting import plot_task_results
+
+        written.append(plot_task_results(results, plot_paths[0], f"{args.task}: f_d = {task.force:g} N"))
+    for path in written:
+        wrote(path)
+    return 0
+
+
+def _simulate_schemes(task, schemes, time_step: float, policy, html_paths) -> tuple[list, list]:
+    """(results, HTML pages written): the task run with each scheme, each
+    run recorded to its own page if ``html_paths``."""
+    from hybrid_drake.tasks import build_task_simulation, run_task
+
     meshcat = None
-    if args.html:
+    if html_paths:
         from pydrake.geometry import Meshcat
 
         meshcat = Meshcat()
-    results = []
-    for scheme in schemes:
+    results, written = [], []
+    chunks = max(100, math.ceil(task.duration / CHECK_INTERVAL))
+    for i, scheme in enumerate(schemes):
         if meshcat is not None:
             meshcat.Delete()
             # Look down on the arm's plane from above and a little in front.
             target = np.zeros(3)
             target[: task.origin.size] = 0.5 * task.origin
             meshcat.SetCameraPose(target + np.array([-0.4, -0.6, 1.4]), target)
-        simulation = build_task_simulation(task, scheme, time_step=_time_step(args.time_step, allow_zero=False),
-                                           meshcat=meshcat, policy=_policy(args))
-        result = run_task(simulation, progress=Progress(f"simulate {args.task} {scheme}"))
-        results.append(result)
+        simulation = build_task_simulation(task, scheme, time_step=time_step, meshcat=meshcat, policy=policy)
+        progress = Progress(f"simulate {task.name} {scheme}")
+        progress.start(task.duration)
+        results.append(run_task(simulation, progress=progress, chunks=chunks))
         if meshcat is not None:
-            path = Path(args.html) if len(schemes) == 1 else _suffixed(Path(args.html), scheme)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(meshcat.StaticHtml())
-    print(f"{args.task}, {args.robot}, f_d = {task.force:g} N, {task.duration:g} s")
-    print(f"{'scheme':<14} {'diverged':<9} {'force err':>9} {'track RMS':>10} {'overshoot':>9}  note")
-    for r in results:
-        def show(x, scale=1.0, unit=""):
-            return "-" if not np.isfinite(x) else f"{x * scale:.3g}{unit}"
-        print(f"{r.scheme:<14} {str(r.diverged):<9} {show(r.force_error_steady_rel, 100, '%'):>9} "
-              f"{show(r.tracking_rms_m, 1e3, ' mm'):>10} {show(r.force_overshoot_rel, 100, '%'):>9}  {r.reason}")
-    if args.json:
-        data = [r.to_json() for r in results]
-        write_json(args.json, data[0] if len(data) == 1 else data)
-    if args.plot:
-        from hybrid_drake.plotting import plot_task_results
+            html_paths[i].parent.mkdir(parents=True, exist_ok=True)
+            html_paths[i].write_text(meshcat.StaticHtml())
+            written.append(html_paths[i])
+    return results, written
 
-        plot_task_results(results, args.plot, f"{args.task}: f_d = {task.force:g} N")
-    return 0
+
+def _with_unit(value, unit: str) -> str:
+    text = format_fixed(value)
+    return text if text == "-" else f"{text} {unit}"
+
+
+def task_table(results) -> list[str]:
+    """The figures of merit, one row per scheme (peak |τ|: the largest over
+    the joints)."""
+    rows = [f"{'scheme':<14} {'diverged':<9} {'contact lost':<13} {'force err':>9} {'track RMS':>10} "
+            f"{'overshoot':>9} {'peak |τ|':>10}  note"]
+    for r in results:
+        peak = np.asarray(r.peak_torque, dtype=float)
+        torque = _with_unit(float(np.max(peak)) if peak.size else None, "N·m")
+        lost = format_contact_loss(r.contact_lost, r.contact_regained)
+        rows.append(f"{r.scheme:<14} {str(r.diverged):<9} {lost:<13} {format_percent(r.force_error_steady_rel):>9} "
+                    f"{_with_unit(1e3 * r.tracking_rms_m, 'mm'):>10} {format_percent(r.force_overshoot_rel):>9} "
+                    f"{torque:>10}  {_note(r)}")
+    return rows
+
+
+STEADY_CONTACT_ERROR = 0.5      # a steady force error above this (of f_d): no steady contact
+
+
+def _note(result) -> str:
+    """Why a run diverged, or that it lost the wall for good or came back
+    only briefly (which the divergence rule does not count)."""
+    if result.reason:
+        return result.reason
+    if result.contact_lost is None:
+        return ""
+    if result.contact_regained:
+        if result.force_error_steady_rel > STEADY_CONTACT_ERROR:
+            return "contact regained only briefly: no steady contact at the end"
+        return ""
+    removed = [e for e in result.events if e["time"] <= result.contact_lost + 1e-9]
+    if removed:
+        return f"contact lost after '{removed[-1]['event']}' at {removed[-1]['time']:g} s"
+    return "lost the wall for good (not regained)"
 
 
 def _add_stability(subparsers):
-    p = subparsers.add_parser("stability", help="closed-loop eigenvalues in contact along a task's path")
-    _add_task_arguments(p)
+    p = subparsers.add_parser(
+        "stability", help="closed-loop eigenvalues in contact along a task's path",
+        description="Brings each scheme's closed loop in contact (arm, wall, sensor, force law) to equilibrium "
+                    "at points along the task's path and reports its eigenvalues.")
+    _add_task_arguments(p, "write the eigenvalues as JSON (a list for several schemes)",
+                        "write the in-contact root locus as an image (several schemes: PATH_<scheme>.EXT "
+                        "per scheme)")
     p.add_argument("--samples", type=int, default=11, metavar="N",
-                   help="equilibria along the task's path (wall-slide: 0.2 m; approach: its one contact point)")
+                   help=f"equilibria along the task's path (wall-slide: 0.2 m; approach: its one contact point); "
+                        f"at most {MAX_SAMPLES}")
     p.add_argument("--friction", type=float, default=0.0, metavar="MU",
-                   help="wall friction in the analysis (default 0: see the README)")
+                   help="wall friction in the analysis (0: frictionless, see the README)")
     p.add_argument("--time-step", type=float, default=1e-3, metavar="H",
-                   help="H > 0: the discrete loop exactly as simulate runs it (z-plane eigenvalues); "
-                        "0: the continuous loop (hydroelastic contact only)")
+                   help="H > 0: the discrete loop exactly as simulate runs it (z-plane eigenvalues, stable iff "
+                        "|z| < 1); 0: the continuous loop (hydroelastic --contact only)")
     p.set_defaults(run=run_stability)
 
 
@@ -315,47 +625,60 @@ def run_stability(args) -> int:
     schemes = _schemes(args.scheme)
     if args.samples < 1:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
+    if args.samples > MAX_SAMPLES:
+        raise InputError(f"--samples must be at most {MAX_SAMPLES}, got {args.samples}")
     if not (math.isfinite(args.friction) and args.friction >= 0):
         raise InputError(f"--friction must be >= 0, got {args.friction}")
-    time_step = _time_step(args.time_step, allow_zero=True)
+    time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
+    json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
     task = make_task(args.task, args.robot, args.force, args.stiffness, friction=args.friction, contact=args.contact)
-    results = []
+    results, written = [], []
     for scheme in schemes:
-        result = contact_stability(task, scheme, args.samples,
-                                   progress=Progress(f"stability {scheme}", enabled=args.samples > 5),
-                                   time_step=time_step, policy=_policy(args))
+        progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
+        progress.start(args.samples)
+        result = contact_stability(task, scheme, args.samples, progress=progress, time_step=time_step, policy=policy)
         results.append(result)
-        worst = int(np.argmax(result.max_real_parts))
-        where = f"at s = {1e3 * result.path_positions[worst]:.0f} mm"
-        verdict = "stable" if result.analyses[worst].stable else "unstable"
-        if time_step > 0:
-            print(f"{scheme}: {len(result.analyses)} equilibria in contact, {1e3 * time_step:g} ms loop, largest |z| "
-                  f"{result.max_abs_z[worst]:.6f} (ln|z|/h = {result.max_real_parts[worst]:+.4g} 1/s) {where} ({verdict})")
-        else:
-            print(f"{scheme}: {len(result.analyses)} equilibria in contact, continuous loop, largest real part "
-                  f"{result.max_real_parts[worst]:+.4g} 1/s {where} ({verdict})")
-    if args.json:
+        print(_stability_summary(result, time_step))
+    if json_paths:
         data = [r.to_json() for r in results]
-        write_json(args.json, data[0] if len(data) == 1 else data)
-    if args.plot:
+        written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
+    if plot_paths:
         from hybrid_drake.plotting import plot_root_locus
 
-        paths = [Path(args.plot)] if len(results) == 1 else [_suffixed(Path(args.plot), r.scheme) for r in results]
-        for result, path in zip(results, paths):
-            plot_root_locus(result, 1e3 * result.path_positions, path,
-                            f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N",
-                            parameter_name="position along the wall (mm)")
+        loop = f"discrete, h = {1e3 * time_step:g} ms" if time_step > 0 else "continuous"
+        for result, path in zip(results, plot_paths):
+            written.append(plot_root_locus(result, 1e3 * result.path_positions, path,
+                                           f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N "
+                                           f"({loop})", parameter_name="position along the wall (mm)"))
+    for path in written:
+        wrote(path)
     return 0
 
 
-def _suffixed(path: Path, scheme: str) -> Path:
-    return path.with_name(f"{path.stem}_{scheme}{path.suffix}")
+def _stability_summary(result, time_step: float) -> str:
+    count = len(result.analyses)
+    head = f"{result.scheme}: {count} {'equilibrium' if count == 1 else 'equilibria'} in contact"
+    worst = _worst(result.max_abs_z if time_step > 0 else result.max_real_parts)
+    if worst is None:
+        return f"{head}, no roots besides structural ones"
+    analysis = result.analyses[worst]
+    where = f"at s = {1e3 * result.path_positions[worst]:.0f} mm ({'stable' if analysis.stable else 'unstable'})"
+    if time_step > 0:
+        return (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {analysis.max_abs_z:.6f} "
+                f"(ln|z|/h = {analysis.max_real_part:+.4g} 1/s) {where}")
+    return f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"
 
+
+# Entry point.
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="hybrid-drake", description="Hybrid position/force control in Drake "
-                     "(Fisher & Mujtaba 1991).")
-    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = _Parser(prog="hybrid-drake", formatter_class=_CommandsFormatter,
+                     description="Hybrid position/force control in Drake (Fisher & Mujtaba 1991).",
+                     epilog="Run 'hybrid-drake COMMAND --help' for a command's options.  Bad input ends with "
+                            "one line on stderr and exit status 2.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}",
+                        help="print the installed version and exit")
+    subparsers = parser.add_subparsers(dest="command", title="commands", metavar="COMMAND", parser_class=_Parser)
     _add_root_locus(subparsers)
     _add_reproduce(subparsers)
     _add_simulate(subparsers)
@@ -363,19 +686,35 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _run(argv: Sequence[str] | None) -> int:
+    parser = make_parser()
     try:
-        args = make_parser().parse_args(argv)
-        return args.run(args)
+        args = parser.parse_args(argv)
+    except SystemExit as done:          # --help, --version
+        return done.code if isinstance(done.code, int) else 0
+    if args.command is None:            # bare hybrid-drake: the list of commands
+        parser.print_help()
+        return 0
+    return args.run(args)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    drake_logger = logging.getLogger("drake")     # pydrake's spdlog messages: quiet below errors
+    level = drake_logger.level
+    drake_logger.setLevel(logging.ERROR)
+    try:
+        return _run(argv)
     except (InputError, ValueError) as error:
-        print(f"hybrid-drake: error: {error}", file=sys.stderr)
+        print(f"hybrid-drake: error: {' '.join(str(error).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except OSError as error:            # an output path that cannot be written
+    except OSError as error:            # a write that fails after the checks (disk full, ...)
         print(f"hybrid-drake: error: {error.strerror or error}: {error.filename}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("hybrid-drake: interrupted", file=sys.stderr)
         return 130
+    finally:
+        drake_logger.setLevel(level)
 
 
 if __name__ == "__main__":

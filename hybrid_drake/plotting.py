@@ -3,8 +3,8 @@ and task time histories.
 
 Every scheme has one style in every panel and figure (``scheme_style``):
 ``stable`` is a wide solid line and ``generalized`` a dashed one drawn on
-top of it, so that the two stay visible where their curves coincide (in
-free space, with z = 0, they are the same loop).
+top of it, so that the two stay visible where their curves coincide (with
+z = 0 they are the same loop).
 """
 
 from __future__ import annotations
@@ -59,9 +59,9 @@ def plot_root_locus(locus, parameter: Sequence[float], path, title: str,
     ones: the z plane with the unit circle, outside it shaded unstable, and
     the largest |z| against the parameter with a line at 1.  Roots are
     coloured by the parameter; a sweep over both signs (θ2 from −90° to 90°)
-    is coloured by its magnitude, negative values as rings and positive ones
-    as dots inside them, so that mirror-image configurations (which have the
-    same roots) both show.  Structural roots are grey crosses.  ``onset``: a
+    is coloured by its magnitude, positive values as dots and negative ones
+    as rings around them (thinned to rings that can be told apart), so that
+    mirror-image configurations, which have the same roots, both show.  Structural roots are grey crosses.  ``onset``: a
     parameter value where the loop turns unstable, marked in both panels.
     """
     parameter = np.asarray(parameter, dtype=float)
@@ -79,7 +79,7 @@ def plot_root_locus(locus, parameter: Sequence[float], path, title: str,
     if onset is not None:
         _mark_onset(ax_roots, ax_worst, analyses, parameter, onset, parameter_name)
     ax_roots.set_title(title, fontsize=10)
-    ax_roots.legend(loc="lower left", fontsize=7, framealpha=0.9)
+    ax_roots.legend(loc="best", fontsize=7, framealpha=0.9)
     return _save(figure, path)
 
 
@@ -95,11 +95,14 @@ def _draw_roots(figure, ax, analyses, parameter, parameter_name) -> np.ndarray:
     elif parameter.min() < 0 < parameter.max():
         norm = Normalize(0.0, float(np.max(np.abs(parameter))))
         cmap = plt.get_cmap("viridis")
+        negative = np.flatnonzero(values < 0)
+        negative = negative[_thinning(parameter < 0, roots)]       # rings that can be told apart
+        ax.scatter(points.real[negative], points.imag[negative], s=34, facecolors="none",
+                   edgecolors=cmap(norm(-values[negative])), linewidths=0.8, zorder=4,
+                   label=f"{name} < 0 (rings: the same roots as at −{name})")
         negative = values < 0
-        ax.scatter(points.real[negative], points.imag[negative], s=30, facecolors="none",
-                   edgecolors=cmap(norm(-values[negative])), linewidths=0.9, zorder=3, label=f"{name} < 0 (rings)")
-        ax.scatter(points.real[~negative], points.imag[~negative], s=5, c=cmap(norm(values[~negative])),
-                   zorder=4, label=f"{name} ≥ 0 (dots)")
+        ax.scatter(points.real[~negative], points.imag[~negative], s=3, c=cmap(norm(values[~negative])),
+                   zorder=3, label=f"{name} ≥ 0 (dots)")
         unit = parameter_name[len(name):]
         figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=f"|{name}|{unit}")
     else:
@@ -111,6 +114,22 @@ def _draw_roots(figure, ax, analyses, parameter, parameter_name) -> np.ndarray:
         ax.scatter(np.real(structural), np.imag(structural), marker="x", color="0.55", s=16, zorder=2,
                    label="structural roots")
     return points
+
+
+def _thinning(selected: np.ndarray, roots: list, spacing: float = 0.03) -> np.ndarray:
+    """Which roots of the ``selected`` samples to draw as rings: those of
+    samples whose roots have moved ``spacing`` (of the locus's extent) since
+    the last one drawn, so that the rings can be told apart."""
+    samples = np.flatnonzero(selected)
+    every = np.concatenate(roots) if roots else np.zeros(0, dtype=complex)
+    extent = max(np.ptp(every.real), np.ptp(every.imag), 1e-12) if every.size else 1.0
+    keep, last = [], None
+    for i in samples:
+        r = np.sort_complex(roots[i])
+        moved = last is None or r.size != last.size or np.max(np.abs(r - last), initial=0.0) >= spacing * extent
+        keep.append(np.full(r.size, moved))
+        last = r if moved else last
+    return np.concatenate(keep) if keep else np.zeros(0, dtype=bool)
 
 
 def _s_plane(ax, points) -> None:
@@ -134,11 +153,12 @@ def _z_plane(ax, points) -> None:
     ax.fill([], [], color=UNSTABLE_COLOUR, alpha=2 * UNSTABLE_ALPHA, label="unstable: |z| > 1 (outside)")
     span = np.concatenate([points, [1.0 + 0j]]) if points.size else np.array([1.0 + 0j, -1.0 + 0j])
     low, high = span.real.min(), span.real.max()
-    margin = max(0.1 * max(high - low, np.ptp(span.imag), 1e-3), 5e-3)
-    ax.set_xlim(low - margin, max(high, 1.0) + 2 * margin)
-    top = max(np.abs(span.imag).max(), margin) + margin
-    ax.set_ylim(-top, top)
-    ax.set_aspect("equal", adjustable="datalim")
+    top = np.abs(span.imag).max()
+    half = 0.5 * max(high - low, 2 * top) * 1.15 + 2e-3      # a square view, the real axis in the middle
+    centre = 0.5 * (low + high) + 0.1 * half                   # room outside the circle at z = 1
+    ax.set_xlim(centre - half, centre + half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal", adjustable="box")
     ax.text(0.98, 0.97, "unstable\n(|z| > 1)", transform=ax.transAxes, ha="right", va="top",
             color=UNSTABLE_COLOUR, fontsize=8, zorder=5)
     ax.ticklabel_format(useOffset=False)
@@ -240,11 +260,14 @@ def _draw_events(axes, results) -> None:
 
 
 def _draw_contact_losses(ax, results) -> None:
-    for r in results:
-        if r.contact_lost is not None:
-            ax.plot([r.contact_lost], [0.0], marker="X", ms=8, ls="none", color=scheme_style(r.scheme)["color"],
-                    markeredgecolor="k", markeredgewidth=0.5, zorder=6,
-                    label=f"{r.scheme}: contact lost{', back' if r.contact_regained else ''}")
+    """A cross at each run's first contact loss; later ones smaller, so that
+    simultaneous losses all show."""
+    lost = [r for r in results if r.contact_lost is not None]
+    sizes = np.linspace(11.0, 5.0, len(lost)) if len(lost) > 1 else [9.0]
+    for r, size in zip(lost, sizes):
+        ax.plot([r.contact_lost], [0.0], marker="X", ms=size, ls="none", color=scheme_style(r.scheme)["color"],
+                markeredgecolor="k", markeredgewidth=0.5, zorder=6,
+                label=f"{r.scheme}: contact lost{', back' if r.contact_regained else ''}")
 
 
 def _limit_force_axis(ax, results) -> None:
