@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from hybrid_drake.cli import format_percent
 from hybrid_drake.diagrams import SCHEMES
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
@@ -37,8 +38,10 @@ def main(argv=None) -> list:
     for scheme in args.schemes.split(","):
         simulation = build_wall_slide(scheme, args.force, args.duration)
         result = run_task(simulation, progress=Progress(f"wall-slide {scheme}"))
-        print(f"{scheme:<14} diverged={result.diverged} force error {100 * result.force_error_steady_rel:.3g}% "
-              f"tracking RMS {1e3 * result.tracking_rms_m:.3g} mm overshoot {100 * result.force_overshoot_rel:.3g}%")
+        lost = "-" if result.contact_lost is None else f"{result.contact_lost:.2f} s"
+        print(f"{scheme:<14} diverged={result.diverged} contact lost {lost} force error "
+              f"{format_percent(result.force_error_steady_rel)} tracking RMS {1e3 * result.tracking_rms_m:.3g} mm "
+              f"overshoot {format_percent(result.force_overshoot_rel)}")
         results.append(result)
     plot_task_results(results, args.plot, f"wall-slide, f_d = {args.force:g} N")
     if args.json:

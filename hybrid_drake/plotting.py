@@ -26,7 +26,7 @@ SCHEME_STYLES = {
     "stable": {"color": "tab:blue", "ls": "-", "lw": 3.0, "zorder": 2},
     "generalized": {"color": "tab:green", "ls": "--", "lw": 1.4, "zorder": 4},
 }
-_OTHER_STYLE = {"color": "0.35", "ls": "-", "lw": 1.2, "zorder": 3}
+_OTHER_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "0.35")
 UNSTABLE_COLOUR = "tab:red"
 UNSTABLE_ALPHA = 0.08
 FORCE_AXIS_FACTOR = 3.0      # the force axis shows up to this many times f_d
@@ -34,8 +34,13 @@ MAX_MARKED_SAMPLES = 30      # sweeps this short get a marker per sample
 
 
 def scheme_style(scheme: str) -> dict:
-    """Line colour, style, width and z-order of ``scheme`` in every plot."""
-    return dict(SCHEME_STYLES.get(scheme, _OTHER_STYLE))
+    """Line colour, style, width and z-order of ``scheme`` in every plot; a
+    label that is not a scheme's name (e.g. "stable, damped") gets a colour
+    of its own, the same one every time."""
+    if scheme in SCHEME_STYLES:
+        return dict(SCHEME_STYLES[scheme])
+    index = sum(ord(c) for c in scheme) % len(_OTHER_COLOURS)
+    return {"color": _OTHER_COLOURS[index], "ls": "-", "lw": 1.3, "zorder": 3}
 
 
 def _save(figure, path) -> Path:

@@ -457,19 +457,28 @@ CONTACT_LOSS_TIME = 0.02    # ... for this long (s), so an impact's bounce is no
 
 
 def contact_loss(time, normal_force, force: float) -> tuple[float | None, bool]:
-    """(first time contact was lost after it was made, whether it came back
-    above CONTACT_MADE · f_d afterwards); (None, False) if it never was."""
-    made = np.flatnonzero(normal_force >= CONTACT_MADE * force)
+    """(first time contact was lost after it was made, whether it was made
+    again afterwards — the force back above CONTACT_MADE · f_d for
+    CONTACT_LOSS_TIME, not a rebound); (None, False) if it never was lost."""
+    touching = normal_force >= CONTACT_MADE * force
+    made = np.flatnonzero(touching)                      # a first touch counts at once
     if made.size == 0:
         return None, False
-    gone = normal_force < CONTACT_GONE * force
-    start = None
-    for k in range(made[0], time.size):
-        if gone[k]:
-            start = k if start is None else start
-            if time[k] - time[start] >= CONTACT_LOSS_TIME - 1e-12:
-                back = np.flatnonzero(normal_force[k:] >= CONTACT_MADE * force)
-                return float(time[start]), bool(back.size)
+    lost = _sustained(time, normal_force < CONTACT_GONE * force, int(made[0]))
+    if lost is None:
+        return None, False
+    return float(time[lost]), _sustained(time, touching, lost) is not None
+
+
+def _sustained(time, condition, start: int) -> int | None:
+    """The first index from ``start`` where ``condition`` begins and then
+    holds for CONTACT_LOSS_TIME."""
+    begin = None
+    for k in range(start, time.size):
+        if condition[k]:
+            begin = k if begin is None else begin
+            if time[k] - time[begin] >= CONTACT_LOSS_TIME - 1e-12:
+                return begin
         else:
-            start = None
-    return None, False
+            begin = None
+    return None

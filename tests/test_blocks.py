@@ -56,6 +56,31 @@ def test_mapping_blocks(autodiff):
             np.testing.assert_allclose(gradient, np.kron(np.eye(2), G), atol=1e-12)
 
 
+@pytest.mark.parametrize("mapping", ["jacobian_inverse", "selected_pseudoinverse", "zhang_paul", "force",
+                                     "null_space", "jacobian_transpose"])
+def test_mapping_derivative_with_respect_to_the_jacobian(mapping):
+    """Seed J (not the signal): d y/d J from AutoDiffXd equals central
+    differences of the float block, for every mapping."""
+    from hybrid_drake.pseudoinverse import UNDAMPED
+
+    rng = np.random.default_rng(SEED + 3)
+    m, n = 2, 3
+    J = rng.normal(size=(m, n))
+    S = selection_matrix([1, 0], np.linalg.qr(rng.normal(size=(m, m)))[0])
+    P = np.eye(m) - S if mapping == "force" else S
+    block = JacobianMapping(mapping, n, m, P, 1, UNDAMPED)
+    signal = rng.normal(size=n if mapping in ("zhang_paul", "null_space") else m)
+    y = evaluate(block, {"jacobian": J.reshape(-1), "signal": signal}, autodiff=True, seed="jacobian")
+    gradient = ExtractGradient(y)
+    step = 1e-6
+    for k in range(m * n):
+        e = np.zeros(m * n)
+        e[k] = step
+        plus = evaluate(block, {"jacobian": J.reshape(-1) + e, "signal": signal})
+        minus = evaluate(block, {"jacobian": J.reshape(-1) - e, "signal": signal})
+        np.testing.assert_allclose(gradient[:, k], (plus - minus) / (2 * step), atol=1e-6, err_msg=mapping)
+
+
 def test_null_space_block_annihilates_task_motion():
     rng = np.random.default_rng(SEED + 1)
     J = rng.normal(size=(2, 3))

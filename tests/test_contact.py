@@ -107,6 +107,23 @@ def test_sensor_noise_and_dropout_keep_stable_scheme_bounded():
     assert abs(np.mean(result.normal_force[-200:]) - task.force) < 1.0   # bias 0.2 N, noise averaged
 
 
+@pytest.mark.parametrize("bias", [-0.8, 0.6])
+def test_sensor_bias_shifts_the_true_force_by_minus_the_bias(bias):
+    """The law regulates the measured force f + b to f_d, so the true force
+    settles at f_d − b (in the normal direction; the tangential bias is
+    position controlled away)."""
+    def steady(b):
+        task = make_task("wall-slide", duration=1.0, friction=0.0, sensor=SensorOptions(bias=b))
+        task.tangential_path = lambda t: (0.0, 0.0)
+        result = run_task(build_task_simulation(task, "stable"))
+        return np.mean(result.normal_force[-100:]), task
+
+    unbiased, task = steady(0.0)
+    biased, _ = steady(bias * np.abs(task.normal))
+    assert unbiased == pytest.approx(task.force, abs=0.05)
+    assert biased - unbiased == pytest.approx(-bias, abs=0.05)
+
+
 def test_sampled_sensor_holds_on_dropout_and_is_seeded():
     def run(options):
         task = make_task("wall-slide", duration=1.0, sensor=options)
@@ -207,3 +224,21 @@ def test_table_and_incline_geometry():
     assert incline.material.friction == 0.4
     with pytest.raises(ValueError, match="non-zero normal"):
         Table(0.1).__class__("bad", (0, 0, 0), (0, 0, 0))
+
+
+def test_contact_loss_needs_a_sustained_loss_and_a_sustained_return():
+    from hybrid_drake.tasks import CONTACT_LOSS_TIME, contact_loss
+
+    t = np.arange(0.0, 1.0, 1e-3)
+    pressed = np.where(t < 0.3, 10.0, 0.0)
+    assert contact_loss(t, pressed, 10.0) == (pytest.approx(0.3), False)
+    bounce = pressed.copy()
+    bounce[(t > 0.5) & (t < 0.5 + 0.5 * CONTACT_LOSS_TIME)] = 10.0      # a rebound: not regained
+    assert contact_loss(t, bounce, 10.0) == (pytest.approx(0.3), False)
+    back = pressed.copy()
+    back[t > 0.6] = 10.0
+    assert contact_loss(t, back, 10.0) == (pytest.approx(0.3), True)
+    blip = np.full_like(t, 10.0)
+    blip[(t >= 0.3) & (t < 0.3 + 0.5 * CONTACT_LOSS_TIME)] = 0.0           # shorter than a loss
+    assert contact_loss(t, blip, 10.0) == (None, False)
+    assert contact_loss(t, np.zeros_like(t), 10.0) == (None, False)     # never touched

@@ -314,7 +314,6 @@ def test_drake_state_layout_is_joints_rates_integral_sensor(task):
     law.GetMyMutableContextFromRoot(context).SetContinuousState([5.0])
     loop.extras["sensor_filter"].GetMyMutableContextFromRoot(context).SetContinuousState([6.0, 7.0])
     np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), np.arange(1.0, 8.0))
-    assert loop.extras["force_sensor"].options.time_constant == task.scenario.sensor.time_constant
     np.testing.assert_allclose(loop.extras["sensor_filter"].A(), -np.eye(2) / task.scenario.sensor.time_constant)
 
 

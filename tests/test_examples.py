@@ -4,6 +4,7 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from hybrid_drake import an_hollerbach as ah
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
@@ -18,11 +19,19 @@ def load(name):
     return module
 
 
+def _eq57_max_root(theta2_deg):
+    eig = ah.eigenvalues(0.0, np.radians(theta2_deg), CASE2_SELECTION, CASE2_KP, CASE2_KV)
+    return np.max(eig[np.argsort(np.abs(eig))[2:]].real)
+
+
 def test_case2_root_locus(tmp_path):
+    """The onset bisected on Drake's linearization brackets Eq. 57's crossing
+    from both sides, for J⁻¹SJ (Zhang–Paul); (SJ)⁺ is stable throughout."""
     worst = load("case2_root_locus").main(["--points", "11", "--plot", str(tmp_path / "c.png")])
     onset = worst["onset_deg"]
-    eig = ah.eigenvalues(0.0, np.radians(onset - 0.01), CASE2_SELECTION, CASE2_KP, CASE2_KV)
-    assert np.max(eig[np.argsort(np.abs(eig))[2:]].real) > 0 > worst["stable"]
+    assert _eq57_max_root(onset - 1e-3) > 0 > _eq57_max_root(onset + 1e-3)
+    assert onset == pytest.approx(79.677, abs=1e-3)
+    assert worst["zhang-paul"] > 0 > worst["stable"]
 
 
 def test_wall_slide(tmp_path):
@@ -36,3 +45,14 @@ def test_wall_slide(tmp_path):
 def test_approach(tmp_path):
     results = load("approach").main(["--schemes", "stable", "--duration", "0.5", "--plot", str(tmp_path / "a.png")])
     assert not results[0].diverged and results[0].normal_force.max() > 5.0   # it reached the wall
+
+
+def test_stretch_damping_keeps_the_stable_scheme_bounded(tmp_path):
+    """Through the stretched singularity: undamped (rank threshold only) the
+    stable scheme leaves its bounds, with the default damping it neither
+    diverges nor exceeds 5 rad/s."""
+    undamped, damped = load("stretch").main(["--plot", str(tmp_path / "s.png")])
+    assert undamped.diverged
+    assert not damped.diverged and damped.peak_joint_speed < 5.0
+    assert damped.contact_lost is None
+    assert (tmp_path / "s.png").stat().st_size > 10_000

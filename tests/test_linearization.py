@@ -95,3 +95,31 @@ def test_force_integrator_adds_only_structural_zeros():
     assert linearizer.num_states == 5 and analysis.num_structural == 3
     expected = matched_roots(ah.eigenvalues(*q, CASE2_SELECTION, CASE2_KP, CASE2_KV, True), 2)
     np.testing.assert_allclose(np.sort_complex(analysis.roots), expected, rtol=1e-8)
+
+
+def test_roots_at_the_onset_are_clean(linearizers):
+    """At Case 2's onset (θ2 ≈ 79.677°) the crossing root meets the defective
+    double zero; deflating N(G) x N(G) keeps the two roots equal to Eq. 57's
+    (no split triple zero, no complex artefacts) on both sides."""
+    from hybrid_drake.analysis import instability_onset
+
+    linearizer = linearizers["zhang-paul"]
+    onset = instability_onset(linearizer, lambda t: np.radians([0.0, t]), 90.0, 70.0, tolerance=1e-9)
+    for theta2 in (onset - 1e-4, onset + 1e-4):
+        q = np.radians([0.0, theta2])
+        analysis = linearizer.eigenanalysis(q)
+        # Independent and accurate here: G = J⁻¹SJ = u vᵀ has rank one (u = J⁻¹e₂,
+        # vᵀ = e₂ᵀJ), so det(λ²M + (λKv + Kp) u vᵀ) = 0 leaves the quadratic
+        # λ² + (vᵀM⁻¹Kv u) λ + vᵀM⁻¹Kp u = 0 (eigvals of the 4 x 4 Eq. 57 matrix
+        # lose digits in the triple cluster at the origin).
+        J, M_inverse = ah.jacobian(*q), np.linalg.inv(ah.mass_matrix(q[1]))
+        u, v = np.linalg.solve(J, [0.0, 1.0]), J[1]
+        reference = np.sort_complex(np.roots([1.0, v @ M_inverse @ np.diag(CASE2_KV) @ u,
+                                              v @ M_inverse @ np.diag(CASE2_KP) @ u]).astype(complex))
+        roots = np.sort_complex(analysis.roots)
+        assert np.all(roots.imag == 0.0)
+        np.testing.assert_allclose(roots, reference, rtol=1e-6, atol=1e-9)
+    # The crossing root changes sign across the onset, as Eq. 57's does.
+    below = linearizer.eigenanalysis(np.radians([0.0, onset - 1e-4])).max_real_part
+    above = linearizer.eigenanalysis(np.radians([0.0, onset + 1e-4])).max_real_part
+    assert below > 0 > above

@@ -1,0 +1,46 @@
+"""Stretch: the tip presses 10 N on a wall through the base's axis while its
+reference slides radially outward to 5 mm beyond full reach, so (SJ)⁺ meets
+the stretched singularity in the position-controlled direction.
+
+The stable scheme runs twice, side by side in one plot: with the rank
+threshold alone (no damping) and with the default policy (damping that grows
+only near the singularity).  Prints each run's peak joint speed and torque.
+
+    python examples/stretch.py [--duration 4] [--plot stretch.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from hybrid_drake.plotting import plot_task_results
+from hybrid_drake.progress import Progress
+from hybrid_drake.pseudoinverse import DEFAULT_POLICY, UNDAMPED, SingularityPolicy
+from hybrid_drake.tasks import TaskSimulation, build_task_simulation, make_task, run_task
+
+
+def build_stretch(policy: SingularityPolicy, force: float = 10.0, duration: float = 4.0) -> TaskSimulation:
+    """The stretch diagram of the stable scheme under ``policy``."""
+    return build_task_simulation(make_task("stretch", force=force, duration=duration), "stable", policy=policy)
+
+
+def main(argv=None) -> list:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=4.0)
+    parser.add_argument("--force", type=float, default=10.0)
+    parser.add_argument("--plot", default="stretch.png")
+    args = parser.parse_args(argv)
+    results = []
+    for label, policy in (("undamped", UNDAMPED), ("damped (default)", DEFAULT_POLICY)):
+        result = run_task(build_stretch(policy, args.force, args.duration), progress=Progress(f"stretch {label}"))
+        result = dataclasses.replace(result, scheme=f"stable, {label}")
+        print(f"{label:<17} diverged={result.diverged} {result.reason:<28} peak joint speed "
+              f"{result.peak_joint_speed:.2f} rad/s, peak torque {result.peak_torque.round(0).tolist()} N·m")
+        results.append(result)
+    plot_task_results(results, args.plot, f"stretch to 5 mm beyond reach, f_d = {args.force:g} N")
+    return results
+
+
+if __name__ == "__main__":
+    main()
