@@ -50,7 +50,7 @@ def main(argv=None) -> None:
     print(f"build + AutoDiffXd conversion (once): {setup * 1e3:8.1f} ms")
     print(f"Drake linearization per configuration: {drake * 1e6:8.1f} µs")
     print(f"numpy Eq. 57 per configuration:        {analytic * 1e6:8.1f} µs")
-    print(f"ratio: {drake / analytic:.2f}x (goal ≤ 10x)")
+    print(f"ratio: {drake / analytic:.2f}x (goal ≤ 6x)")
 
 
 if __name__ == "__main__":

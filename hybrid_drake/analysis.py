@@ -46,25 +46,33 @@ SUBSPACE_RCOND = 1e-9
 
 def null_basis(A, rcond: float = SUBSPACE_RCOND) -> np.ndarray:
     """Orthonormal basis (columns) of N(A), from the SVD."""
+    return null_and_row_bases(A, rcond)[0]
+
+
+def null_and_row_bases(A, rcond: float = SUBSPACE_RCOND) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal bases (columns) of N(A) and of its complement, the row
+    space of A, from one SVD."""
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[1]
     if A.size == 0:
-        return np.eye(n)
+        return np.eye(n), np.zeros((n, 0))
     _, s, Vt = np.linalg.svd(A)
     scale = s[0] if s.size and s[0] > 0 else 1.0
     rank = int(np.count_nonzero(s > rcond * scale))
-    return Vt[rank:].T
+    return Vt[rank:].T, Vt[:rank].T
 
 
-def deflate(A: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def deflate(A: np.ndarray, V: np.ndarray, W: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(roots, structural): eigenvalues of A on the complement of the
-    invariant subspace span(V) and on span(V)."""
+    invariant subspace span(V) and on span(V).  ``W``: an orthonormal basis
+    of the complement, if known (else from a QR)."""
     N = A.shape[0]
     if V.shape[1] == 0:
         return np.linalg.eigvals(A), np.zeros(0, dtype=complex)
-    Q, _ = np.linalg.qr(np.hstack([V, np.eye(N)]))
-    k = V.shape[1]
-    V, W = Q[:, :k], Q[:, k:N]
+    if W is None:
+        Q, _ = np.linalg.qr(np.hstack([V, np.eye(N)]))
+        k = V.shape[1]
+        V, W = Q[:, :k], Q[:, k:N]
     return np.linalg.eigvals(W.T @ A @ W), np.linalg.eigvals(V.T @ A @ V)
 
 
@@ -343,42 +351,52 @@ class ClosedLoopLinearizer:
                            output_port_index=OutputPortSelection.kNoOutput)
         return system.A()
 
-    def invariant_subspace(self, J, in_contact: bool = False) -> np.ndarray:
-        """V (kept states x k): the joint directions no feedback reaches (see
-        the module doc), as [δq; 0] and [0; δv] columns."""
+    def invariant_subspace(self, J, in_contact: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(V, W): V (kept states x k) spans the joint directions no feedback
+        reaches (see the module doc), as [δq; 0] and [0; δv] columns; W is
+        an orthonormal basis of its complement."""
         controller = self.closed_loop.controller
         S = controller.selection
         G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy)
-        force_rows = (np.eye(S.shape[0]) - S) @ J
         law = controller.blocks["force_control_law"]
-        N_G = null_basis(G)
-        N_GF = null_basis(np.vstack([G, force_rows]))
-        damped = bool(np.any(law.kd > 0))
-        N_q = N_GF if in_contact else N_G
-        N_v = N_GF if (in_contact or damped) else N_G
-        V = np.zeros((self.num_states, N_q.shape[1] + N_v.shape[1]))
+        N_G, R_G = null_and_row_bases(G)
+        N_q = N_v = N_G
+        R_q = R_v = R_G
+        if in_contact or bool(np.any(law.kd > 0)):
+            N_GF, R_GF = null_and_row_bases(np.vstack([G, (np.eye(S.shape[0]) - S) @ J]))
+            N_v, R_v = N_GF, R_GF
+            if in_contact:
+                N_q, R_q = N_GF, R_GF
+        N = self.num_states
+        V = np.zeros((N, N_q.shape[1] + N_v.shape[1]))
         V[self.position_indices, :N_q.shape[1]] = N_q
         V[self.velocity_indices, N_q.shape[1]:] = N_v
-        return V
+        others = np.setdiff1d(np.arange(N), np.concatenate([self.position_indices, self.velocity_indices]))
+        W = np.zeros((N, N - V.shape[1]))
+        W[self.position_indices, :R_q.shape[1]] = R_q
+        W[self.velocity_indices, R_q.shape[1]:R_q.shape[1] + R_v.shape[1]] = R_v
+        W[others, R_q.shape[1] + R_v.shape[1]:] = np.eye(others.size)
+        return V, W
 
     def analyse(self, A: np.ndarray, J, in_contact: bool = False) -> Eigenanalysis:
         """Deflated eigenanalysis of A (see the module doc).  Out of contact
         the force integrator integrates a constant (f = f_d = 0 here): its
         rows are those of a free integrator, so its states are deflated too
         (A is block triangular with them last)."""
-        undriven = np.zeros(0, dtype=int)
+        V, W = self.invariant_subspace(J, in_contact)
+        free = np.zeros(0, dtype=complex)
         if not in_contact and "integral" in self._layout:
             undriven = np.searchsorted(self.kept, self._layout["integral"])
-        keep = np.setdiff1d(np.arange(A.shape[0]), undriven)
-        free = np.diag(A)[undriven].astype(complex)
-        A = A[np.ix_(keep, keep)]
-        V = self.invariant_subspace(J, in_contact)[keep]
+            keep = np.setdiff1d(np.arange(A.shape[0]), undriven)
+            free = np.diag(A)[undriven].astype(complex)
+            A, V = A[np.ix_(keep, keep)], V[keep]
+            W = W[np.ix_(keep, np.flatnonzero(~np.any(W[undriven] != 0.0, axis=0)))]    # columns off them
         residual = 0.0
         if V.shape[1]:
             residual = float(np.linalg.norm(A @ V - V @ (V.T @ A @ V)) / max(1.0, np.linalg.norm(A)))
             if residual > 1e-6:        # not invariant (an unmodelled coupling): do not deflate
-                V = V[:, :0]
-        roots, structural = deflate(A, V)
+                V, W = V[:, :0], None
+        roots, structural = deflate(A, V, W)
         return Eigenanalysis(roots, np.concatenate([structural, free]), self.time_step, J, residual)
 
     def eigenanalysis(self, q) -> Eigenanalysis:

@@ -173,9 +173,25 @@ def _pseudoinverse_values(A: np.ndarray, policy: SingularityPolicy, scale: float
     return (Vt.T * g) @ U.T
 
 
+def _one_row_autodiff(A: np.ndarray, policy: SingularityPolicy, scale: float) -> np.ndarray:
+    """A single row a: a⁺ = aᵀ g(σ)/σ = aᵀ/(σ² + λ²(σ)), σ² = a·aᵀ, in
+    AutoDiffXd arithmetic (exact derivative, the damping's included)."""
+    s2 = (A @ A.T)[0, 0]
+    sigma = float(np.sqrt(s2.value()))
+    if not sigma > policy.rcond * scale:
+        return A.T * 0.0
+    lam2 = policy.damping ** 2
+    if lam2 and policy.damping_threshold:
+        eps2 = policy.damping_threshold ** 2
+        lam2 = lam2 * (1.0 - s2 / eps2) if sigma < policy.damping_threshold else 0.0
+    return A.T * (1.0 / (s2 + lam2))
+
+
 def _pseudoinverse_autodiff(A: np.ndarray, policy: SingularityPolicy, scale: float) -> np.ndarray:
     """Value and exact derivative of A ↦ V g(Σ) Uᵀ (see the module doc)."""
     m, n = A.shape
+    if m == 1:
+        return _one_row_autodiff(A, policy, scale)
     value = values_of(A)
     gradient = ExtractGradient(A)                               # (m·n, k), column-major
     k = gradient.shape[1]
