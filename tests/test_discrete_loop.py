@@ -65,18 +65,21 @@ def test_a_perturbed_equilibrium_decays_at_the_rate_of_the_largest_z():
     assert simulation.closed_loop.plant.time_step() == linearizer.time_step
 
 
-def test_the_schemes_that_lose_the_wall_are_unstable_where_they_lose_it():
-    """Zhang–Paul's J⁻¹SJ loses the wall in the 1 ms simulation; the 1 ms
-    analysis has |z| > 1 at the path position where it does, and the stable
-    scheme has |z| < 1 all along."""
+@pytest.mark.parametrize("scheme", ["zhang-paul", "craig-raibert"])
+def test_the_schemes_that_lose_the_wall_are_unstable_where_they_lose_it(scheme):
+    """The J⁻¹SJ schemes lose the wall in the 1 ms simulation; the 1 ms
+    analysis has |z| > 1 at the path position where they do (and stable
+    before it, at the start of the slide)."""
     task = make_task("wall-slide", friction=0.0, duration=2.5)
-    result = run_task(build_task_simulation(task, "zhang-paul"))
+    result = run_task(build_task_simulation(task, scheme))
     assert result.contact_lost is not None
     lost_at = float(task.tangential_path(result.contact_lost)[0])
-    analysis = contact_stability(task, "zhang-paul", samples=2, slide=lost_at)   # s = 0 and s = lost_at
-    stability = contact_stability(task, "zhang-paul", samples=3, slide=task.slide)
-    assert analysis.max_abs_z[-1] > 1.0
-    assert np.all(stability.max_abs_z[-2:] > 1.0)
-    assert np.all(contact_stability(task, "stable", samples=3).max_abs_z < 1.0)
+    analysis = contact_stability(task, scheme, samples=2, slide=lost_at)   # s = 0 and s = lost_at
+    assert analysis.max_abs_z[0] < 1.0 < analysis.max_abs_z[-1]
+
+
+def test_the_stable_scheme_keeps_the_wall_and_is_stable_all_along():
+    task = make_task("wall-slide", friction=0.0, duration=2.5)
+    assert np.all(contact_stability(task, "stable", samples=5).max_abs_z < 1.0)
     stable = run_task(build_task_simulation(task, "stable"))
     assert stable.contact_lost is None and not stable.diverged
