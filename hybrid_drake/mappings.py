@@ -42,19 +42,11 @@ def _range_basis_cached(key: bytes, size: int) -> np.ndarray:
     return orthonormal_range(np.frombuffer(key).reshape(size, size))
 
 
-_BASES: dict = {}
-
-
 def _range_basis(P) -> np.ndarray:
     """E with orthonormal columns, P = E Eᵀ, for a projection P (cached by
-    the array itself, then by its values)."""
-    known = _BASES.get(id(P))
-    if known is not None and known[0] is P:
-        return known[1]
-    E = _range_basis_cached(np.ascontiguousarray(P, dtype=float).tobytes(), P.shape[0])
-    if isinstance(P, np.ndarray):
-        _BASES[id(P)] = (P, E)
-    return E
+    its values, so a P changed in place gets its own basis)."""
+    P = np.ascontiguousarray(P, dtype=float)
+    return _range_basis_cached(P.tobytes(), P.shape[0])
 
 
 def arm_scale(J) -> float:
