@@ -17,8 +17,8 @@ import argparse
 import json
 import time
 
-from hybrid_drake.scenarios import DEFAULT_CONTACT
-from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 FINEST = "hydroelastic-sap-2mm"
 SETTINGS = [FINEST] + [f"hydroelastic-{solver}-{mesh}mm" for mesh in (5, 10, 20) for solver in ("sap", "tamsi")] \
@@ -38,7 +38,7 @@ def plant_alone_cost(task, duration: float) -> float:
 
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import ROBOTS, make_parser
-    from hybrid_drake.kinematics import TaskKinematics
+    from hybrid_drake.blocks.kinematics import TaskKinematics
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 1e-3)

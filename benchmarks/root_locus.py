@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.analysis import ClosedLoopLinearizer, root_locus
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, root_locus
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, SCHEMES, BuildClosedLoop
 
 

@@ -21,8 +21,8 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 
 from hybrid_drake.diagrams import SCHEMES
 from hybrid_drake.models import ROBOTS, make_parser
-from hybrid_drake.scenarios import DEFAULT_CONTACT
-from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 
 def plant_only(task, duration: float, time_step: float) -> float:
@@ -34,7 +34,7 @@ def plant_only(task, duration: float, time_step: float) -> float:
     task.scenario.add_geometry(plant, scene_graph)
     plant.Finalize()
     # Press with the feedforward torque Jᵀ f_d of the start configuration.
-    from hybrid_drake import an_hollerbach as ah
+    from hybrid_drake.analysis import an_hollerbach as ah
 
     torque = ah.jacobian(*task.q0).T @ (task.force * task.normal)
     builder.Connect(builder.AddSystem(ConstantVectorSource(torque)).get_output_port(), plant.get_actuation_input_port())
@@ -51,7 +51,7 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scheme", default="stable", choices=list(SCHEMES))
     parser.add_argument("--duration", type=float, default=5.0)
-    parser.add_argument("--contact", default=DEFAULT_CONTACT, help="contact model (hybrid_drake.scenarios)")
+    parser.add_argument("--contact", default=DEFAULT_CONTACT, help="contact model (hybrid_drake.tasks.scenarios)")
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args(argv)
     task = make_task("wall-slide", duration=args.duration, contact=args.contact)

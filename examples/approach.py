@@ -12,7 +12,7 @@ import argparse
 
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
-from hybrid_drake.tasks import TaskSimulation, build_task_simulation, make_task, run_task
+from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
 def build_approach(scheme: str, force: float = 10.0, duration: float = 4.0, gap: float = 0.03) -> TaskSimulation:

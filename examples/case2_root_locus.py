@@ -10,7 +10,7 @@ import argparse
 
 import numpy as np
 
-from hybrid_drake.analysis import ClosedLoopLinearizer, instability_onset, root_locus
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, instability_onset, root_locus
 from hybrid_drake.diagrams import CASE2_SELECTION, BuildClosedLoop, HybridGains
 from hybrid_drake.plotting import plot_root_locus
 

@@ -16,8 +16,8 @@ import dataclasses
 
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
-from hybrid_drake.pseudoinverse import DEFAULT_POLICY, UNDAMPED, SingularityPolicy
-from hybrid_drake.tasks import TaskSimulation, build_task_simulation, make_task, run_task
+from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, UNDAMPED, SingularityPolicy
+from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
 def build_stretch(policy: SingularityPolicy, force: float = 10.0, duration: float = 4.0) -> TaskSimulation:

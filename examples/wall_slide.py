@@ -17,7 +17,7 @@ from hybrid_drake.cli import format_percent
 from hybrid_drake.diagrams import SCHEMES
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
-from hybrid_drake.tasks import TaskSimulation, build_task_simulation, make_task, run_task
+from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
 def build_wall_slide(scheme: str, force: float = 10.0, duration: float = 5.0, **task_options) -> TaskSimulation:

@@ -29,7 +29,7 @@ import numpy as np
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, BuildClosedLoop, HybridGains
 from hybrid_drake.progress import Progress
-from hybrid_drake.selection import selection_matrix, validate_projection
+from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
 EXIT_BAD_INPUT = 2
 
@@ -179,7 +179,7 @@ def _schemes(text: str) -> list[str]:
 
 
 def _policy(args):
-    from hybrid_drake.pseudoinverse import SingularityPolicy
+    from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 
     return SingularityPolicy(args.rcond, args.damping, args.damping_threshold)
 
@@ -273,7 +273,7 @@ def sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection
           time_step: float = 0.0, policy=None):
     """Root locus of ``scheme``'s closed loop over θ2 at fixed θ1 (degrees),
     continuous (``time_step`` 0) or the discrete loop at that period."""
-    from hybrid_drake.analysis import ClosedLoopLinearizer, root_locus
+    from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, root_locus
 
     linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv),
                                                       time_step=time_step, policy=policy))
@@ -316,8 +316,8 @@ def _add_root_locus(subparsers):
 
 
 def _add_policy_arguments(p) -> None:
-    """The singularity policy of every mapping (hybrid_drake.pseudoinverse)."""
-    from hybrid_drake.pseudoinverse import DEFAULT_DAMPING, DEFAULT_DAMPING_THRESHOLD, DEFAULT_RCOND
+    """The singularity policy of every mapping (hybrid_drake.blocks.pseudoinverse)."""
+    from hybrid_drake.blocks.pseudoinverse import DEFAULT_DAMPING, DEFAULT_DAMPING_THRESHOLD, DEFAULT_RCOND
 
     p.add_argument("--rcond", type=float, default=DEFAULT_RCOND,
                    help="singularity policy: rank threshold of every pseudoinverse, relative to σ_max(J)")
@@ -399,7 +399,7 @@ def _add_reproduce(subparsers):
 
 
 def run_reproduce(args) -> int:
-    from hybrid_drake.analysis import instability_onset
+    from hybrid_drake.analysis.linearization import instability_onset
     from hybrid_drake.plotting import plot_root_locus
 
     out = Path(args.out)
@@ -446,8 +446,8 @@ def run_reproduce(args) -> int:
 def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     """The arguments that simulate and stability share."""
     from hybrid_drake.models import ROBOTS
-    from hybrid_drake.scenarios import DEFAULT_CONTACT
-    from hybrid_drake.tasks import TASKS
+    from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
+    from hybrid_drake.tasks.contact_tasks import TASKS
 
     p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
     p.add_argument("--scheme", default="stable", help=_SCHEME_HELP)
@@ -464,7 +464,7 @@ def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
 
 
 def _add_simulate(subparsers):
-    from hybrid_drake.tasks import NOMINAL_DURATION
+    from hybrid_drake.tasks.contact_tasks import NOMINAL_DURATION
 
     p = subparsers.add_parser(
         "simulate", help="simulate a contact task (discrete plant and controller)",
@@ -485,7 +485,7 @@ def _add_simulate(subparsers):
 
 def _duration(duration: float | None, task: str, time_step: float) -> float:
     """The simulated time, within MAX_DURATION and MAX_STEPS."""
-    from hybrid_drake.tasks import NOMINAL_DURATION, TASKS
+    from hybrid_drake.tasks.contact_tasks import NOMINAL_DURATION, TASKS
 
     if task not in NOMINAL_DURATION:
         raise InputError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
@@ -503,7 +503,7 @@ def _duration(duration: float | None, task: str, time_step: float) -> float:
 
 
 def run_simulate(args) -> int:
-    from hybrid_drake.tasks import make_task
+    from hybrid_drake.tasks.contact_tasks import make_task
 
     schemes = _schemes(args.scheme)
     time_step = _time_step(args.time_step, allow_zero=False)
@@ -532,7 +532,7 @@ def run_simulate(args) -> int:
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths) -> tuple[list, list]:
     """(results, HTML pages written): the task run with each scheme, each
     run recorded to its own page if ``html_paths``."""
-    from hybrid_drake.tasks import build_task_simulation, run_task
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     meshcat = None
     if html_paths:
@@ -619,8 +619,8 @@ def _add_stability(subparsers):
 
 
 def run_stability(args) -> int:
-    from hybrid_drake.stability import contact_stability
-    from hybrid_drake.tasks import make_task
+    from hybrid_drake.analysis.stability import contact_stability
+    from hybrid_drake.tasks.contact_tasks import make_task
 
     schemes = _schemes(args.scheme)
     if args.samples < 1:

@@ -21,7 +21,7 @@ the force path's force_error junction and torque_sum.  Signals are stacked as
 Drake stacks states: the position path carries [error; error rate], the force
 path [f_d; f_e; −ẋ] (see ``ForceErrorJunction``).  The force law works in
 the force-controlled task directions, before the force mapping (see
-``hybrid_drake.control_laws``), so (S⊥J)ᵀ = JᵀS⊥ is the last thing the force
+``hybrid_drake.blocks.control_laws``), so (S⊥J)ᵀ = JᵀS⊥ is the last thing the force
 path does and its torque stays in that range.  The linear blocks (junctions,
 S, S⊥, the PD law, the torque sum) are Drake C++ primitives behind named
 ports; the blocks that need J are Python ``LeafSystem``s.
@@ -31,7 +31,7 @@ update of the whole diagram is one control period: the plant without sampled
 output ports, every controller and sensor state a periodic *discrete* update
 at the plant's period.  ``EvalUniquePeriodicDiscreteUpdate`` of that diagram
 is exactly the step the simulator takes, which is what
-``hybrid_drake.analysis`` linearizes.
+``hybrid_drake.analysis.linearization`` linearizes.
 """
 
 from __future__ import annotations
@@ -44,16 +44,16 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder
 
-from hybrid_drake.control_laws import ForceControlLaw, PositionControlLaw, gain_vector
-from hybrid_drake.junctions import ErrorJunction, ForceErrorJunction
-from hybrid_drake.kinematics import TaskKinematics
-from hybrid_drake.mappings import JacobianMapping
+from hybrid_drake.blocks.control_laws import ForceControlLaw, PositionControlLaw, gain_vector
+from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction
+from hybrid_drake.blocks.kinematics import TaskKinematics
+from hybrid_drake.blocks.mappings import JacobianMapping
 from hybrid_drake.models import ROBOTS, make_parser
-from hybrid_drake.null_space import NullSpaceProjection
-from hybrid_drake.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
-from hybrid_drake.selection import SelectionProjection, complement, validate_projection
+from hybrid_drake.blocks.null_space import NullSpaceProjection
+from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
+from hybrid_drake.blocks.selection import SelectionProjection, complement, validate_projection
 
-# scheme -> (figure, name of the position mapping in hybrid_drake.mappings).
+# scheme -> (figure, name of the position mapping in hybrid_drake.blocks.mappings).
 SCHEMES = {
     "craig-raibert": ("Figure 1", "jacobian_inverse"),
     "zhang-paul": ("Figure 2", "zhang_paul"),
@@ -143,7 +143,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
         time_step: 0 for a continuous controller (for linearization), or the
             period of the force law's discrete integrator and modes.
         policy: how every mapping inverts J near singularities
-            (``hybrid_drake.pseudoinverse``; default ``DEFAULT_POLICY``).
+            (``hybrid_drake.blocks.pseudoinverse``; default ``DEFAULT_POLICY``).
     """
     check_scheme(scheme)
     gains = gains or HybridGains()
@@ -282,7 +282,7 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
         time_step: 0 for a continuous plant and controller, or the discrete
             plant's step, also the controller's and the sensor's period.
         policy: the singularity policy of every mapping.
-        environment: optional ``hybrid_drake.scenarios.ContactScenario`` (or
+        environment: optional ``hybrid_drake.tasks.scenarios.ContactScenario`` (or
             any object with its ``add_geometry``/``add_systems`` methods): it
             adds contact geometry and the tool before the plant is finalized,
             and the ``force_sensor`` that drives the controller's

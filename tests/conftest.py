@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from hybrid_drake.analysis import ClosedLoopLinearizer
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
 from hybrid_drake.diagrams import SCHEMES, BuildClosedLoop, MakeArmPlant
 from hybrid_drake.models import TWO_LINK_URL
 

@@ -16,19 +16,19 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import PassThrough
 
-from hybrid_drake.control_laws import (CONTACT, LOST, force_command, force_law_matrices, force_law_step,
+from hybrid_drake.blocks.control_laws import (CONTACT, LOST, force_command, force_law_matrices, force_law_step,
                                        gain_vector, in_contact, integral_bound, position_law_matrix,
                                        PositionControlLaw)
-from hybrid_drake.junctions import error_matrix, force_signal_matrix
-from hybrid_drake.linear_blocks import LinearBlock, block_matrix
-from hybrid_drake.mappings import (closed_loop_joint_mapping, null_space_projector, selected_pseudoinverse,
+from hybrid_drake.blocks.junctions import error_matrix, force_signal_matrix
+from hybrid_drake.blocks.linear_blocks import LinearBlock, block_matrix
+from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, null_space_projector, selected_pseudoinverse,
                                    zhang_paul)
-from hybrid_drake.null_space import NullSpaceProjection
-from hybrid_drake.pseudoinverse import (SingularityPolicy, as_policy, inverse, largest_singular_value,
+from hybrid_drake.blocks.null_space import NullSpaceProjection
+from hybrid_drake.blocks.pseudoinverse import (SingularityPolicy, as_policy, inverse, largest_singular_value,
                                         numerical_rank, pseudoinverse, singular_gains)
-from hybrid_drake.selection import (SelectionProjection, orthonormal_range, selection_matrix,
+from hybrid_drake.blocks.selection import (SelectionProjection, orthonormal_range, selection_matrix,
                                     validate_projection)
-from hybrid_drake.sensing import AddForceSensor, SensorFilter, SensorOptions, sensor_sample, tool_wrench
+from hybrid_drake.blocks.sensing import AddForceSensor, SensorFilter, SensorOptions, sensor_sample, tool_wrench
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -474,7 +474,7 @@ def test_one_row_autodiff_truncation_is_strict_and_relative_to_scale():
 
 def test_range_basis_follows_the_values_of_S_not_the_array():
     """A selection changed in place gets its own (SJ)⁺; the cache is bounded."""
-    from hybrid_drake import mappings
+    from hybrid_drake.blocks import mappings
 
     J = np.array([[1.0, 0.4], [-0.3, 0.9]])
     P = np.diag([1.0, 0.0])

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
 
-from hybrid_drake.control_laws import ForceControlLaw, PositionControlLaw
-from hybrid_drake.junctions import ErrorJunction, ForceErrorJunction
-from hybrid_drake.mappings import JacobianMapping
-from hybrid_drake.null_space import NullSpaceProjection
-from hybrid_drake.selection import SelectionProjection, selection_matrix
+from hybrid_drake.blocks.control_laws import ForceControlLaw, PositionControlLaw
+from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction
+from hybrid_drake.blocks.mappings import JacobianMapping
+from hybrid_drake.blocks.null_space import NullSpaceProjection
+from hybrid_drake.blocks.selection import SelectionProjection, selection_matrix
 
 SEED = 7
 
@@ -61,7 +61,7 @@ def test_mapping_blocks(autodiff):
 def test_mapping_derivative_with_respect_to_the_jacobian(mapping):
     """Seed J (not the signal): d y/d J from AutoDiffXd equals central
     differences of the float block, for every mapping."""
-    from hybrid_drake.pseudoinverse import UNDAMPED
+    from hybrid_drake.blocks.pseudoinverse import UNDAMPED
 
     rng = np.random.default_rng(SEED + 3)
     m, n = 2, 3
@@ -175,7 +175,7 @@ def test_discrete_force_law_contact_modes_clamp_and_release():
     """Pushes on approach, integrates (clamped) in contact, only damps once the
     contact is lost."""
     from pydrake.systems.analysis import Simulator
-    from hybrid_drake.control_laws import APPROACH, CONTACT, LOST
+    from hybrid_drake.blocks.control_laws import APPROACH, CONTACT, LOST
 
     S_perp, n = _rank1_force_projection()
     law = ForceControlLaw(S_perp, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05,

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_hex
 
-from hybrid_drake import an_hollerbach as ah
+from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake import cli, plotting
-from hybrid_drake.analysis import Eigenanalysis
+from hybrid_drake.analysis.linearization import Eigenanalysis
 from hybrid_drake.cli import format_contact_loss, format_fixed, format_percent, main, task_table
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, SCHEMES
 from hybrid_drake.progress import Progress
-from hybrid_drake.tasks import TaskResult
+from hybrid_drake.tasks.contact_tasks import TaskResult
 
 
 def wrote_paths(out: str) -> list[str]:
@@ -181,12 +181,12 @@ def no_computation(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("computed before checking the output paths")
 
-    import hybrid_drake.stability
-    import hybrid_drake.tasks
+    import hybrid_drake.analysis.stability
+    import hybrid_drake.tasks.contact_tasks
 
     monkeypatch.setattr(cli, "sweep", refuse)
-    monkeypatch.setattr(hybrid_drake.tasks, "make_task", refuse)
-    monkeypatch.setattr(hybrid_drake.stability, "contact_stability", refuse)
+    monkeypatch.setattr(hybrid_drake.tasks.contact_tasks, "make_task", refuse)
+    monkeypatch.setattr(hybrid_drake.analysis.stability, "contact_stability", refuse)
 
 
 @pytest.mark.parametrize("command", [

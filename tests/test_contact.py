@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from hybrid_drake import an_hollerbach as ah
+from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake.cli import main
-from hybrid_drake.scenarios import (ContactMaterial, ToolTip, modulus_for_stiffness, sphere_contact_force,
+from hybrid_drake.tasks.scenarios import (ContactMaterial, ToolTip, modulus_for_stiffness, sphere_contact_force,
                                     sphere_contact_stiffness, sphere_penetration)
-from hybrid_drake.sensing import SensorOptions
-from hybrid_drake.stability import ContactLinearizer, contact_stability
-from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+from hybrid_drake.blocks.sensing import SensorOptions
+from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 
 def test_contact_law_functions_are_consistent():
@@ -213,7 +213,7 @@ def test_wall_in_a_rotated_constraint_frame():
 
 
 def test_table_and_incline_geometry():
-    from hybrid_drake.scenarios import InclinedSurface, Table
+    from hybrid_drake.tasks.scenarios import InclinedSurface, Table
 
     table = Table(0.1)
     np.testing.assert_allclose(table.normal, [0, 0, 1])
@@ -227,7 +227,7 @@ def test_table_and_incline_geometry():
 
 
 def test_contact_loss_needs_a_sustained_loss_and_a_sustained_return():
-    from hybrid_drake.tasks import CONTACT_LOSS_TIME, contact_loss
+    from hybrid_drake.tasks.contact_tasks import CONTACT_LOSS_TIME, contact_loss
 
     t = np.arange(0.0, 1.0, 1e-3)
     pressed = np.where(t < 0.3, 10.0, 0.0)

@@ -45,10 +45,10 @@ import math
 import numpy as np
 import pytest
 
-from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.scenarios import TOOL_MASS
-from hybrid_drake.stability import ContactLinearizer, contact_stability
-from hybrid_drake.tasks import TASK_GAINS, make_task
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.tasks.scenarios import TOOL_MASS
+from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability
+from hybrid_drake.tasks.contact_tasks import TASK_GAINS, make_task
 
 SCHEMES = ("stable", "zhang-paul")
 SAMPLES = 3                      # s = 0, 0.1, 0.2 m along the slide

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.analysis import ClosedLoopLinearizer
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, BuildClosedLoop
-from hybrid_drake.stability import ContactLinearizer, contact_stability
-from hybrid_drake.tasks import build_task_simulation, make_task, run_task
+from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 
 @pytest.mark.parametrize("scheme", ["stable", "zhang-paul"])
@@ -34,7 +34,7 @@ def test_a_perturbed_equilibrium_decays_at_the_rate_of_the_largest_z():
     analysis = ContactLinearizer(task, "stable", time_step=1e-3)
     linearizer = analysis.linearizer
     inputs = analysis.references(0.0)
-    from hybrid_drake.analysis import solve_equilibrium
+    from hybrid_drake.analysis.linearization import solve_equilibrium
 
     x_star = solve_equilibrium(linearizer, analysis.initial_guess(0.0, task.q0), inputs)
     A = linearizer.state_matrix(x_star, inputs)

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid_drake import an_hollerbach as ah
+from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

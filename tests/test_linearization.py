@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.analysis import ClosedLoopLinearizer
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, BuildClosedLoop, HybridGains
 
 # Figure -> does Eq. 57 use (SJ)⁺(SJ) (True) or J⁻¹SJ (False)?
@@ -101,7 +101,7 @@ def test_roots_at_the_onset_are_clean(linearizers):
     """At Case 2's onset (θ2 ≈ 79.677°) the crossing root meets the defective
     double zero; deflating N(G) x N(G) keeps the two roots equal to Eq. 57's
     (no split triple zero, no complex artefacts) on both sides."""
-    from hybrid_drake.analysis import instability_onset
+    from hybrid_drake.analysis.linearization import instability_onset
 
     linearizer = linearizers["zhang-paul"]
     onset = instability_onset(linearizer, lambda t: np.radians([0.0, t]), 90.0, 70.0, tolerance=1e-9)

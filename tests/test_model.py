@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.kinematics import TaskKinematics
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.blocks.kinematics import TaskKinematics
 
 
 @pytest.mark.parametrize("theta2", np.radians([-170, -90, -30, 0, 15, 45, 80, 120, 179]))

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.analysis import kinematic_stability_conditions, theorem_residuals
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.analysis.linearization import kinematic_stability_conditions, theorem_residuals
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
-from hybrid_drake.mappings import (closed_loop_joint_mapping, null_space_projector, pseudoinverse,
+from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, null_space_projector, pseudoinverse,
                                    selected_pseudoinverse)
-from hybrid_drake.pseudoinverse import UNDAMPED
-from hybrid_drake.selection import complement, orthonormal_range, selection_matrix, validate_projection
+from hybrid_drake.blocks.pseudoinverse import UNDAMPED
+from hybrid_drake.blocks.selection import complement, orthonormal_range, selection_matrix, validate_projection
 
 SEED = 1991
 

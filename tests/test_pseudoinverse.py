@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from hybrid_drake import an_hollerbach as ah
-from hybrid_drake.mappings import jacobian_inverse, null_space_projector, selected_pseudoinverse
-from hybrid_drake.pseudoinverse import (DEFAULT_POLICY, UNDAMPED, SingularityPolicy, largest_singular_value,
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.blocks.mappings import jacobian_inverse, null_space_projector, selected_pseudoinverse
+from hybrid_drake.blocks.pseudoinverse import (DEFAULT_POLICY, UNDAMPED, SingularityPolicy, largest_singular_value,
                                         pseudoinverse)
 
 S_X = np.diag([1.0, 0.0])          # position-control x only: a one-row EᵀJ

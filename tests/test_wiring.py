@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
 
-from hybrid_drake import an_hollerbach as ah
+from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake.diagrams import CASE2_SELECTION, SCHEMES, Connections, HybridGains, MakeHybridController
 
 KIN, LAW_P, LAW_F = "forward_kinematics", "position_control_law", "force_control_law"

@@ -38,7 +38,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem_
 from pydrake.systems.primitives import LinearSystem, RandomSource
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES
+from hybrid_drake.blocks._template import SCALAR_TYPES
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 

@@ -3,7 +3,7 @@
 A scenario adds, to a robot's ``MultibodyPlant``, half-space surfaces (a wall
 of any pose and normal, a table, an inclined surface), a spherical tool — its
 own body, welded to the end-effector frame — and a wrist force/torque sensor
-on that weld (``hybrid_drake.sensing``) that feeds the controller's
+on that weld (``hybrid_drake.blocks.sensing``) that feeds the controller's
 ``measured_force``.  The same description builds both plants: discrete for
 simulation and its analysis, continuous for the continuous analysis.
 
@@ -41,7 +41,7 @@ from pydrake.multibody.plant import ContactModel, CoulombFriction, DiscreteConta
 from pydrake.multibody.tree import SpatialInertia
 
 from hybrid_drake.models import resolve_url
-from hybrid_drake.sensing import AddForceSensor, SensorOptions
+from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
 _DRAKE = "{http://drake.mit.edu}"

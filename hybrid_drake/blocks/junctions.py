@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid_drake.linear_blocks import LinearBlock
+from hybrid_drake.blocks.linear_blocks import LinearBlock
 
 
 def error_matrix(size: int) -> np.ndarray:

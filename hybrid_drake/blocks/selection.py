@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from hybrid_drake.linear_blocks import LinearBlock
+from hybrid_drake.blocks.linear_blocks import LinearBlock
 
 PROJECTION_TOLERANCE = 1e-9
 

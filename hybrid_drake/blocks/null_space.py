@@ -9,8 +9,8 @@ rate, like the errors), the torque term on z_τ, added at the torque sum.
 
 from __future__ import annotations
 
-from hybrid_drake.mappings import JacobianMapping, null_space_projector
-from hybrid_drake.pseudoinverse import SingularityPolicy
+from hybrid_drake.blocks.mappings import JacobianMapping, null_space_projector
+from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 
 __all__ = ["NullSpaceProjection", "null_space_projector"]
 

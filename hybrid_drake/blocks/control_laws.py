@@ -24,10 +24,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES
-from hybrid_drake.linear_blocks import LinearBlock
-from hybrid_drake.pseudoinverse import values_of
-from hybrid_drake.selection import orthonormal_range, validate_projection
+from hybrid_drake.blocks._template import SCALAR_TYPES
+from hybrid_drake.blocks.linear_blocks import LinearBlock
+from hybrid_drake.blocks.pseudoinverse import values_of
+from hybrid_drake.blocks.selection import orthonormal_range, validate_projection
 
 
 def gain_vector(name: str, value, size: int, what: str = "joints") -> np.ndarray:

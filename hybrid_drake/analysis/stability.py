@@ -16,13 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybrid_drake.analysis import ClosedLoopLinearizer, Eigenanalysis, analyses_json, solve_equilibrium
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, Eigenanalysis, analyses_json, solve_equilibrium
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant
-from hybrid_drake.kinematics import inverse_kinematics
+from hybrid_drake.blocks.kinematics import inverse_kinematics
 from hybrid_drake.models import ROBOTS
-from hybrid_drake.pseudoinverse import SingularityPolicy
-from hybrid_drake.scenarios import sphere_penetration
-from hybrid_drake.tasks import TASK_GAINS, Task
+from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
+from hybrid_drake.tasks.scenarios import sphere_penetration
+from hybrid_drake.tasks.contact_tasks import TASK_GAINS, Task
 
 
 @dataclass
@@ -103,7 +103,7 @@ class ContactLinearizer:
             filter_context.SetDiscreteState(f)
         else:
             filter_context.SetContinuousState(f)
-        from hybrid_drake.analysis import stacked_state
+        from hybrid_drake.analysis.linearization import stacked_state
 
         return stacked_state(context, linearizer.discrete)[linearizer.kept]
 

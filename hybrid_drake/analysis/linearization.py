@@ -37,8 +37,8 @@ from pydrake.systems.primitives import Linearize
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 
 from hybrid_drake.diagrams import ClosedLoop
-from hybrid_drake.mappings import closed_loop_joint_mapping, numerical_rank, pseudoinverse, values_of
-from hybrid_drake.pseudoinverse import DEFAULT_RCOND
+from hybrid_drake.blocks.mappings import closed_loop_joint_mapping, numerical_rank, pseudoinverse, values_of
+from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND
 
 ZERO_TOLERANCE = 1e-9
 SUBSPACE_RCOND = 1e-9

@@ -28,13 +28,13 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGains, MakeArmPlant, check_scheme
-from hybrid_drake.kinematics import forward_kinematics, inverse_kinematics
+from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics
 from hybrid_drake.models import ROBOTS
-from hybrid_drake.pseudoinverse import SingularityPolicy
-from hybrid_drake.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, ToolTip, Wall,
+from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
+from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, ToolTip, Wall,
                                     modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
                                     sphere_penetration)
-from hybrid_drake.sensing import SensorOptions, seed_sensor_noise
+from hybrid_drake.blocks.sensing import SensorOptions, seed_sensor_noise
 
 TASKS = ("wall-slide", "approach", "stretch")
 # Each task's timeline (s): wall-slide presses for 0.5 s, slides out in 2 s,
@@ -144,7 +144,7 @@ def make_task(name: str, robot: str = "two-link", force: float = 10.0, stiffness
     material's modulus.  duration: how long to run (s) of the task's fixed
     timeline (NOMINAL_DURATION).  wall_angle_deg: the wall normal's angle from the
     world x axis in the task plane (the constraint frame's orientation).
-    contact: the contact model by name (``hybrid_drake.scenarios.parse_contact``).
+    contact: the contact model by name (``hybrid_drake.tasks.scenarios.parse_contact``).
     """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
@@ -255,7 +255,7 @@ def _reference_trajectories(task: Task, scheme: str, plant, frame, step: float =
     if scheme != "zhang-paul":
         return PiecewisePolynomial.CubicHermite(times, x.T, xdot.T), force
     # Zhang–Paul takes joint references: θ_d from inverse kinematics, θ̇_d = J⁺ẋ_d.
-    from hybrid_drake.mappings import pseudoinverse
+    from hybrid_drake.blocks.mappings import pseudoinverse
     from pydrake.multibody.tree import JacobianWrtVariable
 
     q = inverse_kinematics(plant, x, task.q0, frame)

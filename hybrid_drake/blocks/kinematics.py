@@ -16,7 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES
+from hybrid_drake.blocks._template import SCALAR_TYPES
 
 TRANSLATIONAL_AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -135,7 +135,7 @@ def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_e
     Newton steps θ ← θ + J⁺(x_target − x), each solve starting from the
     previous one (so a path keeps its branch).  Raises ValueError if a target
     is not reached."""
-    from hybrid_drake.mappings import pseudoinverse
+    from hybrid_drake.blocks.mappings import pseudoinverse
 
     rows = list(task_axis_indices(task_axes))
     context = plant.CreateDefaultContext()

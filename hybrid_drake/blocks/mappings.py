@@ -17,7 +17,7 @@ mapping                   matrix             acts on  paper
 All of them run on float and AutoDiffXd arrays, so Drake's linearization
 differentiates through them.  Every inverse (J⁻¹ included: for a square J it
 is the pseudoinverse, equal to the inverse away from singularities) follows
-one ``SingularityPolicy`` (``hybrid_drake.pseudoinverse``): a rank threshold
+one ``SingularityPolicy`` (``hybrid_drake.blocks.pseudoinverse``): a rank threshold
 relative to σ_max(J) and optional damped least squares.  The null-space
 projector uses the same threshold without damping, so it stays a projector.
 """
@@ -30,11 +30,11 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from hybrid_drake._template import SCALAR_TYPES
-from hybrid_drake.pseudoinverse import (DEFAULT_POLICY, DEFAULT_RCOND, SingularityPolicy, as_policy,  # noqa: F401
+from hybrid_drake.blocks._template import SCALAR_TYPES
+from hybrid_drake.blocks.pseudoinverse import (DEFAULT_POLICY, DEFAULT_RCOND, SingularityPolicy, as_policy,  # noqa: F401
                                         inverse, largest_singular_value, numerical_rank, pseudoinverse,
                                         values_of)
-from hybrid_drake.selection import orthonormal_range, validate_projection
+from hybrid_drake.blocks.selection import orthonormal_range, validate_projection
 
 
 @functools.lru_cache(maxsize=64)

@@ -1,0 +1,6 @@
+"""Contact tasks: the environments (``scenarios``: compliant surfaces, the
+tool, contact models by name) and the tasks themselves (``contact_tasks``:
+wall-slide, approach, stretch — references, simulation, figures of merit)."""
+
+from hybrid_drake.tasks.contact_tasks import (TASK_GAINS, TASKS, Task, TaskResult, TaskSimulation,  # noqa: F401
+                                              build_task_simulation, make_task, run_task)
