@@ -88,3 +88,24 @@ def test_default_block_names():
     assert PositionControlLaw([1.0], [1.0]).get_name() == "position_control_law"
     names = {system.get_name() for system in ForceErrorJunction(2).GetSystems()}
     assert names == {"force_error_stack", "force_error_matrix"}
+
+
+def test_sensor_systems_are_named_for_what_they_are():
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from hybrid_drake.blocks.sensing import AddForceSensor, SensorFilter
+    from hybrid_drake.models import ROBOTS, make_parser
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    assert SensorFilter(2, 2e-3).get_name() == "sensor_filter"
+    task = make_task("wall-slide")
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 1e-3)
+    make_parser(plant).AddModels(url=ROBOTS["two-link"][0])
+    extras = task.scenario.add_geometry(plant, scene_graph)
+    plant.Finalize()
+    sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"], (0, 1),
+                                           SensorOptions(noise_std=0.1, dropouts=[(0.1, 0.2)]), 1e-3)
+    assert (sensor.get_name(), sensor_filter.get_name()) == ("force_sensor", "sensor_filter")
+    assert "sensor_noise" in {system.get_name() for system in builder.GetSystems()}

@@ -47,6 +47,8 @@ def TaskKinematics_(T):
         Outputs ``task_state`` = [x; ẋ] with x = p_WE (the selected rows of the
         position of E's origin in the world W, m of them) and ẋ = J θ̇, and
         ``jacobian`` = J (m x n, flattened row-major), J = ∂x/∂θ (Eq. 2).
+        Stateless: in a discrete loop it is evaluated on the sampled state,
+        its zero-order-hold form is itself.
 
         .. pydrake_system::
 
