@@ -49,7 +49,7 @@ from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics
 from hybrid_drake.blocks.mappings import JacobianMapping
 from hybrid_drake.models import ROBOTS, make_parser
-from hybrid_drake.blocks.null_space import NullSpaceProjection
+from hybrid_drake.blocks.null_space import NullSpaceProjection, PostureObjective
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
 from hybrid_drake.blocks.selection import SelectionProjection, complement, validate_projection
 
@@ -275,7 +275,8 @@ class ClosedLoop:
 
 def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains | None = None, *,
                     robot: str = "two-link", time_step: float = 0.0, policy: SingularityPolicy | None = None,
-                    task_axes: Sequence = ("x", "y"), environment=None, meshcat=None) -> ClosedLoop:
+                    task_axes: Sequence = ("x", "y"), environment=None, meshcat=None,
+                    posture: Sequence[float] | None = None) -> ClosedLoop:
     """The closed loop of ``scheme`` around a ``MultibodyPlant`` of ``robot``.
 
     Args:
@@ -287,6 +288,9 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
             adds contact geometry and the tool before the plant is finalized,
             and the ``force_sensor`` that drives the controller's
             measured_force.
+        posture: for the generalized scheme, θ_ref of a ``PostureObjective``
+            that drives z_θ from the plant's state (inside the loop, so the
+            analysis sees it); None exports ``z_theta`` instead.
         meshcat: optional ``pydrake.geometry.Meshcat``; adds a
             ``MeshcatVisualizer`` (extras["visualizer"]).  Keep it out of
             diagrams meant for ``Linearize``.
@@ -307,7 +311,14 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     system = AddHybridController(builder, plant, controller)
     if environment is not None:
         extras.update(environment.add_systems(builder, plant, scene_graph, controller, system, extras))
-    for name in (controller.position_reference, "desired_force", *controller.null_space_inputs):
+    exported = [controller.position_reference, "desired_force", *controller.null_space_inputs]
+    if posture is not None and controller.null_space_inputs:
+        # Figure 3's z_θ from a posture objective on the measured state.
+        extras["posture"] = builder.AddSystem(PostureObjective(posture))
+        builder.Connect(plant.get_state_output_port(), extras["posture"].GetInputPort("estimated_state"))
+        builder.Connect(extras["posture"].GetOutputPort("z_theta"), system.GetInputPort("z_theta"))
+        exported.remove("z_theta")
+    for name in exported:
         builder.ExportInput(system.GetInputPort(name), name)
     if "force_sensor" not in extras:
         builder.ExportInput(system.GetInputPort("measured_force"), "measured_force")

@@ -15,10 +15,12 @@ from pydrake.multibody.parsing import PackageMap, Parser
 
 PACKAGE_NAME = "hybrid_drake"
 TWO_LINK_URL = "package://hybrid_drake/two_link_an_hollerbach.urdf"
+THREE_LINK_URL = "package://hybrid_drake/three_link_planar.urdf"
 
 # Robots known to the command line: name -> (model URL, end-effector frame).
 ROBOTS = {
     "two-link": (TWO_LINK_URL, "end_effector"),
+    "three-link": (THREE_LINK_URL, "end_effector"),
 }
 
 

@@ -22,7 +22,7 @@ from hybrid_drake.blocks.kinematics import inverse_kinematics
 from hybrid_drake.models import ROBOTS
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.tasks.scenarios import sphere_penetration
-from hybrid_drake.tasks.contact_tasks import TASK_GAINS, Task
+from hybrid_drake.tasks.contact_tasks import Task, task_gains
 
 
 @dataclass
@@ -58,11 +58,12 @@ class ContactLinearizer:
     """A task's closed loop in contact (continuous, or discrete at
     ``time_step`` as simulated), converted once."""
 
-    def __init__(self, task: Task, scheme: str, gains: HybridGains = TASK_GAINS, time_step: float = 1e-3,
+    def __init__(self, task: Task, scheme: str, gains: HybridGains | None = None, time_step: float = 1e-3,
                  policy: SingularityPolicy | None = None):
         self.task = task
-        self.loop = BuildClosedLoop(scheme, task.selection, gains, robot=task.robot, time_step=time_step,
-                                    environment=task.scenario, policy=policy)
+        self.loop = BuildClosedLoop(scheme, task.selection, gains or task_gains(task.robot), robot=task.robot,
+                                    time_step=time_step, environment=task.scenario, policy=policy,
+                                    posture=task.q0)
         self.linearizer = ClosedLoopLinearizer(self.loop)
         url, self.frame = ROBOTS[task.robot]
         self.arm = MakeArmPlant(url)
@@ -80,7 +81,8 @@ class ContactLinearizer:
         else:
             inputs["desired_task_state"] = np.concatenate([x_d, np.zeros(m)])
         for name in controller.null_space_inputs:
-            inputs[name] = np.zeros(self.loop.diagram.GetInputPort(name).size())
+            if self.loop.diagram.HasInputPort(name):
+                inputs[name] = np.zeros(self.loop.diagram.GetInputPort(name).size())
         return inputs
 
     def initial_guess(self, s: float, q_start) -> np.ndarray:
@@ -116,7 +118,7 @@ class ContactLinearizer:
         return state, self.linearizer.analyse(A, J, in_contact=True)
 
 
-def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains = TASK_GAINS,
+def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
                       slide: float | None = None, progress=None, time_step: float = 1e-3,
                       policy: SingularityPolicy | None = None) -> ContactStability:
     """Eigenvalues at ``samples`` equilibria spread over ``slide`` metres of

@@ -132,11 +132,13 @@ def task_kinematics(plant, plant_context, frame_E, rows, state, num_joints: int)
 
 
 def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_effector",
-                       task_axes=("x", "y"), tolerance: float = 1e-12, max_iterations: int = 50) -> np.ndarray:
+                       task_axes=("x", "y"), tolerance: float = 1e-12, max_iterations: int = 50,
+                       strict: bool = True) -> np.ndarray:
     """Joint angles whose task position x(θ) is each row of ``targets``, by
     Newton steps θ ← θ + J⁺(x_target − x), each solve starting from the
     previous one (so a path keeps its branch).  Raises ValueError if a target
-    is not reached."""
+    is not reached, unless ``strict`` is False: then the last iterate (for a
+    target beyond reach, the nearest stretched pose)."""
     from hybrid_drake.blocks.mappings import pseudoinverse
 
     rows = list(task_axis_indices(task_axes))
@@ -155,7 +157,8 @@ def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_e
                                                         world, world)[rows, :]
             q = q + pseudoinverse(J) @ error
         else:
-            raise ValueError(f"inverse kinematics did not reach {target} (left {np.linalg.norm(error):.2e} m)")
+            if strict:
+                raise ValueError(f"inverse kinematics did not reach {target} (left {np.linalg.norm(error):.2e} m)")
         solutions.append(q.copy())
     return np.array(solutions)
 

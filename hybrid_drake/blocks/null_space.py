@@ -9,10 +9,12 @@ rate, like the errors), the torque term on z_τ, added at the torque sum.
 
 from __future__ import annotations
 
+import numpy as np
+
 from hybrid_drake.blocks.mappings import JacobianMapping, null_space_projector
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 
-__all__ = ["NullSpaceProjection", "null_space_projector"]
+__all__ = ["NullSpaceProjection", "PostureObjective", "null_space_projector", "posture_reference"]
 
 
 def NullSpaceProjection(num_joints: int, task_size: int, num_stacked: int = 1,
@@ -21,3 +23,52 @@ def NullSpaceProjection(num_joints: int, task_size: int, num_stacked: int = 1,
     applied to each of ``num_stacked`` stacked joint vectors.  Its ports are
     ``jacobian``, ``signal`` (z) and ``joint_signal``."""
     return JacobianMapping("null_space", num_joints, task_size, None, num_stacked, policy)
+
+
+def posture_matrices(reference) -> tuple[np.ndarray, np.ndarray]:
+    """(D, y0) of z = [θ_ref − θ; −θ̇] = D [θ; θ̇] + y0."""
+    reference = np.asarray(reference, dtype=float).reshape(-1)
+    n = reference.size
+    return -np.eye(2 * n), np.concatenate([reference, np.zeros(n)])
+
+
+def PostureObjective(reference, name: str = "posture"):
+    """A joint-space posture for the null-space input z_θ of Figure 3
+    (Eq. 35): [z_θ; ż_θ] = [θ_ref − θ; −θ̇], so the position law adds
+    Kp N (θ_ref − θ) − Kv N θ̇ — a posture spring and damper that, through
+    N = I − J⁺J, move neither the end effector nor the contact force to first
+    order.  ``reference``: θ_ref (rad), e.g. the middle of the joint limits
+    (``posture_reference``) or a task's start.  Affine and stateless: a Drake
+    ``AffineSystem`` behind named ports.
+
+    .. pydrake_system::
+
+        name: PostureObjective
+        input_ports:
+        - estimated_state
+        output_ports:
+        - z_theta
+    """
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import AffineSystem
+
+    D, y0 = posture_matrices(reference)
+    k = D.shape[1]
+    builder = DiagramBuilder()
+    affine = builder.AddSystem(AffineSystem(np.zeros((0, 0)), np.zeros((0, k)), np.zeros(0), np.zeros((k, 0)), D, y0))
+    affine.set_name(f"{name}_affine")
+    builder.ExportInput(affine.get_input_port(), "estimated_state")
+    builder.ExportOutput(affine.get_output_port(), "z_theta")
+    diagram = builder.Build()
+    diagram.set_name(name)
+    diagram.reference = np.asarray(reference, dtype=float).reshape(-1)
+    return diagram
+
+
+def posture_reference(plant, fallback) -> np.ndarray:
+    """The middle of each joint's position limits; ``fallback`` where a joint
+    has no finite limits (a continuous joint)."""
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    middle = 0.5 * (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0))
+    return np.where(finite, middle, np.asarray(fallback, dtype=float))

@@ -3,4 +3,4 @@ tool, contact models by name) and the tasks themselves (``contact_tasks``:
 wall-slide, approach, stretch — references, simulation, figures of merit)."""
 
 from hybrid_drake.tasks.contact_tasks import (TASK_GAINS, TASKS, Task, TaskResult, TaskSimulation,  # noqa: F401
-                                              build_task_simulation, make_task, run_task)
+                                              build_task_simulation, make_task, run_task, task_gains)

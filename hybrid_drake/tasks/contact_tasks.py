@@ -17,6 +17,7 @@ controlled, in a constraint frame of any orientation.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -41,8 +42,9 @@ TASKS = ("wall-slide", "approach", "stretch")
 # back in 2 s and holds 0.5 s; approach loses its wall at 2.4 s.  A shorter
 # or longer --duration runs less or more of the same timeline.
 NOMINAL_DURATION = {"wall-slide": 5.0, "approach": 4.0, "stretch": 4.0}
-START_DEGREES = {"wall-slide": {"two-link": (0.0, 75.0)}, "approach": {"two-link": (0.0, 75.0)},
-                 "stretch": {"two-link": (0.0, 60.0)}}
+START_DEGREES = {"wall-slide": {"two-link": (0.0, 75.0), "three-link": (-30.0, 70.0, 40.0)},
+                 "approach": {"two-link": (0.0, 75.0), "three-link": (-30.0, 70.0, 40.0)},
+                 "stretch": {"two-link": (0.0, 60.0), "three-link": (-20.0, 50.0, 30.0)}}
 STRETCH_BEYOND_REACH = 0.005     # m
 
 # Position gains: 4x An & Hollerbach's Case 2 stiffness, 2x its damping (the
@@ -51,6 +53,19 @@ STRETCH_BEYOND_REACH = 0.005     # m
 TASK_GAINS = HybridGains(kp=tuple(4 * k for k in CASE2_KP), kv=tuple(2 * k for k in CASE2_KV),
                          force_kf=1.0, force_ki=20.0, force_kd=100.0, force_integral_limit=10.0,
                          force_integral_contact_fraction=0.1)
+# The three-link arm: joint gains scaled to its inertias (about 2.4, 0.9 and
+# 0.1 kg·m² seen from each joint stretched out), the same force law.
+ROBOT_TASK_GAINS = {
+    "two-link": TASK_GAINS,
+    "three-link": dataclasses.replace(TASK_GAINS, kp=(1500.0, 800.0, 250.0), kv=(80.0, 40.0, 12.0)),
+}
+
+
+def task_gains(robot: str) -> HybridGains:
+    """The tasks' gains for ``robot`` (position per joint, force per direction)."""
+    if robot not in ROBOT_TASK_GAINS:
+        raise ValueError(f"no task gains for robot {robot!r}; known: {', '.join(ROBOT_TASK_GAINS)}")
+    return ROBOT_TASK_GAINS[robot]
 
 # Divergence bounds: beyond these a run counts as diverged.
 MAX_JOINT_SPEED = 50.0          # rad/s
@@ -258,7 +273,7 @@ def _reference_trajectories(task: Task, scheme: str, plant, frame, step: float =
     from hybrid_drake.blocks.mappings import pseudoinverse
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    q = inverse_kinematics(plant, x, task.q0, frame)
+    q = inverse_kinematics(plant, x, task.q0, frame, strict=False)    # beyond reach: the nearest pose
     context = plant.CreateDefaultContext()
     qdot = []
     rows = [0, 1][: x.shape[1]]
@@ -270,7 +285,7 @@ def _reference_trajectories(task: Task, scheme: str, plant, frame, step: float =
     return PiecewisePolynomial.CubicHermite(times, q.T, np.array(qdot).T), force
 
 
-def build_task_simulation(task: Task, scheme: str, gains: HybridGains = TASK_GAINS, time_step: float = 1e-3,
+def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = None, time_step: float = 1e-3,
                           meshcat=None, policy: SingularityPolicy | None = None) -> TaskSimulation:
     """The task's closed loop (discrete plant, controller and sensor at
     1/time_step Hz, one discrete update per period: the loop that
@@ -279,8 +294,9 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains = TASK_GAI
     check_scheme(scheme)
     if not (math.isfinite(time_step) and time_step > 0):
         raise ValueError(f"time step must be > 0 s, got {time_step}")
-    loop = BuildClosedLoop(scheme, task.selection, gains, robot=task.robot, time_step=time_step,
-                           environment=task.scenario, meshcat=meshcat, policy=policy)
+    loop = BuildClosedLoop(scheme, task.selection, gains or task_gains(task.robot), robot=task.robot,
+                           time_step=time_step, environment=task.scenario, meshcat=meshcat, policy=policy,
+                           posture=task.q0)
     builder = DiagramBuilder()
     builder.AddSystem(loop.diagram)
     url, frame = ROBOTS[task.robot]
@@ -291,8 +307,8 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains = TASK_GAI
     desired_force = builder.AddSystem(TrajectorySource(force))
     desired_force.set_name("desired_force")
     builder.Connect(desired_force.get_output_port(), loop.diagram.GetInputPort("desired_force"))
-    for name in loop.controller.null_space_inputs:
-        port = loop.diagram.GetInputPort(name)
+    if loop.controller.null_space_inputs:          # z_θ is the loop's posture; z_τ = 0
+        port = loop.diagram.GetInputPort("z_tau")
         builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
     loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
                for name in ("state", "task_state", "measured_force", "contact_force", "actuation")}
