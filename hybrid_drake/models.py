@@ -16,6 +16,10 @@ from pydrake.multibody.parsing import PackageMap, Parser
 PACKAGE_NAME = "hybrid_drake"
 TWO_LINK_URL = "package://hybrid_drake/two_link_an_hollerbach.urdf"
 THREE_LINK_URL = "package://hybrid_drake/three_link_planar.urdf"
+# The Franka Panda (7 joints; end effector panda_tool).  Not yet a robot of
+# the tasks and the CLI: its spatial tasks and gravity compensation come with
+# the "any arm, any frame" issue.
+PANDA_URL = "package://hybrid_drake/panda_arm.urdf"
 
 # Robots known to the command line: name -> (model URL, end-effector frame).
 ROBOTS = {
