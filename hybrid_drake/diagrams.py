@@ -16,6 +16,9 @@ Subsystems are named after the figures' blocks:
   torque_null_space [I − J⁺J] z_τ (Eq. 36) at the torque sum.
 * ``stable`` (Figure 4): Figure 1 with S → J⁻¹ replaced by SJ_pseudoinverse.
 
+Beyond the figures, every scheme adds gravity_compensation (Drake's
+``InverseDynamics`` in gravity-compensation mode) at the torque sum.
+
 Every scheme shares forward_kinematics (x, ẋ, J from the estimated state),
 the force path's force_error junction and torque_sum.  Signals are stacked as
 Drake stacks states: the position path carries [error; error rate], the force
@@ -42,6 +45,7 @@ from typing import Sequence
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.primitives import Adder
 
 from hybrid_drake.blocks.control_laws import ForceControlLaw, PositionControlLaw, gain_vector
@@ -127,7 +131,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                          end_effector_frame: str = "end_effector",
                          task_axes: Sequence = ("x", "y"),
                          time_step: float = 0.0,
-                         policy: SingularityPolicy | None = None) -> HybridController:
+                         policy: SingularityPolicy | None = None,
+                         gravity_compensation: bool | None = None) -> HybridController:
     """Builds the controller diagram of ``scheme`` for ``plant`` (the arm alone,
     finalized; the controller keeps its own model of it).
 
@@ -144,6 +149,11 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
             period of the force law's discrete integrator and modes.
         policy: how every mapping inverts J near singularities
             (``hybrid_drake.blocks.pseudoinverse``; default ``DEFAULT_POLICY``).
+        gravity_compensation: add τ_g(θ) from Drake's ``InverseDynamics``
+            (gravity-compensation mode, C++) at the torque sum, as the robots'
+            own firmware does; the paper's figures omit it.  None (default):
+            only where gravity acts on the arm's joints (not for the planar
+            arms, whose joints are parallel to gravity).
     """
     check_scheme(scheme)
     gains = gains or HybridGains()
@@ -224,6 +234,14 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
         torques.append(mapping_block("J_transpose", "jacobian_transpose", None, 1,
                                      force_law.GetOutputPort("force_command")))
 
+    if gravity_compensation is None:
+        gravity_compensation = gravity_acts_on(plant)
+    if gravity_compensation:
+        gravity = add("gravity_compensation",
+                      InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+        builder.ConnectInput("estimated_state", gravity.get_input_port_estimated_state())
+        torques.append(gravity.get_output_port_generalized_force())
+
     torque_sum = add("torque_sum", Adder(len(torques), n))
     for i, torque in enumerate(torques):
         builder.Connect(torque, torque_sum.get_input_port(i))
@@ -233,6 +251,19 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     diagram = builder.Build()
     diagram.set_name(f"{scheme}_controller")
     return HybridController(diagram, scheme, S, n, m, blocks, policy)
+
+
+def gravity_acts_on(plant: MultibodyPlant, samples: int = 5) -> bool:
+    """Whether gravity exerts joint torques on the arm anywhere: τ_g(θ) at a
+    few seeded configurations within its limits (π where unlimited)."""
+    context = plant.CreateDefaultContext()
+    lower = np.where(np.isfinite(plant.GetPositionLowerLimits()), plant.GetPositionLowerLimits(), -np.pi)
+    upper = np.where(np.isfinite(plant.GetPositionUpperLimits()), plant.GetPositionUpperLimits(), np.pi)
+    for q in np.random.default_rng(0).uniform(lower, upper, size=(samples, plant.num_positions())):
+        plant.SetPositions(context, q)
+        if np.max(np.abs(plant.CalcGravityGeneralizedForces(context))) > 1e-9:
+            return True
+    return False
 
 
 def MakeArmPlant(url: str, time_step: float = 0.0) -> MultibodyPlant:

@@ -17,6 +17,7 @@ FORCE_PATH_FIGURE_1 = {
     ("J_transpose", "joint_signal", "torque_sum", "u1"),
 }
 TORQUES = {(LAW_P, "torque", "torque_sum", "u0")}
+GRAVITY = {"craig-raibert": "u2", "zhang-paul": "u2", "stable": "u2", "generalized": "u3"}
 EXPECTED = {
     "craig-raibert": {
         (KIN, "task_state", "position_error", "measured"),
@@ -69,9 +70,14 @@ def controllers(arm_plant):
 @pytest.mark.parametrize("scheme", list(SCHEMES))
 def test_blocks_and_connections(controllers, scheme):
     controller = controllers[scheme]
-    assert Connections(controller.diagram) == EXPECTED[scheme]
+    expected = EXPECTED[scheme]          # gravity does no work on the planar arm: no compensation block
+    assert Connections(controller.diagram) == expected
+    with_gravity = MakeHybridController(controller.blocks["forward_kinematics"].source_plant, scheme,
+                                        CASE2_SELECTION, gravity_compensation=True)
+    assert Connections(with_gravity.diagram) == expected | {
+        ("gravity_compensation", "generalized_force", "torque_sum", GRAVITY[scheme])}
     names = {system.get_name() for system in controller.diagram.GetSystems()}
-    assert names == {name for edge in EXPECTED[scheme] for name in (edge[0], edge[2])}
+    assert names == {name for edge in expected for name in (edge[0], edge[2])}
     assert set(controller.blocks) == names
 
 
@@ -168,3 +174,33 @@ def test_null_space_terms_of_a_redundant_task(arm_plant):
     simulator = Simulator(diagram, context)
     simulator.AdvanceTo(0.5)
     np.testing.assert_allclose(diagram.GetOutputPort("actuation").Eval(context), expected, rtol=1e-10, atol=1e-10)
+
+
+def test_gravity_compensation_holds_the_panda_against_gravity():
+    """The torque sum's gravity term is −τ_g(θ) of the controller's own arm
+    model: on the Panda it equals the plant's gravity forces negated; with
+    every other path at zero (references at the current pose, at rest) it is
+    the whole actuation.  Zero for the planar arms."""
+    from hybrid_drake.diagrams import MakeArmPlant
+    from hybrid_drake.models import PANDA_URL
+
+    panda = MakeArmPlant(PANDA_URL)
+    controller = MakeHybridController(panda, "stable", np.diag([1.0, 1.0, 1.0]), task_axes=("x", "y", "z"),
+                                      end_effector_frame="panda_tool",
+                                      gains=HybridGains(kp=[100.0] * 7, kv=[10.0] * 7))
+    diagram = controller.diagram
+    context = diagram.CreateDefaultContext()
+    q = np.array([0.1, -0.4, 0.2, -2.0, 0.3, 1.6, 0.5])
+    plant_context = panda.CreateDefaultContext()
+    panda.SetPositions(plant_context, q)
+    tip = panda.GetFrameByName("panda_tool").CalcPoseInWorld(plant_context).translation()
+    _fix(diagram, context, {"estimated_state": np.concatenate([q, np.zeros(7)]),
+                            "desired_task_state": np.concatenate([tip, np.zeros(3)]),
+                            "desired_force": np.zeros(3), "measured_force": np.zeros(3)})
+    gravity = panda.CalcGravityGeneralizedForces(plant_context)
+    assert np.linalg.norm(gravity) > 10.0
+    np.testing.assert_allclose(diagram.GetOutputPort("actuation").Eval(context), -gravity, atol=1e-9)
+    off = MakeHybridController(panda, "stable", np.eye(3), task_axes=("x", "y", "z"), end_effector_frame="panda_tool",
+                               gains=HybridGains(kp=[100.0] * 7, kv=[10.0] * 7), gravity_compensation=False)
+    assert "gravity_compensation" not in off.blocks
+    assert "gravity_compensation" in controller.blocks                  # chosen by default: gravity acts
