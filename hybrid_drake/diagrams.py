@@ -140,7 +140,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     (``desired_joint_state`` [θ_d; θ̇_d] for zhang-paul); ``desired_force`` f_d
     and ``measured_force`` f (task axes, force on the environment);
     ``z_theta`` (2n, [z_θ; ż_θ]) and ``z_tau`` (n) for generalized.  Output
-    ports: ``actuation`` τ and ``task_state`` [x; ẋ].
+    ports: ``actuation`` τ, ``task_state`` [x; ẋ] and ``jacobian`` J (for
+    observers such as ``KinematicStabilityMonitor``).
 
     Args:
         selection: S (m x m orthogonal projection) of the position-controlled
@@ -247,6 +248,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
         builder.Connect(torque, torque_sum.get_input_port(i))
     builder.ExportOutput(torque_sum.get_output_port(), "actuation")
     builder.ExportOutput(task_state, "task_state")
+    builder.ExportOutput(jacobian, "jacobian")
 
     diagram = builder.Build()
     diagram.set_name(f"{scheme}_controller")
@@ -364,6 +366,7 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")
     builder.ExportOutput(system.GetOutputPort("actuation"), "actuation")
+    builder.ExportOutput(system.GetOutputPort("jacobian"), "jacobian")
     diagram = builder.Build()
     diagram.set_name(f"{scheme}_closed_loop")
     return ClosedLoop(diagram, plant, scene_graph, controller, system, robot, extras)

@@ -227,8 +227,10 @@ def plot_task_results(results, path, title: str) -> Path:
     marked at the edge with its peak written in the panel.  Task events
     (the wall taken away) are dotted lines, contact losses crosses."""
     joints = results[0].joint_angles.shape[1] if results else 0
-    figure, axes = plt.subplots(2 + joints, 1, figsize=(9, 3.2 + 2.2 * joints), sharex=True)
-    force_ax, position_ax, joint_axes = axes[0], axes[1], axes[2:]
+    margins = any(getattr(r, "kinematic_margins", np.zeros((0, 3))).size for r in results)
+    rows = 2 + joints + int(margins)
+    figure, axes = plt.subplots(rows, 1, figsize=(9, 3.2 + 2.2 * (rows - 2)), sharex=True)
+    force_ax, position_ax, joint_axes = axes[0], axes[1], axes[2:2 + joints]
     for r in results:
         style = scheme_style(r.scheme)
         label = r.scheme + (" (diverged)" if r.diverged else "")
@@ -236,6 +238,8 @@ def plot_task_results(results, path, title: str) -> Path:
         position_ax.plot(r.time, 1e3 * r.tangential_position, **style)
         for j, ax in enumerate(joint_axes):
             ax.plot(r.time, np.degrees(r.joint_angles[:, j]), **style)
+    if margins:
+        _plot_margins(axes[-1], results)
     if results:
         r = results[0]
         force_ax.axhline(r.force, color="k", ls="--", lw=0.8, label="f_d")
@@ -254,6 +258,18 @@ def plot_task_results(results, path, title: str) -> Path:
     force_ax.legend(fontsize=7, loc="upper right", ncol=2, framealpha=0.9)
     position_ax.legend(fontsize=7, loc="best")
     return _save(figure, path)
+
+
+def _plot_margins(ax, results) -> None:
+    """The smallest margin of Conditions I and II (the monitor's three) per
+    scheme: below zero a sufficient condition for kinematic stability fails."""
+    for r in results:
+        if r.kinematic_margins.size:
+            ax.plot(r.margin_time, np.min(r.kinematic_margins, axis=1), **scheme_style(r.scheme))
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axhspan(ax.get_ylim()[0], 0.0, color=UNSTABLE_COLOUR, alpha=UNSTABLE_ALPHA, label="a condition fails")
+    ax.set_ylabel("Conditions I, II\nsmallest margin")
+    ax.legend(fontsize=7, loc="lower left")
 
 
 def _draw_events(axes, results) -> None:

@@ -83,3 +83,24 @@ def test_the_stable_scheme_keeps_the_wall_and_is_stable_all_along():
     assert np.all(contact_stability(task, "stable", samples=5).max_abs_z < 1.0)
     stable = run_task(build_task_simulation(task, "stable"))
     assert stable.contact_lost is None and not stable.diverged
+
+
+def test_kinematic_stability_monitor_along_the_run():
+    """The monitor's margins at the logged configurations equal Conditions I
+    and II computed here from Eq. 58's Jacobian; (SJ)⁺ meets both all along
+    wall-slide, J⁻¹SJ fails Condition I on (SJ)⁺(SJ)'s complement."""
+    from hybrid_drake.analysis import an_hollerbach as ah
+
+    task = make_task("wall-slide", duration=1.0)
+    for scheme, met in (("stable", 1.0), ("zhang-paul", 0.0)):
+        result = run_task(build_task_simulation(task, scheme))
+        assert result.conditions_met_fraction == met
+        S = task.selection
+        for k in (0, result.margin_time.size // 2, result.margin_time.size - 1):
+            i = int(np.argmin(np.abs(result.time - result.margin_time[k])))
+            J = ah.jacobian(*result.joint_angles[i])
+            G = np.linalg.pinv(S @ J) @ S @ J if scheme == "stable" else np.linalg.solve(J, S @ J)
+            P = np.linalg.pinv(S @ J) @ S @ J
+            expected = [np.min(np.linalg.eigvalsh(0.5 * (A + A.T))) for A in (P @ G, (np.eye(2) - P) @ G)]
+            expected.append(1.0 - np.linalg.norm(G, 2))
+            np.testing.assert_allclose(result.kinematic_margins[k], expected, atol=1e-9)

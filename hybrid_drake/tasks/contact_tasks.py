@@ -29,6 +29,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGains, MakeArmPlant, check_scheme
+from hybrid_drake.analysis.monitor import KinematicStabilityMonitor
 from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics
 from hybrid_drake.models import ROBOTS
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
@@ -69,6 +70,7 @@ def task_gains(robot: str) -> HybridGains:
 
 # Divergence bounds: beyond these a run counts as diverged.
 MAX_JOINT_SPEED = 50.0          # rad/s
+MONITOR_PERIOD = 0.02           # s: how often the kinematic stability margins are logged
 MAX_FORCE_FACTOR = 20.0         # times f_d (or 200 N, whichever is larger)
 
 
@@ -312,6 +314,11 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
         builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
     loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
                for name in ("state", "task_state", "measured_force", "contact_force", "actuation")}
+    # Conditions I and II along the run (observed every MONITOR_PERIOD s).
+    monitor = builder.AddSystem(KinematicStabilityMonitor(loop.controller))
+    monitor.set_name("kinematic_stability_monitor")
+    builder.Connect(loop.diagram.GetOutputPort("jacobian"), monitor.GetInputPort("jacobian"))
+    loggers["kinematic_margins"] = LogVectorOutput(monitor.get_output_port(), builder, max(MONITOR_PERIOD, time_step))
     diagram = builder.Build()
     diagram.set_name(f"{task.name}_{scheme}")
     simulator = Simulator(diagram)
@@ -345,6 +352,15 @@ class TaskResult:
     peak_joint_speed: float = float("nan")
     contact_lost: float | None = None           # first loss after contact was made (s)
     contact_regained: bool = False
+    margin_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    kinematic_margins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # Conditions I, I⊥, II
+
+    @property
+    def conditions_met_fraction(self) -> float:
+        """Share of the monitored samples where Conditions I and II both hold."""
+        if not self.kinematic_margins.size:
+            return float("nan")
+        return float(np.mean(np.all(self.kinematic_margins >= -1e-9, axis=1)))
 
     def to_json(self) -> dict:
         def clean(x):
@@ -362,6 +378,11 @@ class TaskResult:
             "peak_joint_speed": clean(self.peak_joint_speed),
             "contact_lost": clean(self.contact_lost),
             "contact_regained": self.contact_regained,
+            "conditions_met_fraction": clean(self.conditions_met_fraction),
+            "margin_time": self.margin_time.tolist(),
+            "condition_I_margin": np.min(self.kinematic_margins[:, :2], axis=1).tolist()
+            if self.kinematic_margins.size else [],
+            "condition_II_margin": self.kinematic_margins[:, 2].tolist() if self.kinematic_margins.size else [],
             "events": self.events,
             "time": self.time.tolist(),
             "normal_force": self.normal_force.tolist(),
@@ -462,9 +483,12 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     peak_torque = np.max(np.abs(torque), axis=1) if torque.size else np.full(n, np.nan)
     peak_speed = float(np.max(np.abs(state[n:]))) if state.size else float("nan")
     lost, regained = contact_loss(time, normal_force, task.force)
+    margin_log = logs["kinematic_margins"]
+    keep = margin_log.sample_times() <= time[-1] + 1e-12 if time.size else np.zeros(0, dtype=bool)
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
                       tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
-                      speed, events or [], peak_torque, peak_speed, lost, regained)
+                      speed, events or [], peak_torque, peak_speed, lost, regained,
+                      margin_log.sample_times()[keep], margin_log.data()[:, keep].T)
 
 
 CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this

@@ -1,0 +1,52 @@
+"""Kinematic stability during a run: the margins of the paper's Conditions I
+and II (Section 5, Eqs. 44–46 and 39) for the scheme's joint mapping at the
+configuration the arm is in.
+
+With θ_es = G θ_e (G = (SJ)⁺SJ for Figures 3–4, J⁻¹SJ for Figures 1–2) and
+P = (SJ)⁺(SJ), Condition I holds for every θ_e iff the symmetric parts of
+P G and (I − P) G are positive semidefinite, Condition II (Euclidean) iff
+‖G‖₂ ≤ 1.  The monitor outputs [min eig sym(P G), min eig sym((I − P) G),
+1 − ‖G‖₂]: all three ≥ 0 where both conditions hold (they are sufficient,
+not necessary).  Figure 3's null-space term is not included (z_θ = 0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from hybrid_drake.analysis.linearization import kinematic_stability_conditions
+from hybrid_drake.blocks.mappings import closed_loop_joint_mapping
+
+
+def kinematic_margins(mapping: str, J, S, policy) -> np.ndarray:
+    """[Condition I on range(P), Condition I on its complement, Condition II]
+    margins for the position ``mapping`` at J (see the module doc)."""
+    G = closed_loop_joint_mapping(mapping, J, S, policy)
+    conditions = kinematic_stability_conditions(G, J, S)
+    return np.array([conditions.condition_I_range, conditions.condition_I_null, 1.0 - conditions.condition_II_gain])
+
+
+class KinematicStabilityMonitor(LeafSystem):
+    """Observes the controller's ``jacobian`` and outputs the margins of
+    Conditions I and II (see the module doc); it feeds nothing back.
+
+    .. pydrake_system::
+
+        name: KinematicStabilityMonitor
+        input_ports:
+        - jacobian
+        output_ports:
+        - kinematic_margins
+    """
+
+    def __init__(self, controller):
+        super().__init__()
+        self.mapping, self.selection, self.policy = controller.position_mapping, controller.selection, controller.policy
+        self.task_size, self.num_joints = controller.task_size, controller.num_joints
+        self._jacobian = self.DeclareVectorInputPort("jacobian", self.task_size * self.num_joints)
+        self.DeclareVectorOutputPort("kinematic_margins", 3, self._calc)
+
+    def _calc(self, context, output):
+        J = self._jacobian.Eval(context).reshape(self.task_size, self.num_joints)
+        output.SetFromVector(kinematic_margins(self.mapping, J, self.selection, self.policy))
