@@ -53,7 +53,7 @@ from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics
 from hybrid_drake.blocks.mappings import JacobianMapping
 from hybrid_drake.models import ROBOTS, make_parser
-from hybrid_drake.blocks.null_space import NullSpaceProjection, PostureObjective
+from hybrid_drake.blocks.null_space import PostureObjective
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
 from hybrid_drake.blocks.selection import SelectionProjection, complement, validate_projection
 

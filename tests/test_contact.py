@@ -9,7 +9,7 @@ import pytest
 
 from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake.cli import main
-from hybrid_drake.tasks.scenarios import (ContactMaterial, ToolTip, modulus_for_stiffness, sphere_contact_force,
+from hybrid_drake.tasks.scenarios import (ContactMaterial, modulus_for_stiffness, sphere_contact_force,
                                     sphere_contact_stiffness, sphere_penetration)
 from hybrid_drake.blocks.sensing import SensorOptions
 from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability

@@ -132,7 +132,6 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
     samples = positions.size
     result = ContactStability(task, scheme, positions)
     q = task.q0
-    n = len(task.q0)
     for i, s in enumerate(positions):
         state, eigen = analysis.analyse(s, q)
         q = state[analysis.linearizer.position_indices]
