@@ -82,6 +82,10 @@ def main(argv=None) -> list:
     admissible = [r for r in rows if not r["diverged"]
                   and abs(r["force_error_steady_rel"] - finest["force_error_steady_rel"]) <= FORCE_TOLERANCE
                   and abs(r["tracking_rms_m"] - finest["tracking_rms_m"]) <= TRACKING_TOLERANCE]
+    if not admissible:        # e.g. a --duration too short for the steady and tracking windows
+        print(f"no setting within {100 * FORCE_TOLERANCE:g} % force error and {1e3 * TRACKING_TOLERANCE:g} mm "
+              f"tracking of {FINEST} (figures of merit undefined?); the library's default: {DEFAULT_CONTACT}")
+        return rows
     choice = min(admissible, key=lambda r: r["plant_us_per_step"])
     print(f"cheapest within {100 * FORCE_TOLERANCE:g} % force error and {1e3 * TRACKING_TOLERANCE:g} mm tracking of "
           f"{FINEST}: {choice['contact']} (the library's default: {DEFAULT_CONTACT})")
