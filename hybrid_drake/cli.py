@@ -4,6 +4,7 @@
     hybrid-drake reproduce [--out DIR]
     hybrid-drake simulate --robot two-link --scheme NAME[,NAME...]|all --task wall-slide|approach|stretch ...
     hybrid-drake stability --robot two-link --scheme NAME[,NAME...]|all --task wall-slide --samples N ...
+    hybrid-drake stability-map --robot two-link --scheme all --joints 1,2 --grid N ...
 
 Bad input — including an output path that cannot be written, and a run
 larger than the limits below — ends with one line on stderr and exit status
@@ -669,6 +670,117 @@ def _stability_summary(result, time_step: float) -> str:
     return f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"
 
 
+# stability-map.
+
+def _add_stability_map(subparsers):
+    from hybrid_drake.analysis.maps import MAX_GRID
+    from hybrid_drake.models import ROBOTS
+
+    p = subparsers.add_parser(
+        "stability-map", help="largest root over a grid of two joints (free space)",
+        description="Linearizes each scheme's free-space closed loop (x_d = the tip, at rest) on an N x N grid of "
+                    "two joints, the others held, and maps the largest real part (continuous) or the largest |z| "
+                    "(discrete); the stability boundary is drawn.")
+    p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
+    p.add_argument("--scheme", default="all",
+                   help=_SCHEME_HELP + " (several: one heat map each, --json a list)")
+    p.add_argument("--joints", default="1,2", metavar="J1,J2",
+                   help="the two joints swept: 1-based numbers or names (e.g. joint1,joint2)")
+    p.add_argument("--grid", type=int, default=41, metavar="N", help=f"points per joint, at most {MAX_GRID}")
+    p.add_argument("--range", dest="sweep_range", default="-180:180", metavar="START:STOP",
+                   help="sweep of both joints (degrees), clipped to each joint's limits")
+    p.add_argument("--at", default=None, metavar="DEG,...",
+                   help="every joint's angle (degrees) for the joints not swept (default: 0 or mid-range)")
+    p.add_argument("--selection", default="0,1",
+                   help="S: its diagonal in the task frame ('0,1': x force, y position) or a whole matrix")
+    p.add_argument("--kp", default=None, help="position gains Kp, one per joint (default: Case 2 for two-link, "
+                                              "the tasks' gains otherwise)")
+    p.add_argument("--kv", default=None, help="velocity gains Kv, one per joint (default: as --kp)")
+    p.add_argument("--time-step", type=float, default=0.0, metavar="H",
+                   help="0: the continuous loop (largest Re λ); H > 0: the discrete loop (largest |z|)")
+    _add_policy_arguments(p)
+    p.add_argument("--json", metavar="PATH", help="write the maps as JSON")
+    p.add_argument("--plot", metavar="PATH", help="write the heat maps as an image")
+    p.set_defaults(run=run_stability_map)
+
+
+def _joint_indices(text: str, names: list[str]) -> tuple[int, int]:
+    parts = [part.strip() for part in text.split(",")]
+    if len(parts) != 2:
+        raise InputError(f"--joints takes two joints, got {text!r}")
+    indices = []
+    for part in parts:
+        if part.isdigit() and 1 <= int(part) <= len(names):
+            indices.append(int(part) - 1)
+        elif part in names:
+            indices.append(names.index(part))
+        else:
+            raise InputError(f"--joints: no joint {part!r}; the arm has 1..{len(names)}: {', '.join(names)}")
+    if indices[0] == indices[1]:
+        raise InputError("--joints must name two different joints")
+    return indices[0], indices[1]
+
+
+def run_stability_map(args) -> int:
+    from hybrid_drake.analysis.maps import MAX_GRID, _joint_names, stability_map
+    from hybrid_drake.diagrams import MakeArmPlant
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks.contact_tasks import task_gains
+
+    schemes = _schemes(args.scheme)
+    if args.robot not in ROBOTS:
+        raise InputError(f"unknown robot {args.robot!r}; choose one of {', '.join(ROBOTS)}")
+    if not 2 <= args.grid <= MAX_GRID:
+        raise InputError(f"--grid must be between 2 and {MAX_GRID}, got {args.grid}")
+    plant = MakeArmPlant(ROBOTS[args.robot][0])
+    names = _joint_names(plant)
+    joints = _joint_indices(args.joints, names)
+    bounds = parse_numbers(args.sweep_range.replace(":", ","), "--range")
+    if len(bounds) != 2 or bounds[0] >= bounds[1]:
+        raise InputError(f"--range must be START:STOP with START < STOP (degrees), got {args.sweep_range!r}")
+    n = len(names)
+    lower, upper = np.degrees(plant.GetPositionLowerLimits()), np.degrees(plant.GetPositionUpperLimits())
+    if args.at is None:
+        at = np.where(np.isfinite(lower) & np.isfinite(upper), 0.5 * (np.nan_to_num(lower) + np.nan_to_num(upper)), 0.0)
+    else:
+        at = np.array(parse_numbers(args.at, "--at"))
+        if at.size != n:
+            raise InputError(f"--at has {at.size} angles but the arm has {n} joints")
+    grids = []
+    for j in joints:
+        start, stop = max(bounds[0], lower[j]), min(bounds[1], upper[j])
+        if start >= stop:
+            raise InputError(f"--range {args.sweep_range} lies outside {names[j]}'s limits")
+        grids.append(np.radians(np.linspace(start, stop, args.grid)))
+    selection = parse_selection(args.selection)
+    _require_position_axis(selection)
+    defaults = HybridGains() if args.robot == "two-link" else task_gains(args.robot)
+    kp = parse_numbers(args.kp, "--kp") if args.kp else list(defaults.kp)
+    kv = parse_numbers(args.kv, "--kv") if args.kv else list(defaults.kv)
+    time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
+    json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
+    maps = []
+    for scheme in schemes:
+        progress = Progress(f"stability-map {scheme}", enabled=args.grid ** 2 > 200)
+        progress.start(args.grid ** 2)
+        result = stability_map(scheme, joints, grids[0], grids[1], np.radians(at), robot=args.robot,
+                               selection=selection, gains=HybridGains(kp=kp, kv=kv), time_step=time_step,
+                               policy=policy, progress=progress)
+        maps.append(result)
+        worst = float(np.nanmax(result.values)) if np.isfinite(result.values).any() else float("nan")
+        print(f"{scheme}: {args.grid}x{args.grid} configurations of {names[joints[0]]}, {names[joints[1]]}; "
+              f"stable at {format_percent(result.stable_fraction)}; largest "
+              f"{'|z|' if time_step > 0 else 'Re λ'} {worst:+.4g}")
+    if json_paths:
+        data = [m.to_json() for m in maps]
+        wrote(write_json(json_paths[0], data[0] if len(data) == 1 else data))
+    if plot_paths:
+        from hybrid_drake.plotting import plot_stability_maps
+
+        wrote(plot_stability_maps(maps, plot_paths[0], f"{args.robot}: free-space stability map"))
+    return 0
+
+
 # Entry point.
 
 def make_parser() -> argparse.ArgumentParser:
@@ -683,6 +795,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_reproduce(subparsers)
     _add_simulate(subparsers)
     _add_stability(subparsers)
+    _add_stability_map(subparsers)
     return parser
 
 

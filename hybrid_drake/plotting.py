@@ -314,3 +314,47 @@ def _limit_force_axis(ax, results) -> None:
         ax.text(0.01, 0.97, f"axis clipped to {bottom:g}…{top:g} N; peaks beyond it (▲):\n" + "\n".join(notes),
                 transform=ax.transAxes, ha="left", va="top", fontsize=7,
                 bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"})
+
+
+# Stability maps.
+
+CASE2_ONSET_DEG = 79.68      # θ2 where J⁻¹SJ turns unstable at θ1 = 0 (Case 2)
+
+
+def plot_stability_maps(maps, path, title: str) -> Path:
+    """One heat map per scheme of the largest Re λ (or |z|) over the grid,
+    diverging about the stability boundary (0, or 1 for |z|), whose contour
+    is drawn in black; on the two-link map Case 2's onset (θ1 = 0,
+    θ2 = 79.68°) is marked."""
+    from matplotlib.colors import TwoSlopeNorm
+
+    columns = min(len(maps), 2)
+    rows = -(-len(maps) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(6.0 * columns, 4.8 * rows), squeeze=False)
+    for ax in axes.flat[len(maps):]:
+        ax.set_visible(False)
+    for ax, m in zip(axes.flat, maps):
+        a, b = np.degrees(m.grid_a), np.degrees(m.grid_b)
+        values = np.ma.masked_invalid(m.values.T)
+        spread = float(np.nanmax(np.abs(m.values - m.threshold))) if np.isfinite(m.values).any() else 1.0
+        spread = spread if spread > 0 else 1.0
+        norm = TwoSlopeNorm(vcenter=m.threshold, vmin=m.threshold - spread, vmax=m.threshold + spread)
+        mesh = ax.pcolormesh(a, b, values, cmap="coolwarm", norm=norm, shading="nearest")
+        if np.nanmin(m.values) < m.threshold < np.nanmax(m.values):
+            ax.contour(a, b, m.values.T, levels=[m.threshold], colors="k", linewidths=1.2)
+            ax.plot([], [], color="k", label="stability boundary")
+        if m.robot == "two-link" and a.min() <= 0.0 <= a.max():
+            for onset in (CASE2_ONSET_DEG, -CASE2_ONSET_DEG):
+                if b.min() <= onset <= b.max():
+                    ax.plot([0.0], [onset], marker="*", ms=10, color="gold", markeredgecolor="k",
+                            label=f"Case 2: θ2 = ±{CASE2_ONSET_DEG}°" if onset > 0 else None)
+        figure.colorbar(mesh, ax=ax, label=("largest |z|" if m.time_step > 0 else "largest Re λ (1/s)")
+                        + " — red: unstable")
+        ax.set_xlabel(f"{m.joint_names[0]} (deg)")
+        ax.set_ylabel(f"{m.joint_names[1]} (deg)")
+        loop = f"h = {1e3 * m.time_step:g} ms" if m.time_step > 0 else "continuous"
+        ax.set_title(f"{m.scheme} ({loop}): stable at {100 * m.stable_fraction:.0f} %", fontsize=10)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="lower right")
+    figure.suptitle(title, fontsize=11)
+    return _save(figure, path)

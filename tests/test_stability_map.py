@@ -1,0 +1,64 @@
+"""Stability maps over two joints, against the analytic Eq. 57."""
+
+import json
+
+import numpy as np
+import pytest
+
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.analysis.maps import stability_map
+from hybrid_drake.cli import main
+from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
+
+
+def eq57_max_real_part(q, stable):
+    eig = ah.eigenvalues(*q, CASE2_SELECTION, CASE2_KP, CASE2_KV, stable)
+    return np.max(eig[np.argsort(np.abs(eig))[2:]].real)
+
+
+@pytest.mark.parametrize("scheme, stable", [("zhang-paul", False), ("stable", True)])
+def test_map_values_equal_eq57(scheme, stable):
+    theta1 = np.radians(np.linspace(-120, 120, 5))
+    theta2 = np.radians(np.linspace(30, 150, 5))            # away from θ2 = 0, 180°: exact mappings
+    m = stability_map(scheme, (0, 1), theta1, theta2, np.zeros(2))
+    expected = np.array([[eq57_max_real_part((a, b), stable) for b in theta2] for a in theta1])
+    np.testing.assert_allclose(m.values, expected, rtol=1e-8, atol=1e-9)
+    assert m.stable_fraction == pytest.approx(np.mean(expected < 0))
+
+
+def test_case2_boundary_on_the_map():
+    """At θ1 = 0 the J⁻¹SJ map changes sign between θ2 = 79.6° and 79.8°
+    (Case 2's onset, 79.677°), the discrete 1 ms map crosses |z| = 1 there too."""
+    theta2 = np.radians([79.6, 79.8])
+    for time_step, threshold in ((0.0, 0.0), (1e-3, 1.0)):
+        m = stability_map("zhang-paul", (0, 1), np.zeros(1), theta2, np.zeros(2), time_step=time_step)
+        assert m.values[0, 0] > threshold > m.values[0, 1]
+        assert m.metric == ("max_abs_z" if time_step else "max_real_part")
+
+
+def test_stability_map_cli(tmp_path, capsys):
+    out = tmp_path / "map.json"
+    plot = tmp_path / "map.png"
+    assert main(["stability-map", "--scheme", "zhang-paul,stable", "--grid", "5", "--range=-90:90",
+                 "--json", str(out), "--plot", str(plot)]) == 0
+    data = json.loads(out.read_text())
+    assert [d["scheme"] for d in data] == ["zhang-paul", "stable"]
+    assert data[0]["joints"] == ["joint1", "joint2"] and np.array(data[0]["values"]).shape == (5, 5)
+    assert data[1]["stable_fraction"] == 1.0 and data[0]["stable_fraction"] < 1.0
+    assert plot.stat().st_size > 10_000
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--joints", "1"], "--joints takes two joints"),
+    (["--joints", "1,7"], "no joint '7'"),
+    (["--joints", "2,2"], "two different joints"),
+    (["--grid", "1"], "--grid must be between 2"),
+    (["--at", "0,0,0"], "--at has 3 angles but the arm has 2 joints"),
+    (["--range", "10:-10"], "START < STOP"),
+    (["--robot", "scara"], "unknown robot"),
+])
+def test_stability_map_bad_input(argv, message, capsys):
+    assert main(["stability-map", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
