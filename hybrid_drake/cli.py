@@ -699,6 +699,8 @@ def _add_stability_map(subparsers):
     p.add_argument("--time-step", type=float, default=0.0, metavar="H",
                    help="0: the continuous loop (largest Re λ); H > 0: the discrete loop (largest |z|)")
     _add_policy_arguments(p)
+    p.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="processes for the grid's rows (0: all cores for grids of 21 or more, else 1)")
     p.add_argument("--json", metavar="PATH", help="write the maps as JSON")
     p.add_argument("--plot", metavar="PATH", help="write the heat maps as an image")
     p.set_defaults(run=run_stability_map)
@@ -722,7 +724,7 @@ def _joint_indices(text: str, names: list[str]) -> tuple[int, int]:
 
 
 def run_stability_map(args) -> int:
-    from hybrid_drake.analysis.maps import MAX_GRID, _joint_names, stability_map
+    from hybrid_drake.analysis.maps import MAX_GRID, _joint_names, default_workers, stability_map
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import task_gains
@@ -758,6 +760,9 @@ def run_stability_map(args) -> int:
     kp = parse_numbers(args.kp, "--kp") if args.kp else list(defaults.kp)
     kv = parse_numbers(args.kv, "--kv") if args.kv else list(defaults.kv)
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
+    if args.workers < 0:
+        raise InputError(f"--workers must be >= 0, got {args.workers}")
+    workers = args.workers or (default_workers() if args.grid >= 21 else 1)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
     maps = []
     for scheme in schemes:
@@ -765,7 +770,7 @@ def run_stability_map(args) -> int:
         progress.start(args.grid ** 2)
         result = stability_map(scheme, joints, grids[0], grids[1], np.radians(at), robot=args.robot,
                                selection=selection, gains=HybridGains(kp=kp, kv=kv), time_step=time_step,
-                               policy=policy, progress=progress)
+                               policy=policy, progress=progress, workers=workers)
         maps.append(result)
         worst = float(np.nanmax(result.values)) if np.isfinite(result.values).any() else float("nan")
         print(f"{scheme}: {args.grid}x{args.grid} configurations of {names[joints[0]]}, {names[joints[1]]}; "

@@ -62,3 +62,15 @@ def test_stability_map_bad_input(argv, message, capsys):
     assert main(["stability-map", *argv]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_rows_on_a_process_pool_give_the_same_map():
+    """Drake diagrams do not pickle: each worker builds its own from the
+    picklable MapSpec; the map does not depend on the spread of rows."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    grid = np.radians(np.linspace(-150, 150, 4))
+    serial = stability_map("zhang-paul", (0, 1), grid, grid, np.zeros(2))
+    with ProcessPoolExecutor(2) as pool:
+        pooled = stability_map("zhang-paul", (0, 1), grid, grid, np.zeros(2), executor=pool)
+    np.testing.assert_array_equal(pooled.values, serial.values)

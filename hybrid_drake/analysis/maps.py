@@ -11,6 +11,8 @@ everywhere (``analysis.linearization``).  The stability boundary is the zero
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -61,34 +63,98 @@ class StabilityMap:
         }
 
 
+@dataclass(frozen=True)
+class MapSpec:
+    """A picklable description of one scheme's free-space loop, from which a
+    worker process builds (and caches) its own diagram: Drake diagrams do
+    not pickle."""
+
+    scheme: str
+    robot: str
+    selection: tuple
+    kp: tuple
+    kv: tuple
+    time_step: float
+    policy: object = None
+
+    def build(self) -> ClosedLoopLinearizer:
+        gains = HybridGains(kp=self.kp, kv=self.kv)
+        return ClosedLoopLinearizer(BuildClosedLoop(self.scheme, np.array(self.selection), gains, robot=self.robot,
+                                                    time_step=self.time_step, policy=self.policy))
+
+
+_LINEARIZERS: dict = {}
+
+
+def _linearizer(spec: MapSpec) -> ClosedLoopLinearizer:
+    """This process's linearizer for ``spec`` (built once per process)."""
+    if spec not in _LINEARIZERS:
+        _LINEARIZERS[spec] = spec.build()
+    return _LINEARIZERS[spec]
+
+
+def map_row(spec: MapSpec, joints, at, qa: float, grid_b) -> np.ndarray:
+    """One row of the map: joint a at ``qa``, joint b over ``grid_b``."""
+    linearizer = _linearizer(spec)
+    a, b = joints
+    q = np.asarray(at, dtype=float).copy()
+    q[a] = qa
+    row = np.empty(len(grid_b))
+    for j, qb in enumerate(grid_b):
+        q[b] = qb
+        analysis = linearizer.eigenanalysis(q)
+        row[j] = analysis.max_abs_z if spec.time_step > 0 else analysis.max_real_part
+    return row
+
+
 def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, robot: str = "two-link",
                   selection=None, gains: HybridGains | None = None, time_step: float = 0.0, policy=None,
-                  progress: Callable[[int, int], None] | None = None) -> StabilityMap:
+                  progress: Callable[[int, int], None] | None = None, workers: int = 1,
+                  executor: Executor | None = None) -> StabilityMap:
     """The map of ``scheme`` over joints ``joints`` (0-based) on the grids
     (radians), the other joints at ``at`` (radians, one per joint; the two
-    swept entries are ignored)."""
-    from hybrid_drake.diagrams import CASE2_SELECTION
+    swept entries are ignored).  Rows run on ``executor`` (any
+    ``concurrent.futures.Executor``: a Dask client's, a process pool) if
+    given, else on a process pool of ``workers`` processes (1: here); the
+    values do not depend on how the rows are spread."""
+    from hybrid_drake.diagrams import CASE2_SELECTION, MakeArmPlant
+    from hybrid_drake.models import ROBOTS
 
-    loop = BuildClosedLoop(scheme, CASE2_SELECTION if selection is None else selection, gains or HybridGains(),
-                           robot=robot, time_step=time_step, policy=policy)
-    linearizer = ClosedLoopLinearizer(loop)
-    plant = loop.controller.blocks["forward_kinematics"].source_plant
-    names = tuple(_joint_names(plant)[j] for j in joints)
+    gains = gains or HybridGains()
+    S = CASE2_SELECTION if selection is None else np.asarray(selection, dtype=float)
+    spec = MapSpec(scheme, robot, tuple(map(tuple, S)), tuple(np.asarray(gains.kp, dtype=float).tolist()),
+                   tuple(np.asarray(gains.kv, dtype=float).tolist()), float(time_step), policy)
+    names = tuple(_joint_names(MakeArmPlant(ROBOTS[robot][0]))[j] for j in joints)
     a, b = (int(j) for j in joints)
     grid_a, grid_b = np.asarray(grid_a, dtype=float), np.asarray(grid_b, dtype=float)
     result = StabilityMap(robot, scheme, (a, b), names, grid_a, grid_b, np.asarray(at, dtype=float), time_step,
                           np.full((grid_a.size, grid_b.size), np.nan))
-    q = result.at.copy()
     total, done = grid_a.size * grid_b.size, 0
-    for i, qa in enumerate(grid_a):
-        for j, qb in enumerate(grid_b):
-            q[a], q[b] = qa, qb
-            analysis = linearizer.eigenanalysis(q)
-            result.values[i, j] = analysis.max_abs_z if time_step > 0 else analysis.max_real_part
-            done += 1
-            if progress is not None:
-                progress(done, total)
+    own = executor is None and workers > 1
+    pool = ProcessPoolExecutor(workers) if own else executor
+    try:
+        if pool is None:
+            for i, qa in enumerate(grid_a):
+                result.values[i] = map_row(spec, (a, b), result.at, qa, grid_b)
+                done += grid_b.size
+                if progress is not None:
+                    progress(done, total)
+        else:
+            futures = {pool.submit(map_row, spec, (a, b), result.at, qa, grid_b): i for i, qa in enumerate(grid_a)}
+            for future in as_completed(futures):
+                result.values[futures[future]] = future.result()
+                done += grid_b.size
+                if progress is not None:
+                    progress(done, total)
+    finally:
+        if own:
+            pool.shutdown()
     return result
+
+
+def default_workers() -> int:
+    """All cores."""
+    return max(1, os.cpu_count() or 1)
 
 
 def _joint_names(plant) -> list[str]:
