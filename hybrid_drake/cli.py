@@ -5,6 +5,7 @@
     hybrid-drake simulate --robot two-link --scheme NAME[,NAME...]|all --task wall-slide|approach|stretch ...
     hybrid-drake stability --robot two-link --scheme NAME[,NAME...]|all --task wall-slide --samples N ...
     hybrid-drake stability-map --robot two-link --scheme all --joints 1,2 --grid N ...
+    hybrid-drake sweep --task wall-slide --scheme all --vary NAME=START:STOP[:log]:COUNT ... [--samples K]
 
 Bad input — including an output path that cannot be written, and a run
 larger than the limits below — ends with one line on stderr and exit status
@@ -786,6 +787,87 @@ def run_stability_map(args) -> int:
     return 0
 
 
+# sweep.
+
+MAX_SWEEP_POINTS = 100000
+
+
+def _add_sweep(subparsers):
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks.contact_tasks import TASKS
+    from hybrid_drake.tasks.sweeps import PARAMETERS
+
+    p = subparsers.add_parser(
+        "sweep", help="simulate a task over a grid or Monte-Carlo draws of its parameters",
+        description="Simulates every combination of the --vary ranges (or --samples seeded random draws within "
+                    "them) for each scheme, streams each run's figures of merit to OUT/records.jsonl as it "
+                    "completes, and writes a success-rate summary and plot.  Parameters: "
+                    + "; ".join(f"{k}: {v}" for k, v in PARAMETERS.items()) + ".")
+    p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
+    p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
+    p.add_argument("--scheme", default="all", help=_SCHEME_HELP)
+    p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP[:log]:COUNT",
+                   help="a parameter's range (repeat for several); e.g. stiffness=1e3:1e5:log:9")
+    p.add_argument("--samples", type=int, default=None, metavar="K",
+                   help="K seeded random draws within the ranges instead of every combination")
+    p.add_argument("--seed", type=int, default=0, help="the sweep's seed (each point's derives from it)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="seconds of the task's timeline per run (default: all of it)")
+    p.add_argument("--workers", type=int, default=0, metavar="N", help="processes (0: all cores)")
+    p.add_argument("--resume", action="store_true", help="skip the points already in OUT/records.jsonl")
+    p.add_argument("--out", default="sweep-output", metavar="DIR",
+                   help="records.jsonl, summary.json and success.png go here")
+    p.set_defaults(run=run_sweep_command)
+
+
+def run_sweep_command(args) -> int:
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks.contact_tasks import TASKS
+    from hybrid_drake.tasks.sweeps import parse_parameter_range, run_sweep, summarize, sweep_points
+
+    schemes = _schemes(args.scheme)
+    if args.robot not in ROBOTS:
+        raise InputError(f"unknown robot {args.robot!r}; choose one of {', '.join(ROBOTS)}")
+    if args.task not in TASKS:
+        raise InputError(f"unknown task {args.task!r}; choose one of {', '.join(TASKS)}")
+    if not args.vary:
+        raise InputError("--vary: give at least one parameter range, e.g. --vary friction=0:0.5:6")
+    ranges = [parse_parameter_range(text) for text in args.vary]
+    if len({r.name for r in ranges}) != len(ranges):
+        raise InputError("--vary: each parameter at most once")
+    if args.samples is not None and args.samples < 1:
+        raise InputError(f"--samples must be at least 1, got {args.samples}")
+    if args.workers < 0:
+        raise InputError(f"--workers must be >= 0, got {args.workers}")
+    if args.duration is not None:
+        _duration(args.duration, args.task, 1e-3)
+    count = len(schemes) * (args.samples or math.prod(r.count for r in ranges))
+    if count > MAX_SWEEP_POINTS:
+        raise InputError(f"the sweep has {count} runs; at most {MAX_SWEEP_POINTS}")
+    out = Path(args.out)
+    for name in ("records.jsonl", "summary.json", "success.png"):
+        check_writable(out / name, "--out")
+    points = sweep_points(args.task, args.robot, schemes, ranges, args.samples, args.seed, args.duration)
+    from hybrid_drake.analysis.maps import default_workers
+
+    progress = Progress(f"sweep {args.task}")
+    progress.start(len(points))
+    run = run_sweep(points, out / "records.jsonl", resume=args.resume,
+                    workers=args.workers or default_workers(), progress=progress)
+    summary = summarize(run.records)
+    print(f"sweep {args.task}, {args.robot}: {len(points)} runs ({run.ran} run now, {run.skipped} already recorded)")
+    for scheme, s in summary.items():
+        print(f"{scheme:<14} success {format_percent(s['success_rate']):>6} of {s['runs']} runs"
+              + (f" ({s['failed_to_run']} failed to run)" if s["failed_to_run"] else ""))
+    wrote(out / "records.jsonl")
+    wrote(write_json(out / "summary.json", {"ranges": [vars(r) for r in ranges], "samples": args.samples,
+                                            "seed": args.seed, "schemes": summary}))
+    from hybrid_drake.plotting import plot_sweep_summary
+
+    wrote(plot_sweep_summary(summary, out / "success.png", f"{args.task}, {args.robot}: success rate"))
+    return 0
+
+
 # Entry point.
 
 def make_parser() -> argparse.ArgumentParser:
@@ -801,6 +883,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_simulate(subparsers)
     _add_stability(subparsers)
     _add_stability_map(subparsers)
+    _add_sweep(subparsers)
     return parser
 
 

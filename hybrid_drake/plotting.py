@@ -358,3 +358,26 @@ def plot_stability_maps(maps, path, title: str) -> Path:
             ax.legend(fontsize=7, loc="lower right")
     figure.suptitle(title, fontsize=11)
     return _save(figure, path)
+
+
+# Sweeps.
+
+def plot_sweep_summary(summary: dict, path, title: str) -> Path:
+    """Success rate against each varied parameter, one line per scheme."""
+    names = sorted({name for s in summary.values() for name in s["by_parameter"]})
+    figure, axes = plt.subplots(1, max(1, len(names)), figsize=(4.8 * max(1, len(names)), 3.8), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        for scheme, s in summary.items():
+            cells = s["by_parameter"].get(name, {})
+            values = [float(v) for v in cells]
+            ax.plot(values, [100 * c["success_rate"] for c in cells.values()], marker="o",
+                    label=f"{scheme} ({100 * s['success_rate']:.0f} % overall)", **scheme_style(scheme))
+        if len(values) > 1 and min(values) > 0 and max(values) / min(values) > 50:
+            ax.set_xscale("log")
+        ax.set_xlabel(name)
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    figure.suptitle(title + " (no divergence, contact kept, steady force error ≤ 5 %)", fontsize=10)
+    return _save(figure, path)
