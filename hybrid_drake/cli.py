@@ -814,10 +814,26 @@ def _add_sweep(subparsers):
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds of the task's timeline per run (default: all of it)")
     p.add_argument("--workers", type=int, default=0, metavar="N", help="processes (0: all cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on the Dask distributed cluster at ADDRESS (e.g. tcp://host:8786; needs "
+                        "pip install \"hybrid-drake[dask]\") instead of a local process pool")
     p.add_argument("--resume", action="store_true", help="skip the points already in OUT/records.jsonl")
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json and success.png go here")
     p.set_defaults(run=run_sweep_command)
+
+
+def dask_client(address: str):
+    """A Dask distributed client of the cluster at ``address``; one-line
+    errors when Dask is missing or the scheduler cannot be reached."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError('--scheduler needs Dask: pip install "hybrid-drake[dask]"') from None
+    try:
+        return Client(address, timeout=5)
+    except (OSError, TimeoutError) as error:
+        raise InputError(f"--scheduler: cannot reach {address}: {error}") from None
 
 
 def run_sweep_command(args) -> int:
@@ -850,10 +866,15 @@ def run_sweep_command(args) -> int:
     points = sweep_points(args.task, args.robot, schemes, ranges, args.samples, args.seed, args.duration)
     from hybrid_drake.analysis.maps import default_workers
 
+    client = dask_client(args.scheduler) if args.scheduler else None
     progress = Progress(f"sweep {args.task}")
     progress.start(len(points))
-    run = run_sweep(points, out / "records.jsonl", resume=args.resume,
-                    workers=args.workers or default_workers(), progress=progress)
+    try:
+        run = run_sweep(points, out / "records.jsonl", resume=args.resume, workers=args.workers or default_workers(),
+                        executor=client.get_executor() if client is not None else None, progress=progress)
+    finally:
+        if client is not None:
+            client.close()
     summary = summarize(run.records)
     print(f"sweep {args.task}, {args.robot}: {len(points)} runs ({run.ran} run now, {run.skipped} already recorded)")
     for scheme, s in summary.items():

@@ -94,3 +94,26 @@ def test_sweep_bad_input(argv, message, capsys, tmp_path):
     assert main(["sweep", "--out", str(tmp_path), *argv]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_a_dask_cluster_runs_the_same_records(tmp_path):
+    """With the [dask] extra: a local Dask cluster's executor gives the
+    records a serial run gives."""
+    distributed = pytest.importorskip("distributed")
+    points = sweep_points("wall-slide", "two-link", ["stable"], [parse_parameter_range("friction=0:0.2:2")],
+                          duration=0.3, seed=1)
+    serial = run_sweep(points, tmp_path / "a.jsonl").records
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        on_dask = run_sweep(points, tmp_path / "b.jsonl", executor=client.get_executor()).records
+    for a, b in zip(serial, on_dask):
+        a.pop("seconds"), b.pop("seconds")
+        assert a == b
+
+
+def test_scheduler_that_cannot_be_reached_is_one_line(capsys, tmp_path):
+    pytest.importorskip("distributed")
+    assert main(["sweep", "--out", str(tmp_path), "--vary", "friction=0:0.1:1", "--duration", "0.2",
+                 "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot reach tcp://127.0.0.1:1" in err and err.count("\n") == 1
