@@ -665,8 +665,67 @@ def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
                    help="the task's constraint frame: fixed in the world (the surface's), or moving with the "
                         "tool from where it is at the start (S_W = R_WE S_E R_WEᵀ each step)")
     _add_policy_arguments(p)
+    _add_gain_arguments(p)
     p.add_argument("--json", metavar="PATH", help=json_help)
     p.add_argument("--plot", metavar="PATH", help=plot_help)
+
+
+def _add_gain_arguments(p) -> None:
+    """--gains FILE, --kp, --kv: the gains used (printed in one line and
+    written into every JSON)."""
+    p.add_argument("--gains", metavar="FILE", default=None,
+                   help="gains from a file `hybrid-drake tune` wrote (default: the task's gains for two-link and "
+                        "three-link; gains tuned for the arm, cached, for the Panda and a robot file)")
+    p.add_argument("--kp", default=None, metavar="K",
+                   help="position gains Kp (N·m/rad): one for all joints, one per joint (a,b,...), or a matrix "
+                        "('a,b;c,d'); replaces the default's or --gains' Kp")
+    p.add_argument("--kv", default=None, metavar="K",
+                   help="velocity gains Kv (N·m·s/rad), as --kp")
+
+
+def parse_gain(text: str, name: str):
+    """--kp/--kv: a scalar, a comma list (one per joint) or a matrix with
+    rows separated by ';'."""
+    if ";" in text:
+        rows = [parse_numbers(row, name) for row in text.split(";")]
+        if len({len(r) for r in rows}) != 1:
+            raise InputError(f"{name}: the matrix rows have different lengths")
+        return np.array(rows)
+    values = parse_numbers(text, name)
+    if any(v < 0 for v in values):
+        raise InputError(f"{name} must be non-negative, got {text}")
+    return values[0] if len(values) == 1 else tuple(values)
+
+
+def resolve_gains(args, task, scheme: str, time_step: float) -> tuple:
+    """(gains, source): --gains FILE, else the task's gains for the planar
+    arms, else gains tuned for the arm (``hybrid_drake.tasks.tuning``,
+    cached); then --kp/--kv on top."""
+    from hybrid_drake.tasks.contact_tasks import ROBOT_TASK_GAINS, task_gains
+    from hybrid_drake.tasks.tuning import default_tuned_gains, read_gains_file
+
+    if getattr(args, "gains", None):
+        gains, source = read_gains_file(args.gains, scheme), f"from {args.gains}"
+    elif task.arm.name in ROBOT_TASK_GAINS or time_step <= 0:
+        gains, source = task_gains(task.arm), "the task's defaults"
+    else:
+        try:
+            gains, certificate, cached = default_tuned_gains(task, scheme, time_step,
+                                                             getattr(args, "z_theta", "posture"),
+                                                             progress=Progress(f"tuning gains for {scheme}"))
+        except ValueError as error:
+            print(f"hybrid-drake: note: no certified gains for {scheme} on this arm ({error}); using the "
+                  "uniform joint gains", file=sys.stderr)
+            gains, source = task_gains(task.arm), "uniform joint gains (tuning found none certified)"
+        else:
+            source = "tuned for this arm" + (", cached" if cached else "") + "; hybrid-drake tune searches further"
+    if getattr(args, "kp", None):
+        gains = dataclasses.replace(gains, kp=parse_gain(args.kp, "--kp"))
+        source += ", --kp"
+    if getattr(args, "kv", None):
+        gains = dataclasses.replace(gains, kv=parse_gain(args.kv, "--kv"))
+        source += ", --kv"
+    return gains, source
 
 
 def _add_simulate(subparsers):
@@ -728,14 +787,25 @@ def run_simulate(args) -> int:
     html_paths = _outputs(args.html, "--html", schemes)
     task = make_task(args.task, args.robot, args.force, args.stiffness, duration, contact=args.contact,
                      **_robot_options(args))
+    from hybrid_drake.tasks.tuning import gains_summary, start_check
+
+    gains = {}
+    for scheme in schemes:
+        gains[scheme], source = resolve_gains(args, task, scheme, time_step)
+        print(f"{scheme}: " + gains_summary(gains[scheme], scheme, source))
+        warning = start_check(task, scheme, gains[scheme], time_step, args.z_theta, policy)
+        if warning:
+            print(f"hybrid-drake: note: {scheme}: {warning}", file=sys.stderr)
     results, written = _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta,
-                                         args.constraint_frame, args.z_tau)
+                                         args.constraint_frame, args.z_tau, gains)
     print(f"{args.task}, {args.robot}, f_d = {task.force:g} N, {task.duration:g} s, {task.scenario.contact.name} "
           f"contact, {1e3 * time_step:g} ms step")
     for line in task_table(results):
         print(line)
     if json_paths:
-        data = [r.to_json() for r in results]
+        from hybrid_drake.tasks.tuning import gains_to_json
+
+        data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme])} for r in results]
         written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
     if plot_paths:
         from hybrid_drake.plotting import plot_task_results
@@ -748,7 +818,7 @@ def run_simulate(args) -> int:
 
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
                       z_theta: str = "posture", constraint_frame: str = "world",
-                      z_tau: str = "none") -> tuple[list, list]:
+                      z_tau: str = "none", gains: dict | None = None) -> tuple[list, list]:
     """(results, HTML pages written): the task run with each scheme, each
     run recorded to its own page if ``html_paths``."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
@@ -766,7 +836,8 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
             # Look at the arm and its surface from above and a little in front.
             target = 0.5 * task.scenario.surfaces[0].point
             meshcat.SetCameraPose(target + np.array([-0.4, -0.6, 1.4]), target)
-        simulation = build_task_simulation(task, scheme, time_step=time_step, meshcat=meshcat, policy=policy,
+        simulation = build_task_simulation(task, scheme, (gains or {}).get(scheme), time_step=time_step,
+                                           meshcat=meshcat, policy=policy,
                                            z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau)
         progress = Progress(f"simulate {task.name} {scheme}")
         progress.start(task.duration)
@@ -852,16 +923,20 @@ def run_stability(args) -> int:
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
     task = make_task(args.task, args.robot, args.force, args.stiffness, friction=args.friction, contact=args.contact,
                      **_robot_options(args))
-    results, written = [], []
+    from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
+
+    results, written, used = [], [], {}
     for scheme in schemes:
+        used[scheme], source = resolve_gains(args, task, scheme, time_step)
+        print(f"{scheme}: " + gains_summary(used[scheme], scheme, source))
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
         progress.start(args.samples)
-        result = contact_stability(task, scheme, args.samples, progress=progress, time_step=time_step, policy=policy,
-                                   z_theta=args.z_theta, constraint_frame=args.constraint_frame)
+        result = contact_stability(task, scheme, args.samples, used[scheme], progress=progress, time_step=time_step,
+                                   policy=policy, z_theta=args.z_theta, constraint_frame=args.constraint_frame)
         results.append(result)
         print(_stability_summary(result, time_step))
     if json_paths:
-        data = [r.to_json() for r in results]
+        data = [{**r.to_json(), "gains": gains_to_json(used[r.scheme])} for r in results]
         written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
     if plot_paths:
         from hybrid_drake.plotting import plot_root_locus

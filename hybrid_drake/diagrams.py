@@ -105,6 +105,11 @@ class HybridGains:
     operational_space: the operational-space scheme's options (task-space
     gains, decoupling, null-space posture; None: the defaults); kp and kv
     are not used by that scheme.
+    joint_metric: the joint metric W of every inverse in the mappings
+    ((SJ)⁺_W, J⁺_W, I − J⁺_W J; ``hybrid_drake.blocks.mappings``): None for
+    the paper's Euclidean inverse, ``"stiffness"`` for W = Kp (which keeps
+    Kp G symmetric for per-joint gains), or a symmetric positive definite
+    n x n matrix (a vector: its diagonal).
     """
 
     kp: Sequence[float] = CASE2_KP
@@ -117,6 +122,17 @@ class HybridGains:
     force_contact_loss_time: float = 0.05
     inverse_dynamics: bool = False
     operational_space: OperationalSpaceOptions | None = None
+    joint_metric: str | Sequence[float] | None = None
+
+    def metric_matrix(self, num_joints: int):
+        """W as an n x n matrix (None: Euclidean)."""
+        if self.joint_metric is None:
+            return None
+        if isinstance(self.joint_metric, str):
+            if self.joint_metric != "stiffness":
+                raise ValueError(f"unknown joint metric {self.joint_metric!r}; choose stiffness, a matrix or None")
+            return gain_matrix("kp", self.kp, num_joints)
+        return gain_matrix("joint_metric", self.joint_metric, num_joints)
 
 
 CONSTRAINT_FRAMES = ("world", "end_effector")
@@ -229,6 +245,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     moving = check_constraint_frame(constraint_frame) == "end_effector"
     kp = gain_matrix("kp", gains.kp, n)
     kv = gain_matrix("kv", gains.kv, n)
+    joint_metric = gains.metric_matrix(n)
 
     builder = DiagramBuilder()
     blocks: dict = {}
@@ -272,7 +289,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     def mapping_block(name, mapping, projection, num_stacked, signal_source, selection=None):
         """``selection``: the moving frame's output that replaces ``projection``."""
         block = add(name, JacobianMapping(mapping, n, m, projection, num_stacked, policy,
-                                          moving and selection is not None))
+                                          moving and selection is not None, joint_metric))
         if selection is not None:
             select_from(block, selection)
         builder.Connect(jacobian, block.GetInputPort("jacobian"))

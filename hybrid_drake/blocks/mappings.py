@@ -20,11 +20,30 @@ is the pseudoinverse, equal to the inverse away from singularities) follows
 one ``SingularityPolicy`` (``hybrid_drake.blocks.pseudoinverse``): a rank threshold
 relative to σ_max(J) and optional damped least squares.  The null-space
 projector uses the same threshold without damping, so it stays a projector.
+
+**Joint metric.**  Every inverse may be taken in a constant joint metric W
+(symmetric positive definite, n x n; ``joint_metric``): with W = RᵀR,
+
+    (S J)⁺_W = R⁻¹ (S J R⁻¹)⁺,   J⁺_W = R⁻¹ (J R⁻¹)⁺,   N_W = I − J⁺_W J,
+
+the minimum-‖θ‖_W solutions (``hybrid_drake.blocks.weighted_inverse``).  W = I
+is the paper's Euclidean inverse.  Why it matters: the stable scheme's
+closed loop at an equilibrium is M θ̈ = −Kv G θ̇ − (Kp G + K_env) θ (Eq. 57
+with the environment), G = (SJ)⁺SJ.  With the Euclidean inverse G is an
+orthogonal projector, so Kp G is symmetric only when Kp commutes with G —
+uniform gains Kp = k I.  In the metric W = Kp, G_W = (SJ)⁺_W SJ is a
+W-orthogonal projector and Kp G_W = Rᵀ (B⁺B) R (B = S J R⁻¹) is symmetric
+positive semidefinite for *any* positive definite Kp; with Kv = c Kp so is
+Kv G_W, and the loop keeps its energy (Lyapunov) function: per-joint gains
+matched to each joint's inertia, with the paper's stability argument intact.
+The metric is normalized to det W = 1 (the inverse does not depend on W's
+scale), so the policy's rank threshold and damping keep their units.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem_
@@ -34,6 +53,7 @@ from hybrid_drake.blocks._template import SCALAR_TYPES
 from hybrid_drake.blocks.pseudoinverse import (DEFAULT_POLICY, DEFAULT_RCOND, SingularityPolicy, as_policy,  # noqa: F401
                                         inverse, largest_singular_value, numerical_rank, pseudoinverse,
                                         values_of)
+from hybrid_drake.blocks.weighted_inverse import metric_factor
 from hybrid_drake.blocks.selection import apply_stacked, flat_matrix, validate_projection
 
 
@@ -57,6 +77,31 @@ def _range_basis(P) -> np.ndarray:
     return _range_basis_cached(P.tobytes(), P.shape[0])
 
 
+def joint_metric_factor(W) -> tuple[np.ndarray, np.ndarray] | None:
+    """(R, R⁻¹) with W/det(W)^(1/n) = RᵀR for a constant joint metric W (a
+    vector is its diagonal); None for None (the Euclidean inverse)."""
+    if W is None:
+        return None
+    W = np.asarray(W, dtype=float)
+    W = np.diag(W) if W.ndim == 1 else W
+    if W.ndim != 2 or W.shape[0] != W.shape[1]:
+        raise ValueError(f"a joint metric must be a square matrix or a vector of weights, got shape {W.shape}")
+    sign, log_det = np.linalg.slogdet(W)
+    if not (np.all(np.isfinite(W)) and sign > 0):
+        raise ValueError("a joint metric must be symmetric positive definite")
+    return metric_factor(W / math.exp(log_det / W.shape[0]))
+
+
+def _in_metric(J, metric):
+    """J R⁻¹ (J itself without a metric)."""
+    return J if metric is None else J @ metric[1]
+
+
+def _from_metric(X, metric):
+    """R⁻¹ X (X itself without a metric)."""
+    return X if metric is None else metric[1] @ X
+
+
 def arm_scale(J) -> float:
     """σ_max(J): the scale of every rank threshold (a property of the arm at
     this configuration, not of the rows S selects)."""
@@ -66,43 +111,49 @@ def arm_scale(J) -> float:
 # The mapping matrices.  Each takes J (m x n), a projection P (m x m) and the
 # singularity policy.
 
-def jacobian_inverse(J, P, policy=DEFAULT_POLICY):
+def jacobian_inverse(J, P, policy=DEFAULT_POLICY, metric=None):
     """J⁻¹, applied after S to the selected Cartesian errors (Eq. 4)."""
-    return pseudoinverse(J, policy, arm_scale(J))
+    B = _in_metric(J, metric)
+    return _from_metric(pseudoinverse(B, policy, arm_scale(B)), metric)
 
 
-def zhang_paul(J, P, policy=DEFAULT_POLICY):
+def zhang_paul(J, P, policy=DEFAULT_POLICY, metric=None):
     """J⁻¹ S J, applied to joint errors θ_e (Eq. 8)."""
-    return pseudoinverse(J, policy, arm_scale(J)) @ (P @ J)
+    return jacobian_inverse(J, P, policy, metric) @ (P @ J)
 
 
-def selected_pseudoinverse(J, P, policy=DEFAULT_POLICY):
+def selected_pseudoinverse(J, P, policy=DEFAULT_POLICY, metric=None):
     """(S J)⁺, applied to the Cartesian errors x_e (Eq. 33; S is implicit by
     Theorem I, (SJ)⁺S = (SJ)⁺).
 
     Computed as (EᵀJ)⁺Eᵀ with S = E Eᵀ, E orthonormal columns ((E B)⁺ = B⁺Eᵀ
     for such E): EᵀJ has only rank S rows.  Its rank threshold is relative to
-    σ_max(J), so a single selected row is truncated near a singularity too."""
+    σ_max(J), so a single selected row is truncated near a singularity too.
+    With a joint ``metric`` (R, R⁻¹): R⁻¹ (EᵀJR⁻¹)⁺Eᵀ, threshold relative to
+    σ_max(JR⁻¹)."""
     E = _range_basis(P)
-    return pseudoinverse(E.T @ J, policy, arm_scale(J)) @ E.T
+    B = _in_metric(J, metric)
+    return _from_metric(pseudoinverse(E.T @ B, policy, arm_scale(B)), metric) @ E.T
 
 
-def jacobian_transpose(J, P, policy=DEFAULT_POLICY):
+def jacobian_transpose(J, P, policy=DEFAULT_POLICY, metric=None):
     """Jᵀ, applied after S⊥ to the selected Cartesian forces (Eq. 7)."""
     return J.T
 
 
-def force_mapping(J, P, policy=DEFAULT_POLICY):
+def force_mapping(J, P, policy=DEFAULT_POLICY, metric=None):
     """(S⊥ J)ᵀ = Jᵀ S⊥, applied to the Cartesian force signals (Eq. 34); here
     P is S⊥."""
     return (P @ J).T
 
 
-def null_space_projector(J, P=None, policy=DEFAULT_POLICY):
+def null_space_projector(J, P=None, policy=DEFAULT_POLICY, metric=None):
     """I − J⁺ J, the projector onto the null space of J (Eqs. 35, 36), with
-    the policy's rank threshold and no damping."""
+    the policy's rank threshold and no damping (with a joint ``metric``,
+    I − J⁺_W J, W-orthogonal)."""
     n = J.shape[1]
-    return np.eye(n) - pseudoinverse(J, as_policy(policy).undamped, arm_scale(J)) @ J
+    B = _in_metric(J, metric)
+    return np.eye(n) - _from_metric(pseudoinverse(B, as_policy(policy).undamped, arm_scale(B)), metric) @ J
 
 
 # name -> (matrix function, whether it acts on a task-space signal).
@@ -116,11 +167,12 @@ MAPPINGS = {
 }
 
 
-def closed_loop_joint_mapping(mapping: str, J, S, policy=DEFAULT_POLICY):
+def closed_loop_joint_mapping(mapping: str, J, S, policy=DEFAULT_POLICY, joint_metric=None):
     """G such that θ_es = G θ_e to first order, for a position mapping (Eq. 57
-    uses G = J⁻¹SJ; the stable scheme gives (SJ)⁺(SJ))."""
+    uses G = J⁻¹SJ; the stable scheme gives (SJ)⁺(SJ)); ``joint_metric`` W
+    as the controller's (None: Euclidean)."""
     function, acts_on_task = MAPPINGS[mapping]
-    G = function(J, S, as_policy(policy))
+    G = function(J, S, as_policy(policy), joint_metric_factor(joint_metric))
     return G @ (S @ J) if mapping == "jacobian_inverse" else (G @ J if acts_on_task else G)
 
 
@@ -140,7 +192,9 @@ def JacobianMapping_(T):
         has no state; its discrete form (zero-order hold) is itself.  With
         ``selection_input`` P comes each step from the input ``selection``
         (m x m, row-major: S, or S⊥ for ``force``, of a moving constraint
-        frame) instead of the constant ``projection``.
+        frame) instead of the constant ``projection``.  ``joint_metric`` W: every
+        inverse in that constant joint metric (see the module doc; None: the
+        paper's Euclidean inverse).
 
         .. pydrake_system::
 
@@ -159,7 +213,7 @@ def JacobianMapping_(T):
 
         def _construct(self, mapping: str, num_joints: int, task_size: int, projection=None,
                        num_stacked: int = 1, policy: SingularityPolicy | None = None,
-                       selection_input: bool = False, converter=None):
+                       selection_input: bool = False, joint_metric=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if mapping not in MAPPINGS:
                 raise ValueError(f"unknown mapping {mapping!r}; choose one of {', '.join(MAPPINGS)}")
@@ -169,6 +223,8 @@ def JacobianMapping_(T):
                                else validate_projection(projection, self.task_size))
             self.num_stacked = int(num_stacked)
             self.policy = as_policy(policy)
+            self.joint_metric = None if joint_metric is None else np.array(joint_metric, dtype=float)
+            self._metric = joint_metric_factor(self.joint_metric)
             self._function, acts_on_task = MAPPINGS[mapping]
             self._input_size = self.task_size if acts_on_task else self.num_joints
             self._jacobian = self.DeclareVectorInputPort("jacobian", self.task_size * self.num_joints)
@@ -180,11 +236,12 @@ def JacobianMapping_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.mapping, other.num_joints, other.task_size, other.projection,
-                            other.num_stacked, other.policy, other.selection_input, converter=converter)
+                            other.num_stacked, other.policy, other.selection_input, other.joint_metric,
+                            converter=converter)
 
         def matrix(self, J, projection=None):
             """G(J, P) for this block's mapping (P: ``projection`` if given)."""
-            return self._function(J, self.projection if projection is None else projection, self.policy)
+            return self._function(J, self.projection if projection is None else projection, self.policy, self._metric)
 
         def evaluate(self, inputs: dict, state=None) -> dict:
             J = np.asarray(inputs["jacobian"]).reshape(self.task_size, self.num_joints)

@@ -1,0 +1,508 @@
+"""Gains designed for the arm and certified by the loop that runs.
+
+``tune(task, scheme)`` chooses the position and force gains of a scheme for
+an arm, a task (its surface and path) and a sample period h, then
+*certifies* them: the discrete linearization of the very loop that
+``simulate`` steps (``hybrid_drake.analysis.stability.contact_stability``:
+same plant, contact, friction, sensor, controller, period) at equilibria
+along the whole task path.
+
+The gain family
+---------------
+Joint-space schemes (craig-raibert, zhang-paul, generalized, stable) get
+inertia-shaped per-joint gains in one bandwidth ω and damping ratio ζ,
+
+    Kp = ω² D,   Kv = 2 ζ ω D,   D = diag M(θ₀)  (the controller's model),
+
+and every inverse of the controller taken in the joint metric W = Kp
+(``HybridGains.joint_metric = "stiffness"``, ``hybrid_drake.blocks.mappings``).
+That metric is what keeps the paper's argument for (SJ)⁺ with per-joint
+gains: Kp G_W and Kv G_W are symmetric positive semidefinite, so the loop
+with the environment's stiffness has an energy (Lyapunov) function.  With
+the Euclidean (SJ)⁺ only uniform gains Kp = k I have that property, and
+uniform gains are capped by the arm's lightest direction (the Panda's and
+the iiwa's last joint, ~1e-3 kg·m²): measured on the iiwa14 table-circle,
+uniform gains track to 9.9 mm; inertia-shaped gains with the Euclidean
+inverse are unstable (+31 1/s at ω = 80 rad/s), in the metric W = Kp they
+are stable and track to 0.3–0.5 mm.  The operational-space scheme gets its
+task-space stiffness ω² (1/s², inertially decoupled) and ratio ζ.
+
+The force law (feedforward k_f = 1, integral k_i, active damping k_d) is
+chosen with the position gains.
+
+What is optimised
+-----------------
+Lexicographic, in this order:
+
+1. certified: the largest |z| along the path below 1 with a margin — the
+   slowest decay rate σ = −max ln|z| / h at least ``min_decay`` (1/s);
+   roots of an undriven direction (a redundant arm's self-motion, which no
+   feedback of the stable scheme reaches: an exact |z| = 1, a family of
+   equilibria) are excluded from the maximum and *named* in the certificate;
+2. the position bandwidth ω closest to the one the path needs: the tip's
+   tangential stiffness ω² (J D⁻¹ Jᵀ)⁻¹ must hold the surface's friction
+   μ f_d to ``friction_error`` (0.2 mm) — stiff enough, not stiffer, so the
+   loop keeps a margin to model errors and effort limits — within the
+   sampling limit ω h √λ_max(M⁻¹D) ≤ 0.5 (the fastest inertia-shaped
+   mode sampled at h); then stiffer, then softer, until one is certified;
+3. for that ω, the force gains with the fastest slowest decay, whose press
+   (a short simulation of the task's first phase, force read from Drake's
+   contact results) overshoots f_d by at most ``max_overshoot`` — the
+   contact is unilateral: a press that overshoots rebounds and can lift off
+   — and whose static torques along the path (Jᵀf − τ_g, read from the
+   equilibria) stay within ``max_effort_ratio`` of the effort limits.
+
+The certificate (largest |z| along the path, slowest decay, margins, the
+undriven roots, the press overshoot, the effort ratio) is printed by the
+command line and written with the gains into the gains file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from hybrid_drake.diagrams import HybridGains, MakeArmPlant
+from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
+from hybrid_drake.tasks.contact_tasks import Task, task_gains
+
+GAINS_FORMAT = "hybrid-drake-gains/1"
+SAMPLING_FRACTION = 0.5          # ω_max h on the arm's fastest inertia-shaped mode
+BANDWIDTH_RATIOS = (1.0, 1.4, 2.0, 0.7, 0.5, 0.35, 0.25, 0.18)     # of the needed bandwidth, tried in order
+FRICTION_ERROR = 2e-4            # m: the tangential error the surface's friction may cause at rest
+MIN_BANDWIDTH = 5.0              # rad/s
+FORCE_GRID = ((5.0, 50.0), (5.0, 100.0), (5.0, 200.0), (10.0, 100.0), (10.0, 200.0), (10.0, 400.0),
+              (20.0, 100.0), (20.0, 200.0), (20.0, 400.0), (2.0, 200.0), (2.0, 400.0))   # (k_i 1/s, k_d N·s/m)
+MIN_DECAY = 0.05                 # 1/s: the slowest certified mode decays at least this fast (see below)
+MAX_OVERSHOOT = 0.25             # of f_d, in the press
+MAX_EFFORT_RATIO = 0.8           # of each effort limit, static torque along the path
+UNDRIVEN_TOLERANCE = 1e-9        # |1 − z| of an undriven root
+MAX_BANDWIDTH = 200.0            # rad/s: no need to go stiffer than this
+
+
+def joint_inertias(task: Task) -> np.ndarray:
+    """D = diag M(θ₀) of the controller's model of the arm (kg·m², or kg for
+    prismatic joints)."""
+    plant = MakeArmPlant(task.arm, load=task.scenario.add_tool_load)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, task.q0)
+    return np.diag(plant.CalcMassMatrix(context)).copy(), plant.CalcMassMatrix(context)
+
+
+def sampling_limit(task: Task, time_step: float, fraction: float = SAMPLING_FRACTION) -> float:
+    """The largest ω (rad/s) with ω h √λ_max(M⁻¹D) ≤ ``fraction``: the fastest
+    mode of Kp = ω² D on the arm's inertia M, sampled at h."""
+    D, M = joint_inertias(task)
+    lam = float(np.max(np.linalg.eigvals(np.linalg.solve(M, np.diag(D))).real))
+    return min(MAX_BANDWIDTH, fraction / (time_step * math.sqrt(lam)))
+
+
+def needed_bandwidth(task: Task, friction_error: float = FRICTION_ERROR) -> float:
+    """ω (rad/s) at which the tip's tangential stiffness ω² (J D⁻¹ Jᵀ)⁻¹
+    (translational rows along the surface) holds μ f_d to ``friction_error``."""
+    from hybrid_drake.blocks.kinematics import task_jacobian
+
+    D, _ = joint_inertias(task)
+    plant = MakeArmPlant(task.arm)
+    J = task_jacobian(plant, task.q0, task.arm.end_effector, task.arm.task_axes)
+    compliance = J @ np.diag(1.0 / D) @ J.T          # per unit ω²: (stiffness)⁻¹ ω²
+    rows = [i for i, a in enumerate(task.arm.task_axes) if a in ("x", "y", "z")]
+    S = task.selection[np.ix_(rows, rows)]
+    c = float(np.max(np.linalg.eigvalsh(S @ compliance[np.ix_(rows, rows)] @ S)))
+    mu = max(task.scenario.surfaces[0].material.friction, 0.05)
+    return math.sqrt(mu * task.force * c / friction_error)
+
+
+def designed_gains(task: Task, scheme: str, omega: float, zeta: float = 1.0, force_ki: float = 10.0,
+                   force_kd: float = 200.0) -> HybridGains:
+    """The gain family (see the module doc) at bandwidth ``omega`` (rad/s),
+    damping ratio ``zeta`` and force gains k_i (1/s), k_d (N·s/m)."""
+    base = task_gains(task.arm)
+    force = dict(force_kf=1.0, force_ki=float(force_ki), force_kd=float(force_kd))
+    if scheme == "operational-space":
+        options = dataclasses.replace(base.operational_space or OperationalSpaceOptions(),
+                                      stiffness=float(omega) ** 2, damping_ratio=float(zeta), damping=None)
+        return dataclasses.replace(base, operational_space=options, **force)
+    D, _ = joint_inertias(task)
+    return dataclasses.replace(base, kp=tuple(float(v) for v in omega ** 2 * D),
+                               kv=tuple(float(v) for v in 2 * zeta * omega * D), joint_metric="stiffness", **force)
+
+
+@dataclass
+class Certificate:
+    """What the discrete linearization of the simulated loop says of a set
+    of gains along a task's path (see the module doc)."""
+
+    scheme: str
+    time_step: float
+    samples: int
+    max_abs_z: float                      # certified roots (undriven excluded)
+    slowest_decay: float                  # −max ln|z|/h, 1/s
+    abs_z_along_path: list
+    path_positions: list
+    undriven_roots: int = 0               # per equilibrium, |z| = 1 exactly (named, excluded)
+    undriven_reason: str = ""
+    press_overshoot: float | None = None  # of f_d, from contact results in a press simulation
+    effort_ratio: float | None = None     # max static |τ_i|/τ_max,i along the path
+    seconds: float = 0.0
+
+    @property
+    def verdict(self) -> str:
+        if not math.isfinite(self.max_abs_z):
+            return "no equilibrium"
+        if self.max_abs_z >= 1.0:
+            return "unstable"
+        return "stable" + (f" (and {self.undriven_roots} undriven root(s) at |z| = 1: {self.undriven_reason})"
+                           if self.undriven_roots else "")
+
+    @property
+    def margin(self) -> float:
+        """1 − max |z|."""
+        return 1.0 - self.max_abs_z
+
+    def summary(self) -> str:
+        text = (f"certificate: {self.verdict}; largest |z| {self.max_abs_z:.6f} along {self.samples} equilibria "
+                f"(slowest decay {self.slowest_decay:+.2f} 1/s, margin {self.margin:.2e})")
+        if self.press_overshoot is not None:
+            text += f", press overshoot {100 * self.press_overshoot:.1f}%"
+        if self.effort_ratio is not None:
+            text += f", static effort {100 * self.effort_ratio:.0f}% of the limits"
+        return text
+
+    def to_json(self) -> dict:
+        data = dataclasses.asdict(self)
+        data["verdict"] = self.verdict
+        data["margin"] = self.margin
+        return _finite(data)
+
+
+def _finite(x):
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _undriven(task: Task, scheme: str) -> tuple[int, str]:
+    """How many roots at |z| = 1 the scheme leaves undriven on this arm: the
+    self-motion (n − rows) of a redundant arm in the schemes without a
+    null-space term."""
+    n = MakeArmPlant(task.arm).num_velocities()
+    extra = n - len(task.arm.task_axes)
+    if extra > 0 and scheme in ("stable", "craig-raibert"):
+        return extra, f"the arm's self-motion ({extra} direction{'s' if extra > 1 else ''}), which the {scheme} " \
+                      "scheme does not drive"
+    return 0, ""
+
+
+def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3, samples: int = 11,
+            z_theta: str = "posture", press: bool = True, effort: bool = True) -> Certificate:
+    """The certificate of ``gains`` on ``task`` (see the module doc)."""
+    from hybrid_drake.analysis.stability import contact_stability
+
+    start = _time.perf_counter()
+    undriven, reason = _undriven(task, scheme)
+    try:
+        result = contact_stability(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta)
+    except (ValueError, RuntimeError):
+        return Certificate(scheme, time_step, samples, float("inf"), float("-inf"), [], [], undriven, reason,
+                           seconds=_time.perf_counter() - start)
+    along = []
+    for analysis in result.analyses:
+        z = np.abs(np.asarray(analysis.eigenvalues if time_step > 0 else np.exp(analysis.eigenvalues), dtype=complex))
+        z = np.sort(z)[::-1]
+        if undriven:        # the undriven roots sit at |z| = 1 to round-off: drop as many
+            on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2 * undriven]   # position and velocity
+            z = np.delete(z, on_circle)
+        along.append(float(z.max()) if z.size else 0.0)
+    worst = max(along)
+    decay = -math.log(worst) / time_step if time_step > 0 and worst > 0 else float("nan")
+    certificate = Certificate(scheme, time_step, len(along), worst, decay, along,
+                              [float(s) for s in result.path_positions], undriven, reason)
+    if effort:
+        certificate.effort_ratio = static_effort_ratio(task, result)
+    if press and worst < 1.0:
+        certificate.press_overshoot = press_overshoot(task, scheme, gains, time_step, z_theta)
+    certificate.seconds = _time.perf_counter() - start
+    return certificate
+
+
+def static_effort_ratio(task: Task, result) -> float | None:
+    """max over the equilibria of |τ_i|/τ_max,i with τ = Jᵀ f − τ_g, the
+    torque the motors hold there (None without effort limits)."""
+    plant = MakeArmPlant(task.arm, load=task.scenario.add_tool_load)
+    limits = np.array([plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()])
+    if not limits.size or not np.all(np.isfinite(limits)) or np.any(limits <= 0):
+        return None
+    from hybrid_drake.blocks.kinematics import task_jacobian
+
+    context = plant.CreateDefaultContext()
+    worst = 0.0
+    for q in result.configurations:
+        plant.SetPositions(context, q)
+        J = task_jacobian(plant, q, task.arm.end_effector, task.arm.task_axes)
+        tau = J.T @ (task.force * task.normal) - plant.CalcGravityGeneralizedForces(context)
+        worst = max(worst, float(np.max(np.abs(tau) / limits)))
+    return worst
+
+
+def press_overshoot(task: Task, scheme: str, gains: HybridGains, time_step: float, z_theta: str) -> float:
+    """The true normal force's overshoot of f_d (relative) while the task
+    presses (its first 0.1 of the timeline, until the path starts), from a
+    simulation of the loop with Drake's contact results."""
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
+
+    press_time = task.tracking_window[0] if task.tracking_window[0] > 0 else 0.5
+    short = dataclasses.replace(task, duration=press_time, events=[])
+    result = run_task(build_task_simulation(short, scheme, gains, time_step, z_theta=z_theta))
+    if result.diverged or not result.normal_force.size:
+        return float("inf")
+    return float(max(0.0, (np.max(result.normal_force) - task.force) / task.force))
+
+
+@dataclass
+class TuneResult:
+    """The gains ``tune`` chose, their certificate and how they were found."""
+
+    gains: HybridGains
+    certificate: Certificate
+    design: dict
+    trials: list = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "posture",
+         min_decay: float = MIN_DECAY, max_overshoot: float = MAX_OVERSHOOT,
+         max_effort_ratio: float = MAX_EFFORT_RATIO, progress: Callable | None = None,
+         quick: bool = False) -> TuneResult:
+    """Gains for ``scheme`` on ``task`` at ``time_step`` (see the module doc).
+    ``quick``: fewer bandwidths and force gains (the default for a user's
+    arm when no gains are given).  Raises ValueError when no candidate is
+    certified."""
+    if time_step <= 0:
+        raise ValueError("tune needs the sampled loop: --time-step must be > 0")
+    start = _time.perf_counter()
+    omega_max = sampling_limit(task, time_step)
+    omega_needed = min(max(needed_bandwidth(task), MIN_BANDWIDTH), omega_max)
+    omegas = [w for w in dict.fromkeys(min(omega_max, r * omega_needed) for r in BANDWIDTH_RATIOS)]
+    steps = omegas[:2] + omegas[3:5] if quick else omegas
+    grid = FORCE_GRID[3:6] + FORCE_GRID[-2:] if quick else FORCE_GRID
+    trials = []
+    total = len(steps) * len(grid)
+    done = 0
+    best_uncertified = None
+    for omega in steps:
+        candidates = []
+        for ki, kd in grid:
+            gains = designed_gains(task, scheme, omega, 1.0, ki, kd)
+            c = certify(task, scheme, gains, time_step, samples=5, z_theta=z_theta, press=False, effort=False)
+            trials.append({"omega": omega, "force_ki": ki, "force_kd": kd, "max_abs_z": _finite(c.max_abs_z),
+                           "slowest_decay": _finite(c.slowest_decay)})
+            done += 1
+            if progress is not None:
+                progress(done, total)
+            if c.max_abs_z < 1.0:
+                candidates.append((c.slowest_decay, ki, kd))
+            if best_uncertified is None or c.max_abs_z < best_uncertified[0]:
+                best_uncertified = (c.max_abs_z, omega, ki, kd)
+        for decay, ki, kd in sorted(candidates, reverse=True):
+            if decay < min_decay:
+                break
+            gains = designed_gains(task, scheme, omega, 1.0, ki, kd)
+            c = certify(task, scheme, gains, time_step, samples=11, z_theta=z_theta)
+            trials[-1]["checked"] = True
+            if c.max_abs_z >= 1.0 or c.slowest_decay < min_decay:
+                continue
+            if c.press_overshoot is not None and c.press_overshoot > max_overshoot:
+                continue
+            if c.effort_ratio is not None and c.effort_ratio > max_effort_ratio:
+                raise ValueError(f"the task needs {100 * c.effort_ratio:.0f}% of an effort limit at rest "
+                                 f"(> {100 * max_effort_ratio:.0f}%): lower --force or move the task")
+            design = {"family": "operational-space" if scheme == "operational-space" else "inertia-shaped",
+                      "omega": omega, "omega_sampling_limit": omega_max, "omega_needed": omega_needed, "zeta": 1.0,
+                      "force_ki": ki, "force_kd": kd, "min_decay": min_decay, "max_overshoot": max_overshoot,
+                      "max_effort_ratio": max_effort_ratio}
+            return TuneResult(gains, c, design, trials, _time.perf_counter() - start)
+    z, omega, ki, kd = best_uncertified
+    raise ValueError(f"no gains certified for {scheme} on this task: best largest |z| {z:.6f} "
+                     f"(ω = {omega:.1f} rad/s, k_i = {ki:g}, k_d = {kd:g}); try a smaller --time-step")
+
+
+# ---------------------------------------------------------------- gains files
+
+def gains_to_json(gains: HybridGains) -> dict:
+    """A JSON-able description of ``gains`` (``gains_from_json`` inverts it)."""
+    data = {}
+    for f in dataclasses.fields(HybridGains):
+        value = getattr(gains, f.name)
+        if f.name == "operational_space":
+            value = None if value is None else {k: _listify(v) for k, v in dataclasses.asdict(value).items()}
+        data[f.name] = _listify(value)
+    return _finite(data)
+
+
+def _listify(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return [_listify(v) for v in value]
+    return value
+
+
+def gains_from_json(data: dict) -> HybridGains:
+    """``HybridGains`` from ``gains_to_json``'s dict; ValueError on unknown
+    fields."""
+    names = {f.name for f in dataclasses.fields(HybridGains)}
+    unknown = set(data) - names
+    if unknown:
+        raise ValueError(f"unknown gain field(s) {', '.join(sorted(unknown))}")
+    values = dict(data)
+    if values.get("force_integral_limit") is None and "force_integral_limit" in values:
+        values["force_integral_limit"] = float("inf")
+    if values.get("operational_space") is not None:
+        values["operational_space"] = OperationalSpaceOptions(**values["operational_space"])
+    return HybridGains(**values)
+
+
+def gains_summary(gains: HybridGains, scheme: str, source: str) -> str:
+    """One line: the gains used and where they came from."""
+    def fmt(v):
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+        if a.ndim > 1:
+            return f"{a.shape[0]}x{a.shape[1]} matrix"
+        return "/".join(f"{x:.4g}" for x in a)
+
+    force = f"force k_f {fmt(gains.force_kf)}, k_i {fmt(gains.force_ki)} 1/s, k_d {fmt(gains.force_kd)} N·s/m"
+    if scheme == "operational-space":
+        o = gains.operational_space or OperationalSpaceOptions()
+        position = f"K_x {fmt(o.stiffness)} 1/s², ζ {o.damping_ratio:g}"
+    else:
+        position = f"kp {fmt(gains.kp)} N·m/rad, kv {fmt(gains.kv)} N·m·s/rad"
+        if gains.joint_metric is not None:
+            position += f", joint metric {gains.joint_metric if isinstance(gains.joint_metric, str) else 'given'}"
+    return f"gains ({source}): {position}; {force}"
+
+
+def write_gains_file(path, task: Task, scheme: str, result: TuneResult, time_step: float) -> dict:
+    data = {"format": GAINS_FORMAT, "robot": task.arm.name, "end_effector": task.arm.end_effector,
+            "task": task.name, "scheme": scheme, "time_step": time_step, "force": task.force,
+            "friction": task.scenario.surfaces[0].material.friction,
+            "gains": gains_to_json(result.gains), "certificate": result.certificate.to_json(),
+            "design": result.design, "tune_seconds": result.seconds}
+    Path(path).write_text(json.dumps(data, indent=1) + "\n")
+    return data
+
+
+def read_gains_file(path, scheme: str | None = None) -> HybridGains:
+    """The gains in a file ``tune`` wrote (or a bare ``gains_to_json`` dict).
+    A file for several schemes ({"schemes": {name: {...}}}) gives ``scheme``'s."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except OSError as error:
+        raise ValueError(f"--gains {path}: cannot read it ({error.strerror})") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"--gains {path}: not JSON ({error.msg}, line {error.lineno})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"--gains {path}: expected a JSON object")
+    if "schemes" in data:
+        if scheme not in data["schemes"]:
+            raise ValueError(f"--gains {path}: no gains for scheme {scheme}; it has {', '.join(data['schemes'])}")
+        data = data["schemes"][scheme]
+    if data.get("scheme") not in (None, scheme) and scheme is not None:
+        raise ValueError(f"--gains {path}: tuned for scheme {data['scheme']}, not {scheme}")
+    try:
+        return gains_from_json(data.get("gains", data))
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"--gains {path}: {error}") from None
+
+
+# ---------------------------------------------------------------- the default for a user's arm
+
+def cache_directory() -> Path:
+    root = os.environ.get("HYBRID_DRAKE_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "hybrid_drake")
+    return Path(root)
+
+
+def _task_key(task: Task, scheme: str, time_step: float, z_theta: str) -> str:
+    model = task.arm.model
+    try:
+        content = Path(model).read_bytes() if not model.startswith("package://") else model.encode()
+    except OSError:
+        content = model.encode()
+    surface = task.scenario.surfaces[0]
+    description = json.dumps({
+        "model": hashlib.sha256(content).hexdigest(), "ee": task.arm.end_effector, "task": task.name,
+        "scheme": scheme, "h": time_step, "z_theta": z_theta, "force": task.force,
+        "q0": np.round(task.q0, 9).tolist(), "normal": np.round(task.normal, 9).tolist(),
+        "slide": task.slide, "friction": surface.material.friction,
+        "modulus": surface.material.hydroelastic_modulus, "contact": task.scenario.contact.name,
+        "version": 1}, sort_keys=True)
+    return hashlib.sha256(description.encode()).hexdigest()[:20]
+
+
+def default_tuned_gains(task: Task, scheme: str, time_step: float, z_theta: str = "posture",
+                        progress=None) -> tuple[HybridGains, Certificate, bool]:
+    """Tuned gains for a user's arm (``tune(quick=True)``), cached on disk by
+    the model's content and every setting of the task; (gains, certificate,
+    whether it came from the cache)."""
+    key = _task_key(task, scheme, time_step, z_theta)
+    path = cache_directory() / f"gains-{key}.json"
+    if path.is_file():
+        try:
+            data = json.loads(path.read_text())
+            return gains_from_json(data["gains"]), Certificate(**{k: v for k, v in data["certificate"].items()
+                                                                   if k not in ("verdict", "margin")}), True
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    result = tune(task, scheme, time_step, z_theta, quick=True, progress=progress)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_gains_file(path, task, scheme, result, time_step)
+    except OSError:
+        pass
+    return result.gains, result.certificate, False
+
+
+def start_check(task: Task, scheme: str, gains: HybridGains, time_step: float, z_theta: str = "posture",
+                policy=None) -> str:
+    """One line when the loop linearized at the task's first contact point is
+    unstable or marginal ('' when stable): what ``simulate`` says before it
+    runs (one equilibrium, a few milliseconds after the loop is built)."""
+    from hybrid_drake.analysis.stability import contact_stability
+
+    if time_step <= 0:
+        return ""
+    try:
+        result = contact_stability(task, scheme, 1, gains, slide=0.0, time_step=time_step, policy=policy,
+                                   z_theta=z_theta)
+    except (ValueError, RuntimeError) as error:
+        return f"the loop could not be linearized at the start ({str(error).splitlines()[0]})"
+    undriven, reason = _undriven(task, scheme)
+    z = np.sort(np.abs(np.asarray(result.analyses[0].eigenvalues, dtype=complex)))[::-1]
+    named = ""
+    if undriven:
+        on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2 * undriven]
+        if on_circle.size:
+            named = f"; {on_circle.size} root(s) at |z| = 1 are {reason}"
+        z = np.delete(z, on_circle)
+    worst = float(z.max()) if z.size else 0.0
+    rate = math.log(worst) / time_step if worst > 0 else float("-inf")
+    if worst > 1.0 and rate > 1e-6:
+        return (f"the loop linearized at the start is unstable: largest |z| {worst:.6f} "
+                f"(ln|z|/h = {rate:+.3g} 1/s){named}; try hybrid-drake tune")
+    if rate > -1e-6:
+        return f"the loop linearized at the start is marginal: largest |z| {worst:.9f}{named}"
+    return f"the loop is stable at the start{named}" if named else ""
