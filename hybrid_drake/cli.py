@@ -701,9 +701,19 @@ def resolve_gains(args, task, scheme: str, time_step: float) -> tuple:
     """(gains, source): --gains FILE, else the task's gains for the planar
     arms, else gains tuned for the arm (``hybrid_drake.tasks.tuning``,
     cached); then --kp/--kv on top."""
+    from hybrid_drake.blocks.control_laws import gain_matrix
+    from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.tasks.contact_tasks import ROBOT_TASK_GAINS, task_gains
     from hybrid_drake.tasks.tuning import default_tuned_gains, read_gains_file
 
+    overrides = {}
+    for name in ("kp", "kv"):           # checked before any tuning
+        if getattr(args, name, None):
+            overrides[name] = parse_gain(getattr(args, name), f"--{name}")
+            try:
+                gain_matrix(f"--{name}", overrides[name], MakeArmPlant(task.arm).num_velocities())
+            except ValueError as error:
+                raise InputError(str(error)) from None
     if getattr(args, "gains", None):
         gains, source = read_gains_file(args.gains, scheme), f"from {args.gains}"
     elif task.arm.name in ROBOT_TASK_GAINS or time_step <= 0:
@@ -719,12 +729,9 @@ def resolve_gains(args, task, scheme: str, time_step: float) -> tuple:
             gains, source = task_gains(task.arm), "uniform joint gains (tuning found none certified)"
         else:
             source = "tuned for this arm" + (", cached" if cached else "") + "; hybrid-drake tune searches further"
-    if getattr(args, "kp", None):
-        gains = dataclasses.replace(gains, kp=parse_gain(args.kp, "--kp"))
-        source += ", --kp"
-    if getattr(args, "kv", None):
-        gains = dataclasses.replace(gains, kv=parse_gain(args.kv, "--kv"))
-        source += ", --kv"
+    for name, value in overrides.items():
+        gains = dataclasses.replace(gains, **{name: value})
+        source += f", --{name}"
     return gains, source
 
 
@@ -887,6 +894,92 @@ def _note(result) -> str:
     if removed:
         return f"contact lost after '{removed[-1]['event']}' at {removed[-1]['time']:g} s"
     return "lost the wall for good (not regained)"
+
+
+def _add_tune(subparsers):
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks.contact_tasks import TASKS, Z_THETA_SOURCES
+    from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
+    from hybrid_drake.tasks.tuning import FRICTION_ERROR, MAX_EFFORT_RATIO, MAX_OVERSHOOT, MIN_DECAY
+
+    p = subparsers.add_parser(
+        "tune", help="gains for an arm and a task, certified by the discrete linearization of the loop",
+        description="Chooses a scheme's position and force gains from the arm's model, the sample period and the "
+                    "surface (inertia-shaped joint gains Kp = ω² diag M, Kv = 2ζω diag M with every inverse in the "
+                    "metric W = Kp; the operational-space scheme's task stiffness ω²), then certifies them by the "
+                    "discrete linearization of the very loop simulate runs, at equilibria along the whole task "
+                    "path (largest |z|, slowest decay, the press's overshoot from Drake's contact results, the "
+                    "static effort).  Prints the certificate and writes gains and certificate into --out, which "
+                    "simulate, stability, sweep and stability-map read with --gains.  See "
+                    "hybrid_drake.tasks.tuning for what is optimised.")
+    p.add_argument("--robot", default="panda",
+                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
+    p.add_argument("--end-effector", metavar="FRAME", default=None,
+                   help="the frame the spherical tool is welded to (required with a robot file)")
+    p.add_argument("--start", metavar="DEG,...", default=None, help="start configuration (deg), as simulate's")
+    p.add_argument("--task", default="table-circle", help=f"one of {', '.join(TASKS)}")
+    p.add_argument("--scheme", default="stable", help=_SCHEME_HELP + " (several: one file with every scheme)")
+    p.add_argument("--force", type=float, default=None, metavar="N", help="desired normal force f_d (N)")
+    p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
+                   help="contact stiffness at f_d (N/m; default: the material's)")
+    p.add_argument("--contact", default=DEFAULT_CONTACT, help="contact model, as simulate's")
+    p.add_argument("--z-theta", default="posture", choices=Z_THETA_SOURCES,
+                   help="the generalized scheme's null-space objective, as simulate's")
+    p.add_argument("--time-step", type=float, default=1e-3, metavar="H", help="the loop's sample period (s), > 0")
+    p.add_argument("--min-decay", type=float, default=MIN_DECAY, metavar="RATE",
+                   help="the slowest certified mode must decay at least this fast (1/s)")
+    p.add_argument("--max-overshoot", type=float, default=MAX_OVERSHOOT, metavar="FRACTION",
+                   help="largest overshoot of f_d in the press (of f_d), from Drake's contact results")
+    p.add_argument("--max-effort", type=float, default=MAX_EFFORT_RATIO, metavar="FRACTION",
+                   help="largest static torque along the path, of each effort limit")
+    p.add_argument("--out", metavar="PATH", default="gains.json",
+                   help=f"the gains file to write (the tangential error budget against friction is "
+                        f"{1e3 * FRICTION_ERROR:g} mm)")
+    p.set_defaults(run=run_tune)
+
+
+def run_tune(args) -> int:
+    from hybrid_drake.tasks.contact_tasks import make_task
+    from hybrid_drake.tasks.tuning import GAINS_FORMAT, gains_summary, tune, write_gains_file
+
+    schemes = _schemes(args.scheme)
+    time_step = _time_step(args.time_step, allow_zero=False)
+    for name, value, bounds in (("--min-decay", args.min_decay, (0, math.inf)),
+                                ("--max-overshoot", args.max_overshoot, (0, math.inf)),
+                                ("--max-effort", args.max_effort, (0, 1))):
+        if not (math.isfinite(value) and bounds[0] <= value <= bounds[1]):
+            raise InputError(f"{name} must be between {bounds[0]} and {bounds[1]}, got {value}")
+    out = check_writable(args.out, "--out")
+    task = make_task(args.task, args.robot, args.force, args.stiffness, contact=args.contact,
+                     **_robot_options(args))
+    results, failures = {}, []
+    for scheme in schemes:
+        progress = Progress(f"tune {scheme}")
+        progress.start(1)
+        try:
+            result = tune(task, scheme, time_step, args.z_theta, args.min_decay, args.max_overshoot,
+                          args.max_effort, progress=progress)
+        except ValueError as error:
+            print(f"{scheme}: {error}")
+            failures.append(scheme)
+            continue
+        results[scheme] = result
+        print(f"{scheme}: " + gains_summary(result.gains, scheme, f"tuned in {result.seconds:.1f} s"))
+        print(f"{scheme}: " + result.certificate.summary())
+    if results:
+        if len(schemes) == 1:
+            write_gains_file(out, task, schemes[0], results[schemes[0]], time_step)
+        else:
+            import tempfile
+
+            data = {"format": GAINS_FORMAT, "schemes": {}}
+            for scheme, result in results.items():
+                with tempfile.TemporaryDirectory() as folder:
+                    data["schemes"][scheme] = write_gains_file(Path(folder) / "g.json", task, scheme, result,
+                                                               time_step)
+            write_json(out, data)
+        wrote(out)
+    return 3 if failures else 0
 
 
 def _add_stability(subparsers):
@@ -1264,6 +1357,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_reproduce(subparsers)
     _add_simulate(subparsers)
     _add_stability(subparsers)
+    _add_tune(subparsers)
     _add_stability_map(subparsers)
     _add_sweep(subparsers)
     return parser

@@ -20,3 +20,19 @@ def linearizers():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def gains_cache(tmp_path_factory):
+    """Tuned gains of a user's arm are cached on disk: one fresh cache per
+    test session (never the user's own)."""
+    import os
+
+    folder = tmp_path_factory.mktemp("gains-cache")
+    old = os.environ.get("HYBRID_DRAKE_CACHE")
+    os.environ["HYBRID_DRAKE_CACHE"] = str(folder)
+    yield folder
+    if old is None:
+        os.environ.pop("HYBRID_DRAKE_CACHE", None)
+    else:
+        os.environ["HYBRID_DRAKE_CACHE"] = old

@@ -85,7 +85,7 @@ FORCE_GRID = ((5.0, 50.0), (5.0, 100.0), (5.0, 200.0), (10.0, 100.0), (10.0, 200
 MIN_DECAY = 0.05                 # 1/s: the slowest certified mode decays at least this fast (see below)
 MAX_OVERSHOOT = 0.25             # of f_d, in the press
 MAX_EFFORT_RATIO = 0.8           # of each effort limit, static torque along the path
-UNDRIVEN_TOLERANCE = 1e-9        # |1 − z| of an undriven root
+UNDRIVEN_TOLERANCE = 1e-7        # |1 − |z|| of an undriven root (ln|z|/h within 1e-4 1/s at 1 ms)
 MAX_BANDWIDTH = 200.0            # rad/s: no need to go stiffer than this
 
 
@@ -371,8 +371,12 @@ def gains_from_json(data: dict) -> HybridGains:
     values = dict(data)
     if values.get("force_integral_limit") is None and "force_integral_limit" in values:
         values["force_integral_limit"] = float("inf")
+    for name, value in values.items():
+        if isinstance(value, list):
+            values[name] = np.array(value, dtype=float) if value and isinstance(value[0], list) else tuple(value)
     if values.get("operational_space") is not None:
-        values["operational_space"] = OperationalSpaceOptions(**values["operational_space"])
+        options = {k: tuple(v) if isinstance(v, list) else v for k, v in values["operational_space"].items()}
+        values["operational_space"] = OperationalSpaceOptions(**options)
     return HybridGains(**values)
 
 
