@@ -796,10 +796,10 @@ def run_simulate(args) -> int:
                      **_robot_options(args))
     from hybrid_drake.tasks.tuning import gains_summary, start_check
 
-    gains = {}
+    gains, gain_lines = {}, []
     for scheme in schemes:
         gains[scheme], source = resolve_gains(args, task, scheme, time_step)
-        print(f"{scheme}: " + gains_summary(gains[scheme], scheme, source))
+        gain_lines.append(f"{scheme}: " + gains_summary(gains[scheme], scheme, source))
         warning = start_check(task, scheme, gains[scheme], time_step, args.z_theta, policy)
         if warning:
             print(f"hybrid-drake: note: {scheme}: {warning}", file=sys.stderr)
@@ -807,7 +807,7 @@ def run_simulate(args) -> int:
                                          args.constraint_frame, args.z_tau, gains)
     print(f"{args.task}, {args.robot}, f_d = {task.force:g} N, {task.duration:g} s, {task.scenario.contact.name} "
           f"contact, {1e3 * time_step:g} ms step")
-    for line in task_table(results):
+    for line in task_table(results) + gain_lines:
         print(line)
     if json_paths:
         from hybrid_drake.tasks.tuning import gains_to_json
@@ -1021,13 +1021,13 @@ def run_stability(args) -> int:
     results, written, used = [], [], {}
     for scheme in schemes:
         used[scheme], source = resolve_gains(args, task, scheme, time_step)
-        print(f"{scheme}: " + gains_summary(used[scheme], scheme, source))
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
         progress.start(args.samples)
         result = contact_stability(task, scheme, args.samples, used[scheme], progress=progress, time_step=time_step,
                                    policy=policy, z_theta=args.z_theta, constraint_frame=args.constraint_frame)
         results.append(result)
         print(_stability_summary(result, time_step))
+        print(f"{scheme}: " + gains_summary(used[scheme], scheme, source))
     if json_paths:
         data = [{**r.to_json(), "gains": gains_to_json(used[r.scheme])} for r in results]
         written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
