@@ -281,6 +281,10 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     placed from the arm's own reach: through the tool at the start
     configuration (``start_deg``, else START_DEGREES, else the robot's
     start).  contact: the contact model by name (``parse_contact``).
+    friction: the wall's Coulomb coefficient; None keeps the material's
+    (``models/contact_environment.sdf``: 0.2), what ``simulate`` and
+    ``stability`` use unless told otherwise (the pair's μ is Drake's
+    combination with the tool's, ``ContactScenario.friction``).
     """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
@@ -554,6 +558,7 @@ class TaskResult:
     margin_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kinematic_margins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # Conditions I, I⊥, II
     effort_ratio: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))     # |τ_i(t)|/τ_max,i, time x joint
+    surface: dict = field(default_factory=dict)     # the wall simulated: ContactScenario.describe at f_d
 
     @property
     def peak_effort_ratio(self) -> np.ndarray:
@@ -574,7 +579,7 @@ class TaskResult:
         return {
             "robot": self.robot, "scheme": self.scheme, "task": self.task,
             "diverged": self.diverged, "divergence_reason": self.reason,
-            "force_desired": self.force,
+            "force_desired": self.force, **self.surface,
             "force_error_steady_rel": clean(self.force_error_steady_rel),
             "tracking_rms_m": clean(self.tracking_rms_m),
             "force_overshoot_rel": clean(self.force_overshoot_rel),
@@ -703,7 +708,8 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
                       tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
                       speed, events or [], peak_torque, peak_speed, lost, regained,
-                      margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio)
+                      margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio,
+                      task.scenario.describe(task.force))
 
 
 CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this

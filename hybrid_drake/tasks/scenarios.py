@@ -38,7 +38,8 @@ from pydrake.geometry import (AddCompliantHydroelasticPropertiesForHalfSpace, Ad
                               AddRigidHydroelasticProperties, Box, CollisionFilterDeclaration, GeometrySet,
                               HalfSpace, ProximityProperties, Sphere)
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import ContactModel, CoulombFriction, MultibodyPlant, DiscreteContactApproximation
+from pydrake.multibody.plant import (CalcContactFrictionFromSurfaceProperties, ContactModel, CoulombFriction,
+                                     DiscreteContactApproximation, MultibodyPlant)
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 
 from hybrid_drake.models import resolve_url
@@ -286,6 +287,40 @@ class ContactScenario:
     contact: ContactSettings = field(default_factory=lambda: parse_contact(DEFAULT_CONTACT))
     point_stiffness: float = 1e4
     movable_surfaces: bool = False
+
+    def friction(self, surface: int = 0) -> float:
+        """μ of the tool on surface ``surface`` as the plant computes it: Drake
+        combines the two materials' coefficients as 2 μ_s μ_t / (μ_s + μ_t)
+        (``CalcContactFrictionFromSurfaceProperties``), so a frictionless wall
+        or tool makes the pair frictionless."""
+        wall = self.surfaces[surface].material.friction
+        pair = CalcContactFrictionFromSurfaceProperties(CoulombFriction(wall, wall),
+                                                        CoulombFriction(self.tool.friction, self.tool.friction))
+        return float(pair.dynamic_friction())
+
+    def penetration(self, force: float, surface: int = 0) -> float:
+        """The tool's depth (m) in surface ``surface`` when it presses
+        ``force`` N on it at rest: f/k under point contact (``point_stiffness``),
+        the depth d with F(d) = force under hydroelastic contact."""
+        if self.contact.model == "point":
+            return float(force) / self.point_stiffness
+        return sphere_penetration(force, self.surfaces[surface].material, self.tool.radius)
+
+    def stiffness(self, force: float, surface: int = 0) -> float:
+        """The contact stiffness (N/m) at ``force`` N: ``point_stiffness``
+        under point contact, k(d) = π E d (2r − d)/h at the depth of
+        ``penetration`` under hydroelastic contact."""
+        if self.contact.model == "point":
+            return float(self.point_stiffness)
+        material = self.surfaces[surface].material
+        return float(sphere_contact_stiffness(self.penetration(force, surface), material, self.tool.radius))
+
+    def describe(self, force: float) -> dict:
+        """The wall the plant simulates, for headers and JSON: the contact
+        setting's name, the pair's μ, the stiffness (N/m) and the penetration
+        (m) at ``force`` N, on the first surface."""
+        return {"contact": self.contact.name, "friction": self.friction(),
+                "stiffness_at_force": self.stiffness(force), "penetration_at_force": self.penetration(force)}
 
     def add_geometry(self, plant, scene_graph) -> dict:
         point = self.contact.model == "point"
