@@ -7,23 +7,129 @@ linearized there.  With ``time_step`` h > 0 (the default, 1 ms) it is the
 discrete loop exactly as ``simulate`` builds and steps it — same plant,
 contact, sensor and controller diagram, same delays — and the eigenvalues are
 z-plane values (stable: |z| < 1); with h = 0 the continuous loop (hydroelastic
-contact only).
+contact only).  The wall is the one simulated: the task's friction (by
+default the material's, μ = 0.2), contact model and stiffness.
+
+Where the linear verdict does not reach (``ContactResolution``): an
+equilibrium is at rest, and there a discrete step resolves any contact, however
+stiff.  While the tool slides, the contact solvers (TAMSI, lagged, SAP)
+predict the next depth to first order, φ₀ + h J_n v⁺, while the arm's joints
+move it along a curve: the depth the geometry finds at the next step differs
+by the second-order term δ = n·[p(q + h v) − p(q) − h J_p v] ≈ ½ h² vᵀ∇²p v.
+The normal force keeps the predicted depth at f_d/k, so the true depth at the
+start of a step settles near f_d/k + δ.  Where the drift out of the wall, −δ,
+exceeds the penetration f_d/k, the step starts with the tool outside the wall:
+the contact is not in that step's problem at all, the arm is thrown against the
+wall the next step, and contact is lost or the force diverges, whatever the
+eigenvalues at rest say.  Measured (two-link wall-slide, stable scheme,
+point-tamsi, 1 ms): at k = 1e9 N/m the depth 1e-8 m is used up at 0.094 m/s
+(−δ/(h²v²) ≈ 1.1 1/m there), and contact goes at 0.91 s; at 1e12 just after the
+slide starts (0.61 s); up to k ≈ 3e8 it holds.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, Eigenanalysis, analyses_json, solve_equilibrium
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant, check_constraint_frame
-from hybrid_drake.blocks.kinematics import inverse_kinematics
+from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics, task_jacobian
+from hybrid_drake.blocks.mappings import pseudoinverse
 from hybrid_drake.blocks.null_space import posture_matrices
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
-from hybrid_drake.tasks.scenarios import sphere_penetration
 from hybrid_drake.tasks.contact_tasks import Task, loop_options, task_gains, tool_frame_selection
+
+
+# How many instants of the task's timeline the drift check visits.
+RESOLUTION_INSTANTS = 200
+
+
+@dataclass
+class ContactResolution:
+    """Whether a discrete contact step still finds the wall while the tool
+    follows the task's path (module doc).  ``penetration``: the depth at f_d
+    (m); ``drift``: the largest one-step drift of the tool out of the wall
+    along the path, −δ (m; ≤ 0 when the steps only press it deeper);
+    ``speed`` (m/s), ``path_position`` (m) and ``time`` (s) where it is
+    largest."""
+
+    penetration: float
+    drift: float
+    speed: float = 0.0
+    path_position: float = 0.0
+    time: float = 0.0
+    force: float = 0.0
+    time_step: float = 0.0
+
+    @property
+    def resolved(self) -> bool:
+        """The drift stays within the penetration: each step starts in contact."""
+        return self.drift < self.penetration
+
+    @property
+    def stiffness_limit(self) -> float:
+        """The contact stiffness (N/m) above which f_d/k falls below the drift
+        (point contact's f_d/k law; inf where nothing drifts out)."""
+        return self.force / self.drift if self.drift > 0 else float("inf")
+
+    def to_json(self) -> dict:
+        return {"resolved": self.resolved, "penetration_m": self.penetration, "drift_m": self.drift,
+                "speed_m_per_s": self.speed, "path_position_m": self.path_position, "time_s": self.time,
+                "stiffness_limit_n_per_m": None if math.isinf(self.stiffness_limit) else self.stiffness_limit}
+
+    def describe(self) -> str:
+        """One clause for the text output ('' when resolved)."""
+        if self.resolved:
+            return ""
+        return (f"but not while sliding: at {self.speed:.3g} m/s (t = {self.time:.2f} s) each "
+                f"{1e3 * self.time_step:g} ms step drifts the tool {self.drift:.2g} m out of the wall, more "
+                f"than its depth at f_d ({self.penetration:.2g} m), so the contact solver misses the wall "
+                f"(point contact: above k = {self.stiffness_limit:.2g} N/m)")
+
+
+def one_step_drift(plant, frame: str, task_axes, q, task_velocity, press, time_step: float) -> float:
+    """δ (m): how much deeper along ``press`` (the world direction into the
+    wall) the tool centre is after one step q + h v of the joints, v = J⁺ẋ
+    for the task velocity ``task_velocity``, than the first-order prediction
+    h J_p v the contact solver uses (module doc); negative: out of the wall."""
+    q = np.asarray(q, dtype=float)
+    v = pseudoinverse(task_jacobian(plant, q, frame, task_axes)) @ np.asarray(task_velocity, dtype=float)
+    p = forward_kinematics(plant, q, frame, ("x", "y", "z"))
+    p_next = forward_kinematics(plant, q + time_step * v, frame, ("x", "y", "z"))
+    J_p = task_jacobian(plant, q, frame, ("x", "y", "z"))
+    return float(np.asarray(press) @ (p_next - p - time_step * J_p @ v))
+
+
+def contact_resolution(task: Task, path_positions, configurations, time_step: float, plant=None,
+                       instants: int = RESOLUTION_INSTANTS) -> ContactResolution:
+    """The drift check along ``task``'s timeline (its ``duration``): at
+    ``instants`` times, the configuration interpolated between the
+    equilibria (``configurations`` at ``path_positions``, m) at the path's
+    arc length s(t), the task velocity ṡ(t) dx/ds there.  A continuous loop
+    (``time_step`` 0) has no step: resolved."""
+    penetration = task.scenario.penetration(task.force)
+    worst = ContactResolution(penetration, -math.inf, force=task.force, time_step=time_step)
+    if time_step <= 0:
+        return dataclasses.replace(worst, drift=0.0)
+    plant = plant or MakeArmPlant(task.arm)
+    positions = np.asarray(path_positions, dtype=float)
+    Q = np.asarray(configurations, dtype=float).reshape(positions.size, -1)
+    press = task.scenario.surfaces[0].inward_normal
+    for t in np.linspace(0.0, task.duration, instants):
+        s, s_dot = task.tangential_path(t)
+        if s_dot == 0.0:
+            continue
+        q = np.array([np.interp(s, positions, Q[:, j]) for j in range(Q.shape[1])]) if positions.size > 1 else Q[0]
+        drift = -one_step_drift(plant, task.arm.end_effector, task.arm.task_axes, q, s_dot * task.path_offset(s)[1],
+                                press, time_step)
+        if drift > worst.drift:
+            speed = abs(s_dot) * float(np.linalg.norm(task.path_offset(s)[1]))
+            worst = dataclasses.replace(worst, drift=drift, speed=speed, path_position=float(s), time=float(t))
+    return worst if math.isfinite(worst.drift) else dataclasses.replace(worst, drift=0.0)
 
 
 @dataclass
@@ -36,6 +142,22 @@ class ContactStability:
     configurations: list = field(default_factory=list)   # joint angles (rad)
     states: list = field(default_factory=list)           # full equilibrium states
     analyses: list = field(default_factory=list)
+    resolution: ContactResolution | None = None
+    time_step: float = 0.0
+
+    @property
+    def verdict(self) -> str:
+        """The worst equilibrium's verdict (``Eigenanalysis.verdict``), or
+        ``unresolved`` when it is stable at rest but the discrete contact
+        is missed along the path (``ContactResolution``)."""
+        values = self.max_abs_z if self.time_step > 0 else self.max_real_parts
+        finite = np.isfinite(values)
+        if not finite.any():
+            return "stable"
+        verdict = self.analyses[int(np.argmax(np.where(finite, values, -np.inf)))].verdict
+        if verdict == "stable" and self.resolution is not None and not self.resolution.resolved:
+            return "unresolved"
+        return verdict
 
     @property
     def max_real_parts(self) -> np.ndarray:
@@ -48,7 +170,9 @@ class ContactStability:
     def to_json(self) -> dict:
         return {
             "robot": self.task.robot, "scheme": self.scheme, "task": self.task.name,
-            "force": self.task.force, "contact": self.task.scenario.contact.name,
+            "force": self.task.force, **self.task.scenario.describe(self.task.force),
+            "verdict": self.verdict,
+            "contact_resolution": None if self.resolution is None else self.resolution.to_json(),
             "path_position_m": self.path_positions.tolist(),
             "configurations": [np.asarray(q).tolist() for q in self.configurations],
             **analyses_json(self.analyses),
@@ -110,10 +234,7 @@ class ContactLinearizer:
     def initial_guess(self, s: float, q_start) -> np.ndarray:
         """The tip pressed to the depth at which the contact law gives f_d,
         at rest, the sensor reading f_d, the integrals zero (kept states)."""
-        material = self.task.scenario.surfaces[0].material
-        depth = sphere_penetration(self.task.force, material, self.task.scenario.tool.radius)
-        if self.task.scenario.contact.model == "point":
-            depth = self.task.force / self.task.scenario.point_stiffness
+        depth = self.task.scenario.penetration(self.task.force)
         target = self.task.origin + self.task.path_offset(s)[0] + depth * self.task.normal
         q = inverse_kinematics(self.arm, [target], q_start, self.frame, self.axes)[0]
         linearizer = self.linearizer
@@ -154,7 +275,7 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
     slide = task.slide if slide is None else slide
     positions = np.linspace(0.0, slide, samples) if slide > 0 else np.zeros(1)
     samples = positions.size
-    result = ContactStability(task, scheme, positions)
+    result = ContactStability(task, scheme, positions, time_step=time_step)
     q = task.q0
     for i, s in enumerate(positions):
         state, eigen = analysis.analyse(s, q)
@@ -164,4 +285,5 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
         result.analyses.append(eigen)
         if progress is not None:
             progress(i + 1, samples)
+    result.resolution = contact_resolution(task, positions, result.configurations, time_step, analysis.arm)
     return result
