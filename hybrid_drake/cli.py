@@ -634,10 +634,60 @@ def run_reproduce(args) -> int:
 
 # simulate and stability.
 
+SURFACE_OPTIONS = ("force", "stiffness", "friction", "contact")
+
+
+def _add_surface_arguments(p, when: str = "") -> None:
+    """The wall's options, the same for every command that builds one
+    (simulate, stability, stability-map --task): --force, --stiffness,
+    --friction, --contact, all defaulting to None (the task's own: what
+    ``make_task`` simulates).  ``when`` prefixes each help (e.g. 'with
+    --task: ')."""
+    from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT, ContactMaterial
+
+    mu = ContactMaterial.from_model().friction
+    p.add_argument("--force", type=float, default=None, metavar="N",
+                   help=f"{when}desired normal force f_d (N), > 0 (default: 10, the circles 15)")
+    p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
+                   help=f"{when}contact stiffness at the desired force (N/m), > 0 (default: the material's)")
+    p.add_argument("--friction", type=float, default=None, metavar="MU",
+                   help=f"{when}the wall's Coulomb friction coefficient, >= 0 (default: the material's, {mu:g}; "
+                        "simulate and stability use the same)")
+    p.add_argument("--contact", default=None,
+                   help=f"{when}contact model: point-SOLVER or hydroelastic-SOLVER-MESHmm, solvers tamsi, sap, "
+                        f"lagged (default {DEFAULT_CONTACT}; e.g. hydroelastic-sap-5mm; --time-step 0 needs a "
+                        "hydroelastic one)")
+
+
+def surface_keywords(args) -> dict:
+    """make_task's force, stiffness, friction and contact from the surface
+    options (None: the task's defaults); InputError, one line, for a bad
+    value."""
+    from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
+
+    for name in ("force", "stiffness"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InputError(f"--{name} must be > 0, got {value}")
+    if args.friction is not None and not (math.isfinite(args.friction) and args.friction >= 0):
+        raise InputError(f"--friction must be >= 0, got {args.friction}")
+    return {"force": args.force, "stiffness": args.stiffness, "friction": args.friction,
+            "contact": args.contact or DEFAULT_CONTACT}
+
+
+def surface_header(task, time_step: float) -> str:
+    """The one line that says which wall a run or an analysis sees: task,
+    robot, f_d, the pair's μ, the stiffness at f_d, the contact model and
+    the loop."""
+    wall = task.scenario.describe(task.force)
+    loop = f"{1e3 * time_step:g} ms step" if time_step > 0 else "continuous loop"
+    return (f"{task.name}, {task.robot}, f_d = {task.force:g} N, μ = {wall['friction']:g}, "
+            f"k = {wall['stiffness_at_force']:.3g} N/m at f_d, {wall['contact']} contact, {loop}")
+
+
 def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     """The arguments that simulate and stability share."""
     from hybrid_drake.models import ROBOTS
-    from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
     from hybrid_drake.tasks.contact_tasks import TASKS, Z_THETA_SOURCES
 
     p.add_argument("--robot", default="two-link",
@@ -650,13 +700,7 @@ def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
                         "the robot's start)")
     p.add_argument("--scheme", default="stable", help=_SCHEME_HELP)
     p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)} (see the README)")
-    p.add_argument("--force", type=float, default=None, metavar="N",
-                   help="desired normal force f_d (N), > 0 (default: 10, the circles 15)")
-    p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
-                   help="contact stiffness at the desired force (N/m; default: the material's)")
-    p.add_argument("--contact", default=DEFAULT_CONTACT,
-                   help="contact model: point-SOLVER or hydroelastic-SOLVER-MESHmm, solvers tamsi, sap, lagged "
-                        "(e.g. hydroelastic-sap-5mm)")
+    _add_surface_arguments(p)
     p.add_argument("--z-theta", default="posture", choices=Z_THETA_SOURCES,
                    help="the generalized scheme's null-space objective z_θ: a posture toward the start, "
                         "Section 5.3.1's z_θ = θ_e (keeps Conditions I and II), the self-motion damped only, or "
@@ -726,12 +770,10 @@ def run_simulate(args) -> int:
     policy = _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
     html_paths = _outputs(args.html, "--html", schemes)
-    task = make_task(args.task, args.robot, args.force, args.stiffness, duration, contact=args.contact,
-                     **_robot_options(args))
+    task = make_task(args.task, args.robot, duration=duration, **surface_keywords(args), **_robot_options(args))
     results, written = _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta,
                                          args.constraint_frame, args.z_tau)
-    print(f"{args.task}, {args.robot}, f_d = {task.force:g} N, {task.duration:g} s, {task.scenario.contact.name} "
-          f"contact, {1e3 * time_step:g} ms step")
+    print(f"{surface_header(task, time_step)}, {task.duration:g} s")
     for line in task_table(results):
         print(line)
     if json_paths:
@@ -829,8 +871,6 @@ def _add_stability(subparsers):
     p.add_argument("--samples", type=int, default=11, metavar="N",
                    help=f"equilibria along the task's path (wall-slide: 0.2 m; approach: its one contact point); "
                         f"at most {MAX_SAMPLES}")
-    p.add_argument("--friction", type=float, default=0.0, metavar="MU",
-                   help="wall friction in the analysis (0: frictionless, see the README)")
     p.add_argument("--time-step", type=float, default=1e-3, metavar="H",
                    help="H > 0: the discrete loop exactly as simulate runs it (z-plane eigenvalues, stable iff "
                         "|z| < 1); 0: the continuous loop (hydroelastic --contact only)")
@@ -846,12 +886,11 @@ def run_stability(args) -> int:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
     if args.samples > MAX_SAMPLES:
         raise InputError(f"--samples must be at most {MAX_SAMPLES}, got {args.samples}")
-    if not (math.isfinite(args.friction) and args.friction >= 0):
-        raise InputError(f"--friction must be >= 0, got {args.friction}")
+    surface = surface_keywords(args)
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
-    task = make_task(args.task, args.robot, args.force, args.stiffness, friction=args.friction, contact=args.contact,
-                     **_robot_options(args))
+    task = make_task(args.task, args.robot, **surface, **_robot_options(args))
+    print(surface_header(task, time_step))
     results, written = [], []
     for scheme in schemes:
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
@@ -869,8 +908,8 @@ def run_stability(args) -> int:
         loop = f"discrete, h = {1e3 * time_step:g} ms" if time_step > 0 else "continuous"
         for result, path in zip(results, plot_paths):
             written.append(plot_root_locus(result, 1e3 * result.path_positions, path,
-                                           f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N "
-                                           f"({loop})", parameter_name="position along the path (mm)"))
+                                           f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N, "
+                                           f"μ = {task.scenario.friction():g} ({loop})", parameter_name="position along the path (mm)"))
     for path in written:
         wrote(path)
     return 0
@@ -885,9 +924,13 @@ def _stability_summary(result, time_step: float) -> str:
     analysis = result.analyses[worst]
     where = f"at s = {1e3 * result.path_positions[worst]:.0f} mm ({analysis.verdict})"
     if time_step > 0:
-        return (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {analysis.max_abs_z:.6f} "
+        line = (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {analysis.max_abs_z:.6f} "
                 f"(ln|z|/h = {analysis.max_real_part:+.4g} 1/s) {where}")
-    return f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"
+    else:
+        line = f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"
+    if result.verdict == "unresolved":        # stable at rest, the contact missed while sliding
+        line += f"; {result.resolution.describe()}: verdict unresolved"
+    return line
 
 
 # stability-map.
@@ -925,15 +968,7 @@ def _add_stability_map(subparsers):
                    help="0: the continuous loop (largest Re λ; free-space default); H > 0: the discrete loop "
                         "(largest |z|; default 0.001 in contact)")
     p.add_argument("--task", default=None, help=f"in contact with this task's wall: {', '.join(TASKS)}")
-    p.add_argument("--force", type=float, default=None, metavar="N",
-                   help="with --task: desired normal force f_d (N), > 0 (default 10)")
-    p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
-                   help="with --task: contact stiffness at f_d (N/m; default: the material's)")
-    p.add_argument("--friction", type=float, default=None, metavar="MU",
-                   help="with --task: wall friction (default 0: frictionless, as stability)")
-    p.add_argument("--contact", default=None,
-                   help="with --task: contact model, point-SOLVER or hydroelastic-SOLVER-MESHmm (default "
-                        "point-tamsi; --time-step 0 needs a hydroelastic one)")
+    _add_surface_arguments(p, when="with --task: ")
     _add_policy_arguments(p)
     p.add_argument("--workers", type=int, default=0, metavar="N",
                    help="processes for the grid's rows (0: all cores for grids of 21 or more, else 1)")
@@ -1008,6 +1043,11 @@ def run_stability_map(args) -> int:
         raise InputError(f"--workers must be >= 0, got {args.workers}")
     workers = args.workers or (default_workers() if args.grid >= 21 else 1)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
+    if contact:
+        from hybrid_drake.tasks.contact_tasks import make_task
+
+        keywords = {key: value for key, value in contact.items() if key != "task"}
+        print(surface_header(make_task(contact["task"], args.robot, **keywords), time_step))
     maps = []
     for scheme in schemes:
         progress = Progress(f"stability-map {scheme}", enabled=args.grid ** 2 > 200)
@@ -1027,13 +1067,11 @@ def run_stability_map(args) -> int:
     if plot_paths:
         from hybrid_drake.plotting import plot_stability_maps
 
-        where = (f"in contact ({args.task}, f_d = {maps[0].force:g} N, {maps[0].contact})" if contact
+        where = (f"in contact ({args.task}, f_d = {maps[0].force:g} N, μ = {maps[0].surface['friction']:g}, "
+                 f"{maps[0].contact})" if contact
                  else "free-space")
         wrote(plot_stability_maps(maps, plot_paths[0], f"{args.robot}: {where} stability map"))
     return 0
-
-
-_MAP_CONTACT_OPTIONS = ("force", "stiffness", "friction", "contact")
 
 
 def _map_contact_arguments(args) -> dict:
@@ -1041,7 +1079,7 @@ def _map_contact_arguments(args) -> dict:
     options without --task, or --selection with it, are refused."""
     from hybrid_drake.tasks.contact_tasks import TASKS
 
-    given = [f"--{name}" for name in _MAP_CONTACT_OPTIONS if getattr(args, name) is not None]
+    given = [f"--{name}" for name in SURFACE_OPTIONS if getattr(args, name) is not None]
     if args.task is None:
         if given:
             raise InputError(f"{', '.join(given)}: for a map in contact only; add --task (one of "
@@ -1050,14 +1088,8 @@ def _map_contact_arguments(args) -> dict:
     if args.selection is not None:
         raise InputError("--selection is for free space: in contact the task sets S (force along the wall's "
                          "normal, position along it)")
-    for name in ("force", "stiffness"):
-        value = getattr(args, name)
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise InputError(f"--{name} must be > 0, got {value}")
-    if args.friction is not None and not (math.isfinite(args.friction) and args.friction >= 0):
-        raise InputError(f"--friction must be >= 0, got {args.friction}")
-    return {"task": args.task, "force": 10.0 if args.force is None else args.force, "stiffness": args.stiffness,
-            "friction": args.friction or 0.0, "contact": args.contact}
+    surface = surface_keywords(args)
+    return {"task": args.task, **surface, "force": 10.0 if surface["force"] is None else surface["force"]}
 
 
 # sweep.

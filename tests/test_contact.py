@@ -171,10 +171,12 @@ def test_simulate_cli_json_plot_and_html(tmp_path, capsys):
 def test_stability_cli_json(tmp_path):
     path = tmp_path / "stability.json"
     assert main(["stability", "--robot", "two-link", "--scheme", "zhang-paul", "--task", "wall-slide",
-                 "--samples", "3", "--json", str(path)]) == 0
+                 "--samples", "3", "--friction", "0", "--json", str(path)]) == 0
     data = json.loads(path.read_text())
-    for key in ("robot", "scheme", "task", "configurations", "eigenvalues", "max_real_part"):
+    for key in ("robot", "scheme", "task", "configurations", "eigenvalues", "max_real_part", "verdict",
+                "contact_resolution"):
         assert key in data
+    assert data["friction"] == 0.0 and data["contact"] == "point-tamsi"      # the wall analysed, said
     assert len(data["configurations"]) == len(data["eigenvalues"]) == len(data["max_real_part"]) == 3
     assert data["max_real_part"][-1] > 0      # frictionless sliding: J⁻¹SJ unstable at the slide's end
 

@@ -85,15 +85,20 @@ def test_rows_on_a_process_pool_give_the_same_map():
 ])
 def test_contact_map_value_is_contact_stability_of_the_task_started_there(robot, task, scheme, q_deg):
     """Independent path: the task built to start at q (its wall through the
-    tool there) and analysed by contact_stability at s = 0."""
+    tool there) and analysed by contact_stability at s = 0 — with the wall's
+    friction by default on both sides (the material's μ, as simulated), and
+    frictionless when asked."""
     from hybrid_drake.analysis.stability import contact_stability
     from hybrid_drake.tasks.contact_tasks import make_task
 
     q = np.radians(q_deg)
-    m = stability_map(scheme, (0, 1), q[:1], q[1:2], q, robot=robot, task=task, time_step=1e-3)
-    reference = contact_stability(make_task(task, robot, friction=0.0, start_deg=q_deg), scheme, samples=1)
-    assert m.values.shape == (1, 1) and m.metric == "max_abs_z" and m.task == task
-    assert m.values[0, 0] == pytest.approx(reference.max_abs_z[0], rel=1e-12, abs=1e-12)
+    for friction in (None, 0.0):
+        m = stability_map(scheme, (0, 1), q[:1], q[1:2], q, robot=robot, task=task, time_step=1e-3,
+                          friction=friction)
+        reference = contact_stability(make_task(task, robot, friction=friction, start_deg=q_deg), scheme, samples=1)
+        assert m.values.shape == (1, 1) and m.metric == "max_abs_z" and m.task == task
+        assert m.values[0, 0] == pytest.approx(reference.max_abs_z[0], rel=1e-12, abs=1e-12)
+        assert m.surface["friction"] == pytest.approx(0.2 if friction is None else 0.0, abs=1e-12)
 
 
 def test_contact_map_rows_on_a_process_pool_give_the_same_map():

@@ -51,6 +51,7 @@ class StabilityMap:
     task: str | None = None                 # in contact with this task's wall; None: free space
     force: float | None = None              # f_d (N), in contact
     contact: str | None = None              # the contact model's name, in contact
+    surface: dict | None = None             # in contact: the wall simulated (ContactScenario.describe)
 
     @property
     def metric(self) -> str:
@@ -79,8 +80,8 @@ class StabilityMap:
             "at_deg": np.degrees(self.at).tolist(), "time_step": self.time_step, "metric": self.metric,
             "values": [[None if not np.isfinite(v) else float(v) for v in row] for row in self.values],
             "stable_fraction": self.stable_fraction,
-            **({"task": self.task, "force": self.force, "contact": self.contact, "no_equilibrium": self.missing}
-               if self.task is not None else {}),
+            **({"task": self.task, "force": self.force, "contact": self.contact, **(self.surface or {}),
+                "no_equilibrium": self.missing} if self.task is not None else {}),
         }
 
 
@@ -120,7 +121,7 @@ class ContactMapSpec:
     robot: str
     force: float
     stiffness: float | None
-    friction: float
+    friction: float | None          # None: the material's (make_task's default, as simulated)
     contact: str
     gains: tuple
     time_step: float
@@ -190,7 +191,8 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
                   selection=None, gains: HybridGains | None = None, time_step: float = 0.0, policy=None,
                   progress: Callable[[int, int], None] | None = None, workers: int = 1,
                   executor: Executor | None = None, task: str | None = None, force: float = 10.0,
-                  stiffness: float | None = None, friction: float = 0.0, contact: str | None = None) -> StabilityMap:
+                  stiffness: float | None = None, friction: float | None = None,
+                  contact: str | None = None) -> StabilityMap:
     """The map of ``scheme`` over joints ``joints`` (0-based) on the grids
     (radians), the other joints at ``at`` (radians, one per joint; the two
     swept entries are ignored).  Rows run on ``executor`` (any
@@ -202,7 +204,7 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
     Case 2's); with ``task`` (wall-slide, approach, stretch) in contact with
     its wall at every grid point, pressing ``force``, the task's own
     selection and, by default, its gains (``task_gains``); ``stiffness``,
-    ``friction`` (default 0: frictionless, as ``stability``) and ``contact``
+    ``friction`` (default None: the material's, as simulated) and ``contact``
     as for ``make_task``."""
     from hybrid_drake.diagrams import CASE2_SELECTION, MakeArmPlant
 
@@ -221,6 +223,7 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
                           np.full((grid_a.size, grid_b.size), np.nan))
     if task is not None:
         result.task, result.force, result.contact = spec.task, spec.force, spec.contact
+        result.surface = spec.make_task().scenario.describe(spec.force)
     total, done = grid_a.size * grid_b.size, 0
     own = executor is None and workers > 1
     pool = ProcessPoolExecutor(workers) if own else executor
@@ -254,7 +257,7 @@ def _contact_spec(scheme, robot, selection, gains, time_step, policy, task, forc
         raise ValueError("a map in contact takes the task's selection (force along the wall's normal, position "
                          "along it); give no selection with a task")
     spec = ContactMapSpec(scheme, task, robot, float(force), None if stiffness is None else float(stiffness),
-                          float(friction), contact or DEFAULT_CONTACT, gains_fields(gains or task_gains(robot)),
+                          None if friction is None else float(friction), contact or DEFAULT_CONTACT, gains_fields(gains or task_gains(robot)),
                           float(time_step), policy)
     nominal = spec.make_task()                 # checks the task, robot, force, stiffness and contact
     check_contact_time_step(nominal.scenario.contact, spec.time_step)
