@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.parsing import PackageMap, Parser
+from pydrake.multibody.tree import BodyIndex
 
 PACKAGE_NAME = "hybrid_drake"
 TWO_LINK_URL = "package://hybrid_drake/two_link_an_hollerbach.urdf"
@@ -180,6 +181,25 @@ def check_serial_chain(plant, end_effector: str, name: str) -> None:
                          f"{end_effector!r}; it must be {ROBOT_REQUIREMENTS}")
     if plant.num_velocities() == 0:
         raise ValueError(f"robot {name}: no joints; it must be {ROBOT_REQUIREMENTS}")
+
+
+def collision_geometries(plant, exclude=()) -> list:
+    """The collision geometries registered so far on ``plant``'s bodies
+    (finalized or not), less the GeometryIds in ``exclude``."""
+    skip = {g.get_value() for g in exclude}
+    return [geometry for i in range(plant.num_bodies())
+            for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(i)))
+            if geometry.get_value() not in skip]
+
+
+def describe_shapes(inspector, geometries) -> str:
+    """``10 cylinders, 3 spheres``: the shapes of ``geometries`` by kind."""
+    counts: dict = {}
+    for geometry in geometries:
+        kind = inspector.GetShape(geometry).__class__.__name__.lower()
+        counts[kind] = counts.get(kind, 0) + 1
+    plural = {"box": "boxes", "mesh": "meshes", "convex": "convex meshes"}
+    return ", ".join(f"{n} {plural.get(k, k + 's') if n != 1 else k}" for k, n in sorted(counts.items()))
 
 
 def models_directory() -> Path:

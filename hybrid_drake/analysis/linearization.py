@@ -28,15 +28,19 @@ numerical checks.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.systems.primitives import Linearize
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 
 from hybrid_drake.diagrams import ClosedLoop
+from hybrid_drake.models import collision_geometries, describe_shapes
 from hybrid_drake.blocks.mappings import closed_loop_joint_mapping, numerical_rank, pseudoinverse, values_of
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND
 
@@ -177,9 +181,50 @@ def stacked_state(context, discrete: bool) -> np.ndarray:
     return np.concatenate([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
 
 
+_ANNOUNCED: set = set()
+
+
+def _leave_out_arm_collisions(closed_loop: ClosedLoop, context, diagram_ad) -> int:
+    """Filters every contact pair with one of the arm's own collision
+    geometries out of the AutoDiffXd diagram's SceneGraph model (before any
+    of its contexts exists) and out of ``context`` (the double diagram's:
+    a discrete loop's AutoDiffXd context takes its parameters, SceneGraph's
+    geometry state among them, from it), and says so once per robot on
+    stderr.  The double diagram's model is left as it is.
+
+    Drake's point-pair penetration in AutoDiffXd supports only a few shape
+    pairs (not cylinder–cylinder, box–box, ...); the analysis keeps the pairs
+    a contact task needs — the tool against the surfaces, which the
+    scenario registers — and the arm's links touch nothing at its
+    equilibria (the scenario already filters them against the tool and the
+    surfaces, in simulation too).  Returns how many geometries were left out.
+    """
+    plant, scene_graph = closed_loop.plant, closed_loop.scene_graph
+    extras = closed_loop.extras
+    scenario = list(extras.get("tool_ids", ())) + list(extras.get("surface_ids", {}).values())
+    arm = collision_geometries(plant, exclude=scenario)
+    if not arm:
+        return 0
+    scene_graph_ad = diagram_ad.GetSubsystemByName(scene_graph.get_name())
+    declaration = CollisionFilterDeclaration().ExcludeWithin(GeometrySet(arm))
+    if scenario:
+        declaration.ExcludeBetween(GeometrySet(arm), GeometrySet(scenario))
+    scene_graph_ad.collision_filter_manager().Apply(declaration)
+    scene_graph.collision_filter_manager(scene_graph.GetMyMutableContextFromRoot(context)).Apply(declaration)
+    key = (closed_loop.robot, len(arm))
+    if key not in _ANNOUNCED:
+        _ANNOUNCED.add(key)
+        shapes = describe_shapes(scene_graph.model_inspector(), arm)
+        print(f"hybrid-drake: note: {Path(closed_loop.robot).name}: the analysis leaves out {len(arm)} collision "
+              f"geometries of the arm ({shapes}): only the tool touches the surface there", file=sys.stderr)
+    return len(arm)
+
+
 class ClosedLoopLinearizer:
     """Linearizes a ``ClosedLoop`` at equilibria (diagram converted once),
-    continuous or discrete (see the module doc)."""
+    continuous or discrete (see the module doc).  The arm's own collision
+    geometries are left out of the converted diagram's contact
+    (``_leave_out_arm_collisions``; ``left_out`` says how many)."""
 
     def __init__(self, closed_loop: ClosedLoop):
         self.closed_loop = closed_loop
@@ -191,6 +236,7 @@ class ClosedLoopLinearizer:
         if self.discrete and self.context.num_continuous_states():
             raise ValueError("a discrete closed loop must not have continuous states")
         self.diagram_ad = self.diagram.ToAutoDiffXd()
+        self.left_out = _leave_out_arm_collisions(closed_loop, self.context, self.diagram_ad)
         self.context_ad = self.diagram_ad.CreateDefaultContext()
         if self.discrete:
             self.context_ad.SetTimeStateAndParametersFrom(self.context)

@@ -41,7 +41,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactModel, CoulombFriction, MultibodyPlant, DiscreteContactApproximation
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 
-from hybrid_drake.models import resolve_url
+from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
@@ -288,7 +288,17 @@ class ContactScenario:
     movable_surfaces: bool = False
 
     def add_geometry(self, plant, scene_graph) -> dict:
+        """Registers the surfaces and the tool on ``plant`` (not finalized;
+        the arm already parsed into it).  Only the tool touches the
+        surfaces: the arm's own collision geometries are filtered against
+        the surfaces (half-spaces, unbounded: the arm's base and lower links
+        would sit inside any table or wall placed at the tool) and against
+        the tool; among themselves they keep Drake's filtering (bodies
+        joined by a joint or welded together do not collide).  Returns the
+        ids and handles ``add_systems`` and the analysis use, among them
+        ``arm_geometry_ids``."""
         point = self.contact.model == "point"
+        arm_geometries = collision_geometries(plant)
         check_contact_time_step(self.contact, plant.time_step())
         if plant.time_step() > 0:
             plant.set_discrete_contact_approximation(_SOLVERS[self.contact.solver])
@@ -335,8 +345,11 @@ class ContactScenario:
         tool_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip", tool)
         plant.RegisterVisualGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip_visual",
                                      np.array([0.2, 0.3, 0.85, 1.0]))
+        if arm_geometries:
+            scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(
+                GeometrySet(arm_geometries), GeometrySet([tool_id, *surface_ids.values()])))
         return {"surface_ids": surface_ids, "surface_frames": surface_frames, "tool_ids": (tool_id,),
-                "tool_body": body, "tool_weld": weld}
+                "tool_body": body, "tool_weld": weld, "arm_geometry_ids": tuple(arm_geometries)}
 
     def add_tool_load(self, plant) -> None:
         """The tool's mass alone (no geometry), welded where ``add_geometry``
