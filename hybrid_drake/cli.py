@@ -344,6 +344,7 @@ def _add_root_locus(subparsers):
     p.add_argument("--end-effector", metavar="FRAME", default=None,
                    help="the end-effector frame whose task rows are controlled (required with a robot file; "
                         "default: the named robot's own)")
+    _add_package_path_argument(p)
     p.add_argument("--scheme", default="zhang-paul",
                    help=_SCHEME_HELP + " (several: --json/--plot write PATH_<scheme>.EXT per scheme)")
     p.add_argument("--theta1", type=float, default=None, metavar="DEG",
@@ -473,7 +474,7 @@ def _locus_plan(args) -> LocusPlan:
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
 
-    robot = get_robot(args.robot, args.end_effector)
+    robot = get_robot(args.robot, args.end_effector, args.package_path)
     theta_given = args.theta1 is not None or args.theta2 is not None
     joint_given = args.joint_range is not None or args.at is not None
     two_link = robot.name == "two-link"
@@ -634,6 +635,13 @@ def run_reproduce(args) -> int:
 
 # simulate and stability.
 
+def _add_package_path_argument(p) -> None:
+    """--package-path DIR (repeatable): where a robot file's package:// URIs resolve."""
+    p.add_argument("--package-path", metavar="DIR", action="append", default=[],
+                   help="a folder holding the ROS packages a robot file's package:// URIs name (or one package's "
+                        "folder, with its package.xml); repeatable, searched before ROS_PACKAGE_PATH")
+
+
 def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     """The arguments that simulate and stability share."""
     from hybrid_drake.models import ROBOTS
@@ -645,6 +653,7 @@ def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     p.add_argument("--end-effector", metavar="FRAME", default=None,
                    help="the frame the spherical tool is welded to (required with a robot file; default: the "
                         "named robot's own)")
+    _add_package_path_argument(p)
     p.add_argument("--start", metavar="DEG,...", default=None,
                    help="start configuration, one angle per joint (deg; default: the task's for the robot, else "
                         "the robot's start)")
@@ -712,9 +721,10 @@ def _duration(duration: float | None, task: str, time_step: float) -> float:
 
 
 def _robot_options(args) -> dict:
-    """make_task's end_effector and start_deg from --end-effector and --start."""
+    """make_task's end_effector, start_deg and package_paths from
+    --end-effector, --start and --package-path."""
     start = parse_numbers(args.start, "--start") if args.start else None
-    return {"end_effector": args.end_effector, "start_deg": start}
+    return {"end_effector": args.end_effector, "start_deg": start, "package_paths": args.package_path}
 
 
 def run_simulate(args) -> int:
@@ -734,6 +744,9 @@ def run_simulate(args) -> int:
           f"contact, {1e3 * time_step:g} ms step")
     for line in task_table(results):
         print(line)
+    for result in results:
+        for note in result.limit_notes():
+            print(f"note: {note}")
     if json_paths:
         data = [r.to_json() for r in results]
         written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
@@ -906,6 +919,7 @@ def _add_stability_map(subparsers):
                     "pressing f_d is brought to equilibrium and linearized (cells without an equilibrium are "
                     "NaN, grey in the plot).")
     p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
+    _add_package_path_argument(p)
     p.add_argument("--scheme", default="all",
                    help=_SCHEME_HELP + " (several: one heat map each, --json a list)")
     p.add_argument("--joints", default="1,2", metavar="J1,J2",
@@ -1081,6 +1095,7 @@ def _add_sweep(subparsers):
                "multiply; the rest keep the task's defaults):\n"
                + "\n".join(f"  {name:<{width}}  {parameter.description}" for name, parameter in PARAMETERS.items()))
     p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
+    _add_package_path_argument(p)
     p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
     p.add_argument("--scheme", default="all", help=_SCHEME_HELP)
     p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP[:log]:COUNT",
@@ -1206,10 +1221,38 @@ def _run(argv: Sequence[str] | None) -> int:
     return args.run(args)
 
 
+# Drake messages that every run would print and that say nothing about the
+# user's input: the surfaces are rigid half-spaces, which Drake's deformable
+# contact (not used here) does not support.
+_DRAKE_NOISE = ("half spaces are not currently supported for deformable contact",)
+
+
+class _DrakeMessages(logging.Handler):
+    """Drake's warnings (the parser's model-validity diagnostics among them:
+    unsupported elements, bad inertias) as one ``hybrid-drake: drake: ...``
+    line each on stderr, each message once (a robot file is parsed several
+    times in a run), but for ``_DRAKE_NOISE``."""
+
+    def __init__(self, level):
+        super().__init__(level)
+        self.shown: set = set()
+
+    def emit(self, record) -> None:
+        message = " ".join(record.getMessage().split())
+        if message in self.shown or any(noise in message for noise in _DRAKE_NOISE):
+            return
+        self.shown.add(message)
+        level = "" if f"{record.levelname.lower()}:" in message else f"{record.levelname.lower()}: "
+        print(f"hybrid-drake: drake: {level}{message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    drake_logger = logging.getLogger("drake")     # pydrake's spdlog messages: quiet below errors
-    level = drake_logger.level
-    drake_logger.setLevel(logging.ERROR)
+    drake_logger = logging.getLogger("drake")     # pydrake's spdlog messages, shown (see _DrakeMessages)
+    level, propagate = drake_logger.level, drake_logger.propagate
+    handler = _DrakeMessages(logging.WARNING)
+    drake_logger.addHandler(handler)
+    drake_logger.setLevel(logging.WARNING)
+    drake_logger.propagate = False
     try:
         return _run(argv)
     except (InputError, ValueError) as error:
@@ -1222,7 +1265,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("hybrid-drake: interrupted", file=sys.stderr)
         return 130
     finally:
+        drake_logger.removeHandler(handler)
         drake_logger.setLevel(level)
+        drake_logger.propagate = propagate
 
 
 if __name__ == "__main__":

@@ -411,7 +411,10 @@ class ClosedLoop:
     The diagram exports the controller's reference inputs under the same
     names (``desired_task_state`` or ``desired_joint_state``,
     ``desired_force``, ``measured_force`` unless a sensor drives it, and the
-    null-space inputs) and outputs ``state``, ``task_state`` and ``actuation``.
+    null-space inputs) and outputs ``state``, ``task_state``, ``actuation``
+    (the controller's command τ) and ``applied_actuation`` (the plant's net
+    actuation: τ clamped to the actuators' effort limits, as Drake's
+    MultibodyPlant applies it).
     """
 
     diagram: Diagram
@@ -513,6 +516,8 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")
     builder.ExportOutput(system.GetOutputPort("actuation"), "actuation")
+    # What the plant applies: the command clamped to the actuators' effort limits.
+    builder.ExportOutput(plant.get_net_actuation_output_port(), "applied_actuation")
     builder.ExportOutput(system.GetOutputPort("jacobian"), "jacobian")
     if controller.moving_frame:
         builder.ExportOutput(system.GetOutputPort("selection"), "selection")

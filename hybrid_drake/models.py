@@ -11,13 +11,17 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
+import os
+import re
 import sys
+import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.parsing import PackageMap, Parser
-from pydrake.multibody.tree import BodyIndex
+from pydrake.multibody.tree import BodyIndex, FrameIndex
 
 PACKAGE_NAME = "hybrid_drake"
 TWO_LINK_URL = "package://hybrid_drake/two_link_an_hollerbach.urdf"
@@ -36,7 +40,10 @@ class Robot:
     the frame the tool is welded to (its sphere centred there); task_axes:
     the task rows (``hybrid_drake.blocks.kinematics.task_axis_indices``);
     start: the default start configuration (rad) of tasks that do not set
-    their own.  Picklable (a sweep's workers rebuild their diagrams from it).
+    their own; package_paths: the folders its ``package://`` URIs are
+    resolved from (``make_parser``: ``--package-path`` and then
+    ``ROS_PACKAGE_PATH`` as they were when it was loaded).  Picklable (a
+    sweep's workers rebuild their diagrams from it).
     """
 
     name: str
@@ -44,10 +51,11 @@ class Robot:
     end_effector: str
     task_axes: tuple = PLANAR_AXES
     start: tuple | None = None
+    package_paths: tuple = ()
 
     def add_to(self, plant) -> list:
         """Parses the arm into ``plant`` (not finalized) as ``load_arm`` does."""
-        return load_arm(plant, self.model)
+        return load_arm(plant, self.model, package_paths=self.package_paths)
 
     @property
     def is_planar(self) -> bool:
@@ -68,17 +76,37 @@ ROBOT_REQUIREMENTS = (
     "a serial chain of revolute or prismatic joints from the world (or from a root body the file "
     "leaves free, which is welded to the world) to the end-effector frame")
 
+MAX_LISTED = 12         # names a message lists before it says "and N more"
 
-def get_robot(robot, end_effector: str | None = None) -> Robot:
+
+def name_list(names, limit: int = MAX_LISTED) -> str:
+    """``a, b, c`` (``..., and N more`` beyond ``limit`` names)."""
+    names = list(names)
+    if len(names) <= limit:
+        return ", ".join(names)
+    return ", ".join(names[:limit]) + f", and {len(names) - limit} more"
+
+
+def ros_package_path() -> tuple:
+    """The folders of the ``ROS_PACKAGE_PATH`` environment variable."""
+    return tuple(p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p)
+
+
+def get_robot(robot, end_effector: str | None = None, package_paths=()) -> Robot:
     """A ``Robot`` by name (``ROBOTS``), or a user's arm from a URDF/SDFormat
     file path with its ``end_effector`` frame (required then).
 
-    The file's arm must be ``ROBOT_REQUIREMENTS``; joints without an
-    actuator get one (effort limit from the file).  Its task rows are all
-    six [ω; v] for six or more joints, else the translational rows its
-    end effector moves in at the start; its start is each joint a quarter of
-    its half-range off mid-range, alternately up and down (π for a
-    half-range where a joint is unlimited), a bent pose for the usual arms.
+    The file's arm must be ``ROBOT_REQUIREMENTS``; fixed side branches
+    (extra frames, welded links) may hang off the chain.  Joints without an
+    actuator get one, its effort limit the file's ``<limit effort>``.
+    ``package://`` URIs resolve from ``package_paths`` (folders holding
+    packages, or package folders), then ``ROS_PACKAGE_PATH``.  Its task rows
+    are all six [ω; v] for six or more joints, else the translational rows
+    its end effector moves in at the start; its start is each joint a
+    quarter of its half-range off mid-range, alternately up and down, a
+    bent pose for the usual arms; a half-range is at most π (a joint that
+    turns more than once — a ``continuous`` joint, limited or not — counts
+    one turn centred on 0).
     """
     if isinstance(robot, Robot):
         return robot
@@ -92,28 +120,43 @@ def get_robot(robot, end_effector: str | None = None) -> Robot:
         raise ValueError(f"robot file {robot} does not exist")
     if not end_effector:
         raise ValueError(f"robot file {robot}: say which frame is the end effector (--end-effector FRAME)")
-    return _user_robot(str(path.resolve()), end_effector)
+    folders = []
+    for folder in package_paths or ():
+        if not Path(folder).is_dir():
+            raise ValueError(f"--package-path {folder}: no such folder")
+        folders.append(str(Path(folder).resolve()))
+    return _user_robot(str(path.resolve()), end_effector, tuple(folders) + ros_package_path())
 
 
 @functools.lru_cache(maxsize=16)
-def _user_robot(path: str, end_effector: str) -> Robot:
+def _user_robot(path: str, end_effector: str, package_paths: tuple = ()) -> Robot:
     from pydrake.multibody.plant import MultibodyPlant
 
     plant = MultibodyPlant(0.0)
     name = Path(path).name
     try:
-        load_arm(plant, path, announce=True)
+        load_arm(plant, path, announce=True, package_paths=package_paths)
         plant.Finalize()
     except RuntimeError as error:
         raise ValueError(f"robot file {name}: Drake cannot load it: {str(error).splitlines()[0]}") from None
     if not plant.HasFrameNamed(end_effector):
-        raise ValueError(f"robot file {name}: no frame named {end_effector!r}")
+        # The frames a user can name: the links' and the file's own frames, not
+        # the world's nor the frames Drake makes for each joint.
+        joint_frames = {int(f.index()) for j in plant.GetJointIndices()
+                        for f in (plant.get_joint(j).frame_on_parent(), plant.get_joint(j).frame_on_child())
+                        if f.index() != f.body().body_frame().index()}
+        frames = [plant.get_frame(FrameIndex(i)) for i in range(plant.num_frames())]
+        frames = [f.name() for f in frames if int(f.index()) not in joint_frames
+                  and f.body().index() != plant.world_body().index() and not f.name().startswith("__")]
+        frames = list(dict.fromkeys(frames))
+        raise ValueError(f"robot file {name}: no frame named {end_effector!r}; frames: {name_list(frames)}")
     check_serial_chain(plant, end_effector, name)
     n = plant.num_positions()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     finite = np.isfinite(lower) & np.isfinite(upper)
-    middle = np.where(finite, 0.5 * (lower + upper), 0.0)
-    half = np.where(finite, 0.5 * (upper - lower), np.pi)
+    half = np.minimum(np.where(finite, 0.5 * (upper - lower), np.pi), np.pi)
+    # A joint that turns more than once (continuous) is centred on 0.
+    middle = np.where(finite & (half < np.pi), 0.5 * (lower + upper), 0.0)
     start = middle + 0.25 * half * np.array([(-1.0) ** i for i in range(n)])
     if n >= 6:
         axes = SPATIAL_AXES
@@ -123,17 +166,62 @@ def _user_robot(path: str, end_effector: str) -> Robot:
         J = task_jacobian(plant, start, end_effector, ("x", "y", "z"))
         moves = np.linalg.norm(J, axis=1) > 1e-9 * max(np.linalg.norm(J), 1e-300)
         axes = tuple(a for a, m in zip(("x", "y", "z"), moves) if m)
-    return Robot(path, path, end_effector, axes, tuple(float(q) for q in start))
+    return Robot(path, path, end_effector, axes, tuple(float(q) for q in start), package_paths)
 
 
-def load_arm(plant, model: str, announce: bool = False) -> list:
+_PACKAGE_URI = re.compile(r"package://([^/\s\"'<>]+)(/[^\s\"'<>]*)?")
+
+
+def check_packages(model: str, package_map: PackageMap) -> None:
+    """ValueError (one line) naming the first ``package://`` package the file
+    ``model`` names that ``package_map`` does not know, and how to supply it."""
+    if model.startswith("package://"):
+        return
+    text = Path(model).read_text(errors="replace")
+    for match in _PACKAGE_URI.finditer(text):
+        package = match.group(1)
+        if not package_map.Contains(package):
+            raise ValueError(f"robot file {Path(model).name}: package {package!r} ({match.group(0)}) is unknown; "
+                             f"give --package-path DIR (the folder holding {package}/package.xml, or the package "
+                             f"folder) or set ROS_PACKAGE_PATH")
+
+
+def file_effort_limits(model: str) -> dict:
+    """Joint name → the effort limit (N·m, or N for a prismatic joint) of
+    its ``<limit effort>`` in a URDF file.  Drake's URDF parser makes an
+    actuator, with that limit, only for a joint with a ``<transmission>``;
+    for SDFormat it makes them itself."""
+    if model.startswith("package://") or Path(model).suffix.lower() != ".urdf":
+        return {}
+    try:
+        root = ElementTree.parse(model).getroot()
+    except ElementTree.ParseError:
+        return {}
+    limits = {}
+    for joint in root.iter("joint"):
+        limit = joint.find("limit")
+        try:
+            effort = float(limit.get("effort")) if limit is not None else math.nan
+        except (TypeError, ValueError):
+            continue
+        if math.isfinite(effort) and effort > 0:
+            limits[joint.get("name")] = effort
+    return limits
+
+
+def load_arm(plant, model: str, announce: bool = False, package_paths=()) -> list:
     """Parses ``model`` (a ``package://`` URL or a file) into ``plant``: a root
     body the file leaves free is welded to the world (said on stderr when
-    ``announce``), and every joint without an actuator gets one."""
+    ``announce``), and every joint without an actuator gets one, with the
+    effort limit of the file's ``<limit effort>`` (``file_effort_limits``;
+    none: unlimited).  ``package_paths``: see ``make_parser``; a package the
+    file names that is not found is a ValueError (``check_packages``)."""
     from pydrake.multibody.tree import JointActuatorIndex
 
-    parser = make_parser(plant)
+    parser = make_parser(plant, package_paths)
+    check_packages(model, parser.package_map())
     instances = parser.AddModels(url=model) if model.startswith("package://") else parser.AddModels(file_name=model)
+    efforts = file_effort_limits(model)
     for instance in instances:
         bodies = [plant.get_body(b) for b in plant.GetBodyIndices(instance)]
         children = {int(plant.get_joint(j).child_body().index()) for j in plant.GetJointIndices(instance)}
@@ -151,14 +239,16 @@ def load_arm(plant, model: str, announce: bool = False) -> list:
         for j in plant.GetJointIndices(instance):
             joint = plant.get_joint(j)
             if joint.num_velocities() == 1 and int(j) not in actuated:
-                plant.AddJointActuator(f"{joint.name()}_actuator", joint)
+                plant.AddJointActuator(f"{joint.name()}_actuator", joint, efforts.get(joint.name(), math.inf))
     return instances
 
 
 def check_serial_chain(plant, end_effector: str, name: str) -> None:
     """Raises ValueError unless every degree of freedom of the finalized
     ``plant`` is a one-DOF joint on the path from the world to
-    ``end_effector`` (``ROBOT_REQUIREMENTS``)."""
+    ``end_effector`` (``ROBOT_REQUIREMENTS``); the error names the joints off
+    that path.  Welded side branches have no degree of freedom: they pass,
+    and their mass is the chain link's they hang on."""
     from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, WeldJoint
 
     parent_joint = {int(plant.get_joint(j).child_body().index()): plant.get_joint(j)
@@ -168,17 +258,20 @@ def check_serial_chain(plant, end_effector: str, name: str) -> None:
         if not isinstance(joint, (RevoluteJoint, PrismaticJoint, WeldJoint)):
             raise ValueError(f"robot {name}: joint {joint.name()!r} is a {joint.type_name()} joint; "
                              f"it must be {ROBOT_REQUIREMENTS}")
-    on_path, body = 0, plant.GetFrameByName(end_effector).body()
+    chain, body = set(), plant.GetFrameByName(end_effector).body()
     while int(body.index()) != int(plant.world_body().index()):
         joint = parent_joint.get(int(body.index()))
         if joint is None:
             raise ValueError(f"robot {name}: {end_effector!r} is not connected to the world; "
                              f"it must be {ROBOT_REQUIREMENTS}")
-        on_path += joint.num_velocities()
+        chain.add(int(joint.index()))
         body = joint.parent_body()
-    if on_path != plant.num_velocities() or plant.num_positions() != plant.num_velocities():
-        raise ValueError(f"robot {name}: {plant.num_velocities() - on_path} joint(s) are not on the chain to "
-                         f"{end_effector!r}; it must be {ROBOT_REQUIREMENTS}")
+    off = [plant.get_joint(j).name() for j in plant.GetJointIndices()
+           if plant.get_joint(j).num_velocities() > 0 and int(j) not in chain]
+    if off:
+        joints = f"joint {off[0]!r} is" if len(off) == 1 else f"joints {name_list(repr(o) for o in off)} are"
+        raise ValueError(f"robot {name}: {joints} not on the chain to {end_effector!r}; "
+                         f"it must be {ROBOT_REQUIREMENTS}")
     if plant.num_velocities() == 0:
         raise ValueError(f"robot {name}: no joints; it must be {ROBOT_REQUIREMENTS}")
 
@@ -217,10 +310,29 @@ def add_package(package_map: PackageMap) -> None:
         package_map.AddPackageXml(str(models_directory() / "package.xml"))
 
 
-def make_parser(plant) -> Parser:
-    """A ``Parser`` for ``plant`` that resolves ``package://hybrid_drake/``."""
+def add_package_paths(package_map: PackageMap, package_paths=()) -> None:
+    """Registers the packages of ``package_paths`` with ``package_map``: a
+    folder with a ``package.xml`` is that package, any other folder is
+    searched for packages (``PackageMap.PopulateFromFolder``); a package
+    already known keeps its first folder."""
+    for folder in package_paths:
+        found = PackageMap.MakeEmpty()
+        manifest = Path(folder) / "package.xml"
+        if manifest.is_file():
+            found.AddPackageXml(str(manifest))
+        elif Path(folder).is_dir():
+            found.PopulateFromFolder(str(folder))
+        for package in found.GetPackageNames():
+            if not package_map.Contains(package):
+                package_map.Add(package, found.GetPath(package))
+
+
+def make_parser(plant, package_paths=()) -> Parser:
+    """A ``Parser`` for ``plant`` that resolves ``package://hybrid_drake/``
+    and the packages of ``package_paths`` (``add_package_paths``)."""
     parser = Parser(plant)
     add_package(parser.package_map())
+    add_package_paths(parser.package_map(), package_paths)
     return parser
 
 

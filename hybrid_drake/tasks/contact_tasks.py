@@ -38,7 +38,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from hybrid_drake.diagrams import (CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGains, MakeArmPlant,
                                    check_constraint_frame, check_scheme)
 from hybrid_drake.analysis.monitor import KinematicStabilityMonitor
-from hybrid_drake.blocks.null_space import EffortRedistribution, effort_weights
+from hybrid_drake.blocks.null_space import EffortRedistribution
 from hybrid_drake.blocks.kinematics import (AXIS_NAMES as TASK_AXIS_NAMES, forward_kinematics, inverse_kinematics,
                                             task_axis_indices, task_jacobian)
 from hybrid_drake.models import Robot, get_robot
@@ -255,6 +255,29 @@ def _start(name: str, robot: Robot, start_deg, n: int) -> np.ndarray:
     return q
 
 
+def check_joint_limits(plant, q, what: str = "--start") -> None:
+    """ValueError (one line) naming the first joint whose value in q (rad)
+    lies outside its position limits, with its value and limits (degrees
+    for revolute joints, metres for prismatic ones)."""
+    from pydrake.multibody.tree import PrismaticJoint
+
+    q = np.asarray(q, dtype=float)
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_positions() != 1:
+            continue
+        i = joint.position_start()
+        lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
+        if lower - 1e-12 <= q[i] <= upper + 1e-12:
+            continue
+        if isinstance(joint, PrismaticJoint):
+            value, low, high, unit = q[i], lower, upper, " m"
+        else:
+            value, low, high, unit = np.degrees(q[i]), np.degrees(lower), np.degrees(upper), "°"
+        raise ValueError(f"{what}: joint {joint.name()!r} at {value:.4g}{unit} is outside its limits "
+                         f"[{low:.4g}{unit}, {high:.4g}{unit}]")
+
+
 def _circle(radius, t1, t2):
     """The circle through the origin, centre radius·t1, in the plane (t1, t2),
     by arc length."""
@@ -269,7 +292,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
               slide: float = 0.2, gap: float = 0.03, friction: float | None = None,
               sensor: SensorOptions | None = None, tool: ToolTip | None = None, start_deg=None,
               contact: str | ContactSettings = DEFAULT_CONTACT, end_effector: str | None = None,
-              incline_deg: float = 30.0, circle_diameter: float = 0.10) -> Task:
+              incline_deg: float = 30.0, circle_diameter: float = 0.10, package_paths=()) -> Task:
     """Builds task ``name`` (``TASKS``) for ``robot`` (a name, a ``Robot`` or
     a URDF/SDFormat path with ``end_effector``; ``hybrid_drake.models.get_robot``).
 
@@ -280,11 +303,13 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     horizontal plane (the constraint frame's orientation).  The surface is
     placed from the arm's own reach: through the tool at the start
     configuration (``start_deg``, else START_DEGREES, else the robot's
-    start).  contact: the contact model by name (``parse_contact``).
+    start; checked against the joint limits).  contact: the contact model
+    by name (``parse_contact``).  package_paths: where a robot file's
+    ``package://`` URIs resolve (``get_robot``).
     """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
-    robot = get_robot(robot, end_effector)
+    robot = get_robot(robot, end_effector, package_paths)
     nominal = NOMINAL_DURATION[name]
     duration = nominal if duration is None else duration
     force = (15.0 if name.endswith("circle") else 10.0) if force is None else force
@@ -297,6 +322,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     plant = MakeArmPlant(robot)
     contact = contact if isinstance(contact, ContactSettings) else parse_contact(contact)
     q_start = _start(name, robot, start_deg, plant.num_positions())
+    check_joint_limits(plant, q_start, "--start" if start_deg is not None else f"robot {robot.name}'s start")
     tip = forward_kinematics(plant, q_start, robot.end_effector, ("x", "y", "z"))
     origin = forward_kinematics(plant, q_start, robot.end_effector, robot.task_axes)
     a = math.radians(wall_angle_deg)
@@ -508,7 +534,8 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
             port = loop.diagram.GetInputPort(name)
             builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
     loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
-               for name in ("state", "task_state", "measured_force", "contact_force", "actuation")}
+               for name in ("state", "task_state", "measured_force", "contact_force", "actuation",
+                            "applied_actuation")}
     # Conditions I and II along the run (observed every MONITOR_PERIOD s).
     gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
     monitor = builder.AddSystem(KinematicStabilityMonitor(
@@ -554,11 +581,42 @@ class TaskResult:
     margin_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kinematic_margins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # Conditions I, I⊥, II
     effort_ratio: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))     # |τ_i(t)|/τ_max,i, time x joint
+    peak_applied_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))   # the plant's, N·m (N)
+    velocity_ratio: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))   # |θ̇_i(t)|/θ̇_max,i, time x joint
+    joint_names: tuple = ()
+    effort_limits: np.ndarray = field(default_factory=lambda: np.zeros(0))        # τ_max,i (inf: none)
+    velocity_limits: np.ndarray = field(default_factory=lambda: np.zeros(0))      # θ̇_max,i (inf: none)
 
     @property
     def peak_effort_ratio(self) -> np.ndarray:
-        """max over the run of |τ_i|/τ_max,i, per joint."""
-        return np.max(self.effort_ratio, axis=0) if self.effort_ratio.size else np.zeros(0)
+        """max over the run of |τ_i|/τ_max,i per joint, τ the controller's
+        command (above 1: it asked more than the limit, which the plant
+        applies instead); NaN for a joint without an effort limit."""
+        return _column_peaks(self.effort_ratio)
+
+    @property
+    def peak_velocity_ratio(self) -> np.ndarray:
+        """max over the run of |θ̇_i|/θ̇_max,i per joint (the file's velocity
+        limits; NaN for a joint without one)."""
+        return _column_peaks(self.velocity_ratio)
+
+    def limit_notes(self) -> list[str]:
+        """One line per kind of limit the run exceeded (effort: the command
+        asked more than the limit; velocity: |θ̇_i| beyond it), naming the
+        joint with the largest ratio."""
+        notes = []
+        for kind, peaks, limits, unit, what in (
+                ("effort", self.peak_effort_ratio, self.effort_limits, "N·m", "the command asked"),
+                ("velocity", self.peak_velocity_ratio, self.velocity_limits, "rad/s", "|θ̇| reached")):
+            over = np.flatnonzero(np.nan_to_num(peaks, nan=0.0) > 1.0 + LIMIT_TOLERANCE)
+            if over.size:
+                worst = int(over[np.argmax(peaks[over])])
+                name = self.joint_names[worst] if worst < len(self.joint_names) else f"#{worst + 1}"
+                others = f" ({over.size} joints over)" if over.size > 1 else ""
+                applied = "; the plant applied the limit" if kind == "effort" else ""
+                notes.append(f"{self.scheme}: {kind} limit exceeded: {what} {peaks[worst]:.2f} times the limit of "
+                             f"joint {name!r} ({limits[worst]:g} {unit}){others}{applied}")
+        return notes
 
     @property
     def conditions_met_fraction(self) -> float:
@@ -581,6 +639,10 @@ class TaskResult:
             "final_joint_speed": clean(self.final_joint_speed),
             "peak_torque": [clean(t) for t in self.peak_torque],
             "peak_effort_ratio": [clean(r) for r in self.peak_effort_ratio],
+            "peak_applied_torque": [clean(t) for t in self.peak_applied_torque],
+            "peak_velocity_ratio": [clean(r) for r in self.peak_velocity_ratio],
+            "effort_limits": [clean(t) for t in self.effort_limits],
+            "velocity_limits": [clean(v) for v in self.velocity_limits],
             "peak_joint_speed": clean(self.peak_joint_speed),
             "contact_lost": clean(self.contact_lost),
             "contact_regained": self.contact_regained,
@@ -596,6 +658,26 @@ class TaskResult:
             "desired_tangential_position": self.desired_tangential_position.tolist(),
             "joint_angles": self.joint_angles.tolist(),
         }
+
+
+LIMIT_TOLERANCE = 1e-6     # a ratio up to 1 + this is at the limit, not beyond it
+
+
+def _column_peaks(ratio: np.ndarray) -> np.ndarray:
+    """Each column's maximum (NaN for an all-NaN column), without warnings."""
+    if not ratio.size:
+        return np.zeros(ratio.shape[1] if ratio.ndim == 2 else 0)
+    finite = np.isfinite(ratio)
+    peaks = np.max(np.where(finite, ratio, -np.inf), axis=0)
+    return np.where(finite.any(axis=0), peaks, np.nan)
+
+
+def _ratio(values: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """|values| (joint x time) / limits, as time x joint; NaN where a joint
+    has no finite, positive limit."""
+    limited = np.isfinite(limits) & (limits > 0)
+    safe = np.where(limited, limits, 1.0)
+    return np.where(limited[:, None], np.abs(values) / safe[:, None], np.nan).T
 
 
 def _diverged(simulation, bound_force) -> str:
@@ -694,8 +776,14 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     speed = float(np.max(np.abs(state[n:, -1]))) if state.size else float("nan")
     torque = logs["actuation"].data()[:, :time.size]
     peak_torque = np.max(np.abs(torque), axis=1) if torque.size else np.full(n, np.nan)
-    limits = 1.0 / np.sqrt(effort_weights(simulation.closed_loop.plant))
-    effort_ratio = (np.abs(torque) / limits[:, None]).T
+    plant = simulation.closed_loop.plant
+    effort_limits = np.asarray(plant.GetEffortUpperLimits(), dtype=float)
+    velocity_limits = np.asarray(plant.GetVelocityUpperLimits(), dtype=float)
+    effort_ratio = _ratio(torque, effort_limits)
+    applied = logs["applied_actuation"].data()[:, :time.size]
+    peak_applied = np.max(np.abs(applied), axis=1) if applied.size else np.full(n, np.nan)
+    velocity_ratio = _ratio(state[n:], velocity_limits)
+    joint_names = tuple(plant.get_joint_actuator(index).joint().name() for index in plant.GetJointActuatorIndices())
     peak_speed = float(np.max(np.abs(state[n:]))) if state.size else float("nan")
     lost, regained = contact_loss(time, normal_force, task.force)
     margin_log = logs["kinematic_margins"]
@@ -703,7 +791,8 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
                       tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
                       speed, events or [], peak_torque, peak_speed, lost, regained,
-                      margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio)
+                      margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio,
+                      peak_applied, velocity_ratio, joint_names, effort_limits, velocity_limits)
 
 
 CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this
