@@ -130,9 +130,12 @@ def get_robot(robot, end_effector: str | None = None, package_paths=()) -> Robot
 
 @functools.lru_cache(maxsize=16)
 def _user_robot(path: str, end_effector: str, package_paths: tuple = ()) -> Robot:
-    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
 
-    plant = MultibodyPlant(0.0)
+    # With a SceneGraph, so that the geometry (a mesh file that does not
+    # exist, say) is checked here, once, as every loop will parse it.
+    plant, _ = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
     name = Path(path).name
     try:
         load_arm(plant, path, announce=True, package_paths=package_paths)
@@ -154,9 +157,10 @@ def _user_robot(path: str, end_effector: str, package_paths: tuple = ()) -> Robo
     n = plant.num_positions()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     finite = np.isfinite(lower) & np.isfinite(upper)
-    half = np.minimum(np.where(finite, 0.5 * (upper - lower), np.pi), np.pi)
+    low, high = np.where(finite, lower, -np.pi), np.where(finite, upper, np.pi)
+    half = np.minimum(0.5 * (high - low), np.pi)
     # A joint that turns more than once (continuous) is centred on 0.
-    middle = np.where(finite & (half < np.pi), 0.5 * (lower + upper), 0.0)
+    middle = np.where(half < np.pi, 0.5 * (low + high), 0.0)
     start = middle + 0.25 * half * np.array([(-1.0) ** i for i in range(n)])
     if n >= 6:
         axes = SPATIAL_AXES
@@ -198,7 +202,7 @@ def file_effort_limits(model: str) -> dict:
     except ElementTree.ParseError:
         return {}
     limits = {}
-    for joint in root.iter("joint"):
+    for joint in root.findall("joint"):          # the robot's joints, not a transmission's <joint>
         limit = joint.find("limit")
         try:
             effort = float(limit.get("effort")) if limit is not None else math.nan
