@@ -61,18 +61,22 @@ def test_continuous_joints_of_the_jaco_start_within_a_turn():
     np.testing.assert_allclose(np.array(robot.start)[[0, 2, 4, 6]], np.pi / 4)
 
 
-@pytest.mark.parametrize("path, frame, note", [
-    (UR3E, "ur_tool0", "ur3e_cylinders_collision.urdf: the analysis leaves out 13 collision geometries of the arm "
-                       "(10 cylinders, 3 spheres): only the tool touches the surface there"),
-    (IIWA7, "iiwa_link_7", "iiwa7_with_box_collision.sdf: the analysis leaves out 8 collision geometries of the arm "
-                           "(8 boxes): only the tool touches the surface there"),
+UR3E_NOTE = ("ur3e_cylinders_collision.urdf: the analysis leaves out 13 collision geometries of the arm "
+             "(10 cylinders, 3 spheres): only the tool touches the surface there")
+
+
+@pytest.mark.parametrize("path, frame, note, loop", [
+    (UR3E, "ur_tool0", UR3E_NOTE, []),
+    (UR3E, "ur_tool0", UR3E_NOTE, ["--time-step", "0", "--contact", "hydroelastic-sap-5mm"]),     # continuous
+    (IIWA7, "iiwa_link_7", "iiwa7_with_box_collision.sdf: the analysis leaves out 8 collision geometries of the "
+                           "arm (8 boxes): only the tool touches the surface there", []),
 ])
-def test_stability_of_an_arm_with_collision_geometry_ends_without_a_traceback(path, frame, note, capsys,
+def test_stability_of_an_arm_with_collision_geometry_ends_without_a_traceback(path, frame, note, loop, capsys,
                                                                               monkeypatch):
     # Drake's AutoDiffXd point contact has no cylinder-cylinder or box-box query.
     monkeypatch.setattr(linearization, "_ANNOUNCED", set())
     code = main(["stability", "--robot", str(path), "--end-effector", frame, "--task", "table-circle",
-                 "--scheme", "stable", "--samples", "1"])
+                 "--scheme", "stable", "--samples", "1", *loop])
     out = capsys.readouterr()
     assert code == 0, out.err
     assert "Traceback" not in out.err
@@ -288,3 +292,20 @@ def test_drake_model_warnings_are_shown_once(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     shown = [line for line in err if line.startswith("hybrid-drake: drake: ") and "CouldBePhysicallyValid" in line]
     assert len(shown) == 1 and "bad_inertia.urdf" in shown[0]
+
+
+def test_limit_notes_flag_a_ratio_just_above_one_and_not_one_below():
+    from hybrid_drake.tasks.contact_tasks import TaskResult
+
+    def result(effort, velocity):
+        empty = np.zeros(0)
+        return TaskResult("arm", "stable", "wall-slide", False, "", empty, empty, empty, empty, np.zeros((0, 2)),
+                          5.0, 0.0, 0.0, 0.0, 0.0, [], effort_ratio=np.array([[0.2, effort]]),
+                          velocity_ratio=np.array([[velocity, 0.1]]), joint_names=("a", "b"),
+                          effort_limits=np.array([10.0, 20.0]), velocity_limits=np.array([2.0, 3.0]))
+
+    assert result(0.99, 0.99).limit_notes() == []
+    assert result(1.05, 1.5).limit_notes() == [
+        "stable: effort limit exceeded: the command asked 1.05 times the limit of joint 'b' (20 N·m); "
+        "the plant applied the limit",
+        "stable: velocity limit exceeded: |θ̇| reached 1.50 times the limit of joint 'a' (2 rad/s)"]
