@@ -637,7 +637,7 @@ def run_reproduce(args) -> int:
 
 def _add_package_path_argument(p) -> None:
     """--package-path DIR (repeatable): where a robot file's package:// URIs resolve."""
-    p.add_argument("--package-path", metavar="DIR", action="append", default=[],
+    p.add_argument("--package-path", metavar="DIR", action="append", default=None,
                    help="a folder holding the ROS packages a robot file's package:// URIs name (or one package's "
                         "folder, with its package.xml); repeatable, searched before ROS_PACKAGE_PATH")
 
