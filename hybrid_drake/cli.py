@@ -34,6 +34,7 @@ import numpy as np
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, BuildClosedLoop, HybridGains
 from hybrid_drake.progress import Progress
+from hybrid_drake.analysis.linearization import damping_summary, deflation_summary
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
 EXIT_BAD_INPUT = 2
@@ -390,11 +391,24 @@ def _add_policy_arguments(p) -> None:
     from hybrid_drake.blocks.pseudoinverse import DEFAULT_DAMPING, DEFAULT_DAMPING_THRESHOLD, DEFAULT_RCOND
 
     p.add_argument("--rcond", type=float, default=DEFAULT_RCOND,
-                   help="singularity policy: rank threshold of every pseudoinverse, relative to σ_max(J)")
+                   help="singularity policy: rank threshold of every pseudoinverse (dimensionless): singular "
+                        "values below rcond·σ_max(J) are dropped, J the whole task Jacobian whatever rows S "
+                        "selects (for the operational-space Λ: σ_max(J M^-1/2))")
     p.add_argument("--damping", type=float, default=DEFAULT_DAMPING, metavar="λ",
-                   help="singularity policy: damped least squares λ (m/rad); 0 for none")
+                   help="singularity policy: damped least squares λ on the singular values of the matrix "
+                        "inverted (J, or SJ's rows), m/rad (rotational rows count 1 rad as 1 m); 0 for none, "
+                        "the paper's undamped laws (the operational-space Λ has its own, in 1/√kg)")
     p.add_argument("--damping-threshold", type=float, default=DEFAULT_DAMPING_THRESHOLD, metavar="ε",
-                   help="singularity policy: damping grows only where σ_min < ε (m/rad); 0: constant damping λ")
+                   help="singularity policy: damping grows only where the smallest of those singular values is "
+                        "below ε, in the same units as λ (m/rad; rotational rows count 1 rad as 1 m); 0: "
+                        "constant damping λ")
+
+
+def _print_notes(*notes) -> None:
+    """The analyses' notes (damping acted, deflation skipped), one line each."""
+    for note in notes:
+        if note:
+            print(f"  {note}")
 
 
 def _worst(values: np.ndarray) -> int | None:
@@ -545,6 +559,7 @@ def run_root_locus(args) -> int:
             _, locus = joint_sweep(scheme, plan.robot, plan.joint, plan.values, plan.at, selection, kp, kv,
                                    progress, time_step, policy)
         print(_locus_summary(scheme, locus, plan.values, time_step, name))
+        _print_notes(damping_summary(locus.analyses, locus.damping_units), deflation_summary(locus.analyses))
         if json_paths:
             wrote(write_json(json_paths[i], locus.to_json(**theta, robot=plan.robot_label, joint=plan.joint_name,
                                                           joint_values_deg=plan.values,
@@ -860,6 +875,7 @@ def run_stability(args) -> int:
                                    z_theta=args.z_theta, constraint_frame=args.constraint_frame)
         results.append(result)
         print(_stability_summary(result, time_step))
+        _print_notes(damping_summary(result.analyses, result.damping_units), deflation_summary(result.analyses))
     if json_paths:
         data = [r.to_json() for r in results]
         written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))

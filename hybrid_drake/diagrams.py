@@ -59,10 +59,10 @@ from pydrake.systems.primitives import Adder
 from hybrid_drake.blocks.control_laws import ForceControlLaw, PositionControlLaw, gain_matrix
 from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction, PoseErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics, rotational_rows
-from hybrid_drake.blocks.mappings import JacobianMapping
+from hybrid_drake.blocks.mappings import JacobianMapping, mapping_damping
 from hybrid_drake.models import ROBOTS as ROBOT_NAMES, Robot, get_robot, load_arm
 from hybrid_drake.blocks.null_space import JointErrorObjective, PostureObjective, SelfMotionDamping
-from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions
+from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, inertia_damping
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
 from hybrid_drake.blocks.selection import (SelectionProjection, ToolFrameSelection, complement, task_rotation,
                                            validate_projection)
@@ -175,6 +175,33 @@ class HybridController:
     @property
     def null_space_inputs(self) -> tuple[str, ...]:
         return ("z_theta", "z_tau") if self.scheme == "generalized" else ()
+
+    def singularity_damping(self, J, S=None, q=None) -> float:
+        """λ of the damped least squares the controller applies at the task
+        Jacobian J (S: S in world axes, default ``selection``; q: joint
+        angles, for the operational-space Λ's M(q)); 0 where the paper's
+        undamped law runs.  In ``damping_units``."""
+        if self.scheme == "operational-space":
+            law = self.blocks["operational_space_law"]
+            if not law.options.inertial_decoupling:
+                return 0.0
+            return inertia_damping(J, law.mass_matrix(np.asarray(q, dtype=float)), law.inertia_policy)
+        return mapping_damping(self.position_mapping, J, self.selection if S is None else S, self.policy)
+
+    @property
+    def damping_units(self) -> str:
+        """The units of ``singularity_damping`` (``damping_units``)."""
+        return damping_units(self.scheme, self.task_axes)
+
+
+def damping_units(scheme: str, task_axes: Sequence) -> str:
+    """The units of the λ a scheme's damped inverse applies: those of the
+    singular values it damps — J's (m/rad; with rotational rows 1 rad counts
+    as 1 m, ``hybrid_drake.blocks.pseudoinverse``), or J M^{-1/2}'s for the
+    operational-space Λ (1/√kg)."""
+    if scheme == "operational-space":
+        return "1/√kg"
+    return "m/rad, 1 rad counted as 1 m" if rotational_rows(task_axes) else "m/rad"
 
 
 def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,

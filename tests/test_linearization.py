@@ -123,3 +123,61 @@ def test_roots_at_the_onset_are_clean(linearizers):
     below = linearizer.eigenanalysis(np.radians([0.0, onset - 1e-4])).max_real_part
     above = linearizer.eigenanalysis(np.radians([0.0, onset + 1e-4])).max_real_part
     assert below > 0 > above
+
+
+# What the analysis did at each configuration (issue 12 §6).
+
+def test_stability_reports_per_equilibrium_where_damping_acted(tmp_path, capsys):
+    """The two-link wall slide from (−30°, 25°), Zhang–Paul: at the first
+    equilibrium σ_min(J) < ε, so the default damping acts there with λ² =
+    λ_max²(1 − (σ_min/ε)²) (σ_min from Eq. 58 at the equilibrium's joint
+    angles, numpy's SVD); further along the path it does not."""
+    import json
+
+    from hybrid_drake.cli import main
+
+    path = tmp_path / "stability.json"
+    assert main(["stability", "--task", "wall-slide", "--scheme", "zhang-paul", "--start=-30,25", "--samples", "3",
+                 "--friction", "0", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    data = json.loads(path.read_text())
+    sigma = [np.linalg.svd(ah.jacobian(*q), compute_uv=False)[-1] for q in data["configurations"]]
+    expected = [0.05 * np.sqrt(max(0.0, 1.0 - (s / 0.1) ** 2)) for s in sigma]
+    np.testing.assert_allclose(data["damping_lambda"], expected, rtol=1e-12)
+    assert data["damping_active"] == [True, False, False]
+    assert (f"damping acted at 1 of 3 configurations (λ up to {expected[0]:.3g} m/rad); the paper's undamped law "
+            "differs there") in out
+    assert data["deflation_residual"] == [0.0] * 3 and data["deflation"] == ["none"] * 3   # in contact: all driven
+
+
+def test_a_subspace_that_is_not_invariant_is_not_deflated_and_said_so(linearizers):
+    """Zhang–Paul's free-space A has the invariant N(G) × N(G) (residual at
+    round-off); coupling it into the rest (A + δ w vᵀ, v in it, w outside)
+    makes it not invariant: nothing is deflated, every eigenvalue of the
+    perturbed A (numpy, on the whole matrix) is a root, and the residual
+    and the reason are reported."""
+    from hybrid_drake.analysis.linearization import DEFLATION_TOLERANCE, analyses_json, deflation_summary
+
+    linearizer = linearizers["zhang-paul"]
+    q = np.radians([20.0, 60.0])
+    analysis = linearizer.eigenanalysis(q)
+    assert analysis.deflation == "deflated" and analysis.invariant_residual < 1e-12
+    assert analysis.to_json()["deflation_residual"] == analysis.invariant_residual
+    state, inputs, J = linearizer.free_space_equilibrium(q)
+    A = linearizer.state_matrix(state, inputs)
+    V, W = linearizer.invariant_subspace(J)
+    delta = 1e-3 * np.linalg.norm(A)
+    coupled = A + delta * np.outer(W[:, 0], V[:, 0])
+    skipped = linearizer.analyse(coupled, J, q=q)
+    assert skipped.deflation == "skipped" and skipped.deflation_skipped
+    assert skipped.invariant_residual == pytest.approx(delta / np.linalg.norm(coupled), rel=1e-6)
+    assert skipped.invariant_residual > DEFLATION_TOLERANCE and skipped.num_structural == 0
+    np.testing.assert_allclose(np.sort_complex(skipped.roots), np.sort_complex(np.linalg.eigvals(coupled)), rtol=1e-9)
+    data = analyses_json([analysis, skipped])
+    assert data["deflation"] == ["deflated", "skipped"]
+    assert data["deflation_residual"][1] == skipped.invariant_residual
+    note = deflation_summary([analysis, skipped])
+    assert data["deflation_note"] == note
+    assert note.startswith("deflation skipped at 1 of 2 configurations: the joint directions no feedback reaches "
+                           f"are not invariant under the loop (residual up to {skipped.invariant_residual:.2g} > 1e-06)")
+    assert deflation_summary([analysis]) is None

@@ -119,3 +119,20 @@ def test_sensor_systems_are_named_for_what_they_are():
                                            SensorOptions(noise_std=0.1, dropouts=[(0.1, 0.2)]), 1e-3)
     assert (sensor.get_name(), sensor_filter.get_name()) == ("force_sensor", "sensor_filter")
     assert "sensor_noise" in {system.get_name() for system in builder.GetSystems()}
+
+
+def test_no_equilibrium_is_one_line_that_says_so(capsys):
+    """A wall slide started where the pressed tip is out of reach: one line
+    naming the absence of an equilibrium and why (NoEquilibriumError, which
+    maps count as "no equilibrium", not as an error)."""
+    from hybrid_drake.analysis.linearization import NoEquilibriumError
+    from hybrid_drake.analysis.stability import contact_stability
+    from hybrid_drake.cli import main
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    assert main(["stability", "--task", "wall-slide", "--scheme", "zhang-paul", "--start=10,20", "--samples", "3"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hybrid-drake: error: no equilibrium: the pressed tip is out of reach (inverse kinematics "
+                          "did not reach [") and err.count("\n") == 1
+    with pytest.raises(NoEquilibriumError):
+        contact_stability(make_task("wall-slide", "two-link", start_deg=(10.0, 20.0)), "zhang-paul", samples=3)

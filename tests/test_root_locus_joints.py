@@ -133,3 +133,64 @@ def test_refusals_are_one_line(argv, message, capsys, monkeypatch):
     assert main(["root-locus", *argv]) == 2
     captured = capsys.readouterr()
     assert captured.err == f"hybrid-drake: error: {message}\n" and captured.out == ""
+
+
+# Where the singularity policy's damping acted (issue 12 §6).
+
+ZP_ARGS = ["root-locus", "--scheme", "zhang-paul", "--theta1", "30", "--theta2", "20:20:1", "--selection", "1,0",
+           "--kp", "900,600", "--kv", "60,40"]
+
+
+def test_damping_is_reported_where_it_changes_the_law_and_damping_0_is_eq57(tmp_path, capsys):
+    """Zhang–Paul at θ = (30°, 20°), S = diag(1, 0), Kp = (900, 600), Kv =
+    (60, 40): σ_min(J) = 0.0706 < ε = 0.1, so the default damping acts with
+    λ² = λ_max²(1 − (σ_min/ε)²) (σ_min from numpy's SVD of Eq. 58) and the
+    fast root is −282 where Eq. 57 gives −355; with --damping 0 the roots
+    are Eq. 57's and nothing is reported."""
+    from hybrid_drake.analysis import an_hollerbach as ah
+
+    theta = np.radians([30.0, 20.0])
+    S, kp, kv = np.diag([1.0, 0.0]), [900.0, 600.0], [60.0, 40.0]
+    sigma_min = np.linalg.svd(ah.jacobian(*theta), compute_uv=False)[-1]
+    expected_lambda = 0.05 * np.sqrt(1.0 - (sigma_min / 0.1) ** 2)
+    eq57 = np.sort(ah.eigenvalues(*theta, S, kp, kv).real)
+
+    assert main([*ZP_ARGS, "--json", str(tmp_path / "damped.json")]) == 0
+    out = capsys.readouterr().out
+    assert (f"damping acted at 1 of 1 configurations (λ up to {expected_lambda:.3g} m/rad); the paper's undamped "
+            "law differs there") in out
+    damped = json.loads((tmp_path / "damped.json").read_text())
+    assert damped["damping_active"] == [True] and damped["damping_lambda_units"] == "m/rad"
+    assert damped["damping_lambda"][0] == pytest.approx(expected_lambda, rel=1e-12)
+    fast = min(e[0] for e in damped["eigenvalues"][0])
+    assert fast == pytest.approx(-282.4, abs=0.1) and eq57[0] == pytest.approx(-354.8, abs=0.1)
+
+    assert main([*ZP_ARGS, "--damping", "0", "--json", str(tmp_path / "exact.json")]) == 0
+    assert "damping acted" not in capsys.readouterr().out
+    exact = json.loads((tmp_path / "exact.json").read_text())
+    assert exact["damping_active"] == [False] and exact["damping_lambda"] == [0.0] and exact["damping_note"] is None
+    roots = np.sort([complex(*e) for e in exact["eigenvalues"][0]])
+    np.testing.assert_allclose(np.sort(roots.real), eq57, rtol=1e-8, atol=1e-5)     # (the structural pair ≈ ±1e-6)
+
+
+def test_operational_space_reports_the_damping_of_its_inertia():
+    """The operational-space scheme damps only Λ, on the singular values of
+    J M^{-1/2} (1/√kg): its reported λ is Λ's policy at σ_min(J M^{-1/2})
+    (M, J from Eqs. 58–60, its square root from numpy's eigh)."""
+    from hybrid_drake.analysis import an_hollerbach as ah
+    from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
+    from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
+    from hybrid_drake.diagrams import BuildClosedLoop
+
+    linearizer = ClosedLoopLinearizer(BuildClosedLoop("operational-space"))
+    options = OperationalSpaceOptions()
+    for theta2_deg in (5.0, 90.0):
+        q = np.radians([10.0, theta2_deg])
+        w, V = np.linalg.eigh(ah.mass_matrix(q[1]))
+        sigma_min = np.linalg.svd(ah.jacobian(*q) @ (V / np.sqrt(w)) @ V.T, compute_uv=False)[-1]
+        eps = options.inertia_damping_threshold
+        expected = options.inertia_damping * np.sqrt(max(0.0, 1.0 - (sigma_min / eps) ** 2))
+        analysis = linearizer.eigenanalysis(q)
+        assert analysis.damping_lambda == pytest.approx(expected, rel=1e-9, abs=1e-15)
+        assert analysis.damping_active == (theta2_deg == 5.0)
+    assert linearizer.closed_loop.controller.damping_units == "1/√kg"

@@ -19,7 +19,17 @@ Structural roots are deflated, not picked by size: the known invariant
 subspace V = N_q × N_v of joint directions that no feedback reaches (free
 space: N(G) for the position mapping G; in contact also N(S⊥J)) carries the
 structural zeros (z = 1 discrete); the roots are the eigenvalues of A
-restricted to the complement, Wᵀ A W with [V W] orthonormal.
+restricted to the complement, Wᵀ A W with [V W] orthonormal.  Deflation
+needs V to be invariant: the residual ‖AV − V(VᵀAV)‖/max(1, ‖A‖) is
+reported per configuration (``deflation_residual``); above
+``DEFLATION_TOLERANCE`` (an unmodelled coupling reaches those directions)
+nothing is deflated there and the analysis says so (``deflation``,
+``deflation_summary``): the structural roots then stay among the roots.
+
+Each analysis also records the λ with which the controller's singularity
+policy damped its inverse there (``damping_lambda``, 0: the paper's
+undamped law; ``damping_summary``), since a damped mapping is not the law of
+the paper's Eq. 57.
 
 Also here: the paper's sufficient conditions for kinematic stability
 (Conditions I and II, Eqs. 37–39, 44–56) and Appendix A's Theorems I–III as
@@ -38,10 +48,17 @@ from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 
 from hybrid_drake.diagrams import ClosedLoop
 from hybrid_drake.blocks.mappings import closed_loop_joint_mapping, numerical_rank, pseudoinverse, values_of
-from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND
+from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, as_policy, largest_singular_value
 
 ZERO_TOLERANCE = 1e-9
 SUBSPACE_RCOND = 1e-9
+DEFLATION_TOLERANCE = 1e-6    # largest relative residual of an invariant subspace that is deflated
+
+
+class NoEquilibriumError(ValueError):
+    """Newton's method found no equilibrium (``solve_equilibrium``): a
+    property of the loop at that configuration (out of reach, singular), not
+    a bug or bad input, which raise other errors."""
 
 
 def null_basis(A, rcond: float = SUBSPACE_RCOND) -> np.ndarray:
@@ -87,7 +104,12 @@ class Eigenanalysis:
     ones on the known invariant subspace (see the module doc).  For a discrete
     loop (``time_step`` h > 0) both are z-plane values; ``s_plane`` gives
     ln(z)/h.  ``max_real_part`` is that of the (s-plane) roots, ``max_abs_z``
-    the largest |z| (discrete only).
+    the largest |z| (discrete only).  ``invariant_residual``: the invariant
+    subspace's residual (``deflation_residual`` in the JSON);
+    ``deflation_skipped``: it exceeded ``DEFLATION_TOLERANCE``, so nothing was
+    deflated.  ``damping_lambda``: the λ the controller's damped inverse
+    applied at this configuration (0: none; units of the controller's
+    ``damping_units``).
     """
 
     roots: np.ndarray
@@ -95,6 +117,20 @@ class Eigenanalysis:
     time_step: float = 0.0
     jacobian: np.ndarray | None = None
     invariant_residual: float = 0.0
+    deflation_skipped: bool = False
+    damping_lambda: float = 0.0
+
+    @property
+    def damping_active(self) -> bool:
+        return self.damping_lambda > 0.0
+
+    @property
+    def deflation(self) -> str:
+        """``deflated``, ``skipped`` (residual above the tolerance) or
+        ``none`` (no structural subspace to deflate)."""
+        if self.deflation_skipped:
+            return "skipped"
+        return "deflated" if self.structural.size else "none"
 
     @property
     def eigenvalues(self) -> np.ndarray:
@@ -151,7 +187,9 @@ class Eigenanalysis:
             return [[float(v.real), float(v.imag)] for v in np.asarray(values, dtype=complex)]
 
         data = {"eigenvalues": pairs(self.eigenvalues), "structural_zeros": pairs(self.structural),
-                "max_real_part": self.max_real_part}
+                "max_real_part": self.max_real_part, "deflation": self.deflation,
+                "deflation_residual": self.invariant_residual, "damping_active": self.damping_active,
+                "damping_lambda": self.damping_lambda}
         if self.discrete:
             data["s_plane_eigenvalues"] = pairs(self.to_s_plane(self.eigenvalues))
             data["max_abs_z"] = self.max_abs_z
@@ -401,11 +439,21 @@ class ClosedLoopLinearizer:
         W[others, R_q.shape[1] + R_v.shape[1]:] = np.eye(others.size)
         return V, W
 
-    def analyse(self, A: np.ndarray, J, in_contact: bool = False) -> Eigenanalysis:
-        """Deflated eigenanalysis of A (see the module doc).  Out of contact
-        the force integrator integrates a constant (f = f_d = 0 here): its
-        rows are those of a free integrator, so its states are deflated too
-        (A is block triangular with them last)."""
+    def current_positions(self) -> np.ndarray:
+        """The joint angles of the state last set (values)."""
+        plant_ad = self.diagram_ad.GetSubsystemByName(self.closed_loop.plant.get_name())
+        return values_of(plant_ad.GetPositions(plant_ad.GetMyContextFromRoot(self.context_ad)))
+
+    def analyse(self, A: np.ndarray, J, in_contact: bool = False, q=None) -> Eigenanalysis:
+        """Deflated eigenanalysis of A (see the module doc) at the
+        configuration q (default: the state last set), with the controller's
+        damping there.  Out of contact the force integrator integrates a
+        constant (f = f_d = 0 here): its rows are those of a free integrator,
+        so its states are deflated too (A is block triangular with them
+        last)."""
+        controller = self.closed_loop.controller
+        q = self.current_positions() if q is None else np.asarray(q, dtype=float)
+        damping = controller.singularity_damping(J, self.world_selection(), q)
         V, W = self.invariant_subspace(J, in_contact)
         free = np.zeros(0, dtype=complex)
         if not in_contact and "integral" in self._layout:
@@ -414,13 +462,14 @@ class ClosedLoopLinearizer:
             free = np.diag(A)[undriven].astype(complex)
             A, V = A[np.ix_(keep, keep)], V[keep]
             W = W[np.ix_(keep, np.flatnonzero(~np.any(W[undriven] != 0.0, axis=0)))]    # columns off them
-        residual = 0.0
+        residual, skipped = 0.0, False
         if V.shape[1]:
             residual = float(np.linalg.norm(A @ V - V @ (V.T @ A @ V)) / max(1.0, np.linalg.norm(A)))
-            if residual > 1e-6:        # not invariant (an unmodelled coupling): do not deflate
-                V, W = V[:, :0], None
+            if residual > DEFLATION_TOLERANCE:    # not invariant (an unmodelled coupling): do not deflate
+                V, W, skipped = V[:, :0], None, True
         roots, structural = deflate(A, V, W)
-        return Eigenanalysis(roots, np.concatenate([structural, free]), self.time_step, J, residual)
+        return Eigenanalysis(roots, np.concatenate([structural, free]), self.time_step, J, residual, skipped,
+                             damping)
 
     def eigenanalysis(self, q) -> Eigenanalysis:
         """Closed-loop eigenvalues of the free-space equilibrium at q.
@@ -439,7 +488,7 @@ class ClosedLoopLinearizer:
         else:
             reference = np.concatenate([values_of(kinematics[:m]), np.zeros(m)])
         self._fix_inputs({controller.position_reference: reference, **self._zero_inputs})
-        return self.analyse(self._evaluate()[1], J)
+        return self.analyse(self._evaluate()[1], J, q=q)
 
 
 @dataclass
@@ -450,6 +499,7 @@ class RootLocus:
     configurations: np.ndarray            # joint angles, rad, one row each
     analyses: list = field(default_factory=list)
     conditions: list = field(default_factory=list)     # KinematicStabilityConditions, if asked for
+    damping_units: str | None = None                   # of each analysis' damping_lambda
 
     @property
     def max_real_parts(self) -> np.ndarray:
@@ -477,20 +527,49 @@ class RootLocus:
             "scheme": self.scheme,
             **general,
             **theta,
-            **analyses_json(self.analyses),
+            **analyses_json(self.analyses, self.damping_units),
             **({"condition_I": [c.condition_I for c in self.conditions],
                 "condition_II": [c.condition_II for c in self.conditions]} if self.conditions else {}),
         }
 
 
-def analyses_json(analyses) -> dict:
+def analyses_json(analyses, damping_units: str | None = None) -> dict:
     """Per-configuration lists of each ``Eigenanalysis.to_json`` key, plus
-    ``time_step``."""
+    ``time_step``, the units of ``damping_lambda`` (if given) and the notes
+    of ``damping_summary`` and ``deflation_summary`` (null when there is
+    nothing to say)."""
     records = [a.to_json() for a in analyses]
     keys = records[0].keys() if records else ("eigenvalues", "structural_zeros", "max_real_part")
     data = {key: [r[key] for r in records] for key in keys}
     data["time_step"] = analyses[0].time_step if analyses else 0.0
+    if damping_units is not None:
+        data["damping_lambda_units"] = damping_units
+    data["damping_note"] = damping_summary(analyses, damping_units)
+    data["deflation_note"] = deflation_summary(analyses)
     return data
+
+
+def damping_summary(analyses, units: str | None = None) -> str | None:
+    """One line saying where the singularity policy's damping acted, or None
+    where it acted nowhere."""
+    lambdas = np.array([a.damping_lambda for a in analyses], dtype=float)
+    active = int(np.count_nonzero(lambdas > 0))
+    if not active:
+        return None
+    unit = f" {units}" if units else ""
+    return (f"damping acted at {active} of {lambdas.size} configurations (λ up to {lambdas.max():.3g}{unit}); "
+            "the paper's undamped law differs there")
+
+
+def deflation_summary(analyses) -> str | None:
+    """One line saying where deflation was skipped and why, or None."""
+    skipped = [a for a in analyses if a.deflation_skipped]
+    if not skipped:
+        return None
+    worst = max(a.invariant_residual for a in skipped)
+    return (f"deflation skipped at {len(skipped)} of {len(analyses)} configurations: the joint directions no "
+            f"feedback reaches are not invariant under the loop (residual up to {worst:.2g} > "
+            f"{DEFLATION_TOLERANCE:g}), so their structural roots stay among the roots")
 
 
 def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],
@@ -500,14 +579,14 @@ def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequen
     joint mapping there."""
     configurations = np.atleast_2d(np.asarray(list(configurations), dtype=float))
     controller = linearizer.closed_loop.controller
-    result = RootLocus(controller.scheme, configurations)
+    result = RootLocus(controller.scheme, configurations, damping_units=controller.damping_units)
     for i, q in enumerate(configurations):
         analysis = linearizer.eigenanalysis(q)
         result.analyses.append(analysis)
         if conditions:
             J, S = analysis.jacobian, linearizer.world_selection()
             G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy)
-            result.conditions.append(kinematic_stability_conditions(G, J, S))
+            result.conditions.append(kinematic_stability_conditions(G, J, S, policy=controller.policy))
         if progress is not None:
             progress(i + 1, len(configurations))
     return result
@@ -562,17 +641,21 @@ def _min_symmetric_eigenvalue(A: np.ndarray) -> float:
     return float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
 
 
-def kinematic_stability_conditions(G, J, S, null_space_gain=None,
-                                   rcond: float = DEFAULT_RCOND) -> KinematicStabilityConditions:
-    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e."""
+def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None) -> KinematicStabilityConditions:
+    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e.
+    The projectors P = (SJ)⁺SJ and I − J⁺J take ``policy``'s rank threshold
+    (the controller's; None: ``DEFAULT_POLICY``'s; a number: that rcond)
+    relative to σ_max(J), as the controller's mappings do, without damping
+    (they are the paper's projectors; G carries the controller's damping)."""
     G = np.asarray(G, dtype=float)
     J = np.asarray(J, dtype=float)
     n = J.shape[1]
+    exact, scale = as_policy(policy).undamped, largest_singular_value(J)
     SJ = np.asarray(S) @ J
-    P = pseudoinverse(SJ, rcond) @ SJ
+    P = pseudoinverse(SJ, exact, scale) @ SJ
     full = G.copy()
     if null_space_gain is not None:
-        full = full + (np.eye(n) - pseudoinverse(J, rcond) @ J) @ np.asarray(null_space_gain, dtype=float)
+        full = full + (np.eye(n) - pseudoinverse(J, exact, scale) @ J) @ np.asarray(null_space_gain, dtype=float)
     return KinematicStabilityConditions(
         _min_symmetric_eigenvalue(P @ full),
         _min_symmetric_eigenvalue((np.eye(n) - P) @ full),
@@ -582,10 +665,11 @@ def kinematic_stability_conditions(G, J, S, null_space_gain=None,
 
 def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND) -> dict:
     """Appendix A's Theorems I–III (and P⁺ = P) as residual norms; a theorem
-    whose hypothesis fails (R(PA) ≠ R(P), R(A) ≠ R(P)) has residual None."""
+    whose hypothesis fails (R(PA) ≠ R(P), R(A) ≠ R(P)) has residual None.
+    (PA)⁺'s threshold is relative to σ_max(A), as the mappings' (SJ)⁺."""
     P = np.asarray(P, dtype=float)
     A = np.asarray(A, dtype=float)
-    PA_plus = pseudoinverse(P @ A, rcond)
+    PA_plus = pseudoinverse(P @ A, rcond, largest_singular_value(A))
     rank_P = numerical_rank(P, rcond)
 
     def same_range(B):
@@ -605,7 +689,7 @@ def solve_equilibrium(linearizer: ClosedLoopLinearizer, state, inputs: dict, tol
     (discrete) from ``state``, each step the minimum-norm solution of
     (∂r/∂x) δx = −r with the Jacobian from the AutoDiffXd linearization (so a
     manifold of equilibria keeps the starting value along it).  Raises
-    ValueError if it does not converge.  ``with_matrix``: returns (x, A),
+    ``NoEquilibriumError`` (a ValueError) if it does not converge.  ``with_matrix``: returns (x, A),
     A the state matrix at x (``state_matrix``), from the last evaluation."""
     x = np.asarray(state, dtype=float).copy()
     linearizer._fix_inputs(inputs)
@@ -617,5 +701,10 @@ def solve_equilibrium(linearizer: ClosedLoopLinearizer, state, inputs: dict, tol
         scale = scale or max(1.0, np.max(np.abs(residual)))
         if np.max(np.abs(residual)) < tolerance * scale:
             return (x, A) if with_matrix else x
-        x = x - np.linalg.lstsq(A - identity, residual, rcond=1e-12)[0]
-    raise ValueError(f"no equilibrium found near the start (residual {np.max(np.abs(residual)):.2e})")
+        if not np.all(np.isfinite(residual)) or not np.all(np.isfinite(A)):
+            break                                   # diverged: Newton left the region the loop is defined in
+        try:
+            x = x - np.linalg.lstsq(A - identity, residual, rcond=1e-12)[0]
+        except np.linalg.LinAlgError:               # (the SVD of a non-finite step)
+            break
+    raise NoEquilibriumError(f"no equilibrium found near the start (residual {np.max(np.abs(residual)):.2e})")

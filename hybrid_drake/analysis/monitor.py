@@ -9,7 +9,9 @@ P G and (I − P) G are positive semidefinite, Condition II (Euclidean) iff
 1 − ‖G‖₂]: all three ≥ 0 where both conditions hold (they are sufficient,
 not necessary).  Figure 3's null-space term enters when z_θ = Z θ_e (the
 ``JointErrorObjective``, Z = αI): G + [I − J⁺J] Z; any other z_θ (a posture
-toward a fixed θ_ref) is not a function of θ_e and is left out.
+toward a fixed θ_ref) is not a function of θ_e and is left out.  G is the
+controller's (its damping included); P and I − J⁺J take its rank threshold
+relative to σ_max(J), undamped, as ``kinematic_stability_conditions`` does.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ def kinematic_margins(mapping: str, J, S, policy, null_space_gain=None) -> np.nd
     margins for the position ``mapping`` at J, with z_θ = Z θ_e
     (``null_space_gain`` Z; None: z_θ = 0) (see the module doc)."""
     G = closed_loop_joint_mapping(mapping, J, S, policy)
-    conditions = kinematic_stability_conditions(G, J, S, null_space_gain)
+    conditions = kinematic_stability_conditions(G, J, S, null_space_gain, policy)
     return np.array([conditions.condition_I_range, conditions.condition_I_null, 1.0 - conditions.condition_II_gain])
 
 

@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, Eigenanalysis, analyses_json, solve_equilibrium
+from hybrid_drake.analysis.linearization import (ClosedLoopLinearizer, Eigenanalysis, NoEquilibriumError, analyses_json,
+                                                 solve_equilibrium)
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant, check_constraint_frame
-from hybrid_drake.blocks.kinematics import inverse_kinematics
+from hybrid_drake.blocks.kinematics import UnreachableError, inverse_kinematics
 from hybrid_drake.blocks.null_space import posture_matrices
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.tasks.scenarios import sphere_penetration
@@ -36,6 +37,7 @@ class ContactStability:
     configurations: list = field(default_factory=list)   # joint angles (rad)
     states: list = field(default_factory=list)           # full equilibrium states
     analyses: list = field(default_factory=list)
+    damping_units: str | None = None       # of each analysis' damping_lambda
 
     @property
     def max_real_parts(self) -> np.ndarray:
@@ -51,7 +53,7 @@ class ContactStability:
             "force": self.task.force, "contact": self.task.scenario.contact.name,
             "path_position_m": self.path_positions.tolist(),
             "configurations": [np.asarray(q).tolist() for q in self.configurations],
-            **analyses_json(self.analyses),
+            **analyses_json(self.analyses, self.damping_units),
         }
 
 
@@ -132,11 +134,19 @@ class ContactLinearizer:
         return stacked_state(context, linearizer.discrete)[linearizer.kept]
 
     def analyse(self, s: float, q_start) -> tuple[np.ndarray, Eigenanalysis]:
-        inputs = self.references(s)
-        state, A = solve_equilibrium(self.linearizer, self.initial_guess(s, q_start), inputs, with_matrix=True)
+        """(equilibrium state, eigenanalysis) at arc length s, Newton's method
+        started from the pressed pose nearest ``q_start``.  Raises
+        ``NoEquilibriumError`` where there is none: Newton's method fails, or
+        the pressed tip (or x_d) is out of the arm's reach."""
+        try:
+            inputs = self.references(s)
+            guess = self.initial_guess(s, q_start)
+        except UnreachableError as error:
+            raise NoEquilibriumError(f"no equilibrium: the pressed tip is out of reach ({error})") from error
+        state, A = solve_equilibrium(self.linearizer, guess, inputs, with_matrix=True)
         q = state[self.linearizer.position_indices]
         _, J = self.linearizer.task_state(q)
-        return state, self.linearizer.analyse(A, J, in_contact=True)
+        return state, self.linearizer.analyse(A, J, in_contact=True, q=q)
 
 
 def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
@@ -154,7 +164,7 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
     slide = task.slide if slide is None else slide
     positions = np.linspace(0.0, slide, samples) if slide > 0 else np.zeros(1)
     samples = positions.size
-    result = ContactStability(task, scheme, positions)
+    result = ContactStability(task, scheme, positions, damping_units=analysis.loop.controller.damping_units)
     q = task.q0
     for i, s in enumerate(positions):
         state, eigen = analysis.analyse(s, q)

@@ -215,13 +215,18 @@ def task_error(target, x, R, axes) -> np.ndarray:
     return error
 
 
+class UnreachableError(ValueError):
+    """``inverse_kinematics`` did not reach a target (beyond reach, or a
+    singular branch): a property of the task there, not bad input."""
+
+
 def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_effector",
                        task_axes=("x", "y"), tolerance: float = 1e-12, max_iterations: int = 50,
                        strict: bool = True) -> np.ndarray:
     """Joint angles whose task coordinates x(θ) are each row of ``targets``,
     by Newton steps θ ← θ + J⁺ e (e = ``task_error``), each solve starting
     from the previous one (so a path keeps its branch).  Raises ValueError if
-    a target is not reached, unless ``strict`` is False: then the last
+    a target is not reached (``UnreachableError``), unless ``strict`` is False: then the last
     iterate (for a target beyond reach, the nearest stretched pose)."""
     from hybrid_drake.blocks.mappings import pseudoinverse
 
@@ -240,7 +245,7 @@ def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_e
             q = q + pseudoinverse(J) @ error
         else:
             if strict:
-                raise ValueError(f"inverse kinematics did not reach {target} (left {np.linalg.norm(error):.2e})")
+                raise UnreachableError(f"inverse kinematics did not reach {target} (left {np.linalg.norm(error):.2e})")
         solutions.append(q.copy())
     return np.array(solutions)
 

@@ -18,8 +18,11 @@ All of them run on float and AutoDiffXd arrays, so Drake's linearization
 differentiates through them.  Every inverse (J⁻¹ included: for a square J it
 is the pseudoinverse, equal to the inverse away from singularities) follows
 one ``SingularityPolicy`` (``hybrid_drake.blocks.pseudoinverse``): a rank threshold
-relative to σ_max(J) and optional damped least squares.  The null-space
-projector uses the same threshold without damping, so it stays a projector.
+relative to σ_max(J) — the whole Jacobian's, whatever rows S selects — and
+optional damped least squares (λ, ε in m/rad for translational rows); None
+is ``DEFAULT_POLICY``.  The null-space projector uses the same threshold
+without damping, so it stays a projector.  ``mapping_damping`` says which λ a
+mapping applies at J (0: the paper's undamped mapping).
 """
 
 from __future__ import annotations
@@ -103,6 +106,18 @@ def null_space_projector(J, P=None, policy=DEFAULT_POLICY):
     the policy's rank threshold and no damping."""
     n = J.shape[1]
     return np.eye(n) - pseudoinverse(J, as_policy(policy).undamped, arm_scale(J)) @ J
+
+
+def mapping_damping(mapping: str, J, P, policy=DEFAULT_POLICY) -> float:
+    """λ the ``mapping``'s inverse applies at J (``SingularityPolicy.damping_at``
+    of the matrix it inverts: J, or EᵀJ for (SJ)⁺); 0 where damping is not
+    active or the mapping inverts nothing."""
+    policy = as_policy(policy)
+    if mapping in ("jacobian_inverse", "zhang_paul"):
+        return policy.damping_at(J)
+    if mapping == "selected_pseudoinverse":
+        return policy.damping_at(_range_basis(values_of(P)).T @ values_of(J))
+    return 0.0
 
 
 # name -> (matrix function, whether it acts on a task-space signal).

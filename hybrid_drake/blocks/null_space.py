@@ -111,13 +111,16 @@ def JointErrorObjective(num_joints: int, gain: float = 1.0, name: str = "joint_e
 
 def null_space_conditions(J, S, theta_e, z_theta, policy: SingularityPolicy | None = None) -> tuple[float, float]:
     """(θ_eᵀ N z_θ, ‖[I − (SJ)⁺SJ] θ_e‖ − ‖N z_θ‖): Eq. 48's second
-    inequality and Eq. 52's margin; both ≥ 0 where they hold."""
-    from hybrid_drake.blocks.pseudoinverse import UNDAMPED, pseudoinverse
+    inequality and Eq. 52's margin; both ≥ 0 where they hold.  The
+    projectors take ``policy``'s rank threshold (None: ``DEFAULT_POLICY``'s)
+    relative to σ_max(J), without damping."""
+    from hybrid_drake.blocks.pseudoinverse import as_policy, largest_singular_value, pseudoinverse
 
     J, theta_e, z_theta = (np.asarray(a, dtype=float) for a in (J, theta_e, z_theta))
-    N = null_space_projector(J, policy=policy or UNDAMPED)
+    exact = as_policy(policy).undamped
+    N = null_space_projector(J, policy=exact)
     SJ = np.asarray(S, dtype=float) @ J
-    complement = np.eye(J.shape[1]) - pseudoinverse(SJ, (policy or UNDAMPED).undamped) @ SJ
+    complement = np.eye(J.shape[1]) - pseudoinverse(SJ, exact, largest_singular_value(J)) @ SJ
     return float(theta_e @ N @ z_theta), float(np.linalg.norm(complement @ theta_e) - np.linalg.norm(N @ z_theta))
 
 

@@ -66,6 +66,14 @@ The Λ-orthogonal selection S_Λ = E(EᵀΛE)⁻¹EᵀΛ with the wrench selecti
 change with neither, since Λ' = T⁻ᵀ Λ T⁻¹ (Duffy 1990's critique answered
 by a metric).  The singularity policy's damping is in the units of the
 singular values and depends on the unit in every scheme.
+
+Singularity policy of Λ: B = J M^{-1/2} (M = RᵀR, B = J R⁻¹) is inverted
+with the controller's rank threshold relative to σ_max(B) — the whole
+Jacobian in the joint metric M, the one scale of
+``hybrid_drake.blocks.pseudoinverse`` — and the options' own damping
+(``inertia_damping``, ``inertia_damping_threshold``; B's singular values are
+in 1/√kg for translational rows, so ``--damping`` (m/rad) does not apply to
+it).  ``inertia_damping`` says which λ acts at a configuration.
 """
 
 from __future__ import annotations
@@ -81,7 +89,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from hybrid_drake.blocks._template import SCALAR_TYPES
 from hybrid_drake.blocks.control_laws import gain_vector
 from hybrid_drake.blocks.kinematics import plant_for_scalar
-from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, as_policy, pseudoinverse
+from hybrid_drake.blocks.pseudoinverse import UNDAMPED, SingularityPolicy, as_policy, pseudoinverse
 from hybrid_drake.blocks.selection import flat_matrix, validate_projection
 from hybrid_drake.blocks.weighted_inverse import dynamically_consistent_inverse, metric_factor
 
@@ -104,9 +112,10 @@ class OperationalSpaceOptions:
         ``posture``); with neither the posture term is off.
         posture_stiffness k_p (1/s²) and damping ratio (k_d = 2 ζ √k_p).
     inertia_damping, inertia_damping_threshold: the singularity policy of Λ
-        (its rank threshold is the controller's): damped least squares on
-        the singular values of J M^{-1/2} (units 1/√kg for translational
-        rows), λ = 0.025 growing where σ_min < ε = 0.05, so Λ stays bounded
+        (its rank threshold is the controller's, relative to σ_max(J M^{-1/2})):
+        damped least squares on the singular values of J M^{-1/2} (units
+        1/√kg for translational rows, 1/(√kg·m) for rotational ones), λ =
+        0.025 growing where σ_min < ε = 0.05, so Λ stays bounded
         (|Λ| ≤ 1/(4λ²)) at a stretched arm.
     """
 
@@ -137,6 +146,8 @@ class OperationalSpaceOptions:
         return kp, 2.0 * zeta * np.sqrt(kp)
 
     def inertia_policy(self, policy: SingularityPolicy | None) -> SingularityPolicy:
+        """Λ's policy: the rcond of ``policy`` (None: ``DEFAULT_POLICY``'s)
+        with these options' damping."""
         return SingularityPolicy(as_policy(policy).rcond, self.inertia_damping, self.inertia_damping_threshold)
 
     def with_posture(self, posture) -> "OperationalSpaceOptions":
@@ -159,16 +170,25 @@ def task_gain_matrix(name: str, value, m: int) -> np.ndarray:
     return np.diag(gain_vector(name, value, m, "task directions"))
 
 
-def task_space_inertia(J, M, policy=None):
+def task_space_inertia(J, M, policy=UNDAMPED):
     """Λ = (J M⁻¹ Jᵀ)⁻¹ = B⁺ᵀ B⁺ with B = J R⁻¹, M = Rᵀ R (Khatib Eq. 51),
-    through ``policy`` on B's singular values: bounded (damped) or truncated
-    (rank threshold) near singular configurations.  Float or AutoDiffXd."""
+    through ``policy`` on B's singular values (threshold relative to σ_max(B);
+    default ``UNDAMPED``, None ``DEFAULT_POLICY``): bounded (damped) or
+    truncated (rank threshold) near singular configurations.  Float or
+    AutoDiffXd."""
     _, R_inverse = metric_factor(M)
     B_plus = pseudoinverse(J @ R_inverse, policy)
     return B_plus.T @ B_plus
 
 
-def dynamically_consistent_null_space(J, M, policy=None):
+def inertia_damping(J, M, policy) -> float:
+    """λ that ``policy`` (Λ's: ``OperationalSpaceOptions.inertia_policy``)
+    applies to B = J M^{-1/2} at this configuration (1/√kg; 0: not active)."""
+    _, R_inverse = metric_factor(np.asarray(M, dtype=float))
+    return as_policy(policy).damping_at(np.asarray(J, dtype=float) @ R_inverse)
+
+
+def dynamically_consistent_null_space(J, M, policy=UNDAMPED):
     """N_dᵀ = I − Jᵀ J̄ᵀ, J̄ = M⁻¹JᵀΛ (Khatib Eq. 55; the policy's rank
     threshold, no damping, so N_d stays a projector): J M⁻¹ N_dᵀ = 0."""
     J_bar = dynamically_consistent_inverse(J, M, as_policy(policy).undamped)
@@ -176,7 +196,7 @@ def dynamically_consistent_null_space(J, M, policy=None):
 
 
 def operational_space_torque(M, J, S, K, D, position_error, force_command, *, decoupling: bool = True,
-                             policy=None, posture=None, state=None, posture_gains=None):
+                             policy=UNDAMPED, posture=None, state=None, posture_gains=None):
     """τ = Jᵀ(Λ S (K x_e + D ẋ_e) + S⊥ᵀ w) + N_dᵀ M (k_p (θ_ref − θ) − k_d θ̇)
     (see the module doc), float or AutoDiffXd.  ``position_error`` =
     [x_e; ẋ_e], ``force_command`` = w; ``posture`` θ_ref (None: no posture

@@ -1,22 +1,44 @@
 """The pseudoinverse of hybrid control, one policy for every mapping.
 
 Every mapping that inverts a Jacobian — J⁻¹ (Eq. 4), J⁻¹SJ (Eq. 8), (SJ)⁺
-(Eq. 33), the null-space projector I − J⁺J (Eqs. 35, 36) — goes through
-``pseudoinverse(A, policy, scale)``, with A = J or EᵀJ (S = EEᵀ) and
-``scale`` = σ_max(J), a property of the arm at this configuration, not of the
-rows that S selects.  With A = U diag(σ) Vᵀ:
+(Eq. 33), the null-space projector I − J⁺J (Eqs. 35, 36), the projector
+P = (SJ)⁺SJ of Conditions I and II (Eq. 45) and of the monitor, the
+operational-space Λ = (J M⁻¹ Jᵀ)⁻¹ — goes through
+``pseudoinverse(A, policy, scale)``.  With A = U diag(σ) Vᵀ:
 
-    A⁺ = V diag(g(σ)) Uᵀ,   g(σ) = σ / (σ² + λ²)  if σ > rcond·σ_max(J),  else 0.
+    A⁺ = V diag(g(σ)) Uᵀ,   g(σ) = σ / (σ² + λ²)  if σ > rcond·scale,  else 0.
 
-* **Rank threshold** ``rcond``: singular values below ``rcond`` times σ_max(J)
-  are treated as zero.  Without damping A⁺ is then bounded by
-  1/(rcond·σ_max(J)) however close the arm is to a singularity (it still jumps
+* **One scale.**  ``scale`` is σ_max of the whole task Jacobian in the joint
+  metric of the inverse — σ_max(J) for every kinematic mapping and condition
+  (A = J, or A = EᵀJ with S = EEᵀ), σ_max(J M^{-1/2}) for Λ (A = J M^{-1/2};
+  with a joint metric W = RᵀR, σ_max(J R⁻¹)) — never σ_max of the rows that S
+  selects.  Why: it is a property of the arm at this configuration, so the
+  same threshold decides whether a direction is lost for J⁺, for (SJ)⁺ and
+  for the conditions that judge them, and a single selected row is truncated
+  when the arm is near a singularity, not only when that row vanishes
+  (σ_max(SJ) of one row is the row's own norm: a relative threshold on it
+  never truncates).  It must be σ_max in the inverse's own metric because
+  ``rcond`` is relative: the threshold rcond·scale must carry the units of
+  A's singular values (J M^{-1/2}'s are J's divided by √kg·m).
+* **Rank threshold** ``rcond`` (dimensionless): singular values below
+  rcond·scale are treated as zero.  Without damping A⁺ is then bounded by
+  1/(rcond·scale) however close the arm is to a singularity (it still jumps
   to zero there).
-* **Damped least squares** ``damping`` = λ (units of A's singular values, m/rad
-  for translational rows): g(σ) = σ/(σ² + λ²) is continuous through σ = 0 and
-  bounded by 1/(2λ).  With ``damping_threshold`` = ε > 0 the damping grows only
-  near the singularity: λ² = λ_max²(1 − (σ_min/ε)²) while σ_min < ε, else 0,
-  so away from it A⁺ is the exact Moore–Penrose pseudoinverse.
+* **Damped least squares** ``damping`` = λ: g(σ) = σ/(σ² + λ²) is continuous
+  through σ = 0 and bounded by 1/(2λ).  With ``damping_threshold`` = ε > 0
+  the damping grows only near the singularity: λ² = λ_max²(1 − (σ_min/ε)²)
+  while σ_min(A) < ε, else 0, so away from it A⁺ is the exact Moore–Penrose
+  pseudoinverse (σ_min of the matrix inverted: EᵀJ for (SJ)⁺).
+* **Units of λ and ε**: those of A's singular values.  For translational
+  task rows (x, y, z) J is in m/rad and so are λ and ε.  For rotational rows
+  (rx, ry, rz) J is in rad/rad = 1, and a task of mixed [ω; v] rows has
+  singular values that mix both: λ and ε (the same numbers for every row)
+  then read 1 rad of tool rotation as 1 m of travel — a characteristic
+  length of 1 m, implicit; the rows are not rescaled.  For a tool whose
+  length scale L differs much from 1 m, scale λ and ε by L if the rotational
+  rows are to be damped as much as the translational ones.  For Λ
+  (``OperationalSpaceOptions.inertia_damping``) they are in 1/√kg for
+  translational rows.
 * **Float**: from the SVD (one row: aᵀ g(‖a‖)/‖a‖, exact; a square 2×2 with no
   damping active: its adjugate), never from normal equations, so it is as
   accurate as the SVD (the condition number is not squared).
@@ -25,11 +47,23 @@ rows that S selects.  With A = U diag(σ) Vᵀ:
   dependence on σ_min too), computed from the SVD on value and gradient
   arrays; valid wherever the set of retained singular values does not change.
 
+**None means the default policy, everywhere** (``as_policy(None)`` is
+``DEFAULT_POLICY``: every block, mapping, condition and analysis that takes a
+``policy``, and ``pseudoinverse(A, None)``).  A function's own default is
+spelled out in its signature: the controller's mappings default to
+``DEFAULT_POLICY``; the plain linear algebra (``pseudoinverse(A)``, the
+weighted inverses) to ``UNDAMPED``, the Moore–Penrose pseudoinverse with the
+default rank threshold.  A number r given as a policy is a rank threshold
+without damping, as ``numpy.linalg.pinv(rcond=r)``.
+
 The default policy, ``DEFAULT_POLICY``, is the rank threshold 1e-6 and damping
-that grows only near the singularity (λ_max = 0.05, ε = 0.1; chosen on the
-stretch task, where it keeps the stable scheme bounded through the stretched
-singularity): away from
-singular configurations every mapping is the exact pseudoinverse of the paper.
+that grows only near the singularity (λ_max = 0.05, ε = 0.1 m/rad; chosen on
+the stretch task, where it keeps the stable scheme bounded through the
+stretched singularity): away from singular configurations every mapping is
+the exact pseudoinverse of the paper.  Where it acts (σ_min < ε: for J of
+An & Hollerbach's two-link arm, |θ2| < 28.5°), the analysed law is not the paper's
+undamped one; the analyses report where (``damping_at``; ``damping_active``
+and ``damping_lambda`` in their JSON).
 """
 
 from __future__ import annotations
@@ -50,9 +84,11 @@ DEFAULT_DAMPING_THRESHOLD = 0.1
 @dataclass(frozen=True)
 class SingularityPolicy:
     """How every mapping inverts a Jacobian near singular configurations
-    (see the module doc).  ``rcond`` ≥ 0 relative to σ_max(J); ``damping`` λ
-    ≥ 0 and ``damping_threshold`` ε ≥ 0 in units of the singular values
-    (ε = 0: constant damping λ)."""
+    (see the module doc).  ``rcond`` ≥ 0, dimensionless, relative to σ_max of
+    the whole Jacobian (J; J M^{-1/2} for Λ); ``damping`` λ ≥ 0 and
+    ``damping_threshold`` ε ≥ 0 in units of the singular values of the
+    matrix inverted (m/rad for translational rows; mixed [ω; v] rows count
+    1 rad as 1 m) (ε = 0: constant damping λ)."""
 
     rcond: float = DEFAULT_RCOND
     damping: float = DEFAULT_DAMPING
@@ -87,13 +123,26 @@ class SingularityPolicy:
             return 0.0, 0.0
         return lam2 * (1.0 - (sigma_min / eps) ** 2), -2.0 * lam2 * sigma_min / eps ** 2
 
+    def damping_at(self, A) -> float:
+        """λ this policy applies when inverting A (float or AutoDiffXd; its
+        values): √λ²(σ_min(A)), 0 where damping is not active (σ_min ≥ ε, or
+        no damping)."""
+        if self.damping == 0.0:
+            return 0.0
+        values = values_of(A)
+        if values.size == 0:
+            return 0.0
+        s = np.linalg.svd(np.atleast_2d(values), compute_uv=False)
+        return math.sqrt(self.damping_squared(float(s[-1]))[0])
+
 
 UNDAMPED = SingularityPolicy(damping=0.0, damping_threshold=0.0)
 DEFAULT_POLICY = SingularityPolicy()
 
 
 def as_policy(policy) -> SingularityPolicy:
-    """``policy`` itself, the default for None, or an rcond given as a number."""
+    """``policy`` itself; ``DEFAULT_POLICY`` for None (the one meaning of
+    None, see the module doc); a number: that rcond without damping."""
     if policy is None:
         return DEFAULT_POLICY
     if isinstance(policy, SingularityPolicy):
@@ -234,13 +283,15 @@ def _pseudoinverse_autodiff(A: np.ndarray, policy: SingularityPolicy, scale: flo
     return InitializeAutoDiff(result_value, dB.transpose(1, 0, 2).reshape(n * m, k))
 
 
-def pseudoinverse(A, policy=None, scale: float | None = None):
-    """A⁺ under ``policy`` (a ``SingularityPolicy``; None: the Moore–Penrose
-    pseudoinverse with the default rank threshold, ``UNDAMPED``; a number: that
-    rcond without damping), the threshold relative to ``scale`` (σ_max(J);
-    default σ_max(A)).  Float or AutoDiffXd."""
+def pseudoinverse(A, policy=UNDAMPED, scale: float | None = None):
+    """A⁺ under ``policy`` (a ``SingularityPolicy``; by default ``UNDAMPED``,
+    the Moore–Penrose pseudoinverse with the default rank threshold; None:
+    ``DEFAULT_POLICY``, as everywhere; a number: that rcond without damping),
+    the threshold relative to ``scale`` (σ_max of the whole Jacobian in the
+    inverse's metric, see the module doc; default σ_max(A)).  Float or
+    AutoDiffXd."""
     if type(policy) is not SingularityPolicy:
-        policy = UNDAMPED if policy is None else as_policy(policy)
+        policy = as_policy(policy)
     A = np.asarray(A)
     if A.ndim != 2:
         raise ValueError(f"pseudoinverse needs a matrix, got shape {A.shape}")

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid_drake.blocks.pseudoinverse import inverse, pseudoinverse, values_of
+from hybrid_drake.blocks.pseudoinverse import UNDAMPED, inverse, pseudoinverse, values_of
 
 SYMMETRY_TOLERANCE = 1e-9
 
@@ -83,12 +83,12 @@ def metric_factor(W) -> tuple[np.ndarray, np.ndarray]:
     return R, inverse(R)
 
 
-def weighted_pseudoinverse(A, W_task=None, W_joint=None, policy=None, scale: float | None = None):
+def weighted_pseudoinverse(A, W_task=None, W_joint=None, policy=UNDAMPED, scale: float | None = None):
     """A⁺_W = R_q⁻¹ (R_x A R_q⁻¹)⁺ R_x (see the module doc) for the task metric
     ``W_task`` = W_x (m x m) and the joint metric ``W_joint`` = W_q (n x n),
     symmetric positive definite; None is the identity (both None: the
-    Euclidean A⁺).  ``policy`` and ``scale`` as in ``pseudoinverse``, acting
-    on the weighted matrix.  Float or AutoDiffXd (A and the metrics may be
+    Euclidean A⁺).  ``policy`` and ``scale`` as in ``pseudoinverse`` (default
+    ``UNDAMPED``; None: ``DEFAULT_POLICY``), acting on the weighted matrix.  Float or AutoDiffXd (A and the metrics may be
     either)."""
     A = np.asarray(A)
     if A.ndim != 2:
@@ -108,7 +108,7 @@ def weighted_pseudoinverse(A, W_task=None, W_joint=None, policy=None, scale: flo
     return X
 
 
-def dynamically_consistent_inverse(J, M, policy=None, scale: float | None = None):
+def dynamically_consistent_inverse(J, M, policy=UNDAMPED, scale: float | None = None):
     """J̄ = M⁻¹Jᵀ(J M⁻¹ Jᵀ)⁻¹ (Khatib 1987, Eq. 52): the M-weighted
     pseudoinverse L⁻ᵀ (J L⁻ᵀ)⁺, M = L Lᵀ.  At a rank-deficient J (or with
     damping) the policy acts on the singular values of J L⁻ᵀ, which are those
