@@ -920,7 +920,8 @@ def _add_stability_map(subparsers):
                     "boundary is drawn.  Free space (x_d = the tip, at rest) by default; with --task in contact: "
                     "at each grid point the task's wall is moved to touch the tool there (same normal), the loop "
                     "pressing f_d is brought to equilibrium and linearized (cells without an equilibrium are "
-                    "NaN, grey in the plot).")
+                    "NaN, grey in the plot; a cell whose analysis fails with any other error is green, counted "
+                    "apart, its message in the JSON, and the command exits 1).")
     p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
     p.add_argument("--scheme", default="all",
                    help=_SCHEME_HELP + " (several: one heat map each, --json a list)")
@@ -1033,10 +1034,14 @@ def run_stability_map(args) -> int:
                                progress=progress, workers=workers, **contact)
         maps.append(result)
         worst = float(np.nanmax(result.values)) if np.isfinite(result.values).any() else float("nan")
-        missing = f"; no equilibrium at {result.missing}" if contact else ""
+        missing = f"; no equilibrium at {result.no_equilibrium}" if contact else ""
+        failed = f"; error at {result.errors}" if result.errors else ""
         print(f"{scheme}: {args.grid}x{args.grid} configurations of {names[joints[0]]}, {names[joints[1]]}"
-              f"{missing}; stable at {format_percent(result.stable_fraction)}; largest "
+              f"{missing}{failed}; stable at {format_percent(result.stable_fraction)}; largest "
               f"{'|z|' if time_step > 0 else 'Re λ'} {worst:+.4g}")
+        _print_notes(result.damping_note())
+        if result.errors:
+            print(f"hybrid-drake: warning: {scheme}: {result.error_note()}", file=sys.stderr)
     if json_paths:
         data = [m.to_json() for m in maps]
         wrote(write_json(json_paths[0], data[0] if len(data) == 1 else data))
@@ -1046,7 +1051,7 @@ def run_stability_map(args) -> int:
         where = (f"in contact ({args.task}, f_d = {maps[0].force:g} N, {maps[0].contact})" if contact
                  else "free-space")
         wrote(plot_stability_maps(maps, plot_paths[0], f"{args.robot}: {where} stability map"))
-    return 0
+    return 1 if any(m.errors for m in maps) else 0
 
 
 _MAP_CONTACT_OPTIONS = ("force", "stiffness", "friction", "contact")

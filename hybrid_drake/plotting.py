@@ -21,6 +21,7 @@ from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 MISSING_COLOUR = "0.3"          # heat-map cells without a value (no equilibrium in contact)
+ERROR_COLOUR = "#00a651"        # heat-map cells whose analysis failed with an error (not "no equilibrium")
 
 SCHEME_STYLES = {
     "craig-raibert": {"color": "tab:red", "ls": "-", "lw": 1.3, "zorder": 3},
@@ -345,10 +346,11 @@ CASE2_ONSET_DEG = 79.68      # θ2 where J⁻¹SJ turns unstable at θ1 = 0 (Cas
 def plot_stability_maps(maps, path, title: str) -> Path:
     """One heat map per scheme of the largest Re λ (or |z|) over the grid,
     diverging about the stability boundary (0, or 1 for |z|), whose contour
-    is drawn in black; cells without a value (in contact: no equilibrium)
-    are dark grey, in the legend and counted in the title; on the two-link
-    free-space map Case 2's onset (θ1 = 0, θ2 = 79.68°) is marked."""
-    from matplotlib.colors import TwoSlopeNorm
+    is drawn in black; cells without an equilibrium (in contact) are dark
+    grey, cells whose analysis failed with an error green, each in the
+    legend and counted in the title; on the two-link free-space map Case 2's
+    onset (θ1 = 0, θ2 = 79.68°) is marked."""
+    from matplotlib.colors import ListedColormap, TwoSlopeNorm
     from matplotlib.patches import Patch
 
     columns = min(len(maps), 2)
@@ -364,6 +366,10 @@ def plot_stability_maps(maps, path, title: str) -> Path:
         norm = TwoSlopeNorm(vcenter=m.threshold, vmin=m.threshold - spread, vmax=m.threshold + spread)
         cmap = plt.get_cmap("coolwarm").with_extremes(bad=MISSING_COLOUR)
         mesh = ax.pcolormesh(a, b, values, cmap=cmap, norm=norm, shading="nearest")
+        failed = np.asarray(m.status == "error", dtype=bool).T
+        if failed.any():
+            ax.pcolormesh(a, b, np.ma.masked_where(~failed, np.ones(failed.shape)),
+                          cmap=ListedColormap([ERROR_COLOUR]), vmin=0.0, vmax=2.0, shading="nearest")
         if np.isfinite(m.values).any() and np.nanmin(m.values) < m.threshold < np.nanmax(m.values):
             ax.contour(a, b, m.values.T, levels=[m.threshold], colors="k", linewidths=1.2)
             ax.plot([], [], color="k", label="stability boundary")
@@ -380,10 +386,20 @@ def plot_stability_maps(maps, path, title: str) -> Path:
         heading = f"{m.scheme} ({loop}): stable at {100 * m.stable_fraction:.0f} %"
         handles, labels = ax.get_legend_handles_labels()
         if m.missing:
-            missing = "no equilibrium" if m.task is not None else "no value"
-            heading += f" of {m.values.size - m.missing}; {missing} at {m.missing} (grey)"
+            heading += f" of {m.values.size - m.missing}"
+        if m.no_equilibrium:
+            heading += f"; no equilibrium at {m.no_equilibrium} (grey)"
             handles.append(Patch(color=MISSING_COLOUR))
-            labels.append(f"{missing} (NaN)")
+            labels.append(f"no equilibrium ({m.no_equilibrium})")
+        rootless = m.missing - m.no_equilibrium - m.errors
+        if rootless:
+            heading += f"; no value at {rootless} (grey)"
+            handles.append(Patch(color=MISSING_COLOUR))
+            labels.append(f"no roots but structural ({rootless})")
+        if m.errors:
+            heading += f"; error at {m.errors} (green)"
+            handles.append(Patch(color=ERROR_COLOUR))
+            labels.append(f"error, see the JSON ({m.errors})")
         ax.set_title(heading, fontsize=9)
         if handles:
             ax.legend(handles, labels, fontsize=7, loc="lower right")

@@ -172,3 +172,58 @@ def test_cells_without_an_equilibrium_are_grey_in_the_heat_map(tmp_path):
     pixels = matplotlib.image.imread(path)[..., :3]
     grey = float(MISSING_COLOUR)
     assert np.count_nonzero(np.all(np.abs(pixels - grey) < 0.01, axis=-1)) > 2000      # a whole cell's worth
+
+
+# No equilibrium is not an error; where damping acted (issue 12 §6).
+
+def test_free_space_map_records_the_damping_per_cell():
+    """λ per cell from the policy's rule at σ_min(J) (Eq. 58, numpy's SVD):
+    active at θ2 = ±20° (σ_min 0.071 < ε = 0.1), not at 60°."""
+    theta1, theta2 = np.radians([0.0, 45.0]), np.radians([-20.0, 20.0, 60.0])
+    m = stability_map("zhang-paul", (0, 1), theta1, theta2, np.zeros(2))
+    sigma = np.array([[np.linalg.svd(ah.jacobian(a, b), compute_uv=False)[-1] for b in theta2] for a in theta1])
+    expected = 0.05 * np.sqrt(np.clip(1.0 - (sigma / 0.1) ** 2, 0.0, None))
+    np.testing.assert_allclose(m.damping, expected, rtol=1e-12)
+    data = m.to_json()
+    assert data["damping_active"] == [[True, True, False]] * 2 and data["damping_lambda_units"] == "m/rad"
+    assert data["damping_note"].startswith("damping acted at 4 of 6 configurations (λ up to 0.0354 m/rad)")
+    assert data["errors"] == 0 and data["cell_status"] == [["ok"] * 3] * 2
+
+
+def test_an_error_in_a_cell_is_counted_apart_from_no_equilibrium(tmp_path, capsys, monkeypatch):
+    """The stretched column θ2 = 0 has no equilibrium (the pressed tip out of
+    reach); a bug raised at one other cell must not be painted as one: it is
+    counted as an error with its message, green in the plot, and the command
+    warns in one line and exits 1 after writing its files."""
+    import matplotlib.image
+
+    from hybrid_drake.analysis.stability import ContactLinearizer
+    from hybrid_drake.plotting import ERROR_COLOUR, plot_stability_maps
+
+    touch_at = ContactLinearizer.touch_at
+
+    def broken(self, q):
+        if q[0] > 1.0 and q[1] > 1.0:                          # the cell (90°, 90°)
+            raise ValueError("a bug, not an absent equilibrium")
+        return touch_at(self, q)
+
+    monkeypatch.setattr(ContactLinearizer, "touch_at", broken)
+    maps._LINEARIZERS.clear()
+    out, plot = tmp_path / "map.json", tmp_path / "map.png"
+    assert main(["stability-map", "--task", "wall-slide", "--scheme", "stable", "--grid", "3", "--range=-90:90",
+                 "--workers", "1", "--json", str(out), "--plot", str(plot)]) == 1
+    captured = capsys.readouterr()
+    assert "no equilibrium at 3; error at 1; stable at" in captured.out
+    assert captured.err == ("hybrid-drake: warning: stable: error at 1 of 9 cells, not an equilibrium's absence "
+                            "(first at joint1 = 90°, joint2 = 90°: ValueError: a bug, not an absent equilibrium)\n")
+    data = json.loads(out.read_text())
+    assert data["no_equilibrium"] == 3 and data["errors"] == 1
+    assert data["cell_status"][2] == ["ok", "no_equilibrium", "error"]
+    assert [row[1] for row in data["cell_status"]] == ["no_equilibrium"] * 3
+    assert data["error_messages"] == [{"message": "ValueError: a bug, not an absent equilibrium",
+                                       "cells_deg": [[90.0, 90.0]]}]
+    assert data["values"][2][2] is None and data["damping_lambda"][2][2] is None
+    pixels = matplotlib.image.imread(plot)[..., :3]
+    green = np.array([int(ERROR_COLOUR[i:i + 2], 16) / 255 for i in (1, 3, 5)])
+    assert np.count_nonzero(np.all(np.abs(pixels - green) < 0.01, axis=-1)) > 2000       # a whole cell's worth
+    maps._LINEARIZERS.clear()

@@ -15,7 +15,13 @@ brought to equilibrium by Newton's method and linearized as
 ``contact_stability`` does at a path point.  The wall's placement is a
 parameter of the converted diagram's context, so one build and one
 AutoDiffXd conversion per worker serve the whole map.  Where no equilibrium
-is found (out of reach, singular) the cell is NaN.
+is found (``NoEquilibriumError``: Newton's method fails, or the pressed tip
+is out of reach) the cell is NaN and counted as ``no_equilibrium``; any
+other error in a cell (a bug, a numerical failure) is not painted as one:
+the cell is NaN, counted as ``errors`` with its message, drawn in its own
+colour, and the command says so.  Each cell also records the λ with which
+the controller's singularity policy damped its inverse there
+(``damping_lambda``, 0: the paper's undamped law).
 """
 
 from __future__ import annotations
@@ -28,10 +34,14 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
-from hybrid_drake.diagrams import BuildClosedLoop, HybridGains
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, NoEquilibriumError, damping_summary
+from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, damping_units
+from hybrid_drake.models import get_robot
 
 MAX_GRID = 301
+
+# A cell's status.
+OK, NO_EQUILIBRIUM, ERROR = "ok", "no_equilibrium", "error"
 
 
 @dataclass
@@ -51,6 +61,18 @@ class StabilityMap:
     task: str | None = None                 # in contact with this task's wall; None: free space
     force: float | None = None              # f_d (N), in contact
     contact: str | None = None              # the contact model's name, in contact
+    damping: np.ndarray | None = None       # λ per cell (0: undamped; NaN: no analysis)
+    status: np.ndarray | None = None        # OK, NO_EQUILIBRIUM or ERROR per cell
+    error_messages: dict = field(default_factory=dict)     # (i, j) -> message, for ERROR cells
+    damping_units: str | None = None
+
+    def __post_init__(self):
+        shape = self.values.shape
+        if self.damping is None:
+            self.damping = np.where(np.isfinite(self.values), 0.0, np.nan)
+        if self.status is None:
+            absent = NO_EQUILIBRIUM if self.task is not None else OK     # (free space: NaN, no roots)
+            self.status = np.where(np.isfinite(self.values), OK, absent).astype(object).reshape(shape)
 
     @property
     def metric(self) -> str:
@@ -69,19 +91,68 @@ class StabilityMap:
 
     @property
     def missing(self) -> int:
-        """Cells without a value: in contact, where no equilibrium was found."""
+        """Cells without a value (no equilibrium, or an error)."""
         return int(np.count_nonzero(~np.isfinite(self.values)))
 
+    @property
+    def no_equilibrium(self) -> int:
+        """Cells where no equilibrium was found (in contact)."""
+        return int(np.count_nonzero(self.status == NO_EQUILIBRIUM))
+
+    @property
+    def errors(self) -> int:
+        """Cells whose analysis failed with an error other than no equilibrium."""
+        return int(np.count_nonzero(self.status == ERROR))
+
+    @property
+    def damping_active(self) -> np.ndarray:
+        return np.nan_to_num(self.damping, nan=0.0) > 0.0
+
+    def damping_note(self) -> str | None:
+        """``damping_summary``'s line over the cells with an analysis."""
+        analysed = self.status == OK
+        return damping_summary([_Damped(float(v)) for v in self.damping[analysed]], self.damping_units)
+
+    def error_note(self) -> str | None:
+        """One line on the cells that failed with an error, or None."""
+        if not self.errors:
+            return None
+        (i, j), message = next(iter(sorted(self.error_messages.items())))
+        return (f"error at {self.errors} of {self.values.size} cells, not an equilibrium's absence (first at "
+                f"{self.joint_names[0]} = {np.degrees(self.grid_a[i]):.4g}°, {self.joint_names[1]} = "
+                f"{np.degrees(self.grid_b[j]):.4g}°: {message})")
+
     def to_json(self) -> dict:
+        def grid(values, convert):
+            return [[convert(v) for v in row] for row in values]
+
+        messages: dict = {}
+        for (i, j), message in sorted(self.error_messages.items()):
+            messages.setdefault(message, []).append([float(np.degrees(self.grid_a[i])),
+                                                     float(np.degrees(self.grid_b[j]))])
         return {
             "robot": self.robot, "scheme": self.scheme, "joints": list(self.joint_names),
             "joint_a_deg": np.degrees(self.grid_a).tolist(), "joint_b_deg": np.degrees(self.grid_b).tolist(),
             "at_deg": np.degrees(self.at).tolist(), "time_step": self.time_step, "metric": self.metric,
-            "values": [[None if not np.isfinite(v) else float(v) for v in row] for row in self.values],
+            "values": grid(self.values, lambda v: None if not np.isfinite(v) else float(v)),
             "stable_fraction": self.stable_fraction,
-            **({"task": self.task, "force": self.force, "contact": self.contact, "no_equilibrium": self.missing}
-               if self.task is not None else {}),
+            "cell_status": grid(self.status, str),
+            "damping_active": grid(self.damping_active, bool),
+            "damping_lambda": grid(self.damping, lambda v: None if not np.isfinite(v) else float(v)),
+            "damping_lambda_units": self.damping_units,
+            "damping_note": self.damping_note(),
+            "errors": self.errors,
+            "error_messages": [{"message": message, "cells_deg": cells} for message, cells in messages.items()],
+            **({"task": self.task, "force": self.force, "contact": self.contact,
+                "no_equilibrium": self.no_equilibrium} if self.task is not None else {}),
         }
+
+
+@dataclass
+class _Damped:
+    """A cell's damping, as ``damping_summary`` reads an analysis."""
+
+    damping_lambda: float
 
 
 @dataclass(frozen=True)
@@ -103,9 +174,13 @@ class MapSpec:
         return ClosedLoopLinearizer(BuildClosedLoop(self.scheme, np.array(self.selection), gains, robot=self.robot,
                                                     time_step=self.time_step, policy=self.policy))
 
+    def analysis(self, linearizer: ClosedLoopLinearizer, q):
+        """The eigenanalysis at joint angles q."""
+        return linearizer.eigenanalysis(q)
+
     def value(self, linearizer: ClosedLoopLinearizer, q) -> float:
         """The map's value at joint angles q."""
-        return _metric(linearizer.eigenanalysis(q), self.time_step)
+        return _metric(self.analysis(linearizer, q), self.time_step)
 
 
 @dataclass(frozen=True)
@@ -138,15 +213,19 @@ class ContactMapSpec:
         return ContactLinearizer(self.make_task(), self.scheme, HybridGains(*self.gains), self.time_step,
                                  self.policy, movable=True)
 
+    def analysis(self, linearizer, q):
+        """The eigenanalysis with the wall touching the tool at q; raises
+        ``NoEquilibriumError`` where no equilibrium is found there."""
+        linearizer.touch_at(q)
+        return linearizer.analyse(0.0, linearizer.task.q0)[1]
+
     def value(self, linearizer, q) -> float:
         """The map's value with the wall touching the tool at q; NaN where no
         equilibrium is found there."""
         try:
-            linearizer.touch_at(q)
-            _, analysis = linearizer.analyse(0.0, linearizer.task.q0)
-        except (ValueError, np.linalg.LinAlgError):
+            return _metric(self.analysis(linearizer, q), self.time_step)
+        except NoEquilibriumError:
             return float("nan")
-        return _metric(analysis, self.time_step)
 
 
 def _metric(analysis, time_step: float) -> float:
@@ -173,17 +252,45 @@ def _linearizer(spec: MapSpec) -> ClosedLoopLinearizer:
     return _LINEARIZERS[spec]
 
 
-def map_row(spec: MapSpec, joints, at, qa: float, grid_b) -> np.ndarray:
-    """One row of the map: joint a at ``qa``, joint b over ``grid_b``."""
+@dataclass
+class MapRow:
+    """One row of a map: values, λ, status per cell, and the error messages
+    by column."""
+
+    values: np.ndarray
+    damping: np.ndarray
+    status: list
+    errors: dict
+
+
+def map_row(spec: MapSpec, joints, at, qa: float, grid_b) -> MapRow:
+    """One row of the map: joint a at ``qa``, joint b over ``grid_b``.  A cell
+    without an equilibrium (``NoEquilibriumError``) and a cell whose
+    analysis raised any other error are told apart (see the module doc)."""
     linearizer = _linearizer(spec)
     a, b = joints
     q = np.asarray(at, dtype=float).copy()
     q[a] = qa
-    row = np.empty(len(grid_b))
+    row = MapRow(np.full(len(grid_b), np.nan), np.full(len(grid_b), np.nan), [OK] * len(grid_b), {})
     for j, qb in enumerate(grid_b):
         q[b] = qb
-        row[j] = spec.value(linearizer, q)
+        try:
+            analysis = spec.analysis(linearizer, q)
+        except NoEquilibriumError:
+            row.status[j] = NO_EQUILIBRIUM
+            continue
+        except Exception as error:          # noqa: BLE001 — counted and reported, never painted as no equilibrium
+            row.status[j] = ERROR
+            row.errors[j] = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
+            continue
+        row.values[j] = _metric(analysis, spec.time_step)
+        row.damping[j] = analysis.damping_lambda
     return row
+
+
+def _damping_units(spec) -> str:
+    """The units of the map's λ: those of its controller's damped inverse."""
+    return damping_units(spec.scheme, get_robot(spec.robot).task_axes)
 
 
 def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, robot: str = "two-link",
@@ -218,7 +325,7 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
     a, b = (int(j) for j in joints)
     grid_a, grid_b = np.asarray(grid_a, dtype=float), np.asarray(grid_b, dtype=float)
     result = StabilityMap(robot, scheme, (a, b), names, grid_a, grid_b, np.asarray(at, dtype=float), time_step,
-                          np.full((grid_a.size, grid_b.size), np.nan))
+                          np.full((grid_a.size, grid_b.size), np.nan), damping_units=_damping_units(spec))
     if task is not None:
         result.task, result.force, result.contact = spec.task, spec.force, spec.contact
     total, done = grid_a.size * grid_b.size, 0
@@ -227,14 +334,14 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
     try:
         if pool is None:
             for i, qa in enumerate(grid_a):
-                result.values[i] = map_row(spec, (a, b), result.at, qa, grid_b)
+                _store_row(result, i, map_row(spec, (a, b), result.at, qa, grid_b))
                 done += grid_b.size
                 if progress is not None:
                     progress(done, total)
         else:
             futures = {pool.submit(map_row, spec, (a, b), result.at, qa, grid_b): i for i, qa in enumerate(grid_a)}
             for future in as_completed(futures):
-                result.values[futures[future]] = future.result()
+                _store_row(result, futures[future], future.result())
                 done += grid_b.size
                 if progress is not None:
                     progress(done, total)
@@ -242,6 +349,11 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
         if own:
             pool.shutdown()
     return result
+
+
+def _store_row(result: StabilityMap, i: int, row: MapRow) -> None:
+    result.values[i], result.damping[i], result.status[i] = row.values, row.damping, row.status
+    result.error_messages.update({(i, j): message for j, message in row.errors.items()})
 
 
 def _contact_spec(scheme, robot, selection, gains, time_step, policy, task, force, stiffness, friction,
