@@ -103,6 +103,8 @@ class SingularityPolicy:
             raise ValueError(f"rcond must be < 1, got {self.rcond}")
 
     def replace(self, **changes) -> "SingularityPolicy":
+        """This policy with the fields given changed; a field given as None
+        is not changed (an option not given), never a policy's None."""
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
 
     @property
