@@ -34,6 +34,7 @@ import numpy as np
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, BuildClosedLoop, HybridGains
 from hybrid_drake.progress import Progress
+from hybrid_drake.analysis.linearization import damping_summary, deflation_summary
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
 EXIT_BAD_INPUT = 2
@@ -391,11 +392,24 @@ def _add_policy_arguments(p) -> None:
     from hybrid_drake.blocks.pseudoinverse import DEFAULT_DAMPING, DEFAULT_DAMPING_THRESHOLD, DEFAULT_RCOND
 
     p.add_argument("--rcond", type=float, default=DEFAULT_RCOND,
-                   help="singularity policy: rank threshold of every pseudoinverse, relative to σ_max(J)")
+                   help="singularity policy: rank threshold of every pseudoinverse (dimensionless): singular "
+                        "values below rcond·σ_max(J) are dropped, J the whole task Jacobian whatever rows S "
+                        "selects (for the operational-space Λ: σ_max(J M^-1/2))")
     p.add_argument("--damping", type=float, default=DEFAULT_DAMPING, metavar="λ",
-                   help="singularity policy: damped least squares λ (m/rad); 0 for none")
+                   help="singularity policy: damped least squares λ on the singular values of the matrix "
+                        "inverted (J, or SJ's rows), m/rad (rotational rows count 1 rad as 1 m); 0 for none, "
+                        "the paper's undamped laws (the operational-space Λ has its own, in 1/√kg)")
     p.add_argument("--damping-threshold", type=float, default=DEFAULT_DAMPING_THRESHOLD, metavar="ε",
-                   help="singularity policy: damping grows only where σ_min < ε (m/rad); 0: constant damping λ")
+                   help="singularity policy: damping grows only where the smallest of those singular values is "
+                        "below ε, in the same units as λ (m/rad; rotational rows count 1 rad as 1 m); 0: "
+                        "constant damping λ")
+
+
+def _print_notes(*notes) -> None:
+    """The analyses' notes (damping acted, deflation skipped), one line each."""
+    for note in notes:
+        if note:
+            print(f"  {note}")
 
 
 def _worst(values: np.ndarray) -> int | None:
@@ -546,6 +560,7 @@ def run_root_locus(args) -> int:
             _, locus = joint_sweep(scheme, plan.robot, plan.joint, plan.values, plan.at, selection, kp, kv,
                                    progress, time_step, policy)
         print(_locus_summary(scheme, locus, plan.values, time_step, name))
+        _print_notes(damping_summary(locus.analyses, locus.damping_units), deflation_summary(locus.analyses))
         if json_paths:
             wrote(write_json(json_paths[i], locus.to_json(**theta, robot=plan.robot_label, joint=plan.joint_name,
                                                           joint_values_deg=plan.values,
@@ -1080,6 +1095,7 @@ def run_stability(args) -> int:
         results.append(result)
         print(_stability_summary(result, time_step))
         print(f"{scheme}: " + gains_summary(used[scheme], scheme, source))
+        _print_notes(damping_summary(result.analyses, result.damping_units), deflation_summary(result.analyses))
     if json_paths:
         data = [{**r.to_json(), "gains": gains_to_json(used[r.scheme])} for r in results]
         written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
@@ -1128,7 +1144,8 @@ def _add_stability_map(subparsers):
                     "boundary is drawn.  Free space (x_d = the tip, at rest) by default; with --task in contact: "
                     "at each grid point the task's wall is moved to touch the tool there (same normal), the loop "
                     "pressing f_d is brought to equilibrium and linearized (cells without an equilibrium are "
-                    "NaN, grey in the plot).")
+                    "NaN, grey in the plot; a cell whose analysis fails with any other error is green, counted "
+                    "apart, its message in the JSON, and the command exits 1).")
     p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
     _add_package_path_argument(p)
     p.add_argument("--scheme", default="all",
@@ -1239,10 +1256,14 @@ def run_stability_map(args) -> int:
                                progress=progress, workers=workers, **contact)
         maps.append(result)
         worst = float(np.nanmax(result.values)) if np.isfinite(result.values).any() else float("nan")
-        missing = f"; no equilibrium at {result.missing}" if contact else ""
+        missing = f"; no equilibrium at {result.no_equilibrium}" if contact else ""
+        failed = f"; error at {result.errors}" if result.errors else ""
         print(f"{scheme}: {args.grid}x{args.grid} configurations of {names[joints[0]]}, {names[joints[1]]}"
-              f"{missing}; stable at {format_percent(result.stable_fraction)}; largest "
+              f"{missing}{failed}; stable at {format_percent(result.stable_fraction)}; largest "
               f"{'|z|' if time_step > 0 else 'Re λ'} {worst:+.4g}")
+        _print_notes(result.damping_note())
+        if result.errors:
+            print(f"hybrid-drake: warning: {scheme}: {result.error_note()}", file=sys.stderr)
     if json_paths:
         data = [m.to_json() for m in maps]
         wrote(write_json(json_paths[0], data[0] if len(data) == 1 else data))
@@ -1253,7 +1274,7 @@ def run_stability_map(args) -> int:
                  f"{maps[0].contact})" if contact
                  else "free-space")
         wrote(plot_stability_maps(maps, plot_paths[0], f"{args.robot}: {where} stability map"))
-    return 0
+    return 1 if any(m.errors for m in maps) else 0
 
 
 def _map_contact_arguments(args) -> dict:

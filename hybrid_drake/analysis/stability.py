@@ -35,9 +35,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, Eigenanalysis, analyses_json, solve_equilibrium
+from hybrid_drake.analysis.linearization import (ClosedLoopLinearizer, Eigenanalysis, NoEquilibriumError, analyses_json,
+                                                 solve_equilibrium)
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant, check_constraint_frame
-from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics, task_jacobian
+from hybrid_drake.blocks.kinematics import UnreachableError, forward_kinematics, inverse_kinematics, task_jacobian
 from hybrid_drake.blocks.mappings import pseudoinverse
 from hybrid_drake.blocks.null_space import posture_matrices
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
@@ -142,6 +143,7 @@ class ContactStability:
     configurations: list = field(default_factory=list)   # joint angles (rad)
     states: list = field(default_factory=list)           # full equilibrium states
     analyses: list = field(default_factory=list)
+    damping_units: str | None = None       # of each analysis' damping_lambda
     resolution: ContactResolution | None = None
     time_step: float = 0.0
 
@@ -175,7 +177,7 @@ class ContactStability:
             "contact_resolution": None if self.resolution is None else self.resolution.to_json(),
             "path_position_m": self.path_positions.tolist(),
             "configurations": [np.asarray(q).tolist() for q in self.configurations],
-            **analyses_json(self.analyses),
+            **analyses_json(self.analyses, self.damping_units),
         }
 
 
@@ -253,11 +255,19 @@ class ContactLinearizer:
         return stacked_state(context, linearizer.discrete)[linearizer.kept]
 
     def analyse(self, s: float, q_start) -> tuple[np.ndarray, Eigenanalysis]:
-        inputs = self.references(s)
-        state, A = solve_equilibrium(self.linearizer, self.initial_guess(s, q_start), inputs, with_matrix=True)
+        """(equilibrium state, eigenanalysis) at arc length s, Newton's method
+        started from the pressed pose nearest ``q_start``.  Raises
+        ``NoEquilibriumError`` where there is none: Newton's method fails, or
+        the pressed tip (or x_d) is out of the arm's reach."""
+        try:
+            inputs = self.references(s)
+            guess = self.initial_guess(s, q_start)
+        except UnreachableError as error:
+            raise NoEquilibriumError(f"no equilibrium: the pressed tip is out of reach ({error})") from error
+        state, A = solve_equilibrium(self.linearizer, guess, inputs, with_matrix=True)
         q = state[self.linearizer.position_indices]
         _, J = self.linearizer.task_state(q)
-        return state, self.linearizer.analyse(A, J, in_contact=True)
+        return state, self.linearizer.analyse(A, J, in_contact=True, q=q)
 
 
 def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
@@ -275,7 +285,8 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
     slide = task.slide if slide is None else slide
     positions = np.linspace(0.0, slide, samples) if slide > 0 else np.zeros(1)
     samples = positions.size
-    result = ContactStability(task, scheme, positions, time_step=time_step)
+    result = ContactStability(task, scheme, positions, time_step=time_step,
+                              damping_units=analysis.loop.controller.damping_units)
     q = task.q0
     for i, s in enumerate(positions):
         state, eigen = analysis.analyse(s, q)
