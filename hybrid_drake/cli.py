@@ -867,7 +867,7 @@ def run_simulate(args) -> int:
     gains, gain_lines = {}, []
     for scheme in schemes:
         gains[scheme], source = resolve_gains(args, task, scheme, time_step)
-        gain_lines.append(f"{scheme}: " + gains_summary(gains[scheme], scheme, source))
+        gain_lines.append(gains_summary(gains[scheme], scheme, source))
         warning = start_check(task, scheme, gains[scheme], time_step, args.z_theta, policy)
         if warning:
             print(f"hybrid-drake: note: {scheme}: {warning}", file=sys.stderr)
@@ -987,6 +987,7 @@ def _add_tune(subparsers):
     p.add_argument("--end-effector", metavar="FRAME", default=None,
                    help="the frame the spherical tool is welded to (required with a robot file)")
     p.add_argument("--start", metavar="DEG,...", default=None, help="start configuration (deg), as simulate's")
+    _add_package_path_argument(p)
     p.add_argument("--task", default="table-circle", help=f"one of {', '.join(TASKS)}")
     p.add_argument("--scheme", default="stable", help=_SCHEME_HELP + " (several: one file with every scheme)")
     p.add_argument("--force", type=float, default=None, metavar="N", help="desired normal force f_d (N)")
@@ -1034,7 +1035,7 @@ def run_tune(args) -> int:
             failures.append(scheme)
             continue
         results[scheme] = result
-        print(f"{scheme}: " + gains_summary(result.gains, scheme, f"tuned in {result.seconds:.1f} s"))
+        print(gains_summary(result.gains, scheme, f"tuned in {result.seconds:.1f} s"))
         print(f"{scheme}: " + result.certificate.summary())
     if results:
         if len(schemes) == 1:
@@ -1085,7 +1086,7 @@ def run_stability(args) -> int:
     print(surface_header(task, time_step))
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 
-    results, written, used = [], [], {}
+    results, written, used, gain_lines = [], [], {}, []
     for scheme in schemes:
         used[scheme], source = resolve_gains(args, task, scheme, time_step)
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
@@ -1094,8 +1095,10 @@ def run_stability(args) -> int:
                                    policy=policy, z_theta=args.z_theta, constraint_frame=args.constraint_frame)
         results.append(result)
         print(_stability_summary(result, time_step))
-        print(f"{scheme}: " + gains_summary(used[scheme], scheme, source))
+        gain_lines.append(gains_summary(used[scheme], scheme, source))
         _print_notes(damping_summary(result.analyses, result.damping_units), deflation_summary(result.analyses))
+    for line in gain_lines:
+        print(line)
     if json_paths:
         data = [{**r.to_json(), "gains": gains_to_json(used[r.scheme])} for r in results]
         written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))

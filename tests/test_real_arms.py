@@ -81,7 +81,7 @@ def test_stability_of_an_arm_with_collision_geometry_ends_without_a_traceback(pa
     assert code == 0, out.err
     assert "Traceback" not in out.err
     assert f"hybrid-drake: note: {note}" in out.err.splitlines()
-    assert out.out.startswith("stable: 1 equilibrium in contact")
+    assert any(line.startswith("stable: 1 equilibrium in contact") for line in out.out.splitlines())
 
 
 def test_in_simulation_only_the_tool_touches_the_surface():

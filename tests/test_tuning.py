@@ -149,7 +149,7 @@ def test_cli_tune_then_simulate_with_the_file(tmp_path):
     sim = _cli("simulate", "--robot", "panda", "--task", "table-circle", "--duration", "0.3", "--gains", str(out),
                "--json", str(tmp_path / "r.json"))
     assert sim.returncode == 0, sim.stderr
-    assert f"gains (from {out})" in sim.stdout
+    assert f"gains of stable (from {out})" in sim.stdout
     data = json.loads((tmp_path / "r.json").read_text())
     assert data["gains"]["joint_metric"] == "stiffness" and len(data["gains"]["kp"]) == 7
     bad = _cli("simulate", "--robot", "panda", "--task", "table-circle", "--kp", "1,2,3", "--duration", "0.1")

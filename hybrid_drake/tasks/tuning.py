@@ -396,7 +396,7 @@ def gains_summary(gains: HybridGains, scheme: str, source: str) -> str:
         position = f"kp {fmt(gains.kp)} N·m/rad, kv {fmt(gains.kv)} N·m·s/rad"
         if gains.joint_metric is not None:
             position += f", joint metric {gains.joint_metric if isinstance(gains.joint_metric, str) else 'given'}"
-    return f"gains ({source}): {position}; {force}"
+    return f"gains of {scheme} ({source}): {position}; {force}"
 
 
 def write_gains_file(path, task: Task, scheme: str, result: TuneResult, time_step: float) -> dict:
