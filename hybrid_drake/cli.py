@@ -717,6 +717,18 @@ def _robot_options(args) -> dict:
     return {"end_effector": args.end_effector, "start_deg": start}
 
 
+def check_placement(task) -> None:
+    """Refuses a task whose path the arm cannot do (``check_task_path``,
+    one line) and notes, for a user's arm, where its task was placed."""
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks.placement import check_task_path, describe_placement
+
+    check = task.placement.check if task.placement is not None else check_task_path(task)
+    check.require()
+    if task.arm.name not in ROBOTS:
+        print(f"hybrid-drake: note: {describe_placement(task, check)}", file=sys.stderr)
+
+
 def run_simulate(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 
@@ -728,6 +740,7 @@ def run_simulate(args) -> int:
     html_paths = _outputs(args.html, "--html", schemes)
     task = make_task(args.task, args.robot, args.force, args.stiffness, duration, contact=args.contact,
                      **_robot_options(args))
+    check_placement(task)
     results, written = _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta,
                                          args.constraint_frame, args.z_tau)
     print(f"{args.task}, {args.robot}, f_d = {task.force:g} N, {task.duration:g} s, {task.scenario.contact.name} "
@@ -852,6 +865,7 @@ def run_stability(args) -> int:
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
     task = make_task(args.task, args.robot, args.force, args.stiffness, friction=args.friction, contact=args.contact,
                      **_robot_options(args))
+    check_placement(task)
     results, written = [], []
     for scheme in schemes:
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)

@@ -41,9 +41,10 @@ from hybrid_drake.analysis.monitor import KinematicStabilityMonitor
 from hybrid_drake.blocks.null_space import EffortRedistribution, effort_weights
 from hybrid_drake.blocks.kinematics import (AXIS_NAMES as TASK_AXIS_NAMES, forward_kinematics, inverse_kinematics,
                                             task_axis_indices, task_jacobian)
-from hybrid_drake.models import Robot, get_robot
+from hybrid_drake.models import ROBOTS, Robot, get_robot
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.blocks.selection import task_rotation
+from hybrid_drake.tasks.placement import Placement, arm_reach, place_task
 from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, ToolTip, Wall,
                                     modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
                                     sphere_penetration)
@@ -156,6 +157,8 @@ class Task:
     standoff: float = 0.0            # how far off the wall the task starts (m): approach's gap
     arm: Robot | None = None
     path_geometry: Callable | None = None    # s -> (offset, d offset/ds); None: the straight line s·tangent
+    checked_length: float | None = None      # how much of the path check_task_path covers (m); None: all of it
+    placement: Placement | None = None       # how make_task placed a user's arm's task (module placement)
 
     def __post_init__(self):
         self.arm = get_robot(self.robot) if self.arm is None else self.arm
@@ -280,7 +283,12 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     horizontal plane (the constraint frame's orientation).  The surface is
     placed from the arm's own reach: through the tool at the start
     configuration (``start_deg``, else START_DEGREES, else the robot's
-    start).  contact: the contact model by name (``parse_contact``).
+    start).  For a user's arm (a model file) given no ``start_deg``, the
+    task is placed where the arm can do it (``placement.place_task``: the
+    default start if its path passes the check, else a start found by
+    inverse kinematics; ``Task.placement`` says which), ValueError if no
+    placement passes.  A given start is kept; ``placement.check_task_path``
+    checks it.  contact: the contact model by name (``parse_contact``).
     """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
@@ -296,7 +304,46 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
                          f"robot {robot.name}'s are {', '.join(robot.task_axes)}")
     plant = MakeArmPlant(robot)
     contact = contact if isinstance(contact, ContactSettings) else parse_contact(contact)
-    q_start = _start(name, robot, start_deg, plant.num_positions())
+    q_given = _start(name, robot, start_deg, plant.num_positions())
+
+    def build(q_start):
+        return _placed_task(name, robot, plant, q_start, force, stiffness, duration, nominal, wall_angle_deg, slide,
+                            gap, friction, sensor, tool, contact, incline_deg, circle_diameter)
+
+    task = build(q_given)
+    if start_deg is None and robot.name not in ROBOTS and name != "stretch":
+        key = (robot, name, wall_angle_deg, slide, gap, incline_deg, circle_diameter)
+        if key not in _PLACEMENTS:
+            try:
+                placed, placement = place_task(task, build, plant)
+                _PLACEMENTS[key] = (_touching_start(placed), placement)
+            except ValueError as error:
+                _PLACEMENTS[key] = error
+        cached = _PLACEMENTS[key]
+        if isinstance(cached, ValueError):
+            raise ValueError(str(cached))
+        task = dataclasses.replace(build(cached[0]), placement=cached[1])
+    return task
+
+
+# A user's arm's placements (module placement), by robot, task and path: a
+# sweep's or a map's many make_task calls search once.
+_PLACEMENTS: dict = {}
+
+
+def _touching_start(task: Task) -> np.ndarray:
+    """The configuration at which the task's tool touches its surface: q0,
+    or for a task starting off the wall, the IK of its origin from q0."""
+    if task.standoff == 0:
+        return task.q0
+    return inverse_kinematics(MakeArmPlant(task.arm), [task.origin], task.q0, task.arm.end_effector,
+                              task.arm.task_axes)[0]
+
+
+def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nominal, wall_angle_deg, slide, gap,
+                 friction, sensor, tool, contact, incline_deg, circle_diameter) -> Task:
+    """The task ``name`` placed through the tool at q_start (make_task's
+    arguments)."""
     tip = forward_kinematics(plant, q_start, robot.end_effector, ("x", "y", "z"))
     origin = forward_kinematics(plant, q_start, robot.end_effector, robot.task_axes)
     a = math.radians(wall_angle_deg)
@@ -345,7 +392,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
 
     if name == "stretch":
         # Out to 5 mm beyond full reach along the wall, in 2.5 s after the press.
-        reach = float(np.sum(np.linalg.norm(np.diff(_link_points(plant, robot.end_effector), axis=0), axis=1)))
+        reach = arm_reach(plant, robot.end_effector)
         b = float(tip @ along)
         c = float(tip @ tip) - reach ** 2
         slide = -b + math.sqrt(b * b - c) + STRETCH_BEYOND_REACH
@@ -356,7 +403,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
 
         return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration, stretch_path,
                     pressing, steady_window=(0.8 * end, end), tracking_window=(0.1 * T, min(0.75 * T, end)),
-                    slide=slide, **common)
+                    slide=slide, checked_length=0.0, **common)
 
     # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
     q_off = inverse_kinematics(plant, [origin - gap * normal], q_start, robot.end_effector, robot.task_axes)[0]
@@ -377,24 +424,12 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
                 events=[(loss, "wall removed", lose_wall)] if loss < end else [], standoff=gap, **common)
 
 
+
+
 def _positive_length(value, what):
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{what} must be > 0 m, got {value}")
     return float(value)
-
-
-def _link_points(plant, frame: str) -> np.ndarray:
-    """Origins of the joints' child frames and of the end effector (world),
-    at the zero configuration: the arm's links laid out, whose lengths sum to
-    its full reach."""
-    context = plant.CreateDefaultContext()
-    points = []
-    for index in plant.GetJointIndices():
-        joint = plant.get_joint(index)
-        if joint.num_positions() == 1:
-            points.append(joint.frame_on_child().CalcPoseInWorld(context).translation())
-    points.append(plant.GetFrameByName(frame).CalcPoseInWorld(context).translation())
-    return np.array(points)
 
 
 @dataclass
