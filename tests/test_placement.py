@@ -19,7 +19,7 @@ from hybrid_drake.diagrams import MakeArmPlant
 from hybrid_drake.models import ROBOTS
 from hybrid_drake.tasks.contact_tasks import make_task
 from hybrid_drake.tasks.placement import (IK_RESIDUAL, MIN_CONDITIONING, MIN_LIMIT_MARGIN, PATH_POINTS,
-                                          check_task_path, conditioning, world_translation)
+                                          check_task_path, world_translation)
 
 IIWA = str(Path(__file__).parent / "data" / "iiwa14" / "iiwa14_no_collision.urdf")
 IIWA_TOOL = "iiwa_link_7"
@@ -60,6 +60,9 @@ def test_the_iiwa14_table_circle_is_placed_where_the_arm_presses_down_with_margi
     assert np.all(q - lower >= MIN_LIMIT_MARGIN * span) and np.all(upper - q >= MIN_LIMIT_MARGIN * span)
     assert check.min_limit_margin == pytest.approx(np.min(np.minimum(q - lower, upper - q) / span))
     assert check.min_conditioning >= MIN_CONDITIONING
+    # Of the starts the search checked and found passing, the best conditioned.
+    scores = task.placement.passing_conditioning
+    assert len(scores) >= 2 and check.min_conditioning == max(scores) > min(scores)
 
 
 def test_the_check_holds_the_orientation_and_follows_the_path_by_forward_kinematics(iiwa_circle):
@@ -97,7 +100,9 @@ def test_conditioning_matches_a_finite_difference_jacobian(iiwa_circle):
         W = (R1 - R0) @ R0.T / h                          # [ω]× to first order
         columns.append(np.concatenate([[W[2, 1], W[0, 2], W[1, 0]], (p1 - p0) / h]))
     J = np.array(columns).T
-    assert conditioning(J, range(6), check_reach(task)) == pytest.approx(check.conditioning[5], rel=1e-4)
+    J[3:] /= check_reach(task)                  # m/rad rows per reach: rad/rad like the rotational rows
+    sigma = np.linalg.svd(J, compute_uv=False)
+    assert sigma[-1] / sigma[0] == pytest.approx(check.conditioning[5], rel=1e-4)
     # A known singularity: the iiwa stretched upright (all joints at 0).
     upright = make_task("table-circle", IIWA, end_effector=IIWA_TOOL, start_deg=[0.0] * 7)
     assert check_task_path(upright).conditioning[0] < 1e-9

@@ -390,13 +390,15 @@ def initial_guesses(plant, default_start) -> list[np.ndarray]:
 class Placement:
     """How ``place_task`` placed a task: ``how`` ("the robot's start" or
     "inverse kinematics"), the check of its path, how many starts found by
-    inverse kinematics were checked, and why the default start was not
-    kept ("" if it was)."""
+    inverse kinematics were checked, why the default start was not kept
+    ("" if it was), and the worst-case conditioning along the path of each
+    checked start that passed (the chosen one has the largest)."""
 
     how: str
     check: PathCheck
     candidates: int = 0
     rejected: str = ""
+    passing_conditioning: list = field(default_factory=list)
 
 
 def place_task(nominal, build: Callable, plant) -> tuple[object, Placement]:
@@ -423,13 +425,15 @@ def place_task(nominal, build: Callable, plant) -> tuple[object, Placement]:
                          f"arm's reach ({reach:.3f} m)")
     centroid = np.mean([world_translation(t - targets[0], axes) for t in targets], axis=0)
     guesses = initial_guesses(plant, nominal.arm.start if nominal.arm.start is not None else nominal.q0)
-    best, best_check, tried = None, None, 0
+    best, best_check, tried, passing = None, None, 0, []
     for stage in candidate_points(plant, arm.end_effector, press, heights=any(a == 5 for a in axes)):
         for point in stage:
             for q in start_by_inverse_kinematics(plant, arm.end_effector, point - centroid, axes, press, guesses):
                 tried += 1
                 task = build(q)
                 check = check_task_path(task, plant)
+                if check.ok:
+                    passing.append(check.min_conditioning)
                 if best_check is None or _better(check, best_check):
                     best, best_check = task, check
         if best_check is not None and best_check.ok:        # a stage that holds a passing placement ends the search
@@ -438,7 +442,7 @@ def place_task(nominal, build: Callable, plant) -> tuple[object, Placement]:
         detail = best_check.reason if best_check is not None else "inverse kinematics found no start"
         raise ValueError(f"{why}; no placement of the task passes ({tried} starts tried by inverse kinematics; "
                          f"the best: {detail.split(': ', 1)[-1]})")
-    return best, Placement("inverse kinematics", best_check, tried, why.split(": ", 1)[-1])
+    return best, Placement("inverse kinematics", best_check, tried, why.split(": ", 1)[-1], passing)
 
 
 def _better(check: PathCheck, other: PathCheck) -> bool:
