@@ -273,6 +273,7 @@ def _first_failure(task, check, solutions, lower, upper, limited, names, units) 
     count = len(check.arc_length)
     for k in range(count):
         point = ("the start off the wall" if check.arc_length[k] < 0 else
+                 "the touch point" if task.standoff > 0 and task.slide == 0 else
                  "the start" if k == 0 or count == 1 else
                  f"point {k + 1} of {count} (s = {check.arc_length[k]:.3f} m along the path)")
         if not (check.residual[k] <= IK_RESIDUAL):
