@@ -240,3 +240,21 @@ def test_a_continuous_joint_arm_is_placed_without_joint_limits(tmp_path):
     assert R0[:, 2] @ np.array([0.0, 0.0, -1.0]) == pytest.approx(1.0, abs=1e-6)
     assert check.min_conditioning >= MIN_CONDITIONING
     assert not math.isnan(check.approach_angle) and check.approach_angle < 1e-3
+
+
+def test_a_default_start_whose_path_passes_is_kept_when_no_placement_presses_along_the_tool_axis(tmp_path,
+                                                                                                 monkeypatch):
+    import hybrid_drake.tasks.placement as placement
+
+    path = tmp_path / "continuous_arm.urdf"
+    path.write_text(continuous_arm())
+    monkeypatch.setattr(placement, "candidate_points", lambda *args, **kwargs: [[]])
+    task = make_task("wall-slide", str(path), end_effector="flange")
+    plant = MakeArmPlant(task.arm)
+    np.testing.assert_allclose(task.q0, task.arm.start)           # (45°, −45°, ...): kept
+    assert task.placement.how == "the robot's start"
+    R0, _ = pose(plant, task.q0, "flange")
+    angle = math.degrees(math.acos(R0[:, 2] @ np.array([1.0, 0.0, 0.0])))      # the wall is pressed along +x
+    assert task.placement.rejected == (f"at the start the tool's approach axis (+z) is {angle:.0f}° from the press "
+                                       "direction")
+    assert task.placement.check.ok

@@ -39,8 +39,11 @@ frame (the Panda's ``panda_tool``, the iiwa's ``iiwa_link_7``, a UR arm's
 task placed through the tool at the arm's default start is kept if it
 passes the check with the approach axis within ``APPROACH_TOLERANCE`` of n.
 Otherwise a start is found by Drake's ``InverseKinematics`` for each of a
-few candidate points in front of the base (``candidate_points``: at
-fractions of the reach L from the first joint, above and below it): the
+few candidate points around the base (``candidate_points``: at fractions
+of the reach L from the first joint, level with it, above and below; in
+front first, then to the sides and behind while nothing passes; a table
+not below the arm's mount; a path spanning more than 2 L is refused at
+once): the
 tool point at the candidate minus the path's centroid, the approach axis
 along n (arms with orientation rows), every joint at least
 ``START_LIMIT_MARGIN`` of its range inside its limits, and a quadratic cost
@@ -50,7 +53,9 @@ toward 0), from a few initial guesses (the default start, mid-range and
 places the task anew and is checked along its whole path; the one with
 the largest worst-case conditioning among those that pass is chosen.  If
 none passes, ValueError says why for the nominal placement and for the
-best candidate.  A user's ``--start`` is honoured: checked, never replaced.
+best candidate (a default start whose path passes with the tool pressing
+off its axis is kept then, and said so).  A user's ``--start`` is
+honoured: checked, never replaced.
 """
 
 from __future__ import annotations
@@ -406,7 +411,8 @@ def place_task(nominal, build: Callable, plant) -> tuple[object, Placement]:
     """(task, placement) for a user's arm with no given start (module doc):
     the nominal task (built at the arm's default start) if it passes the
     check with the approach axis along the press direction, else the best
-    placement found by inverse kinematics; ValueError if none passes.
+    placement found by inverse kinematics — or, if none passes, the nominal
+    task when only its approach axis is off; ValueError if nothing passes.
     ``build(q)`` is the task placed through the tool at q."""
     arm = nominal.arm
     axes = list(task_axis_indices(arm.task_axes))
@@ -439,6 +445,8 @@ def place_task(nominal, build: Callable, plant) -> tuple[object, Placement]:
                     best, best_check = task, check
         if best_check is not None and best_check.ok:        # a stage that holds a passing placement ends the search
             break
+    if (best_check is None or not best_check.ok) and first.ok:      # only the approach axis is off: keep it
+        return nominal, Placement("the robot's start", first, tried, why.split(": ", 1)[-1])
     if best_check is None or not best_check.ok:
         detail = best_check.reason if best_check is not None else "inverse kinematics found no start"
         raise ValueError(f"{why}; no placement of the task passes ({tried} starts tried by inverse kinematics; "
