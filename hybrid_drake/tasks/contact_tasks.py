@@ -14,7 +14,9 @@
   ``incline-circle``: the same on a surface tilted 30° about the world y axis.
 
 One task description serves every arm (``hybrid_drake.models.Robot``): a
-surface placed through the tool at the start configuration, a press
+surface placed through the tool at the start configuration (for a user's
+arm given no start, one ``placement.place_task`` finds where the arm can do
+the task; ``placement.check_task_path`` checks any task's path), a press
 direction and a path on the surface, expressed in the robot's task rows
 (x, y for the planar arms; [ω; v] for spatial ones).  The selection follows
 the surface: S = I − n nᵀ (n its normal in the task rows), so the normal is

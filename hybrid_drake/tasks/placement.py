@@ -477,7 +477,7 @@ def describe_placement(task, check: PathCheck) -> str:
     if abs(abs(normal[2]) - 1) < 1e-9:
         where = f"{'table' if normal[2] < 0 else 'ceiling'} at z = {surface.point[2]:.3f} m"
     else:
-        where = f"surface through {_vector(surface.point)} m, normal {_vector(-normal)}"
+        where = f"surface through {_vector(surface.point)} m, outward normal {_vector(-normal)}"
     _, targets = path_points(task)
     points = np.array([world_translation(t, axes) for t in targets[1 if task.standoff > 0 else 0:]])
     if task.name.endswith("circle"):
