@@ -852,6 +852,18 @@ def _robot_options(args) -> dict:
     return {"end_effector": args.end_effector, "start_deg": start, "package_paths": args.package_path}
 
 
+def check_placement(task) -> None:
+    """Refuses a task whose path the arm cannot do (``check_task_path``,
+    one line) and notes, for a user's arm, where its task was placed."""
+    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.tasks.placement import check_task_path, describe_placement
+
+    check = task.placement.check if task.placement is not None else check_task_path(task)
+    check.require()
+    if task.arm.name not in ROBOTS:
+        print(f"hybrid-drake: note: {describe_placement(task, check)}", file=sys.stderr)
+
+
 def run_simulate(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 
@@ -862,6 +874,7 @@ def run_simulate(args) -> int:
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
     html_paths = _outputs(args.html, "--html", schemes)
     task = make_task(args.task, args.robot, duration=duration, **surface_keywords(args), **_robot_options(args))
+    check_placement(task)
     from hybrid_drake.tasks.tuning import gains_summary, start_check
 
     gains, gain_lines = {}, []
@@ -1083,6 +1096,7 @@ def run_stability(args) -> int:
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
     task = make_task(args.task, args.robot, **surface, **_robot_options(args))
+    check_placement(task)
     print(surface_header(task, time_step))
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 
