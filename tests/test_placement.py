@@ -142,13 +142,15 @@ def test_a_path_out_of_reach_is_refused_in_one_line(iiwa_circle):
                       "rows per reach)"),
     ("0,30,0,-119,0,60,0", "at the start joint iiwa_joint_4 is at -119.0°, within 5 % of its range of its limit "
                            "-120.0°"),
-    ("0,30,0,-125,0,60,0", "at the start joint iiwa_joint_4 is at -125.0°, beyond its limit -120.0°"),
+    # Beyond a limit: refused by make_task's --start check before any placement.
+    ("0,30,0,-125,0,60,0", "--start: joint 'iiwa_joint_4' at -125° is outside its limits [-120°, 120°]"),
 ])
 def test_cli_refuses_a_start_it_cannot_run_from_in_one_line(start, message, capsys):
     assert main(["simulate", "--robot", IIWA, "--end-effector", IIWA_TOOL, "--task", "table-circle",
                  "--start", start]) == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
-    assert errors == [f"hybrid-drake: error: task table-circle for robot iiwa14_no_collision.urdf: {message}"]
+    prefix = "" if message.startswith("--start") else "task table-circle for robot iiwa14_no_collision.urdf: "
+    assert errors == [f"hybrid-drake: error: {prefix}{message}"]
 
 
 def test_a_given_start_is_honoured_not_replaced():
