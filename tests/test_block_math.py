@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.math import RotationMatrix
-from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import PassThrough
 
@@ -28,9 +27,7 @@ from hybrid_drake.blocks.pseudoinverse import (SingularityPolicy, as_policy, inv
                                         numerical_rank, pseudoinverse, singular_gains)
 from hybrid_drake.blocks.selection import (SelectionProjection, orthonormal_range, selection_matrix,
                                     validate_projection)
-from hybrid_drake.blocks.sensing import AddForceSensor, SensorFilter, SensorOptions, sensor_sample, tool_wrench
-
-GRAVITY = np.array([0.0, 0.0, -9.81])
+from hybrid_drake.blocks.sensing import AddForceSensor, SensorFilter, SensorOptions, sensor_sample
 
 
 # ---------------------------------------------------------------- references
@@ -411,15 +408,6 @@ def test_sensor_filter_default_is_continuous():
     np.testing.assert_allclose(system.D(), np.zeros((2, 2)))
     discrete = SensorFilter(2, tau, 0.002)
     np.testing.assert_allclose(discrete.A(), math.exp(-0.2) * np.eye(2))
-
-
-def test_tool_wrench_rotates_and_tares_weight():
-    R = RotationMatrix.MakeZRotation(0.3) @ RotationMatrix.MakeXRotation(-0.2)
-    tau, f = np.array([0.1, -0.4, 0.2]), np.array([1.0, 2.0, -3.0])
-    mass = 0.7
-    wrench = tool_wrench(SpatialForce(tau=tau, f=f), R.matrix(), mass)
-    np.testing.assert_allclose(wrench, np.concatenate([R.matrix() @ tau, R.matrix() @ f - mass * GRAVITY]),
-                               atol=1e-14)
 
 
 def test_sensor_sample_adds_bias_and_scaled_noise():

@@ -1,12 +1,25 @@
 """Force sensing: a wrist force/torque sensor from Drake's own ports.
 
-The tool is its own body, welded to the arm's end-effector frame; the weld's
-reaction wrench (``MultibodyPlant.get_reaction_forces_output_port``, C++ and
-scalar-convertible) is what a wrist F/T sensor measures.  The sensor block
-turns it into the wrench the tool exerts on the environment, at the tool
-point in world axes, [moment; force] (Drake's spatial order), with the tool's
-weight tared as an F/T sensor's is; its ``task_axes`` rows (moments for
-rotational rows, forces for translational ones) feed the
+The tool is its own body C, welded to the arm's end-effector frame; the
+weld's reaction wrench (``MultibodyPlant.get_reaction_forces_output_port``,
+C++ and scalar-convertible) is what a wrist F/T sensor measures.  Drake
+reports it as F_CJc_Jc: the spatial force the parent (the arm) applies to the
+*child* body C (the tool), at the weld's child frame Jc, in Jc's axes.  The
+sensor block turns it into the wrench the tool exerts on the environment, at
+Jc's origin (the tool point) in world axes, [moment; force] (Drake's spatial
+order), with the tool's weight tared as an F/T sensor's is.  At rest the
+tool's balance, F_joint + F_weight + F_env = 0, gives the wrench on the
+environment −F_env = F_joint + F_weight:
+
+    f_E = R_WJc f_CJc_Jc + m g,
+    τ_E = R_WJc τ_CJc_Jc + p_JcScm_W × m g,
+
+with g the plant's gravity (``plant.gravity_field().gravity_vector()``, zero
+if gravity is disabled for the tool's model instance) and p_JcScm the tool's
+centre of mass from Jc, so a tool whose mass is off the sensor point has its
+weight's moment tared too.  In motion the sensor also reads the tool's
+inertial force, m a_Scm (as a real F/T sensor does).  Its ``task_axes`` rows
+(moments for rotational rows, forces for translational ones) feed the
 controller.
 
 The sensor's bandwidth is a first-order filter of time constant τ_s, a
@@ -41,8 +54,6 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake.blocks._template import SCALAR_TYPES
 from hybrid_drake.blocks.kinematics import task_axis_indices
-
-GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
 @dataclass
@@ -93,13 +104,28 @@ def SensorFilter(size: int, time_constant: float, period: float = 0.0):
     return system
 
 
-def tool_wrench(F_CJc_Jc, R_WC, tool_mass: float) -> np.ndarray:
-    """[moment; force] that the tool exerts on the environment, at the tool
-    point (the weld's child frame origin), world axes, tool weight tared:
-    the weld's reaction on the tool, rotated to the world, plus m g."""
-    in_world = (R_WC @ F_CJc_Jc.get_coeffs().reshape(2, 3).T).T.reshape(-1)     # [R τ; R f]
-    in_world[3:] -= tool_mass * GRAVITY
+def tool_wrench(F_CJc_Jc, R_WJc, weight_W, p_JcScm_W) -> np.ndarray:
+    """[moment; force] (N·m, N) that the tool exerts on the environment, at
+    Jc's origin, world axes, the tool's weight tared (module doc):
+    [R_WJc τ + p_JcScm_W × W; R_WJc f + W].
+
+    F_CJc_Jc: Drake's weld reaction on the child (tool) body at Jc, in Jc;
+    R_WJc: Jc's orientation in the world; weight_W: the tool's weight m g
+    (N, world); p_JcScm_W: its centre of mass from Jc's origin (m, world)."""
+    in_world = (R_WJc @ F_CJc_Jc.get_coeffs().reshape(2, 3).T).T.reshape(-1)     # [R τ; R f]
+    weight_W = np.asarray(weight_W, dtype=float)
+    in_world[:3] += np.cross(p_JcScm_W, weight_W)
+    in_world[3:] += weight_W
     return in_world
+
+
+def tool_weight(plant, tool_body) -> np.ndarray:
+    """m g (N, world): the tool's weight in ``plant``'s gravity field, zero
+    where gravity is disabled for the tool's model instance."""
+    field = plant.gravity_field()
+    if not field.is_enabled(tool_body.model_instance()):
+        return np.zeros(3)
+    return tool_body.default_mass() * np.asarray(field.gravity_vector(), dtype=float).reshape(3)
 
 
 def sensor_sample(force, bias, noise_std: float, noise, held, dropped: bool):
@@ -137,11 +163,22 @@ def WristForceTorqueSensor_(T):
         input); ``sample`` (with faults only) what the filter gets.
         """
 
-        def _construct(self, weld_index: int, tool_body_index: int, tool_mass: float, task_axes=("x", "y"),
+        def _construct(self, weld_index: int, tool_body_index: int, weight_W=(0.0, 0.0, 0.0),
+                       p_CScm_C=(0.0, 0.0, 0.0), R_CJc=None, p_CJc_C=(0.0, 0.0, 0.0), task_axes=("x", "y"),
                        options: SensorOptions | None = None, converter=None):
+            """weld_index: the weld's ``JointIndex`` (its entry in the
+            reaction port); tool_body_index: the tool body C's
+            ``BodyIndex`` (its entry in ``body_poses``); weight_W: the
+            tool's weight m g (N, world, ``tool_weight``); p_CScm_C: its
+            centre of mass in C (m); R_CJc, p_CJc_C: the weld's child frame
+            Jc in C (None: Jc = C)."""
             LeafSystem_[T].__init__(self, converter)
             self.weld_index, self.tool_body_index = int(weld_index), int(tool_body_index)
-            self.tool_mass = float(tool_mass)
+            self.weight_W = np.asarray(weight_W, dtype=float).reshape(3).copy()
+            self.p_CScm_C = np.asarray(p_CScm_C, dtype=float).reshape(3).copy()
+            self.R_CJc = np.eye(3) if R_CJc is None else np.asarray(R_CJc, dtype=float).reshape(3, 3).copy()
+            self.p_CJc_C = np.asarray(p_CJc_C, dtype=float).reshape(3).copy()
+            self._p_JcScm_C = self.p_CScm_C - self.p_CJc_C
             self.task_axes = task_axis_indices(task_axes)
             self.options = options or SensorOptions()
             m = len(self.task_axes)
@@ -159,13 +196,13 @@ def WristForceTorqueSensor_(T):
                 self.DeclareVectorOutputPort("sample", m, self._calc_sample, {self.all_sources_ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.weld_index, other.tool_body_index, other.tool_mass, other.task_axes,
-                            other.options, converter=converter)
+            Impl._construct(self, other.weld_index, other.tool_body_index, other.weight_W, other.p_CScm_C,
+                            other.R_CJc, other.p_CJc_C, other.task_axes, other.options, converter=converter)
 
         def wrench(self, context):
             F = self._reaction.Eval(context)[self.weld_index]
             R_WC = self._poses.Eval(context)[self.tool_body_index].rotation().matrix()
-            return tool_wrench(F, R_WC, self.tool_mass)
+            return tool_wrench(F, R_WC @ self.R_CJc, self.weight_W, R_WC @ self._p_JcScm_C)
 
         def _calc_wrench(self, context, output):
             output.SetFromVector(self.wrench(context))
@@ -189,12 +226,20 @@ WristForceTorqueSensor = WristForceTorqueSensor_[None]
 
 def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, options: SensorOptions,
                    period: float):
-    """Adds the wrist F/T sensor, its filter and (if asked) its noise source
-    to ``builder``; returns (sensor, filter).  ``measured_force`` is the
+    """Adds the wrist F/T sensor on ``weld`` (whose child is ``tool_body``),
+    its filter and (if asked) its noise source to ``builder``; returns
+    (sensor, filter).  The tool's weight is read from ``plant`` (its gravity
+    field, the tool's mass and centre of mass), so ``plant`` is finalized or
+    at least holds its final gravity and tool inertia.  ``measured_force`` is the
     filter's output, ``contact_force`` the sensor's."""
     options.validate(period > 0)
-    sensor = builder.AddSystem(WristForceTorqueSensor(int(weld.index()), int(tool_body.index()),
-                                                      tool_body.default_mass(), task_axes, options))
+    if weld.child_body().index() != tool_body.index():
+        raise ValueError(f"the force sensor's weld {weld.name()!r} must have the tool {tool_body.name()!r} "
+                         f"as its child body")
+    X_CJc = weld.frame_on_child().GetFixedPoseInBodyFrame()
+    sensor = builder.AddSystem(WristForceTorqueSensor(
+        int(weld.index()), int(tool_body.index()), tool_weight(plant, tool_body),
+        tool_body.default_com(), X_CJc.rotation().matrix(), X_CJc.translation(), task_axes, options))
     sensor.set_name("force_sensor")
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
     builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))

@@ -37,9 +37,12 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.geometry import (AddCompliantHydroelasticPropertiesForHalfSpace, AddContactMaterial,
                               AddRigidHydroelasticProperties, Box, CollisionFilterDeclaration, GeometrySet,
                               HalfSpace, ProximityProperties, Sphere)
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import ContactModel, CoulombFriction, MultibodyPlant, DiscreteContactApproximation
+from pydrake.multibody.plant import (ContactModel, ContactResults, CoulombFriction, DiscreteContactApproximation,
+                                     MultibodyPlant)
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
+from pydrake.systems.framework import LeafSystem
 
 from hybrid_drake.models import resolve_url
 from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
@@ -258,6 +261,58 @@ def check_contact_time_step(contact: ContactSettings, time_step: float) -> None:
 
 # Chosen by the convergence study (benchmarks/contact_convergence.py, README).
 DEFAULT_CONTACT = "point-tamsi"
+
+def surface_contact_force(contact_results, tool_ids, surface_ids) -> np.ndarray:
+    """The net force (N, world) the tool exerts on the surfaces, from
+    Drake's ``ContactResults`` (the plant's ``contact_results`` output): the
+    sum, over every point pair and hydroelastic surface between a geometry
+    of ``tool_ids`` and one of ``surface_ids``, of the contact force on the
+    surface's side.  Point pairs report f_Bc_W on the body of geometry B;
+    hydroelastic surfaces F_Ac_W on the body of geometry M (Drake's
+    ``PointPairContactInfo``, ``HydroelasticContactInfo``)."""
+    tools, surfaces = set(tool_ids), set(surface_ids)
+    total = np.zeros(3)
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        pair = info.point_pair()
+        if pair.id_A in tools and pair.id_B in surfaces:
+            total += info.contact_force()                # on B, the surface
+        elif pair.id_B in tools and pair.id_A in surfaces:
+            total -= info.contact_force()                # on B, the tool
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        info = contact_results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        if surface.id_M() in surfaces and surface.id_N() in tools:
+            total += info.F_Ac_W().translational()       # on M's body, the surface
+        elif surface.id_M() in tools and surface.id_N() in surfaces:
+            total -= info.F_Ac_W().translational()       # on M's body, the tool
+    return total
+
+
+class SurfaceContactForce(LeafSystem):
+    """The true contact force, for the figures of merit: the force (N,
+    world) the tool exerts on the surfaces (``surface_contact_force``),
+    from the plant's contact results.  Outside the controller's loop (it
+    reads no sensor, and the controller never reads it); double only.
+
+    .. pydrake_system::
+
+        name: SurfaceContactForce
+        input_ports:
+        - contact_results
+        output_ports:
+        - surface_force
+    """
+
+    def __init__(self, tool_ids, surface_ids):
+        super().__init__()
+        self.tool_ids, self.surface_ids = tuple(tool_ids), tuple(surface_ids)
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareVectorOutputPort("surface_force", 3, self._calc)
+
+    def _calc(self, context, output):
+        output.SetFromVector(surface_contact_force(self._results.Eval(context), self.tool_ids, self.surface_ids))
+
 
 TOOL_MASS = 0.05        # kg: the spherical tool's own body, beyond the F/T sensor
 SURFACE_PATCH = 0.5     # m: the side of the square drawn for a surface (its half-space is unbounded)
