@@ -56,7 +56,8 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.primitives import Adder
 
-from hybrid_drake.blocks.control_laws import ForceControlLaw, PositionControlLaw, gain_matrix
+from hybrid_drake.blocks.control_laws import (APPROACH_SPEED, REAPPROACH_DISTANCE, ForceControlLaw, PositionControlLaw,
+                                              gain_matrix)
 from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction, PoseErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics, rotational_rows
 from hybrid_drake.blocks.mappings import JacobianMapping
@@ -94,8 +95,10 @@ class HybridGains:
     active damping (N·s/m) gains in the force-controlled task directions;
     scalars or one per direction.  force_integral_limit (N) clamps the
     discrete force integrator (anti-windup), and with
-    force_integral_contact_fraction > 0 it integrates only in contact and
-    stops pushing once contact has been lost for force_contact_loss_time (s).
+    force_integral_contact_fraction > 0 it integrates only in contact, and
+    once contact has been lost for force_contact_loss_time (s) it
+    re-approaches at force_approach_speed (m/s) along f_d for at most
+    force_reapproach_distance (m), then stops pushing (``ForceControlLaw``).
     inverse_dynamics: the position law's output is a joint acceleration
     (kp, kv in 1/s², 1/s) that Drake's ``InverseDynamics`` turns into
     τ = M(θ)(Kp θ_es + Kv θ̇_es) + C(θ, θ̇)θ̇ − τ_g(θ) (computed torque; it
@@ -115,6 +118,8 @@ class HybridGains:
     force_integral_limit: float = float("inf")
     force_integral_contact_fraction: float = 0.0
     force_contact_loss_time: float = 0.05
+    force_approach_speed: float = APPROACH_SPEED
+    force_reapproach_distance: float = REAPPROACH_DISTANCE
     inverse_dynamics: bool = False
     operational_space: OperationalSpaceOptions | None = None
 
@@ -266,7 +271,9 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     force_law = add("force_control_law", ForceControlLaw(S_perp, gains.force_kf, gains.force_ki, gains.force_kd,
                                                          time_step, gains.force_integral_limit,
                                                          gains.force_integral_contact_fraction,
-                                                         gains.force_contact_loss_time, moving))
+                                                         gains.force_contact_loss_time, moving,
+                                                         gains.force_approach_speed,
+                                                         gains.force_reapproach_distance))
     select_from(force_law, "constraint_rotation")
 
     def mapping_block(name, mapping, projection, num_stacked, signal_source, selection=None):

@@ -172,14 +172,16 @@ def test_discrete_force_law_integrates_each_period():
 
 
 def test_discrete_force_law_contact_modes_clamp_and_release():
-    """Pushes on approach, integrates (clamped) in contact, only damps once the
-    contact is lost."""
+    """Pushes on approach, integrates (clamped) in contact, re-approaches at
+    its speed once the contact is lost, and after its search distance only
+    damps."""
     from pydrake.systems.analysis import Simulator
-    from hybrid_drake.blocks.control_laws import APPROACH, CONTACT, LOST
+    from hybrid_drake.blocks.control_laws import APPROACH, CONTACT, LOST, REAPPROACH
 
     S_perp, n = _rank1_force_projection()
     law = ForceControlLaw(S_perp, kf=0.5, ki=10.0, kd=2.0, time_step=0.01, integral_limit=0.05,
-                          contact_fraction=0.1, contact_loss_time=0.05)
+                          contact_fraction=0.1, contact_loss_time=0.05, approach_speed=0.1,
+                          reapproach_distance=0.01)
     simulator = Simulator(law)
     context = simulator.get_mutable_context()
     port = law.GetInputPort("force_signal")
@@ -203,7 +205,10 @@ def test_discrete_force_law_contact_modes_clamp_and_release():
     assert mode == CONTACT and np.isclose(integral, -0.005)
     integral, mode, w = run(np.zeros(2), 1.23)           # the force is gone: a bounce so far
     assert mode == CONTACT and np.isclose(integral, -0.005)
-    integral, mode, w = run(np.zeros(2), 1.28)           # gone for longer than 0.05 s: lost
+    integral, mode, w = run(np.zeros(2), 1.28)           # gone for longer than 0.05 s: search again
+    assert mode == REAPPROACH and integral == 0.0
+    np.testing.assert_allclose(w, 2.0 * n * (0.1 + n @ xdot_e), rtol=1e-12)   # K_d (v_a + n·ẋ_e) along f_d
+    integral, mode, w = run(np.zeros(2), 1.38)           # searched 0.01 m at 0.1 m/s: give up
     assert mode == LOST and integral == 0.0
     np.testing.assert_allclose(w, 2.0 * n * (n @ xdot_e), rtol=1e-12)
 

@@ -21,7 +21,12 @@ with their directions.
 
 Discretization (one rule for every block with state: zero-order hold of its
 continuous form over the period h): the integrator ξ̇ = u becomes
-ξ_{k+1} = ξ_k + h u_k, exact for an input held over the period.
+ξ_{k+1} = ξ_k + h u_k, exact for an input held over the period, whatever the
+force measured.  Only the discrete law's optional contact modes (``contact_fraction`` > 0)
+depart from it, and only out of contact: before the first touch and after a
+loss they do not integrate; after a loss they re-approach at a bounded speed
+along f_d (a velocity servo, ``reapproach_command``), and after a bounded
+search distance they give up and only damp.
 """
 
 from __future__ import annotations
@@ -108,14 +113,19 @@ def PositionControlLaw(kp, kv, null_space_input: bool = False, name: str = "posi
     return block
 
 
-# Contact modes of the discrete force law (see ForceControlLaw).
-APPROACH, CONTACT, LOST = 0, 1, 2
+# Contact modes of the discrete force law (see ForceControlLaw): before the
+# first touch, in contact, gave up the search, searching again after a loss.
+APPROACH, CONTACT, LOST, REAPPROACH = 0, 1, 2, 3
+MODE_NAMES = {APPROACH: "approach", CONTACT: "contact", LOST: "lost", REAPPROACH: "re-approach"}
+APPROACH_SPEED = 0.05           # m/s: the re-approach's speed along the desired force
+REAPPROACH_DISTANCE = 0.05      # m: how far it searches (at that speed) before it gives up
 
 
 def force_law_matrices(E, kf, ki, kd) -> dict:
     """The force law as matrices on u = [f_d; f_e; ẋ_e] (3m) and ξ (r):
     w = W_u u + W_ξ ξ in contact, w = W_lost u after contact loss (only the
-    damping); [Eᵀf; Eᵀf_d] = C_contact u, ξ̇ = C_error u."""
+    damping); [Eᵀf; Eᵀf_d] = C_contact u, ξ̇ = C_error u, Eᵀẋ_e = C_velocity u;
+    E and K_d themselves (the re-approach's velocity servo)."""
     Et = E.T
     Z = np.zeros_like(Et)
     return {
@@ -124,6 +134,8 @@ def force_law_matrices(E, kf, ki, kd) -> dict:
         "W_lost": E @ np.hstack([Z, Z, kd[:, None] * Et]),
         "C_contact": np.vstack([np.hstack([Et, -Et, Z]), np.hstack([Et, Z, Z])]),
         "C_error": np.hstack([Z, Et, Z]),
+        "C_velocity": np.hstack([Z, Z, Et]),
+        "E": E, "kd": np.asarray(kd, dtype=float),
     }
 
 
@@ -135,31 +147,57 @@ def force_command(matrices: dict, u, integral, lost: bool = False):
     return matrices["W_u"] @ u + matrices["W_xi"] @ integral
 
 
+def reapproach_command(matrices: dict, u, speed: float):
+    """The re-approach after a contact loss: a velocity servo along the
+    desired force's direction d = Eᵀf_d/|Eᵀf_d| at ``speed`` (m/s),
+    w = E K_d (speed · d + Eᵀẋ_e) (with Eᵀẋ_d = 0, Eᵀẋ_e = −Eᵀẋ: where the
+    law alone drives E's directions, the tool comes to Eᵀẋ = speed · d, a
+    bounded speed whatever f_d; K_d = 0 directions coast)."""
+    values = u if u.dtype != object else values_of(u)
+    desired = matrices["C_contact"][matrices["E"].shape[1]:] @ values          # Eᵀf_d
+    norm = float(np.linalg.norm(desired))
+    d = desired / norm if norm > 0 else 0.0 * desired
+    return matrices["E"] @ (matrices["kd"] * (speed * d + matrices["C_velocity"] @ u))
+
+
 def in_contact(matrices: dict, u, fraction: float) -> bool:
-    """Contact is a measured force Eᵀf = Eᵀ(f_d − f_e) of at least
-    ``fraction`` of the desired one (and not zero)."""
+    """Contact is a measured force Eᵀf = Eᵀ(f_d − f_e) along the desired
+    one's direction of at least ``fraction`` of it, (Eᵀf)·d ≥ fraction
+    |Eᵀf_d| with d = Eᵀf_d/|Eᵀf_d|, and not zero: a pull (a force against
+    f_d) is no contact.  With f_d = 0 any non-zero measured force is."""
     forces = matrices["C_contact"] @ (u if u.dtype != object else values_of(u))   # [Eᵀf; Eᵀf_d]
     r = forces.size // 2
-    measured2, desired2 = float(forces[:r] @ forces[:r]), float(forces[r:] @ forces[r:])
-    return measured2 > 0.0 and measured2 >= fraction * fraction * desired2
+    measured, desired = forces[:r], forces[r:]
+    desired2 = float(desired @ desired)
+    if desired2 == 0.0:
+        return float(measured @ measured) > 0.0
+    along = float(measured @ desired)                  # |Eᵀf_d| × the measured force along d
+    return along > 0.0 and along >= fraction * desired2
 
 
 def force_law_step(matrices: dict, bound, h: float, fraction: float, loss_time: float,
-                   u, integral, mode: int, without: float):
+                   u, integral, mode: int, without: float, reapproach_time: float = 0.0):
     """One period of the discrete law: (ξ, mode, time without contact) after
-    it.  The integral grows by h Eᵀf_e only in contact (the zero-order hold of
-    ξ̇ = Eᵀf_e), is reset once contact is lost for ``loss_time`` (then the law
-    stops pushing), and |ξ| ≤ ``bound`` (|K_i ξ| ≤ the integral limit, N) per
-    direction (anti-windup)."""
+    it.  The integral grows by h Eᵀf_e (the zero-order hold of ξ̇ = Eᵀf_e,
+    exact for u held over the period) — always with ``fraction`` = 0 (no
+    contact modes), else only in contact (``in_contact``).  Once contact has
+    been lost for ``loss_time`` the integral is reset and the law
+    re-approaches (REAPPROACH, ``reapproach_command``) for
+    ``reapproach_time`` s more, then gives up (LOST: it only damps); contact
+    found again is CONTACT.  |ξ| ≤ ``bound`` (|K_i ξ| ≤ the integral limit,
+    N) per direction (anti-windup)."""
+    if fraction <= 0.0:             # no contact modes: ξ̇ = Eᵀf_e, held over the period
+        integral = integral + h * (matrices["C_error"] @ u)
+        return np.minimum(np.maximum(integral, -bound), bound), CONTACT, 0.0
     touching = in_contact(matrices, u, fraction)
     without = 0.0 if touching else without + h
     if touching:
         mode = CONTACT
-    elif mode == CONTACT and without >= loss_time - 1e-12:
-        mode = LOST
+    elif mode in (CONTACT, REAPPROACH) and without >= loss_time - 1e-12:
+        mode = LOST if without >= loss_time + reapproach_time - 1e-12 else REAPPROACH
     if touching:
         integral = integral + h * (matrices["C_error"] @ u)
-    elif mode == LOST:
+    elif mode in (LOST, REAPPROACH):
         integral = 0.0 * integral
     return np.minimum(np.maximum(integral, -bound), bound), mode, without
 
@@ -195,10 +233,16 @@ def ForceControlLaw_(T):
                 the period h of the discrete law (zero-order hold).
             integral_limit: anti-windup bound on |K_i ξ| (N), discrete law.
             contact_fraction: > 0 enables the contact modes of the discrete
-                law: integrate only in contact, and once contact has been lost
-                for ``contact_loss_time`` s stop pushing and only damp.  The
-                modes are a second discrete state group, [mode, time without
-                contact], with no continuous counterpart.
+                law: integrate only in contact (a measured force along f_d of
+                at least this fraction of it, ``in_contact``), and once contact
+                has been lost for ``contact_loss_time`` s re-approach: a
+                velocity servo at ``approach_speed`` (m/s) along f_d
+                (``reapproach_command``) until contact is found again, or,
+                after ``reapproach_distance`` (m) at that speed, give up, stop
+                pushing and only damp (the tool comes to rest).  The modes are
+                a second discrete state group, [mode, time without contact],
+                with no continuous counterpart; in contact they are inactive
+                (the law is the continuous one's zero-order hold).
             rotation_input: S⊥ is in a moving constraint frame's axes,
                 whose rotation R (m x m, row-major) comes on the input
                 ``constraint_rotation``: E⊥ = R E⊥_C (see the module doc).
@@ -206,7 +250,9 @@ def ForceControlLaw_(T):
 
         def _construct(self, force_projection, kf=0.0, ki=0.0, kd=0.0, time_step: float = 0.0,
                        integral_limit: float = np.inf, contact_fraction: float = 0.0,
-                       contact_loss_time: float = 0.05, rotation_input: bool = False, converter=None):
+                       contact_loss_time: float = 0.05, rotation_input: bool = False,
+                       approach_speed: float = APPROACH_SPEED, reapproach_distance: float = REAPPROACH_DISTANCE,
+                       converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.force_projection = validate_projection(force_projection, name="S⊥")
             self.E = orthonormal_range(self.force_projection)
@@ -225,6 +271,12 @@ def ForceControlLaw_(T):
                 raise ValueError(f"contact loss time must be >= 0 s, got {contact_loss_time}")
             if not 0.0 <= self.contact_fraction < 1.0:
                 raise ValueError(f"force integral contact fraction must be in [0, 1), got {contact_fraction}")
+            self.approach_speed, self.reapproach_distance = float(approach_speed), float(reapproach_distance)
+            if not (np.isfinite(self.approach_speed) and self.approach_speed >= 0):
+                raise ValueError(f"re-approach speed must be >= 0 m/s, got {approach_speed}")
+            if not (np.isfinite(self.reapproach_distance) and self.reapproach_distance >= 0):
+                raise ValueError(f"re-approach distance must be >= 0 m, got {reapproach_distance}")
+            self.reapproach_time = self.reapproach_distance / self.approach_speed if self.approach_speed > 0 else 0.0
             if not self.integral_limit > 0:
                 raise ValueError(f"force integral limit must be > 0 N, got {integral_limit}")
             self._signal = self.DeclareVectorInputPort("force_signal", 3 * m)
@@ -250,7 +302,8 @@ def ForceControlLaw_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.force_projection, other.kf, other.ki, other.kd, other.time_step,
                             other.integral_limit, other.contact_fraction, other.contact_loss_time,
-                            other.rotation_input, converter=converter)
+                            other.rotation_input, other.approach_speed, other.reapproach_distance,
+                            converter=converter)
 
         def law_input(self, context):
             """(u, R): ``force_signal`` in the constraint frame's axes and
@@ -278,7 +331,11 @@ def ForceControlLaw_(T):
 
         def _calc(self, context, output):
             u, R = self.law_input(context)
-            w = force_command(self.matrices, u, self.integral(context), self.has_modes and self.mode(context) == LOST)
+            mode = self.mode(context)
+            if mode == REAPPROACH:
+                w = reapproach_command(self.matrices, u, self.approach_speed)
+            else:
+                w = force_command(self.matrices, u, self.integral(context), mode == LOST)
             output.SetFromVector(w if R is None else R @ w)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
@@ -295,7 +352,7 @@ def ForceControlLaw_(T):
                 mode, without, fraction = CONTACT, 0.0, 0.0
             integral, mode, without = force_law_step(
                 self.matrices, self._bound, self.time_step, fraction, self.contact_loss_time,
-                u, self.integral(context), mode, without)
+                u, self.integral(context), mode, without, self.reapproach_time)
             if self.has_integral:
                 discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
             if self.has_modes:
