@@ -802,20 +802,26 @@ STEADY_CONTACT_ERROR = 0.5      # a steady force error above this (of f_d): no s
 
 
 def _note(result) -> str:
-    """Why a run diverged, or that it lost the wall for good or came back
-    only briefly (which the divergence rule does not count)."""
+    """Why a run diverged; that it never touched; that it ends out of
+    contact (lost the wall for good, after which event); or each loss and
+    when contact was regained (by the true force)."""
     if result.reason:
         return result.reason
+    if not getattr(result, "touched", True):
+        return "never touched"
     if result.contact_lost is None:
         return ""
-    if result.contact_regained:
+    episodes = getattr(result, "contact_episodes", [])
+    last_lost = episodes[-1][0] if episodes else result.contact_lost
+    regained = result.ends_in_contact if episodes else result.contact_regained
+    if regained:
         if result.force_error_steady_rel > STEADY_CONTACT_ERROR:
             return "contact regained only briefly: no steady contact at the end"
-        return ""
-    removed = [e for e in result.events if e["time"] <= result.contact_lost + 1e-9]
+        return result.contact_note if episodes else "contact regained"
+    removed = [e for e in result.events if e["time"] <= last_lost + 1e-9]
     if removed:
-        return f"contact lost after '{removed[-1]['event']}' at {removed[-1]['time']:g} s"
-    return "lost the wall for good (not regained)"
+        return f"ends out of contact: lost after '{removed[-1]['event']}' at {removed[-1]['time']:g} s"
+    return "ends out of contact: lost the wall for good (not regained)"
 
 
 def _add_stability(subparsers):

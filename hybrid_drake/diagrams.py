@@ -418,7 +418,9 @@ class ClosedLoop:
     The diagram exports the controller's reference inputs under the same
     names (``desired_task_state`` or ``desired_joint_state``,
     ``desired_force``, ``measured_force`` unless a sensor drives it, and the
-    null-space inputs) and outputs ``state``, ``task_state`` and ``actuation``.
+    null-space inputs) and outputs ``state``, ``task_state`` and ``actuation``;
+    with an environment also the sensor's ``measured_force``, ``contact_force``
+    and ``wrench`` and the plant's ``contact_results`` (the truth).
     """
 
     diagram: Diagram
@@ -517,6 +519,8 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
         builder.ExportOutput(extras["sensor_filter"].get_output_port(), "measured_force")
         for name in ("contact_force", "wrench"):
             builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)
+    if environment is not None:       # the truth the figures of merit read (ContactResults)
+        builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")
     builder.ExportOutput(system.GetOutputPort("actuation"), "actuation")

@@ -231,8 +231,10 @@ MARGIN_TOLERANCE = 1e-9       # as the monitor's ``conditions_met_fraction``
 
 
 def plot_task_results(results, path, title: str) -> Path:
-    """Normal force, tangential position and each joint angle against time,
-    one line per scheme in its own style (``scheme_style``).  The force
+    """Normal force (the true one, from Drake's contact results; what the
+    sensor measured dashed and thin beside it), tangential position and
+    each joint angle against time, one line per scheme in its own style
+    (``scheme_style``).  The force
     axis shows up to FORCE_AXIS_FACTOR · f_d; a run that goes beyond it is
     marked at the edge with its peak written in the panel.  Task events
     (the wall taken away) are dotted lines, contact losses crosses."""
@@ -246,6 +248,9 @@ def plot_task_results(results, path, title: str) -> Path:
         style = scheme_style(r.scheme)
         label = r.scheme + (" (diverged)" if r.diverged else "")
         force_ax.plot(r.time, r.normal_force, label=label, **style)
+        measured = np.asarray(getattr(r, "measured_normal_force", np.zeros(0)), dtype=float)
+        if measured.size == np.size(r.time):
+            force_ax.plot(r.time, measured, **{**style, "ls": "--", "lw": 0.8, "alpha": 0.7})
         position_ax.plot(r.time, 1e3 * r.tangential_position, **style)
         if together and r.joint_angles.size:
             thin = {**style, "lw": 1.0}
@@ -262,7 +267,7 @@ def plot_task_results(results, path, title: str) -> Path:
         _draw_events(axes, results)
         _draw_contact_losses(force_ax, results)
         _limit_force_axis(force_ax, results)
-    force_ax.set_ylabel("normal force (N)")
+    force_ax.set_ylabel("normal force (N)\ntrue; dashed: measured")
     position_ax.set_ylabel("tangential position (mm)")
     for j, ax in enumerate(joint_axes):
         ax.set_ylabel(f"θ{j + 1} (deg)" if not together else f"θ_i − θ_i(0), i = 1…{joints}\n(deg)")
@@ -302,14 +307,25 @@ def _draw_events(axes, results) -> None:
 
 
 def _draw_contact_losses(ax, results) -> None:
-    """A cross at each run's first contact loss; later ones smaller, so that
+    """A cross at each run's first contact loss, a dot where contact was
+    regained (every episode); later runs' marks smaller, so that
     simultaneous losses all show."""
     lost = [r for r in results if r.contact_lost is not None]
     sizes = np.linspace(11.0, 5.0, len(lost)) if len(lost) > 1 else [9.0]
     for r, size in zip(lost, sizes):
-        ax.plot([r.contact_lost], [0.0], marker="X", ms=size, ls="none", color=scheme_style(r.scheme)["color"],
+        color = scheme_style(r.scheme)["color"]
+        ax.plot([r.contact_lost], [0.0], marker="X", ms=size, ls="none", color=color,
                 markeredgecolor="k", markeredgewidth=0.5, zorder=6,
                 label=f"{r.scheme}: contact lost{', back' if r.contact_regained else ''}")
+        episodes = getattr(r, "contact_episodes", [])
+        later = [lost_at for lost_at, _ in episodes[1:]]
+        back = [back_at for _, back_at in episodes if back_at is not None]
+        if later:
+            ax.plot(later, np.zeros(len(later)), marker="X", ms=0.7 * size, ls="none", color=color,
+                    markeredgecolor="k", markeredgewidth=0.5, zorder=6)
+        if back:
+            ax.plot(back, np.full(len(back), r.force), marker="o", ms=0.6 * size, ls="none", color=color,
+                    markeredgecolor="k", markeredgewidth=0.5, zorder=6)
 
 
 def _limit_force_axis(ax, results) -> None:

@@ -44,8 +44,8 @@ from hybrid_drake.blocks.kinematics import (AXIS_NAMES as TASK_AXIS_NAMES, forwa
 from hybrid_drake.models import Robot, get_robot
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.blocks.selection import task_rotation
-from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, ToolTip, Wall,
-                                    modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
+from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, SurfaceContactForce,
+                                    ToolTip, Wall, modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
                                     sphere_penetration)
 from hybrid_drake.blocks.sensing import SensorOptions, seed_sensor_noise
 
@@ -241,6 +241,17 @@ def task_vector(robot: Robot, world_direction, what: str = "") -> np.ndarray:
     return v
 
 
+def world_direction(robot: Robot, task_direction) -> np.ndarray:
+    """The world translation (3) of a vector in ``robot``'s task rows: its
+    translational rows (x, y, z) in place, its rotational rows left out;
+    ``task_vector``'s inverse."""
+    world = np.zeros(3)
+    for value, axis in zip(np.asarray(task_direction, dtype=float), task_axis_indices(robot.task_axes)):
+        if axis >= 3:
+            world[axis - 3] = value
+    return world
+
+
 def _start(name: str, robot: Robot, start_deg, n: int) -> np.ndarray:
     if start_deg is not None:
         q = np.radians(np.asarray(start_deg, dtype=float))
@@ -408,10 +419,17 @@ class TaskSimulation:
     simulator: Simulator
     loggers: dict
     meshcat: object = None
+    true_force: object = None       # the SurfaceContactForce system (N, world, on the surfaces)
 
     @property
     def loop_context(self):
         return self.closed_loop.diagram.GetMyMutableContextFromRoot(self.simulator.get_mutable_context())
+
+    def true_contact_force(self) -> np.ndarray:
+        """The force (N, world) the tool exerts on the surfaces now, from
+        Drake's contact results."""
+        context = self.true_force.GetMyContextFromRoot(self.simulator.get_context())
+        return self.true_force.get_output_port().Eval(context)
 
 
 def _reference_trajectories(task: Task, joint_reference: bool, step: float = 0.005):
@@ -508,7 +526,14 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
             port = loop.diagram.GetInputPort(name)
             builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
     loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
-               for name in ("state", "task_state", "measured_force", "contact_force", "actuation")}
+               for name in ("state", "task_state", "measured_force", "actuation")}
+    # The truth for the figures of merit: the force on the surfaces from
+    # Drake's contact results, beside (never instead of) what the controller
+    # measured; logged every period (overshoot, contact loss).
+    truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
+    truth.set_name("true_contact_force")
+    builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
+    loggers["true_force"] = LogVectorOutput(truth.get_output_port(), builder, time_step)
     # Conditions I and II along the run (observed every MONITOR_PERIOD s).
     gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
     monitor = builder.AddSystem(KinematicStabilityMonitor(
@@ -522,14 +547,20 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     diagram.set_name(f"{task.name}_{scheme}")
     simulator = Simulator(diagram)
     seed_sensor_noise(diagram, simulator.get_mutable_context(), task.scenario.sensor.seed)
-    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat)
+    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat, truth)
     loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
     return simulation
 
 
 @dataclass
 class TaskResult:
-    """Series and figures of merit of one run."""
+    """Series and figures of merit of one run.  Every force figure is the
+    true force, from Drake's contact results (``normal_force``: the force
+    on the surfaces along the task's press direction, N); what the
+    controller's sensor measured (its filtered output) is
+    ``measured_normal_force``, beside it.  ``contact_episodes``: each loss
+    of contact after the first touch, (lost, regained or None) times (s),
+    by the true force (``contact_episodes``)."""
 
     robot: str
     scheme: str
@@ -550,10 +581,30 @@ class TaskResult:
     peak_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     peak_joint_speed: float = float("nan")
     contact_lost: float | None = None           # first loss after contact was made (s)
-    contact_regained: bool = False
+    contact_regained: bool = False              # whether that first loss was regained
     margin_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kinematic_margins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # Conditions I, I⊥, II
     effort_ratio: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))     # |τ_i(t)|/τ_max,i, time x joint
+    measured_normal_force: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the sensor's, N
+    measured_force_error_steady_rel: float = float("nan")
+    touched: bool = True
+    contact_episodes: list = field(default_factory=list)   # [(lost, regained or None)], s
+
+    @property
+    def ends_in_contact(self) -> bool:
+        """Touched, and every loss regained."""
+        return self.touched and all(regained is not None for _, regained in self.contact_episodes)
+
+    @property
+    def contact_note(self) -> str:
+        """'never touched', 'ends out of contact', the episodes, or ''."""
+        if not self.touched:
+            return "never touched"
+        episodes = ", ".join(f"lost {lost:.2f} s" + (f", regained {back:.2f} s" if back is not None else "")
+                             for lost, back in self.contact_episodes)
+        if not self.ends_in_contact:
+            return f"ends out of contact ({episodes})"
+        return episodes
 
     @property
     def peak_effort_ratio(self) -> np.ndarray:
@@ -584,6 +635,10 @@ class TaskResult:
             "peak_joint_speed": clean(self.peak_joint_speed),
             "contact_lost": clean(self.contact_lost),
             "contact_regained": self.contact_regained,
+            "touched": self.touched, "ends_in_contact": self.ends_in_contact,
+            "contact_episodes": [{"lost": clean(lost), "regained": clean(back)}
+                                 for lost, back in self.contact_episodes],
+            "measured_force_error_steady_rel": clean(self.measured_force_error_steady_rel),
             "conditions_met_fraction": clean(self.conditions_met_fraction),
             "margin_time": self.margin_time.tolist(),
             "condition_I_margin": np.min(self.kinematic_margins[:, :2], axis=1).tolist()
@@ -592,6 +647,7 @@ class TaskResult:
             "events": self.events,
             "time": self.time.tolist(),
             "normal_force": self.normal_force.tolist(),
+            "measured_normal_force": self.measured_normal_force.tolist(),
             "tangential_position": self.tangential_position.tolist(),
             "desired_tangential_position": self.desired_tangential_position.tolist(),
             "joint_angles": self.joint_angles.tolist(),
@@ -601,7 +657,7 @@ class TaskResult:
 def _diverged(simulation, bound_force) -> str:
     context = simulation.loop_context
     state = simulation.closed_loop.diagram.GetOutputPort("state").Eval(context)
-    force = simulation.closed_loop.diagram.GetOutputPort("contact_force").Eval(context)
+    force = simulation.true_contact_force()
     n = state.size // 2
     if not (np.all(np.isfinite(state)) and np.all(np.isfinite(force))):
         return "state or force not finite"
@@ -656,7 +712,8 @@ def run_task(simulation: TaskSimulation, duration: float | None = None, progress
 
 
 def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskResult:
-    """Figures of merit from the loggers."""
+    """Figures of merit from the loggers: forces from Drake's contact
+    results (the truth), the measured force beside them."""
     task = simulation.task
     context = simulation.simulator.get_context()
     logs = {name: logger.FindLog(context) for name, logger in simulation.loggers.items()}
@@ -665,7 +722,8 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     n = state.shape[0] // 2
     m = task.normal.size
     x = logs["task_state"].data()[:m]
-    normal_force = task.normal @ logs["contact_force"].data()
+    normal_force = world_direction(task.arm, task.normal) @ logs["true_force"].data()
+    measured = task.normal @ logs["measured_force"].data()
     tangential = task.tangent @ (x - task.origin[:, None])
     x_d = np.array([task.desired_position(t)[0] for t in time]).T.reshape(m, -1)
     desired = task.tangent @ (x_d - task.origin[:, None])
@@ -684,11 +742,12 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
         bad = ~np.isfinite(speeds) | (speeds > MAX_JOINT_SPEED)
         end = int(np.argmax(bad)) + 1 if bad.any() else time.size
         time, state, x = time[:end], state[:, :end], x[:, :end]
-        normal_force, tangential = normal_force[:end], tangential[:end]
+        normal_force, tangential, measured = normal_force[:end], tangential[:end], measured[:end]
         desired, path_error = desired[:end], path_error[:end]
     steady = window(task.steady_window)
     tracking = window(task.tracking_window)
     force_error = (abs(np.mean(normal_force[steady]) - task.force) / task.force) if steady.any() else float("nan")
+    measured_error = (abs(np.mean(measured[steady]) - task.force) / task.force) if steady.any() else float("nan")
     rms = float(np.sqrt(np.mean(path_error[tracking] ** 2))) if tracking.any() else float("nan")
     overshoot = max(0.0, (np.max(normal_force) - task.force) / task.force) if normal_force.size else float("nan")
     speed = float(np.max(np.abs(state[n:, -1]))) if state.size else float("nan")
@@ -697,13 +756,16 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     limits = 1.0 / np.sqrt(effort_weights(simulation.closed_loop.plant))
     effort_ratio = (np.abs(torque) / limits[:, None]).T
     peak_speed = float(np.max(np.abs(state[n:]))) if state.size else float("nan")
-    lost, regained = contact_loss(time, normal_force, task.force)
+    touched, episodes = contact_episodes(time, normal_force, task.force)
+    lost = episodes[0][0] if episodes else None
+    regained = bool(episodes) and episodes[0][1] is not None
     margin_log = logs["kinematic_margins"]
     keep = margin_log.sample_times() <= time[-1] + 1e-12 if time.size else np.zeros(0, dtype=bool)
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
                       tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
                       speed, events or [], peak_torque, peak_speed, lost, regained,
-                      margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio)
+                      margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio, measured,
+                      float(measured_error), touched, episodes)
 
 
 CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this
@@ -711,18 +773,38 @@ CONTACT_GONE = 0.05         # of f_d: and lost when it stays below this ...
 CONTACT_LOSS_TIME = 0.02    # ... for this long (s), so an impact's bounce is not a loss
 
 
-def contact_loss(time, normal_force, force: float) -> tuple[float | None, bool]:
-    """(first time contact was lost after it was made, whether it was made
-    again afterwards — the force back above CONTACT_MADE · f_d for
-    CONTACT_LOSS_TIME, not a rebound); (None, False) if it never was lost."""
+def contact_episodes(time, normal_force, force: float) -> tuple[bool, list]:
+    """(touched, [(lost, regained or None), ...]): whether contact was ever
+    made (the force reaching CONTACT_MADE · f_d, at once), then each time it
+    was lost (the force below CONTACT_GONE · f_d for CONTACT_LOSS_TIME, so an
+    impact's bounce is no loss) and when it was made again (back above
+    CONTACT_MADE · f_d for CONTACT_LOSS_TIME, not a rebound), or None if it
+    ends lost."""
     touching = normal_force >= CONTACT_MADE * force
     made = np.flatnonzero(touching)                      # a first touch counts at once
     if made.size == 0:
+        return False, []
+    episodes, start = [], int(made[0])
+    gone = normal_force < CONTACT_GONE * force
+    while True:
+        lost = _sustained(time, gone, start)
+        if lost is None:
+            return True, episodes
+        back = _sustained(time, touching, lost)
+        episodes.append((float(time[lost]), None if back is None else float(time[back])))
+        if back is None:
+            return True, episodes
+        start = back
+
+
+def contact_loss(time, normal_force, force: float) -> tuple[float | None, bool]:
+    """(the first loss of contact after it was made, whether it was made
+    again afterwards); (None, False) if it never was lost
+    (``contact_episodes``' first episode)."""
+    _, episodes = contact_episodes(time, normal_force, force)
+    if not episodes:
         return None, False
-    lost = _sustained(time, normal_force < CONTACT_GONE * force, int(made[0]))
-    if lost is None:
-        return None, False
-    return float(time[lost]), _sustained(time, touching, lost) is not None
+    return episodes[0][0], episodes[0][1] is not None
 
 
 def _sustained(time, condition, start: int) -> int | None:

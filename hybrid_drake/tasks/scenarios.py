@@ -423,11 +423,20 @@ class ContactScenario:
     def remove_surface(self, closed_loop, root_context, name: str) -> None:
         """Takes surface ``name`` away in ``root_context`` (the simulator's
         context; contact loss): its contact with the tool is filtered out from
-        now on."""
+        now on (until ``restore_surface``)."""
+        self._filter_surface(closed_loop, root_context, name, exclude=True)
+
+    def restore_surface(self, closed_loop, root_context, name: str) -> None:
+        """Puts surface ``name`` back where it was in ``root_context``: its
+        contact with the tool counts again (``remove_surface`` undone)."""
+        self._filter_surface(closed_loop, root_context, name, exclude=False)
+
+    def _filter_surface(self, closed_loop, root_context, name: str, exclude: bool) -> None:
         ids = closed_loop.extras["surface_ids"]
         if name not in ids:
             raise ValueError(f"no surface named {name!r}; the scenario has {', '.join(ids)}")
         scene_graph_context = closed_loop.scene_graph.GetMyMutableContextFromRoot(root_context)
         manager = closed_loop.scene_graph.collision_filter_manager(scene_graph_context)
-        manager.Apply(CollisionFilterDeclaration().ExcludeBetween(
-            GeometrySet(list(closed_loop.extras["tool_ids"])), GeometrySet([ids[name]])))
+        tools, surface = GeometrySet(list(closed_loop.extras["tool_ids"])), GeometrySet([ids[name]])
+        declaration = CollisionFilterDeclaration()
+        manager.Apply(declaration.ExcludeBetween(tools, surface) if exclude else declaration.AllowBetween(tools, surface))
