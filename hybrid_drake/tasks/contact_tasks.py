@@ -47,8 +47,8 @@ from hybrid_drake.models import ROBOTS, Robot, get_robot
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.blocks.selection import task_rotation
 from hybrid_drake.tasks.placement import Placement, arm_reach, place_task
-from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, ToolTip, Wall,
-                                    modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
+from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, SurfaceContactForce,
+                                    ToolTip, Wall, modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
                                     sphere_penetration)
 from hybrid_drake.blocks.sensing import SensorOptions, seed_sensor_noise
 
@@ -244,6 +244,17 @@ def task_vector(robot: Robot, world_direction, what: str = "") -> np.ndarray:
         raise ValueError(f"{what or 'this task'} needs task rows along {np.round(world_direction, 3).tolist()}; "
                          f"robot {robot.name}'s task rows are {', '.join(TASK_AXIS_NAMES[a] for a in axes)}")
     return v
+
+
+def world_direction(robot: Robot, task_direction) -> np.ndarray:
+    """The world translation (3) of a vector in ``robot``'s task rows: its
+    translational rows (x, y, z) in place, its rotational rows left out;
+    ``task_vector``'s inverse."""
+    world = np.zeros(3)
+    for value, axis in zip(np.asarray(task_direction, dtype=float), task_axis_indices(robot.task_axes)):
+        if axis >= 3:
+            world[axis - 3] = value
+    return world
 
 
 def _start(name: str, robot: Robot, start_deg, n: int) -> np.ndarray:
@@ -474,10 +485,17 @@ class TaskSimulation:
     simulator: Simulator
     loggers: dict
     meshcat: object = None
+    true_force: object = None       # the SurfaceContactForce system (N, world, on the surfaces)
 
     @property
     def loop_context(self):
         return self.closed_loop.diagram.GetMyMutableContextFromRoot(self.simulator.get_mutable_context())
+
+    def true_contact_force(self) -> np.ndarray:
+        """The force (N, world) the tool exerts on the surfaces now, from
+        Drake's contact results."""
+        context = self.true_force.GetMyContextFromRoot(self.simulator.get_context())
+        return self.true_force.get_output_port().Eval(context)
 
 
 def _reference_trajectories(task: Task, joint_reference: bool, step: float = 0.005):
@@ -576,6 +594,13 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
                for name in ("state", "task_state", "measured_force", "contact_force", "actuation",
                             "applied_actuation")}
+    # The truth for the figures of merit: the force on the surfaces from
+    # Drake's contact results, beside (never instead of) what the controller
+    # measured; logged every period (overshoot, contact loss).
+    truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
+    truth.set_name("true_contact_force")
+    builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
+    loggers["true_force"] = LogVectorOutput(truth.get_output_port(), builder, time_step)
     # Conditions I and II along the run (observed every MONITOR_PERIOD s).
     gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
     monitor = builder.AddSystem(KinematicStabilityMonitor(
@@ -589,14 +614,20 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     diagram.set_name(f"{task.name}_{scheme}")
     simulator = Simulator(diagram)
     seed_sensor_noise(diagram, simulator.get_mutable_context(), task.scenario.sensor.seed)
-    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat)
+    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat, truth)
     loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
     return simulation
 
 
 @dataclass
 class TaskResult:
-    """Series and figures of merit of one run."""
+    """Series and figures of merit of one run.  Every force figure is the
+    true force, from Drake's contact results (``normal_force``: the force
+    on the surfaces along the task's press direction, N); what the
+    controller's sensor measured (its filtered output) is
+    ``measured_normal_force``, beside it.  ``contact_episodes``: each loss
+    of contact after the first touch, (lost, regained or None) times (s),
+    by the true force (``contact_episodes``)."""
 
     robot: str
     scheme: str
@@ -617,7 +648,7 @@ class TaskResult:
     peak_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     peak_joint_speed: float = float("nan")
     contact_lost: float | None = None           # first loss after contact was made (s)
-    contact_regained: bool = False
+    contact_regained: bool = False              # whether that first loss was regained
     margin_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kinematic_margins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # Conditions I, I⊥, II
     effort_ratio: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))     # |τ_i(t)|/τ_max,i, time x joint
@@ -627,6 +658,26 @@ class TaskResult:
     effort_limits: np.ndarray = field(default_factory=lambda: np.zeros(0))        # τ_max,i (inf: none)
     velocity_limits: np.ndarray = field(default_factory=lambda: np.zeros(0))      # θ̇_max,i (inf: none)
     surface: dict = field(default_factory=dict)     # the wall simulated: ContactScenario.describe at f_d
+    measured_normal_force: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the sensor's, N
+    measured_force_error_steady_rel: float = float("nan")
+    touched: bool = True
+    contact_episodes: list = field(default_factory=list)   # [(lost, regained or None)], s
+
+    @property
+    def ends_in_contact(self) -> bool:
+        """Touched, and every loss regained."""
+        return self.touched and all(regained is not None for _, regained in self.contact_episodes)
+
+    @property
+    def contact_note(self) -> str:
+        """'never touched', 'ends out of contact', the episodes, or ''."""
+        if not self.touched:
+            return "never touched"
+        episodes = ", ".join(f"lost {lost:.2f} s" + (f", regained {back:.2f} s" if back is not None else "")
+                             for lost, back in self.contact_episodes)
+        if not self.ends_in_contact:
+            return f"ends out of contact ({episodes})"
+        return episodes
 
     @property
     def peak_effort_ratio(self) -> np.ndarray:
@@ -687,6 +738,10 @@ class TaskResult:
             "peak_joint_speed": clean(self.peak_joint_speed),
             "contact_lost": clean(self.contact_lost),
             "contact_regained": self.contact_regained,
+            "touched": self.touched, "ends_in_contact": self.ends_in_contact,
+            "contact_episodes": [{"lost": clean(lost), "regained": clean(back)}
+                                 for lost, back in self.contact_episodes],
+            "measured_force_error_steady_rel": clean(self.measured_force_error_steady_rel),
             "conditions_met_fraction": clean(self.conditions_met_fraction),
             "margin_time": self.margin_time.tolist(),
             "condition_I_margin": np.min(self.kinematic_margins[:, :2], axis=1).tolist()
@@ -695,6 +750,7 @@ class TaskResult:
             "events": self.events,
             "time": self.time.tolist(),
             "normal_force": self.normal_force.tolist(),
+            "measured_normal_force": self.measured_normal_force.tolist(),
             "tangential_position": self.tangential_position.tolist(),
             "desired_tangential_position": self.desired_tangential_position.tolist(),
             "joint_angles": self.joint_angles.tolist(),
@@ -724,7 +780,7 @@ def _ratio(values: np.ndarray, limits: np.ndarray) -> np.ndarray:
 def _diverged(simulation, bound_force) -> str:
     context = simulation.loop_context
     state = simulation.closed_loop.diagram.GetOutputPort("state").Eval(context)
-    force = simulation.closed_loop.diagram.GetOutputPort("contact_force").Eval(context)
+    force = simulation.true_contact_force()
     n = state.size // 2
     if not (np.all(np.isfinite(state)) and np.all(np.isfinite(force))):
         return "state or force not finite"
@@ -779,7 +835,8 @@ def run_task(simulation: TaskSimulation, duration: float | None = None, progress
 
 
 def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskResult:
-    """Figures of merit from the loggers."""
+    """Figures of merit from the loggers: forces from Drake's contact
+    results (the truth), the measured force beside them."""
     task = simulation.task
     context = simulation.simulator.get_context()
     logs = {name: logger.FindLog(context) for name, logger in simulation.loggers.items()}
@@ -788,7 +845,8 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     n = state.shape[0] // 2
     m = task.normal.size
     x = logs["task_state"].data()[:m]
-    normal_force = task.normal @ logs["contact_force"].data()
+    normal_force = world_direction(task.arm, task.normal) @ logs["true_force"].data()
+    measured = task.normal @ logs["measured_force"].data()
     tangential = task.tangent @ (x - task.origin[:, None])
     x_d = np.array([task.desired_position(t)[0] for t in time]).T.reshape(m, -1)
     desired = task.tangent @ (x_d - task.origin[:, None])
@@ -807,11 +865,12 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
         bad = ~np.isfinite(speeds) | (speeds > MAX_JOINT_SPEED)
         end = int(np.argmax(bad)) + 1 if bad.any() else time.size
         time, state, x = time[:end], state[:, :end], x[:, :end]
-        normal_force, tangential = normal_force[:end], tangential[:end]
+        normal_force, tangential, measured = normal_force[:end], tangential[:end], measured[:end]
         desired, path_error = desired[:end], path_error[:end]
     steady = window(task.steady_window)
     tracking = window(task.tracking_window)
     force_error = (abs(np.mean(normal_force[steady]) - task.force) / task.force) if steady.any() else float("nan")
+    measured_error = (abs(np.mean(measured[steady]) - task.force) / task.force) if steady.any() else float("nan")
     rms = float(np.sqrt(np.mean(path_error[tracking] ** 2))) if tracking.any() else float("nan")
     overshoot = max(0.0, (np.max(normal_force) - task.force) / task.force) if normal_force.size else float("nan")
     speed = float(np.max(np.abs(state[n:, -1]))) if state.size else float("nan")
@@ -826,7 +885,9 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     velocity_ratio = _ratio(state[n:], velocity_limits)
     joint_names = tuple(plant.get_joint_actuator(index).joint().name() for index in plant.GetJointActuatorIndices())
     peak_speed = float(np.max(np.abs(state[n:]))) if state.size else float("nan")
-    lost, regained = contact_loss(time, normal_force, task.force)
+    touched, episodes = contact_episodes(time, normal_force, task.force)
+    lost = episodes[0][0] if episodes else None
+    regained = bool(episodes) and episodes[0][1] is not None
     margin_log = logs["kinematic_margins"]
     keep = margin_log.sample_times() <= time[-1] + 1e-12 if time.size else np.zeros(0, dtype=bool)
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
@@ -834,7 +895,8 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
                       speed, events or [], peak_torque, peak_speed, lost, regained,
                       margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio,
                       peak_applied, velocity_ratio, joint_names, effort_limits, velocity_limits,
-                      task.scenario.describe(task.force))
+                      task.scenario.describe(task.force), measured, float(measured_error), touched,
+                      episodes)
 
 
 CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this
@@ -842,18 +904,38 @@ CONTACT_GONE = 0.05         # of f_d: and lost when it stays below this ...
 CONTACT_LOSS_TIME = 0.02    # ... for this long (s), so an impact's bounce is not a loss
 
 
-def contact_loss(time, normal_force, force: float) -> tuple[float | None, bool]:
-    """(first time contact was lost after it was made, whether it was made
-    again afterwards — the force back above CONTACT_MADE · f_d for
-    CONTACT_LOSS_TIME, not a rebound); (None, False) if it never was lost."""
+def contact_episodes(time, normal_force, force: float) -> tuple[bool, list]:
+    """(touched, [(lost, regained or None), ...]): whether contact was ever
+    made (the force reaching CONTACT_MADE · f_d, at once), then each time it
+    was lost (the force below CONTACT_GONE · f_d for CONTACT_LOSS_TIME, so an
+    impact's bounce is no loss) and when it was made again (back above
+    CONTACT_MADE · f_d for CONTACT_LOSS_TIME, not a rebound), or None if it
+    ends lost."""
     touching = normal_force >= CONTACT_MADE * force
     made = np.flatnonzero(touching)                      # a first touch counts at once
     if made.size == 0:
+        return False, []
+    episodes, start = [], int(made[0])
+    gone = normal_force < CONTACT_GONE * force
+    while True:
+        lost = _sustained(time, gone, start)
+        if lost is None:
+            return True, episodes
+        back = _sustained(time, touching, lost)
+        episodes.append((float(time[lost]), None if back is None else float(time[back])))
+        if back is None:
+            return True, episodes
+        start = back
+
+
+def contact_loss(time, normal_force, force: float) -> tuple[float | None, bool]:
+    """(the first loss of contact after it was made, whether it was made
+    again afterwards); (None, False) if it never was lost
+    (``contact_episodes``' first episode)."""
+    _, episodes = contact_episodes(time, normal_force, force)
+    if not episodes:
         return None, False
-    lost = _sustained(time, normal_force < CONTACT_GONE * force, int(made[0]))
-    if lost is None:
-        return None, False
-    return float(time[lost]), _sustained(time, touching, lost) is not None
+    return episodes[0][0], episodes[0][1] is not None
 
 
 def _sustained(time, condition, start: int) -> int | None:

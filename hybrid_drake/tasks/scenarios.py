@@ -37,10 +37,12 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.geometry import (AddCompliantHydroelasticPropertiesForHalfSpace, AddContactMaterial,
                               AddRigidHydroelasticProperties, Box, CollisionFilterDeclaration, GeometrySet,
                               HalfSpace, ProximityProperties, Sphere)
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import (CalcContactFrictionFromSurfaceProperties, ContactModel, CoulombFriction,
-                                     DiscreteContactApproximation, MultibodyPlant)
+from pydrake.multibody.plant import (CalcContactFrictionFromSurfaceProperties, ContactModel, ContactResults,
+                                     CoulombFriction, DiscreteContactApproximation, MultibodyPlant)
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
+from pydrake.systems.framework import LeafSystem
 
 from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
@@ -260,6 +262,58 @@ def check_contact_time_step(contact: ContactSettings, time_step: float) -> None:
 # Chosen by the convergence study (benchmarks/contact_convergence.py, README).
 DEFAULT_CONTACT = "point-tamsi"
 
+def surface_contact_force(contact_results, tool_ids, surface_ids) -> np.ndarray:
+    """The net force (N, world) the tool exerts on the surfaces, from
+    Drake's ``ContactResults`` (the plant's ``contact_results`` output): the
+    sum, over every point pair and hydroelastic surface between a geometry
+    of ``tool_ids`` and one of ``surface_ids``, of the contact force on the
+    surface's side.  Point pairs report f_Bc_W on the body of geometry B;
+    hydroelastic surfaces F_Ac_W on the body of geometry M (Drake's
+    ``PointPairContactInfo``, ``HydroelasticContactInfo``)."""
+    tools, surfaces = set(tool_ids), set(surface_ids)
+    total = np.zeros(3)
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        pair = info.point_pair()
+        if pair.id_A in tools and pair.id_B in surfaces:
+            total += info.contact_force()                # on B, the surface
+        elif pair.id_B in tools and pair.id_A in surfaces:
+            total -= info.contact_force()                # on B, the tool
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        info = contact_results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        if surface.id_M() in surfaces and surface.id_N() in tools:
+            total += info.F_Ac_W().translational()       # on M's body, the surface
+        elif surface.id_M() in tools and surface.id_N() in surfaces:
+            total -= info.F_Ac_W().translational()       # on M's body, the tool
+    return total
+
+
+class SurfaceContactForce(LeafSystem):
+    """The true contact force, for the figures of merit: the force (N,
+    world) the tool exerts on the surfaces (``surface_contact_force``),
+    from the plant's contact results.  Outside the controller's loop (it
+    reads no sensor, and the controller never reads it); double only.
+
+    .. pydrake_system::
+
+        name: SurfaceContactForce
+        input_ports:
+        - contact_results
+        output_ports:
+        - surface_force
+    """
+
+    def __init__(self, tool_ids, surface_ids):
+        super().__init__()
+        self.tool_ids, self.surface_ids = tuple(tool_ids), tuple(surface_ids)
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareVectorOutputPort("surface_force", 3, self._calc)
+
+    def _calc(self, context, output):
+        output.SetFromVector(surface_contact_force(self._results.Eval(context), self.tool_ids, self.surface_ids))
+
+
 TOOL_MASS = 0.05        # kg: the spherical tool's own body, beyond the F/T sensor
 SURFACE_PATCH = 0.5     # m: the side of the square drawn for a surface (its half-space is unbounded)
 
@@ -416,11 +470,20 @@ class ContactScenario:
     def remove_surface(self, closed_loop, root_context, name: str) -> None:
         """Takes surface ``name`` away in ``root_context`` (the simulator's
         context; contact loss): its contact with the tool is filtered out from
-        now on."""
+        now on (until ``restore_surface``)."""
+        self._filter_surface(closed_loop, root_context, name, exclude=True)
+
+    def restore_surface(self, closed_loop, root_context, name: str) -> None:
+        """Puts surface ``name`` back where it was in ``root_context``: its
+        contact with the tool counts again (``remove_surface`` undone)."""
+        self._filter_surface(closed_loop, root_context, name, exclude=False)
+
+    def _filter_surface(self, closed_loop, root_context, name: str, exclude: bool) -> None:
         ids = closed_loop.extras["surface_ids"]
         if name not in ids:
             raise ValueError(f"no surface named {name!r}; the scenario has {', '.join(ids)}")
         scene_graph_context = closed_loop.scene_graph.GetMyMutableContextFromRoot(root_context)
         manager = closed_loop.scene_graph.collision_filter_manager(scene_graph_context)
-        manager.Apply(CollisionFilterDeclaration().ExcludeBetween(
-            GeometrySet(list(closed_loop.extras["tool_ids"])), GeometrySet([ids[name]])))
+        tools, surface = GeometrySet(list(closed_loop.extras["tool_ids"])), GeometrySet([ids[name]])
+        declaration = CollisionFilterDeclaration()
+        manager.Apply(declaration.ExcludeBetween(tools, surface) if exclude else declaration.AllowBetween(tools, surface))
