@@ -130,9 +130,10 @@ def test_no_equilibrium_is_one_line_that_says_so(capsys):
     from hybrid_drake.cli import main
     from hybrid_drake.tasks.contact_tasks import make_task
 
+    # From the command line the path check refuses this start first (one line too).
     assert main(["stability", "--task", "wall-slide", "--scheme", "zhang-paul", "--start=10,20", "--samples", "3"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("hybrid-drake: error: no equilibrium: the pressed tip is out of reach (inverse kinematics "
-                          "did not reach [") and err.count("\n") == 1
+    assert err.startswith("hybrid-drake: error: task wall-slide for robot two-link: at point ") and \
+        "near a singularity" in err and err.count("\n") == 1
     with pytest.raises(NoEquilibriumError):
         contact_stability(make_task("wall-slide", "two-link", start_deg=(10.0, 20.0)), "zhang-paul", samples=3)
