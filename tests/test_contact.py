@@ -87,18 +87,6 @@ def test_simulated_contact_force_matches_law_at_rest():
     assert result.normal_force[-1] < law
 
 
-def test_contact_loss_stable_scheme_bounded_and_at_rest():
-    result = run_task(build_task_simulation(make_task("approach", duration=3.0), "stable"))
-    assert not result.diverged
-    assert result.events and result.events[0]["event"] == "wall removed"
-    assert result.normal_force.max() > 0.9 * result.force           # it did press before the loss
-    # The wall is gone: the F/T sensor reads only the free tool's inertia.
-    assert abs(result.normal_force[-1]) < 1e-4
-    assert result.contact_lost == pytest.approx(2.4, abs=0.05) and not result.contact_regained
-    assert result.final_joint_speed < 1e-3
-    assert np.all(np.abs(result.joint_angles) < 2 * np.pi)
-
-
 def test_sensor_noise_and_dropout_keep_stable_scheme_bounded():
     sensor = SensorOptions(noise_std=0.5, bias=0.2, dropouts=[(0.3, 0.4)], seed=3)
     task = make_task("wall-slide", duration=1.0, sensor=sensor)

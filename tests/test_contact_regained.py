@@ -74,7 +74,11 @@ def test_approach_after_the_wall_is_gone_searches_at_the_bounded_speed_then_rest
     task = make_task("approach")
     result = run_task(build_task_simulation(task, "stable"))
     assert not result.diverged and result.touched and not result.ends_in_contact
+    assert result.events and result.events[0]["event"] == "wall removed"
+    assert result.normal_force.max() > 0.9 * result.force           # it did press before the loss
+    assert result.normal_force[-1] == 0.0                           # the wall is gone: no contact force at all
     assert result.contact_episodes == [(pytest.approx(2.4, abs=0.01), None)]
+    assert result.contact_lost == pytest.approx(2.4, abs=0.01) and not result.contact_regained
     plant = MakeArmPlant(task.arm)
     n = world_direction(task.arm, task.normal)
     along = np.array([forward_kinematics(plant, q, task.arm.end_effector, ("x", "y", "z")) @ n
@@ -85,6 +89,7 @@ def test_approach_after_the_wall_is_gone_searches_at_the_bounded_speed_then_rest
     wall = task.scenario.surfaces[0].point @ n - task.scenario.tool.radius      # the tool centre at first touch
     assert REAPPROACH_DISTANCE < along[-1] - wall < REAPPROACH_DISTANCE + 0.02
     assert result.final_joint_speed < 1e-3 and np.max(np.abs(speed[result.time > 3.8])) < 1e-3
+    assert np.all(np.abs(result.joint_angles) < 2 * np.pi)
     assert "ends out of contact: lost after 'wall removed' at 2.4 s" in task_table([result])[1]
 
 

@@ -165,3 +165,17 @@ def test_in_a_static_press_the_sensor_reads_the_force_on_the_surface(gravity, co
     weight = (CARRIAGE_MASS + extras["tool_body"].default_mass()) * -gravity[2]
     np.testing.assert_allclose(on_table, [0.0, 0.0, -(PUSH + weight)], atol=2e-3 * (PUSH + weight))
     np.testing.assert_allclose(wrench[3:], on_table, atol=1e-6 * (PUSH + weight))
+
+
+def test_on_the_panda_s_table_the_arm_presses_what_the_sensor_says():
+    """Gravity along the force-controlled row in the closed loop: pressing
+    15 N down on the table, the true force on the table (Drake's contact
+    results) is the measured one, not 15 N ± the tool's weight (0.49 N; with
+    the weight tared the wrong way the arm pressed 15.98 N)."""
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    result = run_task(build_task_simulation(make_task("table-circle", "panda", duration=0.5), "stable"))
+    steady = result.time > 0.4
+    true, measured = np.mean(result.normal_force[steady]), np.mean(result.measured_normal_force[steady])
+    assert measured == pytest.approx(15.0, abs=0.05)              # still settling at 0.5 s
+    assert true == pytest.approx(measured, abs=0.01)
