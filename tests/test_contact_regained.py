@@ -98,3 +98,19 @@ def test_a_run_that_never_touches_says_so():
     assert not result.touched and result.contact_episodes == [] and result.contact_lost is None
     assert result.to_json()["touched"] is False
     assert task_table([result])[1].rstrip().endswith("never touched")
+
+
+def test_contact_episodes_from_a_force_record():
+    from hybrid_drake.tasks.contact_tasks import CONTACT_LOSS_TIME, contact_episodes
+
+    t = np.arange(0.0, 2.0, 1e-3)
+    force = np.full_like(t, 10.0)
+    for start, end in ((0.3, 0.5), (0.8, 0.81), (1.2, 1.4), (1.7, 2.0)):     # 0.8–0.81: a blip, no loss
+        force[(t >= start) & (t < end)] = 0.0
+    force[(t >= 1.3) & (t < 1.3 + 0.5 * CONTACT_LOSS_TIME)] = 10.0           # a rebound: not regained yet
+    touched, episodes = contact_episodes(t, force, 10.0)
+    assert touched
+    assert episodes == [(pytest.approx(0.3), pytest.approx(0.5)), (pytest.approx(1.2), pytest.approx(1.4)),
+                        (pytest.approx(1.7), None)]
+    assert contact_episodes(t, np.zeros_like(t), 10.0) == (False, [])
+    assert contact_episodes(t, np.full_like(t, 10.0), 10.0) == (True, [])

@@ -600,8 +600,15 @@ class TaskResult:
         """'never touched', 'ends out of contact', the episodes, or ''."""
         if not self.touched:
             return "never touched"
-        episodes = ", ".join(f"lost {lost:.2f} s" + (f", regained {back:.2f} s" if back is not None else "")
-                             for lost, back in self.contact_episodes)
+
+        def episode(lost, back):
+            return f"lost {lost:.2f} s" + (f", regained {back:.2f} s" if back is not None else "")
+
+        shown = self.contact_episodes
+        if len(shown) > MAX_EPISODES_IN_NOTE:      # the first and the last: the table stays readable
+            episodes = (f"{len(shown)} losses, first {episode(*shown[0])}; ...; last {episode(*shown[-1])}")
+        else:
+            episodes = ", ".join(episode(*e) for e in shown)
         if not self.ends_in_contact:
             return f"ends out of contact ({episodes})"
         return episodes
@@ -768,6 +775,7 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
                       float(measured_error), touched, episodes)
 
 
+MAX_EPISODES_IN_NOTE = 2    # contact episodes written out in a note; more: the first and the last
 CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this
 CONTACT_GONE = 0.05         # of f_d: and lost when it stays below this ...
 CONTACT_LOSS_TIME = 0.02    # ... for this long (s), so an impact's bounce is not a loss
