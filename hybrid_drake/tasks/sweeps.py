@@ -252,7 +252,10 @@ def run_point(point: SweepPoint) -> dict:
         record.update({
             "diverged": result.diverged, "divergence_reason": result.reason,
             "contact_lost": result.contact_lost, "contact_regained": result.contact_regained,
+            "touched": result.touched, "ends_in_contact": result.ends_in_contact,
+            "contact_episodes": [{"lost": lost, "regained": back} for lost, back in result.contact_episodes],
             "force_error_steady_rel": _clean(result.force_error_steady_rel),
+            "measured_force_error_steady_rel": _clean(result.measured_force_error_steady_rel),
             "tracking_rms_m": _clean(result.tracking_rms_m),
             "force_overshoot_rel": _clean(result.force_overshoot_rel),
             "peak_torque": [_clean(t) for t in result.peak_torque],
