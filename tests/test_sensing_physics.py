@@ -21,8 +21,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
-from hybrid_drake.tasks.scenarios import (ContactScenario, ToolTip, Table, parse_contact, sphere_penetration,
-                                          surface_contact_force)
+from hybrid_drake.tasks.scenarios import ContactScenario, Table, ToolTip, parse_contact, surface_contact_force
 
 IIWA = Path(__file__).parent / "data" / "iiwa14" / "iiwa14_no_collision.urdf"
 ALL_ROWS = ("rx", "ry", "rz", "x", "y", "z")
