@@ -701,6 +701,14 @@ def surface_header(task, time_step: float) -> str:
             f"k = {wall['stiffness_at_force']:.3g} N/m at f_d, {wall['contact']} contact, {loop}")
 
 
+def robot_label(robot) -> str:
+    """A robot's name for a title or a table: a named robot's name, a robot
+    file's file name."""
+    from hybrid_drake.models import ROBOTS
+
+    return robot.name if robot.name in ROBOTS else Path(robot.name).name
+
+
 def _add_package_path_argument(p) -> None:
     """--package-path DIR (repeatable): where a robot file's package:// URIs resolve."""
     p.add_argument("--package-path", metavar="DIR", action="append", default=None,
@@ -738,12 +746,13 @@ def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     p.add_argument("--plot", metavar="PATH", help=plot_help)
 
 
-def _add_gain_arguments(p) -> None:
+def _add_gain_arguments(p, default: str | None = None) -> None:
     """--gains FILE, --kp, --kv: the gains used (printed in one line and
-    written into every JSON)."""
+    written into every JSON); ``default`` says what is used without them."""
+    default = default or ("the task's gains for two-link and three-link; gains tuned for the arm, cached, for the "
+                          "Panda and a robot file")
     p.add_argument("--gains", metavar="FILE", default=None,
-                   help="gains from a file `hybrid-drake tune` wrote (default: the task's gains for two-link and "
-                        "three-link; gains tuned for the arm, cached, for the Panda and a robot file)")
+                   help=f"gains from a file `hybrid-drake tune` wrote (default: {default})")
     p.add_argument("--kp", default=None, metavar="K",
                    help="position gains Kp (N·m/rad): one for all joints, one per joint (a,b,...), or a matrix "
                         "('a,b;c,d'); replaces the default's or --gains' Kp")
@@ -765,25 +774,39 @@ def parse_gain(text: str, name: str):
     return values[0] if len(values) == 1 else tuple(values)
 
 
-def resolve_gains(args, task, scheme: str, time_step: float) -> tuple:
-    """(gains, source): --gains FILE, else the task's gains for the planar
-    arms, else gains tuned for the arm (``hybrid_drake.tasks.tuning``,
-    cached); then --kp/--kv on top."""
+def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tuple:
+    """(gains, source): the gains of ``scheme``'s loop and where they came
+    from (``gains_summary`` prints both in one line).
+
+    --gains FILE (``read_gains_file``, ``scheme``'s); else, for a ``task``,
+    the task's gains for the planar arms (and for the continuous loop), and
+    for any other arm gains tuned for it at ``time_step``
+    (``default_tuned_gains``, cached); without a task (a free-space loop of
+    ``robot``, a name or ``Robot``, nothing to tune against) An & Hollerbach's
+    Case 2 gains for two-link and the tasks' gains (``task_gains``)
+    otherwise (uniform joint gains for all but three-link).  Then --kp/--kv on top, their sizes checked against the arm's
+    joints before any tuning."""
     from hybrid_drake.blocks.control_laws import gain_matrix
     from hybrid_drake.diagrams import MakeArmPlant
+    from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.contact_tasks import ROBOT_TASK_GAINS, task_gains
     from hybrid_drake.tasks.tuning import default_tuned_gains, read_gains_file
 
+    arm = task.arm if task is not None else get_robot(robot)
     overrides = {}
     for name in ("kp", "kv"):           # checked before any tuning
         if getattr(args, name, None):
             overrides[name] = parse_gain(getattr(args, name), f"--{name}")
             try:
-                gain_matrix(f"--{name}", overrides[name], MakeArmPlant(task.arm).num_velocities())
+                gain_matrix(f"--{name}", overrides[name], MakeArmPlant(arm).num_velocities())
             except ValueError as error:
                 raise InputError(str(error)) from None
     if getattr(args, "gains", None):
         gains, source = read_gains_file(args.gains, scheme), f"from {args.gains}"
+    elif task is None:
+        gains = HybridGains() if arm.name == "two-link" else task_gains(arm)
+        source = ("An & Hollerbach's Case 2" if arm.name == "two-link" else
+                  "the task's defaults" if arm.name in ROBOT_TASK_GAINS else "uniform joint gains")
     elif task.arm.name in ROBOT_TASK_GAINS or time_step <= 0:
         gains, source = task_gains(task.arm), "the task's defaults"
     else:
@@ -1169,7 +1192,11 @@ def _add_stability_map(subparsers):
                     "pressing f_d is brought to equilibrium and linearized (cells without an equilibrium are "
                     "NaN, grey in the plot; a cell whose analysis fails with any other error is green, counted "
                     "apart, its message in the JSON, and the command exits 1).")
-    p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
+    p.add_argument("--robot", default="two-link",
+                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
+    p.add_argument("--end-effector", metavar="FRAME", default=None,
+                   help="the end-effector frame (with --task: the frame the spherical tool is welded to); required "
+                        "with a robot file (default: the named robot's own)")
     _add_package_path_argument(p)
     p.add_argument("--scheme", default="all",
                    help=_SCHEME_HELP + " (several: one heat map each, --json a list)")
@@ -1181,11 +1208,13 @@ def _add_stability_map(subparsers):
     p.add_argument("--at", default=None, metavar="DEG,...",
                    help="every joint's angle (degrees) for the joints not swept (default: 0 or mid-range)")
     p.add_argument("--selection", default=None,
-                   help="free space: S, its diagonal in the task frame ('0,1': x force, y position; the default) "
-                        "or a whole matrix; in contact the task sets S")
-    p.add_argument("--kp", default=None, help="position gains Kp, one per joint (default: Case 2 for two-link in "
-                                              "free space, the tasks' gains otherwise)")
-    p.add_argument("--kv", default=None, help="velocity gains Kv, one per joint (default: as --kp)")
+                   help="free space: S, its diagonal in the robot's task rows or a whole matrix (default: as "
+                        "root-locus's, Case 2's 0,1 — x force, y position — for x, y rows, otherwise z force "
+                        "controlled and every other row position controlled); in contact the task sets S")
+    _add_gain_arguments(p, "in free space, Case 2's for two-link and the tasks' gains otherwise, the position "
+                           "law's only (no wall, no force to feed back); with --task as stability's: the task's gains "
+                           "for two-link and three-link, gains tuned for the arm, cached, for the Panda and a robot "
+                           "file")
     p.add_argument("--time-step", type=float, default=None, metavar="H",
                    help="0: the continuous loop (largest Re λ; free-space default); H > 0: the discrete loop "
                         "(largest |z|; default 0.001 in contact)")
@@ -1217,17 +1246,17 @@ def _joint_indices(text: str, names: list[str]) -> tuple[int, int]:
 
 
 def run_stability_map(args) -> int:
-    from hybrid_drake.analysis.maps import MAX_GRID, _joint_names, default_workers, stability_map
+    from hybrid_drake.analysis.maps import (MAX_GRID, _joint_names, default_workers, free_space_gains,
+                                            stability_map)
     from hybrid_drake.diagrams import MakeArmPlant
-    from hybrid_drake.models import ROBOTS
-    from hybrid_drake.tasks.contact_tasks import task_gains
+    from hybrid_drake.models import get_robot
+    from hybrid_drake.tasks.tuning import gains_summary
 
     schemes = _schemes(args.scheme)
-    if args.robot not in ROBOTS:
-        raise InputError(f"unknown robot {args.robot!r}; choose one of {', '.join(ROBOTS)}")
+    robot = get_robot(args.robot, args.end_effector, args.package_path)
     if not 2 <= args.grid <= MAX_GRID:
         raise InputError(f"--grid must be between 2 and {MAX_GRID}, got {args.grid}")
-    plant = MakeArmPlant(args.robot)
+    plant = MakeArmPlant(robot)
     names = _joint_names(plant)
     joints = _joint_indices(args.joints, names)
     bounds = parse_numbers(args.sweep_range.replace(":", ","), "--range")
@@ -1250,14 +1279,11 @@ def run_stability_map(args) -> int:
     contact = _map_contact_arguments(args)
     if contact:
         selection = None
-        defaults = task_gains(args.robot)
     else:
-        selection = parse_selection(args.selection or "0,1")
+        text = args.selection or ",".join(f"{s:g}" for s in _default_selection(robot.task_axes))
+        selection = parse_selection(text)
+        validate_projection(selection, len(robot.task_axes), "--selection")
         _require_position_axis(selection)
-        defaults = HybridGains() if args.robot == "two-link" else task_gains(args.robot)
-    kp = tuple(parse_numbers(args.kp, "--kp")) if args.kp else defaults.kp     # the defaults may be scalars
-    kv = tuple(parse_numbers(args.kv, "--kv")) if args.kv else defaults.kv
-    gains = dataclasses.replace(defaults, kp=kp, kv=kv)
     default_step = 1e-3 if contact else 0.0
     time_step = _time_step(default_step if args.time_step is None else args.time_step, allow_zero=True)
     policy = _policy(args)
@@ -1265,17 +1291,26 @@ def run_stability_map(args) -> int:
         raise InputError(f"--workers must be >= 0, got {args.workers}")
     workers = args.workers or (default_workers() if args.grid >= 21 else 1)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
+    nominal = None
     if contact:
         from hybrid_drake.tasks.contact_tasks import make_task
 
         keywords = {key: value for key, value in contact.items() if key != "task"}
-        print(surface_header(make_task(contact["task"], args.robot, **keywords), time_step))
+        nominal = make_task(contact["task"], robot, **keywords)
+    gains, gain_lines = {}, []
+    for scheme in schemes:              # every scheme's gains (and refusals) before any map
+        gains[scheme], source = resolve_gains(args, nominal, scheme, time_step, robot)
+        if not contact:
+            gains[scheme], source = free_space_gains(gains[scheme]), source + "; free space: the position law's"
+        gain_lines.append(gains_summary(gains[scheme], scheme, source))
+    if contact:
+        print(surface_header(nominal, time_step))
     maps = []
     for scheme in schemes:
         progress = Progress(f"stability-map {scheme}", enabled=args.grid ** 2 > 200)
         progress.start(args.grid ** 2)
-        result = stability_map(scheme, joints, grids[0], grids[1], np.radians(at), robot=args.robot,
-                               selection=selection, gains=gains, time_step=time_step, policy=policy,
+        result = stability_map(scheme, joints, grids[0], grids[1], np.radians(at), robot=robot,
+                               selection=selection, gains=gains[scheme], time_step=time_step, policy=policy,
                                progress=progress, workers=workers, **contact)
         maps.append(result)
         worst = float(np.nanmax(result.values)) if np.isfinite(result.values).any() else float("nan")
@@ -1283,10 +1318,12 @@ def run_stability_map(args) -> int:
         failed = f"; error at {result.errors}" if result.errors else ""
         print(f"{scheme}: {args.grid}x{args.grid} configurations of {names[joints[0]]}, {names[joints[1]]}"
               f"{missing}{failed}; stable at {format_percent(result.stable_fraction)}; largest "
-              f"{'|z|' if time_step > 0 else 'Re λ'} {worst:+.4g}")
+              + (f"|z| {worst:.6f}" if time_step > 0 else f"Re λ {worst:+.4g}"))
         _print_notes(result.damping_note())
         if result.errors:
             print(f"hybrid-drake: warning: {scheme}: {result.error_note()}", file=sys.stderr)
+    for line in gain_lines:
+        print(line)
     if json_paths:
         data = [m.to_json() for m in maps]
         wrote(write_json(json_paths[0], data[0] if len(data) == 1 else data))
@@ -1296,7 +1333,7 @@ def run_stability_map(args) -> int:
         where = (f"in contact ({args.task}, f_d = {maps[0].force:g} N, μ = {maps[0].surface['friction']:g}, "
                  f"{maps[0].contact})" if contact
                  else "free-space")
-        wrote(plot_stability_maps(maps, plot_paths[0], f"{args.robot}: {where} stability map"))
+        wrote(plot_stability_maps(maps, plot_paths[0], f"{robot_label(robot)}: {where} stability map"))
     return 1 if any(m.errors for m in maps) else 0
 
 
@@ -1321,6 +1358,7 @@ def _map_contact_arguments(args) -> dict:
 # sweep.
 
 MAX_SWEEP_POINTS = 100000
+SWEEP_TIME_STEP = 1e-3          # s: a sweep's period unless it varies time_step; its default gains are for it
 
 
 def _add_sweep(subparsers):
@@ -1338,10 +1376,16 @@ def _add_sweep(subparsers):
         epilog="parameters --vary takes (a joint's gain replaces the robot's task gain, then the scales "
                "multiply; the rest keep the task's defaults):\n"
                + "\n".join(f"  {name:<{width}}  {parameter.description}" for name, parameter in PARAMETERS.items()))
-    p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
+    p.add_argument("--robot", default="two-link",
+                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
+    p.add_argument("--end-effector", metavar="FRAME", default=None,
+                   help="the frame the spherical tool is welded to (required with a robot file; default: the "
+                        "named robot's own)")
     _add_package_path_argument(p)
     p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
     p.add_argument("--scheme", default="all", help=_SCHEME_HELP)
+    _add_gain_arguments(p, "as simulate's, for the task with its default parameters at 1 ms, chosen once and "
+                           "the base of every run; a varied gain applies on top")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP[:log]:COUNT",
                    help="a parameter's range (repeat for several; the names are listed below); e.g. "
                         "stiffness=1e3:1e5:log:9")
@@ -1374,13 +1418,13 @@ def dask_client(address: str):
 
 
 def run_sweep_command(args) -> int:
-    from hybrid_drake.models import ROBOTS
-    from hybrid_drake.tasks.contact_tasks import TASKS
+    from hybrid_drake.models import get_robot
+    from hybrid_drake.tasks.contact_tasks import TASKS, make_task
     from hybrid_drake.tasks.sweeps import check_parameters, parse_parameter_range, run_sweep, summarize, sweep_points
+    from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 
     schemes = _schemes(args.scheme)
-    if args.robot not in ROBOTS:
-        raise InputError(f"unknown robot {args.robot!r}; choose one of {', '.join(ROBOTS)}")
+    robot = get_robot(args.robot, args.end_effector, args.package_path)
     if args.task not in TASKS:
         raise InputError(f"unknown task {args.task!r}; choose one of {', '.join(TASKS)}")
     if not args.vary:
@@ -1388,7 +1432,7 @@ def run_sweep_command(args) -> int:
     ranges = [parse_parameter_range(text) for text in args.vary]
     if len({r.name for r in ranges}) != len(ranges):
         raise InputError("--vary: each parameter at most once")
-    check_parameters([r.name for r in ranges], args.robot)
+    check_parameters([r.name for r in ranges], robot)
     if args.samples is not None and args.samples < 1:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
     if args.workers < 0:
@@ -1404,7 +1448,14 @@ def run_sweep_command(args) -> int:
     out = Path(args.out)
     for name in ("records.jsonl", "summary.json", "success.png", "pairs.png"):
         check_writable(out / name, "--out")
-    points = sweep_points(args.task, args.robot, schemes, ranges, args.samples, args.seed, args.duration)
+    # The base gains, once per scheme here (a robot file's tuned here, never in the workers): the task with its
+    # default parameters and the sweep's 1 ms step.
+    nominal = make_task(args.task, robot, duration=args.duration)
+    check_placement(nominal)
+    gains, sources = {}, {}
+    for scheme in schemes:
+        gains[scheme], sources[scheme] = resolve_gains(args, nominal, scheme, SWEEP_TIME_STEP)
+    points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains)
     from hybrid_drake.analysis.maps import default_workers
 
     client = dask_client(args.scheduler) if args.scheduler else None
@@ -1417,20 +1468,26 @@ def run_sweep_command(args) -> int:
         if client is not None:
             client.close()
     summary = summarize(run.records)
-    print(f"sweep {args.task}, {args.robot}: {len(points)} runs ({run.ran} run now, {run.skipped} already recorded)")
+    label = robot_label(robot)
+    print(f"sweep {args.task}, {label}: {len(points)} runs ({run.ran} run now, {run.skipped} already recorded)")
     for scheme, s in summary.items():
         print(f"{scheme:<17} success {format_percent(s['success_rate']):>6} of {s['runs']} runs"
               + (f" ({s['failed_to_run']} failed to run)" if s["failed_to_run"] else ""))
+    for scheme in schemes:
+        print(gains_summary(gains[scheme], scheme, sources[scheme]))
     wrote(out / "records.jsonl")
-    wrote(write_json(out / "summary.json", {"ranges": [vars(r) for r in ranges], "samples": args.samples,
-                                            "seed": args.seed, "schemes": summary}))
+    wrote(write_json(out / "summary.json", {"robot": robot.name, "task": args.task,
+                                            "ranges": [vars(r) for r in ranges], "samples": args.samples,
+                                            "seed": args.seed, "schemes": summary,
+                                            "gains": {scheme: gains_to_json(gains[scheme]) for scheme in schemes},
+                                            "gains_source": sources}))
     from hybrid_drake.plotting import plot_sweep_summary
 
-    wrote(plot_sweep_summary(summary, out / "success.png", f"{args.task}, {args.robot}: success rate"))
+    wrote(plot_sweep_summary(summary, out / "success.png", f"{args.task}, {label}: success rate"))
     if any(s["by_pair"] for s in summary.values()):
         from hybrid_drake.plotting import plot_sweep_pairs
 
-        wrote(plot_sweep_pairs(summary, out / "pairs.png", f"{args.task}, {args.robot}: success rate by pair"))
+        wrote(plot_sweep_pairs(summary, out / "pairs.png", f"{args.task}, {label}: success rate by pair"))
     return 0
 
 

@@ -66,6 +66,7 @@ class StabilityMap:
     status: np.ndarray | None = None        # OK, NO_EQUILIBRIUM or ERROR per cell
     error_messages: dict = field(default_factory=dict)     # (i, j) -> message, for ERROR cells
     damping_units: str | None = None
+    gains: dict | None = None               # the gains the loop was built with (``gains_to_json``)
 
     def __post_init__(self):
         shape = self.values.shape
@@ -146,6 +147,7 @@ class StabilityMap:
             "error_messages": [{"message": message, "cells_deg": cells} for message, cells in messages.items()],
             **({"task": self.task, "force": self.force, "contact": self.contact, **(self.surface or {}),
                 "no_equilibrium": self.no_equilibrium} if self.task is not None else {}),
+            "gains": self.gains,
         }
 
 
@@ -156,24 +158,33 @@ class _Damped:
     damping_lambda: float
 
 
+def free_space_gains(gains: HybridGains) -> HybridGains:
+    """The gains a free-space loop is built with: the position law's (Kp, Kv,
+    the joint metric, computed torque, the operational-space options), the
+    force law's left at their zero defaults — in free space (x_d the tip, at
+    rest, no wall) there is no force to feed back, as in Case 2 and
+    ``root-locus``."""
+    position = ("kp", "kv", "inverse_dynamics", "operational_space", "joint_metric")
+    return HybridGains(**{name: getattr(gains, name) for name in position})
+
+
 @dataclass(frozen=True)
 class MapSpec:
-    """A picklable description of one scheme's free-space loop, from which a
-    worker process builds (and caches) its own diagram: Drake diagrams do
-    not pickle."""
+    """A picklable description of one scheme's free-space loop (the robot a
+    name or a ``Robot``, the gains as ``HybridGains``' fields in order), from
+    which a worker process builds (and caches) its own diagram: Drake
+    diagrams do not pickle."""
 
     scheme: str
-    robot: str
+    robot: object
     selection: tuple
-    kp: tuple
-    kv: tuple
+    gains: tuple
     time_step: float
     policy: object = None
 
     def build(self) -> ClosedLoopLinearizer:
-        gains = HybridGains(kp=self.kp, kv=self.kv)
-        return ClosedLoopLinearizer(BuildClosedLoop(self.scheme, np.array(self.selection), gains, robot=self.robot,
-                                                    time_step=self.time_step, policy=self.policy))
+        return ClosedLoopLinearizer(BuildClosedLoop(self.scheme, np.array(self.selection), HybridGains(*self.gains),
+                                                    robot=self.robot, time_step=self.time_step, policy=self.policy))
 
     def analysis(self, linearizer: ClosedLoopLinearizer, q):
         """The eigenanalysis at joint angles q."""
@@ -187,13 +198,13 @@ class MapSpec:
 @dataclass(frozen=True)
 class ContactMapSpec:
     """A picklable description of one scheme's loop in contact with a task's
-    wall (``make_task``'s arguments, the gains as ``HybridGains``' fields in
-    order), from which a worker builds and caches its own loop with the wall
-    movable."""
+    wall (``make_task``'s arguments, the robot a name or a ``Robot``, the
+    gains as ``HybridGains``' fields in order), from which a worker builds
+    and caches its own loop with the wall movable."""
 
     scheme: str
     task: str
-    robot: str
+    robot: object
     force: float
     stiffness: float | None
     friction: float | None          # None: the material's (make_task's default, as simulated)
@@ -294,7 +305,7 @@ def _damping_units(spec) -> str:
     return damping_units(spec.scheme, get_robot(spec.robot).task_axes)
 
 
-def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, robot: str = "two-link",
+def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, robot="two-link",
                   selection=None, gains: HybridGains | None = None, time_step: float = 0.0, policy=None,
                   progress: Callable[[int, int], None] | None = None, workers: int = 1,
                   executor: Executor | None = None, task: str | None = None, force: float = 10.0,
@@ -307,27 +318,32 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
     given, else on a process pool of ``workers`` processes (1: here); the
     values do not depend on how the rows are spread.
 
-    Free space by default (x_d the tip, at rest; ``selection`` S, default
-    Case 2's); with ``task`` (wall-slide, approach, stretch) in contact with
-    its wall at every grid point, pressing ``force``, the task's own
-    selection and, by default, its gains (``task_gains``); ``stiffness``,
-    ``friction`` (default None: the material's, as simulated) and ``contact``
-    as for ``make_task``."""
+    ``robot``: a name or a ``Robot`` (``get_robot``; a user's arm from its
+    file).  Free space by default (x_d the tip, at rest; ``selection`` S,
+    default Case 2's; ``gains`` default Case 2's, of which the position
+    law's are used: ``free_space_gains``); with ``task`` (wall-slide,
+    approach, stretch) in contact with its wall at every grid point,
+    pressing ``force``, the task's own selection and, by default, its gains
+    (``task_gains``); ``stiffness``, ``friction`` (default None: the
+    material's, as simulated) and ``contact`` as for ``make_task``.  The
+    map's ``gains`` are those its loop was built with."""
     from hybrid_drake.diagrams import CASE2_SELECTION, MakeArmPlant
+    from hybrid_drake.tasks.tuning import gains_to_json
 
+    robot = get_robot(robot)
     if task is None:
-        gains = gains or HybridGains()
         S = CASE2_SELECTION if selection is None else np.asarray(selection, dtype=float)
-        spec = MapSpec(scheme, robot, tuple(map(tuple, S)), tuple(np.atleast_1d(np.asarray(gains.kp, dtype=float)).tolist()),
-                       tuple(np.atleast_1d(np.asarray(gains.kv, dtype=float)).tolist()), float(time_step), policy)
+        spec = MapSpec(scheme, robot, tuple(map(tuple, S)), gains_fields(free_space_gains(gains or HybridGains())),
+                       float(time_step), policy)
     else:
         spec = _contact_spec(scheme, robot, selection, gains, time_step, policy, task, force, stiffness, friction,
                              contact)
     names = tuple(_joint_names(MakeArmPlant(robot))[j] for j in joints)
     a, b = (int(j) for j in joints)
     grid_a, grid_b = np.asarray(grid_a, dtype=float), np.asarray(grid_b, dtype=float)
-    result = StabilityMap(robot, scheme, (a, b), names, grid_a, grid_b, np.asarray(at, dtype=float), time_step,
-                          np.full((grid_a.size, grid_b.size), np.nan), damping_units=_damping_units(spec))
+    result = StabilityMap(robot.name, scheme, (a, b), names, grid_a, grid_b, np.asarray(at, dtype=float), time_step,
+                          np.full((grid_a.size, grid_b.size), np.nan), damping_units=_damping_units(spec),
+                          gains=gains_to_json(HybridGains(*spec.gains)))
     if task is not None:
         result.task, result.force, result.contact = spec.task, spec.force, spec.contact
         result.surface = spec.make_task().scenario.describe(spec.force)

@@ -2,8 +2,12 @@
 force when the wall, the sensor and the gains vary?
 
 A sweep is a list of points, each a small picklable ``SweepPoint`` (task,
-robot, scheme, the varied parameters by name, its own seed) from which a
-worker builds its own diagram (Drake diagrams do not pickle).  Points run
+robot — a name or a ``Robot``, which carries a robot file's path and package
+folders —, scheme, the base gains, the varied parameters by name, its own
+seed) from which a worker builds its own diagram (Drake diagrams do not
+pickle).  The base gains are resolved once, by the caller (a gains file,
+gains tuned for the arm): a worker never tunes; the varied gains apply on
+top of them.  Points run
 here, on a process pool, or on any ``concurrent.futures.Executor`` (a Dask
 client's ``get_executor()``, Ray's, a site's own).  Each finished point is
 appended to a JSON Lines file at once (one record a line, flushed), so a
@@ -25,7 +29,7 @@ import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -152,24 +156,39 @@ def _per_joint(gain, joints: int):
     return [float(gain)] * joints if gain.ndim == 0 else gain.tolist() if gain.ndim == 1 else gain
 
 
-def check_parameters(names, robot: str) -> None:
-    """The varied parameters apply to ``robot`` (a joint's gain needs the
-    joint); ValueError, one line."""
+def robot_name(robot) -> str:
+    """A robot's name (a robot file's: its path), as records give it."""
+    return robot if isinstance(robot, str) else robot.name
+
+
+def _robot_label(robot) -> str:
+    """A robot in a message: its name, or a robot file's file name."""
+    from hybrid_drake.models import ROBOTS
+
+    name = robot_name(robot)
+    return name if name in ROBOTS else Path(name).name
+
+
+def check_parameters(names, robot) -> None:
+    """The varied parameters apply to ``robot`` (a name or a ``Robot``; a
+    joint's gain needs the joint); ValueError, one line."""
 
     joints = _joint_count(robot)
     for name in names:
         joint = PARAMETERS[name].joint
         if joint is not None and joint >= joints:
-            raise ValueError(f"--vary {name}: the {robot} arm has {joints} joints")
+            raise ValueError(f"--vary {name}: the {_robot_label(robot)} arm has {joints} joints")
 
 
 def point_setup(point: "SweepPoint"):
-    """(task, gains, time step) of a point: the task's defaults, the robot's
-    task gains and 1 ms, with each varied parameter applied as PARAMETERS
-    says (a joint's gain replaces the robot's, then the scales multiply)."""
+    """(task, gains, time step) of a point: the task's defaults, the point's
+    base gains (``SweepPoint.gains``; without them the robot's task gains)
+    and 1 ms, with each varied parameter applied as PARAMETERS says (a
+    joint's gain replaces the base's, then the scales multiply)."""
     from hybrid_drake.blocks.sensing import SensorOptions
     from hybrid_drake.tasks.contact_tasks import make_task, task_gains
     from hybrid_drake.tasks.scenarios import ToolTip
+    from hybrid_drake.tasks.tuning import gains_from_json
 
     settings: dict = {target: {} for target in ("task", "tool", "sensor", "gains", "scale", "joint", "simulation")}
     for name, value in point.parameters:
@@ -182,12 +201,13 @@ def point_setup(point: "SweepPoint"):
                      tool=ToolTip(**settings["tool"]) if settings["tool"] else None)
     if bias is not None:
         sensor.bias = bias * np.abs(task.normal)
-    gains = task_gains(point.robot)
+    gains = gains_from_json(point.gains) if point.gains is not None else task_gains(point.robot)
     joints = _joint_count(point.robot)
     position = {"kp": _per_joint(gains.kp, joints), "kv": _per_joint(gains.kv, joints)}
     for (key, joint), value in settings["joint"].items():
         if isinstance(position[key], np.ndarray):
-            raise ValueError(f"--vary {key}{joint + 1}: the {point.robot} arm's {key} is a matrix; vary {key}_scale")
+            raise ValueError(f"--vary {key}{joint + 1}: the {_robot_label(point.robot)} arm's {key} is a matrix; "
+                             f"vary {key}_scale")
         position[key][joint] = value
     both = settings["scale"].get("both", 1.0)
     for key in position:
@@ -200,15 +220,18 @@ def point_setup(point: "SweepPoint"):
 
 @dataclass(frozen=True)
 class SweepPoint:
-    """One simulation of a sweep (picklable)."""
+    """One simulation of a sweep (picklable): ``robot`` a name or a
+    ``Robot``; ``gains`` the base gains as ``gains_to_json`` gives them (None:
+    the robot's task gains), the varied gains applied on top."""
 
     index: int
     task: str
-    robot: str
+    robot: object
     scheme: str
     parameters: tuple            # ((name, value), ...)
     seed: int
     duration: float | None = None
+    gains: dict | None = None
 
     def key(self) -> str:
         return json.dumps([self.scheme, list(self.parameters)], sort_keys=True)
@@ -219,10 +242,16 @@ def point_seed(sweep_seed: int, index: int) -> int:
     return int(np.random.SeedSequence([int(sweep_seed), int(index)]).generate_state(1)[0])
 
 
-def sweep_points(task: str, robot: str, schemes: Sequence[str], ranges: Sequence[ParameterRange],
-                 samples: int | None = None, seed: int = 0, duration: float | None = None) -> list[SweepPoint]:
+def sweep_points(task: str, robot, schemes: Sequence[str], ranges: Sequence[ParameterRange],
+                 samples: int | None = None, seed: int = 0, duration: float | None = None,
+                 gains: Mapping | None = None) -> list[SweepPoint]:
     """Every combination of the ranges' values (or ``samples`` seeded random
-    draws within them), for each scheme."""
+    draws within them), for each scheme; ``gains``: each scheme's base gains
+    (scheme → ``HybridGains`` or its ``gains_to_json`` dict; a scheme without
+    them, or None: the robot's task gains)."""
+    from hybrid_drake.tasks.tuning import gains_to_json
+
+    base = {scheme: g if isinstance(g, dict) or g is None else gains_to_json(g) for scheme, g in (gains or {}).items()}
     if samples is None:
         combinations = list(itertools.product(*[[(r.name, float(v)) for v in r.values] for r in ranges]))
     else:
@@ -233,21 +262,24 @@ def sweep_points(task: str, robot: str, schemes: Sequence[str], ranges: Sequence
         for combination in combinations:
             index = len(points)
             points.append(SweepPoint(index, task, robot, scheme, tuple(combination), point_seed(seed, index),
-                                     duration))
+                                     duration, base.get(scheme)))
     return points
 
 
 def run_point(point: SweepPoint) -> dict:
-    """Simulates one point and returns its record (figures of merit and the
-    point); a failure is a record with its one-line error."""
+    """Simulates one point and returns its record (the point, the gains it
+    simulated and its figures of merit); a failure is a record with its
+    one-line error."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
+    from hybrid_drake.tasks.tuning import gains_to_json
 
     values = dict(point.parameters)
-    record = {"index": point.index, "scheme": point.scheme, "task": point.task, "robot": point.robot,
+    record = {"index": point.index, "scheme": point.scheme, "task": point.task, "robot": robot_name(point.robot),
               "seed": point.seed, "parameters": values}
     start = time.perf_counter()
     try:
         task, gains, time_step = point_setup(point)
+        record["gains"] = gains_to_json(gains)          # as simulated: the base with the varied gains applied
         result = run_task(build_task_simulation(task, point.scheme, gains, time_step))
         record.update({
             "diverged": result.diverged, "divergence_reason": result.reason,
