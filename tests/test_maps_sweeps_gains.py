@@ -112,7 +112,7 @@ def test_a_robot_file_without_gains_is_tuned_once_in_the_parent(arm, tmp_path, c
 
     def tuned(task, scheme, time_step, z_theta="posture", progress=None):
         calls.append((scheme, time_step))
-        return FILE_GAINS, None, False
+        return dataclasses.replace(FILE_GAINS, force_ki=len(calls)), None, False      # each scheme its own
 
     monkeypatch.setattr(tuning, "default_tuned_gains", tuned)
     out = tmp_path / "sweep"
@@ -126,7 +126,9 @@ def test_a_robot_file_without_gains_is_tuned_once_in_the_parent(arm, tmp_path, c
     records = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
     assert len(records) == 4
     # (a sweep gives a uniform gain per joint, so that a joint's can be varied)
-    assert all(r["gains"] == gains_to_json(dataclasses.replace(FILE_GAINS, kp=(900.0,) * 3)) for r in records)
+    for record in records:
+        ki = 1 if record["scheme"] == "stable" else 2
+        assert record["gains"] == gains_to_json(dataclasses.replace(FILE_GAINS, kp=(900.0,) * 3, force_ki=ki))
 
 
 @pytest.mark.parametrize("argv, message", [
