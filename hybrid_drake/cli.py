@@ -5,8 +5,8 @@
     hybrid-drake reproduce [--out DIR]
     hybrid-drake simulate --robot two-link --scheme NAME[,NAME...]|all --task wall-slide|approach|stretch ...
     hybrid-drake stability --robot two-link --scheme NAME[,NAME...]|all --task wall-slide --samples N ...
-    hybrid-drake stability-map --robot two-link --scheme all --joints 1,2 --grid N ...
-    hybrid-drake sweep --task wall-slide --scheme all --vary NAME=START:STOP[:log]:COUNT ... [--samples K]
+    hybrid-drake stability-map --robot NAME|FILE --scheme all --joints 1,2 --grid N [--gains FILE] ...
+    hybrid-drake sweep --robot NAME|FILE --task wall-slide --scheme all --vary NAME=START:STOP[:log]:COUNT ... [--gains FILE]
 
 Bad input — including an output path that cannot be written, and a run
 larger than the limits below — ends with one line on stderr and exit status
@@ -1211,10 +1211,10 @@ def _add_stability_map(subparsers):
                    help="free space: S, its diagonal in the robot's task rows or a whole matrix (default: as "
                         "root-locus's, Case 2's 0,1 — x force, y position — for x, y rows, otherwise z force "
                         "controlled and every other row position controlled); in contact the task sets S")
-    _add_gain_arguments(p, "in free space, Case 2's for two-link and the tasks' gains otherwise, the position "
-                           "law's only (no wall, no force to feed back); with --task as stability's: the task's gains "
-                           "for two-link and three-link, gains tuned for the arm, cached, for the Panda and a robot "
-                           "file")
+    _add_gain_arguments(p, "in free space Case 2's for two-link and the tasks' gains otherwise; with --task as "
+                           "stability's: the task's gains for two-link and three-link, gains tuned for the arm, "
+                           "cached, for the Panda and a robot file.  In free space only the position law's gains are "
+                           "used: no wall, no force to feed back")
     p.add_argument("--time-step", type=float, default=None, metavar="H",
                    help="0: the continuous loop (largest Re λ; free-space default); H > 0: the discrete loop "
                         "(largest |z|; default 0.001 in contact)")
@@ -1373,8 +1373,8 @@ def _add_sweep(subparsers):
         description="Simulates every combination of the --vary ranges (or --samples seeded random draws within "
                     "them) for each scheme, streams each run's figures of merit to OUT/records.jsonl as it "
                     "completes, and writes a success-rate summary and plot.",
-        epilog="parameters --vary takes (a joint's gain replaces the robot's task gain, then the scales "
-               "multiply; the rest keep the task's defaults):\n"
+        epilog="parameters --vary takes (a joint's gain replaces that joint's base gain — --gains, --kp/--kv or "
+               "the default —, then the scales multiply; the rest keep the task's defaults):\n"
                + "\n".join(f"  {name:<{width}}  {parameter.description}" for name, parameter in PARAMETERS.items()))
     p.add_argument("--robot", default="two-link",
                    help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
