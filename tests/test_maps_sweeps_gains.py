@@ -131,6 +131,33 @@ def test_a_robot_file_without_gains_is_tuned_once_in_the_parent(arm, tmp_path, c
         assert record["gains"] == gains_to_json(dataclasses.replace(FILE_GAINS, kp=(900.0,) * 3, force_ki=ki))
 
 
+def test_a_sweep_of_a_package_arm_runs_on_worker_processes(arm, tmp_path, monkeypatch):
+    """A URDF naming package://my_arm/... resolved from --package-path alone
+    (no ROS_PACKAGE_PATH): the Robot in each point carries the folder to the
+    worker processes, whose records are the serial run's."""
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    package = tmp_path / "ws" / "my_arm"
+    (package / "meshes").mkdir(parents=True)
+    (package / "package.xml").write_text(
+        '<?xml version="1.0"?>\n<package format="2"><name>my_arm</name><version>0.0.1</version>'
+        '<description>a test arm</description><maintainer email="a@example.com">a</maintainer>'
+        '<license>BSD</license></package>\n')
+    (package / "meshes" / "l3.obj").write_text("v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nf 1 2 3\n")
+    urdf = package / "arm.urdf"
+    urdf.write_text(spatial_arm().replace('<link name="l3">', '<link name="l3">\n    <visual><geometry><mesh '
+                                          'filename="package://my_arm/meshes/l3.obj"/></geometry></visual>'))
+    records = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"sweep{workers}"
+        assert main(["sweep", "--robot", str(urdf), "--end-effector", "tip", "--package-path", str(tmp_path / "ws"),
+                     "--scheme", "stable", "--gains", arm[1], "--vary", "force=4:6:2", "--duration", "0.2",
+                     "--workers", workers, "--out", str(out)]) == 0
+        records[workers] = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
+        for record in records[workers]:
+            assert record.pop("seconds") > 0 and record["error"] is None
+    assert sorted(records["2"], key=lambda r: r["index"]) == records["1"]
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--kp", "1,2,3"], "--kp has 3 entries but there are 2 joints"),
     (["--kv", "1;2"], "--kv is a 2x1 matrix but there are 2 joints"),
