@@ -233,6 +233,35 @@ class ContactLinearizer:
                 inputs[name] = np.zeros(self.loop.diagram.GetInputPort(name).size())
         return inputs
 
+    def _fix(self, inputs: dict) -> None:
+        self.linearizer._fix_inputs(inputs)
+
+    def _continue(self, previous, s: float, depth: int):
+        """Newton at s from the equilibrium ``previous`` = (s₀, state) (see
+        ``analyse``), halving the step where it fails."""
+        s0, state0 = previous
+        guess = self.continued_guess(s, s0, state0)
+        try:
+            return solve_equilibrium(self.linearizer, guess, self.references(s), with_matrix=True)
+        except NoEquilibriumError:
+            if depth == 0:
+                raise
+        middle = 0.5 * (s0 + s)
+        state_mid, _ = self._continue(previous, middle, depth - 1)
+        return self._continue((middle, state_mid), s, depth - 1)
+
+    def continued_guess(self, s: float, s0: float, state) -> np.ndarray:
+        """``state``, the equilibrium at s₀, with its joints moved by inverse
+        kinematics so that the tip presses at s as deep as it pressed at s₀."""
+        lin = self.linearizer
+        q0 = state[lin.position_indices]
+        x0 = forward_kinematics(self.arm, q0, self.frame, self.axes)
+        press = float(self.task.normal @ (x0 - self.task.origin - self.task.path_offset(s0)[0]))
+        target = self.task.origin + self.task.path_offset(s)[0] + press * self.task.normal
+        guess = np.array(state, dtype=float)
+        guess[lin.position_indices] = inverse_kinematics(self.arm, [target], q0, self.frame, self.axes)[0]
+        return guess
+
     def initial_guess(self, s: float, q_start) -> np.ndarray:
         """The tip pressed to the depth at which the contact law gives f_d,
         at rest, the sensor reading f_d, the integrals zero (kept states)."""
@@ -254,17 +283,26 @@ class ContactLinearizer:
 
         return stacked_state(context, linearizer.discrete)[linearizer.kept]
 
-    def analyse(self, s: float, q_start) -> tuple[np.ndarray, Eigenanalysis]:
+    def analyse(self, s: float, q_start, previous=None) -> tuple[np.ndarray, Eigenanalysis]:
         """(equilibrium state, eigenanalysis) at arc length s, Newton's method
-        started from the pressed pose nearest ``q_start``.  Raises
-        ``NoEquilibriumError`` where there is none: Newton's method fails, or
-        the pressed tip (or x_d) is out of the arm's reach."""
+        started from the pressed pose nearest ``q_start``.  With ``previous``
+        = (s₀, equilibrium state at s₀), a continuation: Newton starts from
+        that state with its joints moved by inverse kinematics to s (the force
+        integral, the sensor and a redundant arm's self-motion kept, which the
+        pressed-pose guess resets), and where it fails the step from s₀ is
+        halved (up to three times).  Raises ``NoEquilibriumError`` where there
+        is none: Newton's method fails, or the pressed tip (or x_d) is out of
+        the arm's reach."""
         try:
             inputs = self.references(s)
-            guess = self.initial_guess(s, q_start)
+            if previous is None:
+                guess = self.initial_guess(s, q_start)
+                state, A = solve_equilibrium(self.linearizer, guess, inputs, with_matrix=True)
+            else:
+                state, A = self._continue(previous, s, depth=3)
         except UnreachableError as error:
             raise NoEquilibriumError(f"no equilibrium: the pressed tip is out of reach ({error})") from error
-        state, A = solve_equilibrium(self.linearizer, guess, inputs, with_matrix=True)
+        self._fix(inputs)
         q = state[self.linearizer.position_indices]
         _, J = self.linearizer.task_state(q)
         return state, self.linearizer.analyse(A, J, in_contact=True, q=q)
@@ -287,10 +325,10 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
     samples = positions.size
     result = ContactStability(task, scheme, positions, time_step=time_step,
                               damping_units=analysis.loop.controller.damping_units)
-    q = task.q0
+    q, previous = task.q0, None
     for i, s in enumerate(positions):
-        state, eigen = analysis.analyse(s, q)
-        q = state[analysis.linearizer.position_indices]
+        state, eigen = analysis.analyse(s, q, previous)
+        q, previous = state[analysis.linearizer.position_indices], (s, state)
         result.configurations.append(q.copy())
         result.states.append(state)
         result.analyses.append(eigen)
