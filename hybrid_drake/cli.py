@@ -1173,6 +1173,12 @@ def _stability_summary(result, time_step: float) -> str:
         line = f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"
     if result.verdict == "unresolved":        # stable at rest, the contact missed while sliding
         line += f"; {result.resolution.describe()}: verdict unresolved"
+    from hybrid_drake.tasks.tuning import _undriven
+
+    undriven, reason = _undriven(result.task, result.scheme)
+    if undriven:        # the verdict excludes them: say what they are and what they do
+        line += (f"; besides {2 * undriven} root(s) at |z| = 1 from {reason}: it does not come back "
+                 "after a disturbance and can drift")
     return line
 
 
