@@ -40,7 +40,8 @@ def test_points_grid_draws_and_seeds():
 
 def fake_run_point(point):
     friction = dict(point.parameters)["friction"]
-    return {"index": point.index, "scheme": point.scheme, "parameters": dict(point.parameters), "seed": point.seed,
+    return {"index": point.index, "key": point.key(), "scheme": point.scheme, "parameters": dict(point.parameters),
+            "seed": point.seed,
             "diverged": friction > 0.4, "contact_lost": None, "force_error_steady_rel": 0.01, "error": None}
 
 
@@ -56,7 +57,7 @@ def test_stream_resume_and_a_half_written_line(tmp_path, monkeypatch):
     assert (run.ran, run.skipped) == (3, 3)
     assert [r["index"] for r in run.records] == list(range(6))
     assert path.read_text().count("\n") == 6
-    fresh = run_sweep(points, path)                    # without resume: from scratch
+    fresh = run_sweep(points, path, overwrite=True)    # without resume: from scratch
     assert fresh.ran == 6 and [r["index"] for r in fresh.records] == list(range(6))
 
 

@@ -26,9 +26,9 @@ the controller's singularity policy damped its inverse there
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import os
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -37,6 +37,7 @@ import numpy as np
 from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, NoEquilibriumError, damping_summary
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, damping_units
 from hybrid_drake.models import get_robot
+from hybrid_drake.runs import available_cores, worker_pool
 
 MAX_GRID = 301
 
@@ -333,8 +334,8 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
         result.surface = spec.make_task().scenario.describe(spec.force)
     total, done = grid_a.size * grid_b.size, 0
     own = executor is None and workers > 1
-    pool = ProcessPoolExecutor(workers) if own else executor
-    try:
+    with contextlib.ExitStack() as stack:       # an interrupt stops the own pool's workers at once
+        pool = stack.enter_context(worker_pool(workers)) if own else executor
         if pool is None:
             for i, qa in enumerate(grid_a):
                 _store_row(result, i, map_row(spec, (a, b), result.at, qa, grid_b))
@@ -348,9 +349,6 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
                 done += grid_b.size
                 if progress is not None:
                     progress(done, total)
-    finally:
-        if own:
-            pool.shutdown()
     return result
 
 
@@ -377,8 +375,8 @@ def _contact_spec(scheme, robot, selection, gains, time_step, policy, task, forc
 
 
 def default_workers() -> int:
-    """All cores."""
-    return max(1, os.cpu_count() or 1)
+    """All cores (this process may use)."""
+    return available_cores()
 
 
 def _joint_names(plant) -> list[str]:

@@ -12,22 +12,32 @@ skips the points already recorded, and a half-written last line is dropped
 and redone.  The same seed gives the same records whatever the number of
 workers and the order they finish in: a point's seed derives from the sweep
 seed and the point's index.  The summary is computed from the records alone.
+
+A record carries its point's ``key``, a hash of the point's whole
+description (task, robot, scheme, every varied value, seed, duration), so a
+resume skips exactly the runs already made with the same settings, and
+refuses records made with others (``check_records``).  Interrupted (Ctrl-C,
+or SIGTERM under ``hybrid_drake.runs.sigterm_raises``), a sweep writes every
+run finished, cancels the rest and ends its pool's workers at once.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import json
 import math
 import time
 import traceback
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
+
+from hybrid_drake.runs import worker_pool
 
 
 @dataclass(frozen=True)
@@ -44,6 +54,7 @@ class Parameter:
     help: str
     domain: str = "any"          # any, >= 0 or > 0: START and STOP are checked against it
     joint: int | None = None     # target joint: the joint's index (0-based)
+    tasks: tuple | None = None   # the tasks that use it (None: every task)
 
     @property
     def description(self) -> str:
@@ -55,10 +66,12 @@ def _parameters() -> dict:
         Parameter("stiffness", "task", "stiffness", "N/m", "contact stiffness at f_d", "> 0"),
         Parameter("friction", "task", "friction", "", "wall friction coefficient", ">= 0"),
         Parameter("force", "task", "force", "N", "desired normal force f_d", "> 0"),
-        Parameter("slide", "task", "slide", "m", "wall-slide: how far the tip slides along the wall"),
-        Parameter("gap", "task", "gap", "m", "approach: how far off the wall it starts", ">= 0"),
+        Parameter("slide", "task", "slide", "m", "wall-slide: how far the tip slides along the wall",
+                  tasks=("wall-slide",)),
+        Parameter("gap", "task", "gap", "m", "approach: how far off the wall it starts", ">= 0",
+                  tasks=("approach",)),
         Parameter("wall_angle", "task", "wall_angle_deg", "deg", "the wall normal's angle from the x axis "
-                  "(wall-slide, approach)"),
+                  "(wall-slide, approach)", tasks=("wall-slide", "approach")),
         Parameter("duration", "task", "duration", "s", "seconds of the task's timeline simulated", "> 0"),
         Parameter("tool_radius", "tool", "radius", "m", "the spherical tool tip's radius", "> 0"),
         Parameter("tool_friction", "tool", "friction", "", "the tool tip's friction coefficient", ">= 0"),
@@ -163,6 +176,16 @@ def check_parameters(names, robot: str) -> None:
             raise ValueError(f"--vary {name}: the {robot} arm has {joints} joints")
 
 
+def check_task_parameters(names, task: str) -> None:
+    """The varied parameters are ones ``task`` uses (``gap`` moves only the
+    approach's start, ``slide`` only the wall-slide's path); ValueError, one
+    line."""
+    for name in names:
+        tasks = PARAMETERS[name].tasks
+        if tasks is not None and task not in tasks:
+            raise ValueError(f"--vary {name}: task {task} does not use it (only {', '.join(tasks)})")
+
+
 def point_setup(point: "SweepPoint"):
     """(task, gains, time step) of a point: the task's defaults, the robot's
     task gains and 1 ms, with each varied parameter applied as PARAMETERS
@@ -210,8 +233,24 @@ class SweepPoint:
     seed: int
     duration: float | None = None
 
+    def description(self) -> dict:
+        """Every setting of the run (all but its place in the sweep's list)."""
+        return {name: value for name, value in dataclasses.asdict(self).items() if name != "index"}
+
     def key(self) -> str:
-        return json.dumps([self.scheme, list(self.parameters)], sort_keys=True)
+        """A hash of ``description``: the same for the same run, whatever
+        sweep it belongs to."""
+        text = json.dumps(self.description(), sort_keys=True, default=_jsonable)
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _jsonable(value):
+    """numpy arrays and numbers, tuples' other contents: as JSON can hold them."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return repr(value)
 
 
 def point_seed(sweep_seed: int, index: int) -> int:
@@ -243,8 +282,8 @@ def run_point(point: SweepPoint) -> dict:
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     values = dict(point.parameters)
-    record = {"index": point.index, "scheme": point.scheme, "task": point.task, "robot": point.robot,
-              "seed": point.seed, "parameters": values}
+    record = {"index": point.index, "key": point.key(), "scheme": point.scheme, "task": point.task,
+              "robot": point.robot, "seed": point.seed, "duration": point.duration, "parameters": values}
     start = time.perf_counter()
     try:
         task, gains, time_step = point_setup(point)
@@ -262,6 +301,8 @@ def run_point(point: SweepPoint) -> dict:
         record.update({"error": f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}",
                        "traceback_tail": traceback.format_exc().splitlines()[-1]})
     record["seconds"] = time.perf_counter() - start
+    for name, value in _as_json(point.description()).items():     # every setting, for check_records' message
+        record.setdefault(name, value)
     return record
 
 
@@ -306,43 +347,132 @@ class SweepRun:
     skipped: int = 0
 
 
-def run_sweep(points: Sequence[SweepPoint], records_path, *, resume: bool = False, workers: int = 1,
-              executor: Executor | None = None, progress: Callable[[int, int], None] | None = None) -> SweepRun:
-    """Runs the points not yet recorded in ``records_path`` (JSON Lines; all
-    of them unless ``resume``), appending each record as it completes."""
-    records_path = Path(records_path)
-    records_path.parent.mkdir(parents=True, exist_ok=True)
-    done = {r["index"] for r in read_records(records_path)} if resume else set()
-    if not resume:
-        records_path.write_text("")
-    todo = [p for p in points if p.index not in done]
-    run = SweepRun(skipped=len(points) - len(todo))
-    own = executor is None and workers > 1 and len(todo) > 1
-    pool = ProcessPoolExecutor(workers) if own else executor
-    total, finished = len(todo), 0
-    try:
-        with open(records_path, "a") as stream:
-            def keep(record):
-                nonlocal finished
-                stream.write(json.dumps(record) + "\n")
-                stream.flush()
-                finished += 1
-                run.ran += 1
-                if progress is not None:
-                    progress(finished, total)
+_SETTING_NAMES = {"parameters": "the --vary values", "duration": "--duration", "seed": "the point's seed "
+                  "(--seed, or its place in the --vary grid)", "scheme": "--scheme", "task": "--task",
+                  "robot": "--robot"}
 
-            if pool is None:
-                for point in todo:
-                    keep(run_point(point))
-            else:
-                futures = [pool.submit(run_point, point) for point in todo]
-                for future in as_completed(futures):
-                    keep(future.result())
-    finally:
-        if own:
-            pool.shutdown()
+
+def _as_json(value):
+    return json.loads(json.dumps(value, default=_jsonable))
+
+
+def _difference(record: dict, point: SweepPoint | None, count: int) -> str:
+    """The first setting in which a record differs from the sweep's point
+    of the same index, in a few words."""
+    if point is None:
+        return f"run {record.get('index')} recorded, the sweep has {count} runs now"
+    recorded, now = dict(record.get("parameters") or {}), dict(point.parameters)
+    if set(recorded) != set(now):
+        return f"--vary {', '.join(sorted(recorded)) or 'nothing'} recorded, {', '.join(sorted(now))} now"
+    changed = {name: value for name, value in now.items() if recorded[name] != value}
+    if changed:
+        return (f"the --vary values: {_brief({name: recorded[name] for name in changed})} recorded, "
+                f"{_brief(changed)} now")
+    description = _as_json(point.description())
+    for name in [n for n in description if n not in ("parameters", "seed")] + ["seed"]:
+        if record.get(name) != description[name]:
+            return f"{_SETTING_NAMES.get(name, name)}: {_brief(record.get(name))} recorded, " \
+                   f"{_brief(description[name])} now"
+    return "the same settings under another key"
+
+
+def _brief(value) -> str:
+    if isinstance(value, dict):
+        return ", ".join(f"{k} {v:.6g}" if isinstance(v, float) else f"{k} {v}" for k, v in value.items())
+    return "all of the task" if value is None else f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def check_records(points: Sequence[SweepPoint], records_path, *, resume: bool = False,
+                  overwrite: bool = False) -> set:
+    """The keys of the runs ``records_path`` already holds that a resume
+    skips.  ValueError (one line): records there without ``resume`` or
+    ``overwrite`` (nothing is wiped silently); a resume whose records were
+    made with other settings than ``points``' (any record whose key no point
+    has: its first differing setting is named); both flags."""
+    records_path = Path(records_path)
+    if resume and overwrite:
+        raise ValueError("--resume continues the records, --overwrite replaces them: give one")
+    records = read_records(records_path)
+    if not records or overwrite:
+        return set()
+    if not resume:
+        raise ValueError(f"{records_path} holds {len(records)} runs of an earlier sweep: --resume continues it, "
+                         f"--overwrite replaces it, or choose another --out")
+    keys = {point.key() for point in points}
+    foreign = [record for record in records if record.get("key") not in keys]
+    if foreign:
+        by_index = {point.index: point for point in points}
+        first = foreign[0]
+        why = (_difference(first, by_index.get(first.get("index")), len(points)) if "key" in first
+               else "they were made by an earlier version, without run keys")
+        raise ValueError(f"--resume: {len(foreign)} of the {len(records)} runs in {records_path} were made with "
+                         f"other settings ({why}); resume with the same options, or --overwrite")
+    return {record["key"] for record in records}
+
+
+def run_sweep(points: Sequence[SweepPoint], records_path, *, resume: bool = False, overwrite: bool = False,
+              workers: int = 1, executor: Executor | None = None,
+              progress: Callable[[int, int], None] | None = None) -> SweepRun:
+    """Runs the points not yet recorded in ``records_path`` (JSON Lines),
+    appending each record as it completes: with ``resume`` the points whose
+    key is not there yet, else all (``overwrite`` replaces records already
+    there, which are refused otherwise; ``check_records``).  On a pool of
+    ``workers`` processes, on ``executor`` if given, else here.  An
+    interrupt (KeyboardInterrupt, ``Terminated``) writes every run finished,
+    cancels the others, stops the pool's workers and propagates."""
+    from hybrid_drake.runs import signals_deferred
+
+    records_path = Path(records_path)
+    done = check_records(points, records_path, resume=resume, overwrite=overwrite)
+    records_path.parent.mkdir(parents=True, exist_ok=True)
+    if not done:
+        records_path.write_text("")
+    todo = [p for p in points if p.key() not in done]
+    run = SweepRun(skipped=len(points) - len(todo))
+    total = len(todo)
+    with open(records_path, "a") as stream:
+        def keep(record):
+            stream.write(json.dumps(record) + "\n")
+            stream.flush()
+            run.ran += 1
+            if progress is not None:
+                progress(run.ran, total)
+
+        if executor is not None:
+            _run_on(executor, todo, keep)
+        elif workers > 1 and len(todo) > 1:
+            with worker_pool(min(workers, len(todo))) as pool:
+                _run_on(pool, todo, keep)
+        else:
+            for point in todo:
+                record = run_point(point)
+                with signals_deferred():
+                    keep(record)
     run.records = sorted(read_records(records_path), key=lambda r: r["index"])
     return run
+
+
+def _run_on(executor: Executor, todo: Sequence[SweepPoint], keep: Callable[[dict], None]) -> None:
+    """Each point on ``executor``, each record kept as it completes; on an
+    interrupt, the runs finished but not yet kept are kept, the rest
+    cancelled."""
+    from hybrid_drake.runs import signals_deferred
+
+    futures = [executor.submit(run_point, point) for point in todo]
+    kept: set = set()
+    try:
+        for future in as_completed(futures):
+            record = future.result()
+            with signals_deferred():            # a record is written whole and counted once
+                keep(record)
+                kept.add(future)
+    except KeyboardInterrupt:
+        for future in futures:
+            future.cancel()
+        for future in futures:
+            if future not in kept and future.done() and not future.cancelled() and future.exception() is None:
+                keep(future.result())
+        raise
 
 
 MAX_PAIR_VALUES = 50           # a parameter with more distinct values (random draws) gets no pair table
