@@ -11,7 +11,16 @@
 Bad input — including an output path that cannot be written, and a run
 larger than the limits below — ends with one line on stderr and exit status
 2, before anything is computed or written.  Every file written is reported
-as a ``wrote PATH`` line on stdout; progress goes to stderr.
+as a ``wrote PATH`` line on stdout as it is written; progress goes to
+stderr.  The output files are created (empty) before computing, the one
+sure test that they can be written; a command that ends without writing
+one (an error, an interrupt) removes the empty files and folders it made.
+
+Exit status (``EXIT_CODES``): 0 done; 1 a write failed after the checks
+(disk full); 2 bad input; 3 a computation failed (a scheme with no
+equilibrium, a sweep's runs or a map's cells that raised) — the rest was
+reported and written; 130 interrupted (Ctrl-C), 143 terminated (SIGTERM):
+what had finished was written, no worker process is left.
 """
 
 from __future__ import annotations
@@ -34,10 +43,12 @@ import numpy as np
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, BuildClosedLoop, HybridGains
 from hybrid_drake.progress import Progress
-from hybrid_drake.analysis.linearization import damping_summary, deflation_summary
+from hybrid_drake.runs import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises
+from hybrid_drake.analysis.linearization import NoEquilibriumError, damping_summary, deflation_summary
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
-EXIT_BAD_INPUT = 2
+EXIT_BAD_INPUT = 2                # bad input, refused before anything is computed
+EXIT_COMPUTATION_FAILED = 3       # a computation failed (a scheme, runs, cells); what succeeded is written
 
 # Size limits: larger runs are refused (memory and time grow with them).
 MAX_DURATION = 3600.0           # s simulated
@@ -88,6 +99,23 @@ class _CommandsFormatter(_HelpFormatter):
         super().add_argument(action)
         if isinstance(action, argparse._SubParsersAction):
             self._action_max_length += 4
+
+
+class _CommandsEpilogFormatter(_CommandsFormatter, _TableEpilogFormatter):
+    """The commands aligned, the epilog's table kept."""
+
+
+EXIT_CODES = (
+    (0, "done"),
+    (1, "a file could not be written after the checks (disk full)"),
+    (EXIT_BAD_INPUT, "bad input (one line on stderr), refused before anything is computed or written"),
+    (EXIT_COMPUTATION_FAILED, "a computation failed — a scheme with no equilibrium (stability), runs that raised "
+                              "(sweep), cells that raised (stability-map), gains not certified (tune); each is "
+                              "named, and what succeeded is printed and written"),
+    (EXIT_INTERRUPTED, "interrupted (Ctrl-C): what had finished is printed and written (a sweep's records, "
+                       "simulate's schemes), no worker process is left"),
+    (EXIT_TERMINATED, "terminated (SIGTERM), likewise"),
+)
 
 
 # Values such as -90:90:11 or -1,1 start like an option; these are values.
@@ -227,6 +255,76 @@ def check_writable(path, option: str) -> Path:
     return path
 
 
+# Files and folders this command created to check its outputs (reserve_output),
+# removed at its end if still empty (``release_placeholders``): a run that
+# fails or is interrupted leaves no empty file behind.
+_PLACEHOLDERS: list[Path] = []
+
+
+def reserve_output(path, option: str) -> Path:
+    """``path`` checked (``check_writable``) and created, empty, with any
+    folder it needs: as root the permission bits say nothing (/proc), so
+    only creating the file shows it can be written, before anything is
+    computed.  An existing file is opened for appending (not changed)."""
+    path = check_writable(path, option)
+    reserve_folder(path.parent, option, path)
+    try:
+        if path.exists():
+            open(path, "a").close()
+        else:
+            open(path, "x").close()
+            _PLACEHOLDERS.append(path)
+    except OSError as error:
+        raise InputError(f"cannot write {option} {path}: {error.strerror or error}") from None
+    return path
+
+
+def reserve_folder(folder, option: str, named=None) -> Path:
+    """``folder`` made (with its parents) if missing, before anything is
+    computed; InputError (one line, naming ``named``, default the folder)
+    if it cannot be."""
+    folder = Path(folder)
+    missing = []
+    parent = folder
+    while not parent.exists() and parent != parent.parent:
+        missing.append(parent)
+        parent = parent.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise InputError(f"cannot write {option} {named or folder}: {error.strerror or error}") from None
+    _PLACEHOLDERS.extend(reversed(missing))
+    return folder
+
+
+def release_placeholders() -> None:
+    """Removes what ``reserve_output`` created and nothing was written to
+    (an empty file, then an empty folder)."""
+    for path in reversed(_PLACEHOLDERS):
+        try:
+            if path.is_dir():
+                if not any(path.iterdir()):
+                    path.rmdir()
+            elif path.exists() and path.stat().st_size == 0:
+                path.unlink()
+        except OSError:
+            pass
+    _PLACEHOLDERS.clear()
+
+
+def check_plot_format(path: Path, option: str = "--plot") -> Path:
+    """``path``'s extension is an image format Matplotlib writes."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in formats:
+        shown = f"format {suffix!r}" if suffix else "no extension"
+        raise InputError(f"{option} {path}: {shown}; end the name with one of "
+                         f"{', '.join('.' + f for f in sorted(formats))} (e.g. .png, .pdf, .svg)")
+    return Path(path)
+
+
 def suffixed(path: Path, scheme: str) -> Path:
     """PATH_<scheme>.EXT: one file per scheme."""
     path = Path(path)
@@ -234,13 +332,17 @@ def suffixed(path: Path, scheme: str) -> Path:
 
 
 def _outputs(path, option: str, schemes: Sequence[str] | None = None) -> list[Path]:
-    """The checked files an option writes: none without it; one; or, with
-    several ``schemes``, one per scheme (``suffixed``)."""
+    """The files an option writes, checked and reserved (``reserve_output``;
+    a --plot's format too): none without it; one; or, with several
+    ``schemes``, one per scheme (``suffixed``)."""
     if path is None:
         return []
-    if schemes is None or len(schemes) == 1:
-        return [check_writable(path, option)]
-    return [check_writable(suffixed(Path(path), scheme), option) for scheme in schemes]
+    if option == "--plot":
+        check_plot_format(path, option)
+    paths = [Path(path)] if schemes is None or len(schemes) == 1 else [suffixed(Path(path), s) for s in schemes]
+    for candidate in paths:             # every one checked before any is created
+        check_writable(candidate, option)
+    return [reserve_output(candidate, option) for candidate in paths]
 
 
 def write_json(path, data) -> Path:
@@ -614,12 +716,14 @@ def run_reproduce(args) -> int:
     names += [f"{figure}.png" for _, figure in _REPRODUCE_PLOTS] + ["summary.json"]
     for name in names:
         check_writable(out / name, "--out")
+    for name in names:
+        reserve_output(out / name, "--out")
     S = np.diag([0.0, 1.0])
-    rows, written = [], []
+    rows = []
     for scheme, mapping, (figure, span) in _REPRODUCE_RUNS:
         theta2 = np.linspace(*span)
         linearizer, locus = sweep(scheme, 0.0, theta2, S, CASE2_KP, CASE2_KV, Progress(f"reproduce {scheme}"))
-        written.append(write_json(out / f"{figure}_{scheme}.json", locus.to_json(0.0, theta2)))
+        wrote(write_json(out / f"{figure}_{scheme}.json", locus.to_json(0.0, theta2)))
         maxima = locus.max_real_parts
         onset = None
         unstable = np.flatnonzero(maxima >= 0.0)
@@ -627,8 +731,8 @@ def run_reproduce(args) -> int:
             first = unstable[0]
             onset = instability_onset(linearizer, lambda t: np.radians([0.0, t]), theta2[first - 1], theta2[first])
         if (scheme, figure) in _REPRODUCE_PLOTS:
-            written.append(plot_root_locus(locus, theta2, out / f"{figure}.png", _REPRODUCE_PLOTS[scheme, figure],
-                                           onset=onset))
+            wrote(plot_root_locus(locus, theta2, out / f"{figure}.png", _REPRODUCE_PLOTS[scheme, figure],
+                                  onset=onset))
         met = np.mean([c.satisfied for c in locus.conditions])
         rows.append((scheme, mapping, f"{theta2[0]:g}°→{theta2[-1]:g}°", float(np.max(maxima)),
                      theta2[int(np.argmax(maxima))], onset, bool(unstable.size), float(met)))
@@ -642,9 +746,7 @@ def run_reproduce(args) -> int:
     summary = [{"scheme": r[0], "mapping": r[1], "theta2_range": r[2], "max_real_part": r[3],
                 "at_theta2_deg": r[4], "unstable_from_theta2_deg": r[5], "conditions_met_fraction": r[7]}
                for r in rows]
-    written.append(write_json(out / "summary.json", summary))
-    for path in written:
-        wrote(path)
+    wrote(write_json(out / "summary.json", summary))
     return 0
 
 
@@ -864,10 +966,32 @@ def check_placement(task) -> None:
         print(f"hybrid-drake: note: {describe_placement(task, check)}", file=sys.stderr)
 
 
+def check_null_space_options(args, schemes: Sequence[str]) -> list[str]:
+    """--z-tau and --z-theta's joint-error and damping act on the generalized
+    scheme's null-space inputs only (``HybridController.null_space_inputs``):
+    refused when no scheme chosen has them; the notes to print when some
+    do not."""
+    notes = []
+    z_tau = getattr(args, "z_tau", "none")          # simulate's only
+    chosen = [(f"--z-tau {z_tau}", z_tau != "none", "null-space torque z_τ"),
+              (f"--z-theta {args.z_theta}", args.z_theta in ("joint-error", "damping"), "null-space objective z_θ")]
+    for option, given, what in chosen:
+        if not given:
+            continue
+        if "generalized" not in schemes:
+            raise InputError(f"{option}: only the generalized scheme has a {what}; --scheme {','.join(schemes)} "
+                             "has none (add generalized, or drop the option)")
+        if len(schemes) > 1:
+            others = ", ".join(s for s in schemes if s != "generalized")
+            notes.append(f"hybrid-drake: note: {option} acts on generalized only, not on {others}")
+    return notes
+
+
 def run_simulate(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 
     schemes = _schemes(args.scheme)
+    notes = check_null_space_options(args, schemes)
     time_step = _time_step(args.time_step, allow_zero=False)
     duration = _duration(args.duration, args.task, time_step)
     policy = _policy(args)
@@ -875,7 +999,9 @@ def run_simulate(args) -> int:
     html_paths = _outputs(args.html, "--html", schemes)
     task = make_task(args.task, args.robot, duration=duration, **surface_keywords(args), **_robot_options(args))
     check_placement(task)
-    from hybrid_drake.tasks.tuning import gains_summary, start_check
+    for note in notes:
+        print(note, file=sys.stderr)
+    from hybrid_drake.tasks.tuning import gains_summary, gains_to_json, start_check
 
     gains, gain_lines = {}, []
     for scheme in schemes:
@@ -884,33 +1010,46 @@ def run_simulate(args) -> int:
         warning = start_check(task, scheme, gains[scheme], time_step, args.z_theta, policy)
         if warning:
             print(f"hybrid-drake: note: {scheme}: {warning}", file=sys.stderr)
-    results, written = _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta,
-                                         args.constraint_frame, args.z_tau, gains)
-    print(f"{surface_header(task, time_step)}, {task.duration:g} s")
-    for line in task_table(results) + gain_lines:
-        print(line)
-    for result in results:
-        for note in result.limit_notes():
-            print(f"note: {note}")
-    if json_paths:
-        from hybrid_drake.tasks.tuning import gains_to_json
 
-        data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme])} for r in results]
-        written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
-    if plot_paths:
-        from hybrid_drake.plotting import plot_task_results
+    def report(results, plot: bool = True) -> None:
+        print(f"{surface_header(task, time_step)}, {task.duration:g} s")
+        for line in task_table(results) + [line for scheme, line in zip(schemes, gain_lines)
+                                           if scheme in {r.scheme for r in results}]:
+            print(line)
+        for result in results:
+            for note in result.limit_notes():
+                print(f"note: {note}")
+        if json_paths:
+            data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme])} for r in results]
+            wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
+        if plot_paths and plot:
+            from hybrid_drake.plotting import plot_task_results
 
-        written.append(plot_task_results(results, plot_paths[0], f"{args.task}: f_d = {task.force:g} N"))
-    for path in written:
-        wrote(path)
+            wrote(plot_task_results(results, plot_paths[0], f"{args.task}: f_d = {task.force:g} N"))
+
+    results = []
+    try:
+        _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta, args.constraint_frame,
+                          args.z_tau, gains, results=results)
+    except KeyboardInterrupt:           # the schemes finished are shown and written (not the plot: be quick)
+        if results:
+            print(file=sys.stderr)
+            report(results, plot=False)
+        print(f"hybrid-drake: stopped after {len(results)} of {len(schemes)} schemes"
+              + (f" ({', '.join(r.scheme for r in results)} finished)" if results else ""), file=sys.stderr)
+        raise
+    report(results)
     return 0
 
 
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
                       z_theta: str = "posture", constraint_frame: str = "world",
-                      z_tau: str = "none", gains: dict | None = None) -> tuple[list, list]:
+                      z_tau: str = "none", gains: dict | None = None,
+                      results: list | None = None) -> tuple[list, list]:
     """(results, HTML pages written): the task run with each scheme, each
-    run recorded to its own page if ``html_paths``."""
+    run recorded to its own page if ``html_paths`` (``wrote PATH`` as each
+    is written).  ``results``: the list each result is appended to as it
+    finishes (an interrupt leaves there the schemes already run)."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     meshcat = None
@@ -918,7 +1057,8 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
         from pydrake.geometry import Meshcat
 
         meshcat = Meshcat()
-    results, written = [], []
+    results = [] if results is None else results
+    written = []
     chunks = max(100, math.ceil(task.duration / CHECK_INTERVAL))
     for i, scheme in enumerate(schemes):
         if meshcat is not None:
@@ -936,6 +1076,7 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
             html_paths[i].parent.mkdir(parents=True, exist_ok=True)
             html_paths[i].write_text(meshcat.StaticHtml())
             written.append(html_paths[i])
+            wrote(html_paths[i])
     return results, written
 
 
@@ -1094,6 +1235,7 @@ def run_stability(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 
     schemes = _schemes(args.scheme)
+    notes = check_null_space_options(args, schemes)
     if args.samples < 1:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
     if args.samples > MAX_SAMPLES:
@@ -1103,35 +1245,47 @@ def run_stability(args) -> int:
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
     task = make_task(args.task, args.robot, **surface, **_robot_options(args))
     check_placement(task)
+    for note in notes:
+        print(note, file=sys.stderr)
     print(surface_header(task, time_step))
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 
-    results, written, used, gain_lines = [], [], {}, []
+    results, used, gain_lines, failed = [], {}, [], []
     for scheme in schemes:
         used[scheme], source = resolve_gains(args, task, scheme, time_step)
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
         progress.start(args.samples)
-        result = contact_stability(task, scheme, args.samples, used[scheme], progress=progress, time_step=time_step,
-                                   policy=policy, z_theta=args.z_theta, constraint_frame=args.constraint_frame)
+        try:
+            result = contact_stability(task, scheme, args.samples, used[scheme], progress=progress,
+                                       time_step=time_step, policy=policy, z_theta=args.z_theta,
+                                       constraint_frame=args.constraint_frame)
+        except (NoEquilibriumError, RuntimeError) as error:   # this scheme's computation; the others go on
+            print(f"{scheme}: failed: {' '.join(str(error).split())}")
+            failed.append(scheme)
+            continue
         results.append(result)
         print(_stability_summary(result, time_step))
         gain_lines.append(gains_summary(used[scheme], scheme, source))
         _print_notes(damping_summary(result.analyses, result.damping_units), deflation_summary(result.analyses))
     for line in gain_lines:
         print(line)
-    if json_paths:
+    if json_paths and results:
         data = [{**r.to_json(), "gains": gains_to_json(used[r.scheme])} for r in results]
-        written.append(write_json(json_paths[0], data[0] if len(data) == 1 else data))
+        wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
     if plot_paths:
         from hybrid_drake.plotting import plot_root_locus
 
         loop = f"discrete, h = {1e3 * time_step:g} ms" if time_step > 0 else "continuous"
-        for result, path in zip(results, plot_paths):
-            written.append(plot_root_locus(result, 1e3 * result.path_positions, path,
-                                           f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N, "
-                                           f"μ = {task.scenario.friction():g} ({loop})", parameter_name="position along the path (mm)"))
-    for path in written:
-        wrote(path)
+        for result in results:
+            path = plot_paths[schemes.index(result.scheme)]
+            wrote(plot_root_locus(result, 1e3 * result.path_positions, path,
+                                  f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N, "
+                                  f"μ = {task.scenario.friction():g} ({loop})",
+                                  parameter_name="position along the path (mm)"))
+    if failed:
+        print(f"hybrid-drake: error: {len(failed)} of {len(schemes)} schemes failed ({', '.join(failed)}); the "
+              "others' results are above", file=sys.stderr)
+        return EXIT_COMPUTATION_FAILED
     return 0
 
 
@@ -1168,7 +1322,7 @@ def _add_stability_map(subparsers):
                     "at each grid point the task's wall is moved to touch the tool there (same normal), the loop "
                     "pressing f_d is brought to equilibrium and linearized (cells without an equilibrium are "
                     "NaN, grey in the plot; a cell whose analysis fails with any other error is green, counted "
-                    "apart, its message in the JSON, and the command exits 1).")
+                    "apart, its message in the JSON, and the command exits 3).")
     p.add_argument("--robot", default="two-link", help=f"the arm: {', '.join(ROBOTS)}")
     _add_package_path_argument(p)
     p.add_argument("--scheme", default="all",
@@ -1263,7 +1417,7 @@ def run_stability_map(args) -> int:
     policy = _policy(args)
     if args.workers < 0:
         raise InputError(f"--workers must be >= 0, got {args.workers}")
-    workers = args.workers or (default_workers() if args.grid >= 21 else 1)
+    workers = _workers(args.workers) if args.workers else (default_workers() if args.grid >= 21 else 1)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
     if contact:
         from hybrid_drake.tasks.contact_tasks import make_task
@@ -1297,7 +1451,7 @@ def run_stability_map(args) -> int:
                  f"{maps[0].contact})" if contact
                  else "free-space")
         wrote(plot_stability_maps(maps, plot_paths[0], f"{args.robot}: {where} stability map"))
-    return 1 if any(m.errors for m in maps) else 0
+    return EXIT_COMPUTATION_FAILED if any(m.errors for m in maps) else 0
 
 
 def _map_contact_arguments(args) -> dict:
@@ -1354,10 +1508,26 @@ def _add_sweep(subparsers):
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on the Dask distributed cluster at ADDRESS (e.g. tcp://host:8786; needs "
                         "pip install \"hybrid-drake[dask]\") instead of a local process pool")
-    p.add_argument("--resume", action="store_true", help="skip the points already in OUT/records.jsonl")
+    p.add_argument("--resume", action="store_true",
+                   help="continue OUT/records.jsonl: run only the points not recorded there yet (each record is "
+                        "keyed by every setting of its run; records made with other settings are refused)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the records already in OUT (without --resume or --overwrite, a folder holding "
+                        "records is refused)")
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json, success.png and (two or more --vary) pairs.png go here")
     p.set_defaults(run=run_sweep_command)
+
+
+def _workers(requested: int) -> int:
+    """--workers N (0: every core), capped at the cores the run may use
+    (more processes than cores only compete for them), said in one line."""
+    if requested < 0:
+        raise InputError(f"--workers must be >= 0, got {requested}")
+    workers, note = capped_workers(requested)
+    if note:
+        print(f"hybrid-drake: note: {note}", file=sys.stderr)
+    return workers
 
 
 def dask_client(address: str):
@@ -1376,7 +1546,9 @@ def dask_client(address: str):
 def run_sweep_command(args) -> int:
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS
-    from hybrid_drake.tasks.sweeps import check_parameters, parse_parameter_range, run_sweep, summarize, sweep_points
+    from hybrid_drake.tasks.sweeps import (check_parameters, check_records, check_task_parameters,
+                                           parse_parameter_range, point_setup, read_records, run_sweep, summarize,
+                                           sweep_points)
 
     schemes = _schemes(args.scheme)
     if args.robot not in ROBOTS:
@@ -1388,11 +1560,11 @@ def run_sweep_command(args) -> int:
     ranges = [parse_parameter_range(text) for text in args.vary]
     if len({r.name for r in ranges}) != len(ranges):
         raise InputError("--vary: each parameter at most once")
+    check_task_parameters([r.name for r in ranges], args.task)
     check_parameters([r.name for r in ranges], args.robot)
     if args.samples is not None and args.samples < 1:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
-    if args.workers < 0:
-        raise InputError(f"--workers must be >= 0, got {args.workers}")
+    workers = _workers(args.workers) if args.scheduler is None else 1
     varied = {r.name: r for r in ranges}
     if args.duration is not None or "duration" in varied or "time_step" in varied:   # the longest, finest run
         longest = max(varied["duration"].start, varied["duration"].stop) if "duration" in varied else args.duration
@@ -1402,17 +1574,29 @@ def run_sweep_command(args) -> int:
     if count > MAX_SWEEP_POINTS:
         raise InputError(f"the sweep has {count} runs; at most {MAX_SWEEP_POINTS}")
     out = Path(args.out)
-    for name in ("records.jsonl", "summary.json", "success.png", "pairs.png"):
+    names = ("records.jsonl", "summary.json", "success.png", "pairs.png")
+    for name in names:
         check_writable(out / name, "--out")
     points = sweep_points(args.task, args.robot, schemes, ranges, args.samples, args.seed, args.duration)
-    from hybrid_drake.analysis.maps import default_workers
-
+    check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
+    for name in names:
+        reserve_output(out / name, "--out")
+    task, _, _ = point_setup(points[0])          # the task as simulate builds it: refused here, not in every run
+    check_placement(task)
     client = dask_client(args.scheduler) if args.scheduler else None
     progress = Progress(f"sweep {args.task}")
     progress.start(len(points))
     try:
-        run = run_sweep(points, out / "records.jsonl", resume=args.resume, workers=args.workers or default_workers(),
-                        executor=client.get_executor() if client is not None else None, progress=progress)
+        run = run_sweep(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite,
+                        workers=workers, executor=client.get_executor() if client is not None else None,
+                        progress=progress)
+    except KeyboardInterrupt:               # the runs finished are in the records; --resume goes on from them
+        kept = len(read_records(out / "records.jsonl"))
+        print(f"\nhybrid-drake: sweep stopped: {kept} of {len(points)} runs recorded in {out / 'records.jsonl'}"
+              " (--resume continues)", file=sys.stderr)
+        if kept:
+            wrote(out / "records.jsonl")
+        raise
     finally:
         if client is not None:
             client.close()
@@ -1431,16 +1615,22 @@ def run_sweep_command(args) -> int:
         from hybrid_drake.plotting import plot_sweep_pairs
 
         wrote(plot_sweep_pairs(summary, out / "pairs.png", f"{args.task}, {args.robot}: success rate by pair"))
+    failed = [r for r in run.records if r.get("error") is not None]
+    if failed:
+        print(f"hybrid-drake: error: {len(failed)} of {len(run.records)} runs failed to run (first, run "
+              f"{failed[0]['index']}: {failed[0]['error']}); their records hold the error", file=sys.stderr)
+        return EXIT_COMPUTATION_FAILED
     return 0
 
 
 # Entry point.
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="hybrid-drake", formatter_class=_CommandsFormatter,
+    parser = _Parser(prog="hybrid-drake",
                      description="Hybrid position/force control in Drake (Fisher & Mujtaba 1991).",
-                     epilog="Run 'hybrid-drake COMMAND --help' for a command's options.  Bad input ends with "
-                            "one line on stderr and exit status 2.")
+                     formatter_class=_CommandsEpilogFormatter,
+                     epilog="Run 'hybrid-drake COMMAND --help' for a command's options.\n"
+                            "exit status:\n" + "\n".join(f"  {code:<4} {meaning}" for code, meaning in EXIT_CODES))
     parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}",
                         help="print the installed version and exit")
     subparsers = parser.add_subparsers(dest="command", title="commands", metavar="COMMAND", parser_class=_Parser)
@@ -1499,17 +1689,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     drake_logger.setLevel(logging.WARNING)
     drake_logger.propagate = False
     try:
-        return _run(argv)
+        with sigterm_raises():
+            return _run(argv)
     except (InputError, ValueError) as error:
         print(f"hybrid-drake: error: {' '.join(str(error).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as error:            # a write that fails after the checks (disk full, ...)
         print(f"hybrid-drake: error: {error.strerror or error}: {error.filename}", file=sys.stderr)
         return 1
+    except Terminated:
+        print("hybrid-drake: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("hybrid-drake: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     finally:
+        release_placeholders()
         drake_logger.removeHandler(handler)
         drake_logger.setLevel(level)
         drake_logger.propagate = propagate

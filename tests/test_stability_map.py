@@ -216,7 +216,7 @@ def test_an_error_in_a_cell_is_counted_apart_from_no_equilibrium(tmp_path, capsy
     maps._LINEARIZERS.clear()
     out, plot = tmp_path / "map.json", tmp_path / "map.png"
     assert main(["stability-map", "--task", "wall-slide", "--scheme", "stable", "--grid", "3", "--range=-90:90",
-                 "--workers", "1", "--json", str(out), "--plot", str(plot)]) == 1
+                 "--workers", "1", "--json", str(out), "--plot", str(plot)]) == 3
     captured = capsys.readouterr()
     assert "no equilibrium at 3; error at 1; stable at" in captured.out
     assert captured.err == ("hybrid-drake: warning: stable: error at 1 of 9 cells, not an equilibrium's absence "
