@@ -31,7 +31,7 @@ def _start(argv, tmp_path):
     (a test runner may have started us with it ignored)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPOSITORY), os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, "-m", "hybrid_drake.cli", *argv], cwd=tmp_path, env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
@@ -75,8 +75,11 @@ pytestmark_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reaso
 @pytestmark_proc
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_stops_a_pooled_sweep_at_once_keeping_its_runs(signum, code, tmp_path):
+    """Ctrl-C at a terminal signals the whole process group (workers too);
+    SIGTERM (kill PID) the main process only.  Each run takes seconds: an
+    exit within 1.5 s did not wait for the runs in flight."""
     out = tmp_path / "out"
-    process = _start(["sweep", "--scheme", "stable", "--vary", "friction=0:0.2:8", "--duration", "1.5",
+    process = _start(["sweep", "--scheme", "stable", "--vary", "friction=0:0.2:8", "--duration", "3",
                       "--workers", "2", "--out", str(out)], tmp_path)
     records = out / "records.jsonl"
     try:
@@ -84,13 +87,16 @@ def test_a_signal_stops_a_pooled_sweep_at_once_keeping_its_runs(signum, code, tm
         workers = _children(process.pid)
         assert len(workers) >= 2                       # the pool's processes (and its resource tracker, if any)
         sent = time.monotonic()
-        process.send_signal(signum)
+        if signum == signal.SIGINT:
+            os.killpg(process.pid, signum)             # as a terminal's Ctrl-C
+        else:
+            process.send_signal(signum)
         stdout, stderr = process.communicate(timeout=20)
         took = time.monotonic() - sent
     finally:
         process.kill()
     assert process.returncode == code, stderr
-    assert took < 3.0                                  # not the runs in flight: seconds each
+    assert took < 1.5 and "Traceback" not in stderr
     kept = [json.loads(line) for line in records.read_text().splitlines()]
     assert 1 <= len(kept) < 8 and all(r["error"] is None and r["key"] for r in kept)
     assert f"sweep stopped: {len(kept)} of 8 runs recorded in {records}" in stderr
@@ -108,7 +114,7 @@ def test_ctrl_c_in_simulate_prints_and_writes_the_schemes_finished(tmp_path):
     reader.start()
     try:
         _wait_for(lambda: any("simulate wall-slide zhang-paul" in line for line in lines), 60, "the second scheme")
-        process.send_signal(signal.SIGINT)
+        os.killpg(process.pid, signal.SIGINT)
         stdout = process.stdout.read()
         process.wait(timeout=20)
         reader.join(5)
