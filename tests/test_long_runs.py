@@ -69,10 +69,10 @@ def _wait_for(condition, timeout: float, what: str):
         time.sleep(0.05)
 
 
-pytestmark_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
 
 
-@pytestmark_proc
+@needs_proc
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_stops_a_pooled_sweep_at_once_keeping_its_runs(signum, code, tmp_path):
     """Ctrl-C at a terminal signals the whole process group (workers too);
@@ -105,7 +105,7 @@ def test_a_signal_stops_a_pooled_sweep_at_once_keeping_its_runs(signum, code, tm
     _wait_for(lambda: not _alive(workers), 2, "the workers to end")
 
 
-@pytestmark_proc
+@needs_proc
 def test_ctrl_c_in_simulate_prints_and_writes_the_schemes_finished(tmp_path):
     process = _start(["simulate", "--scheme", "stable,zhang-paul", "--duration", "2", "--json", "runs.json",
                       "--plot", "runs.png"], tmp_path)
