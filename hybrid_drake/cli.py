@@ -34,6 +34,7 @@ import numpy as np
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, BuildClosedLoop, HybridGains
 from hybrid_drake.progress import Progress
+from hybrid_drake.text import counted
 from hybrid_drake.analysis.linearization import damping_summary, deflation_summary
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
@@ -281,11 +282,16 @@ def format_percent(fraction) -> str:
     return format_fixed(100.0 * fraction) + "%"
 
 
-def format_contact_loss(lost, regained: bool) -> str:
-    """'-' (never lost), '1.91 s' (lost for good) or '1.91 s, back'."""
+def format_contact_loss(lost, regained: bool, touched: bool = True, losses: int = 1) -> str:
+    """The table's contact column: 'not touched'; '-' (touched, never
+    lost); '1.91 s' (the first loss, the run ending out of contact) or
+    '1.91 s, back' (ending in contact again); with several ``losses``
+    their count after the first one's time ('1.91 s ×3, back')."""
+    if not touched:
+        return "not touched"
     if lost is None:
         return "-"
-    return f"{lost:.2f} s" + (", back" if regained else "")
+    return f"{lost:.2f} s" + (f" ×{losses}" if losses > 1 else "") + (", back" if regained else "")
 
 
 # root-locus.
@@ -329,6 +335,7 @@ def joint_sweep(scheme: str, robot, joint: int, values_deg: Sequence[float], at_
 _SCHEME_HELP = f"one of {', '.join(SCHEMES)}; a comma list of them; or all"
 _THETA2_DEFAULT = "90:70:201"
 JOINT_RANGE_POINTS = 181        # --range's default: the joint's limits (or ±180°) in this many points
+JOINT_LIMIT_MARGIN_DEG = 1.0    # default sweeps stop this far short of a joint's limits
 
 
 def _add_root_locus(subparsers):
@@ -357,8 +364,9 @@ def _add_root_locus(subparsers):
                    help="the joint swept: its name in the model (e.g. panda_joint4) or its 1-based index; needed "
                         "for every robot but two-link, whose sweep without it is --theta2's")
     p.add_argument("--range", dest="joint_range", default=None, metavar="START:STOP:STEPS",
-                   help=f"the --joint sweep (degrees), as --theta2 (default: the joint's limits, or -180:180 if it "
-                        f"has none, in {JOINT_RANGE_POINTS} points)")
+                   help=f"the --joint sweep (degrees), as --theta2 (default: the joint's limits less "
+                        f"{JOINT_LIMIT_MARGIN_DEG:g}° at each end — at a limit the discrete plant's joint-limit "
+                        f"constraint acts —, or -180:180 if it has none, in {JOINT_RANGE_POINTS} points)")
     p.add_argument("--at", default=None, metavar="DEG,...",
                    help="with --joint: the other joints' angles (degrees), one per other joint in order, or one "
                         "per joint with the swept one's ignored (default: the robot's start — the Panda's ready "
@@ -418,9 +426,19 @@ def _worst(values: np.ndarray) -> int | None:
     return int(np.argmax(np.where(finite, values, -np.inf))) if finite.any() else None
 
 
+def verdict_counts(analyses) -> str:
+    """' (2 stable, 1 marginal, 1 unstable)' over several analyses, '' for
+    one or when they share one verdict."""
+    verdicts = [a.verdict for a in analyses]
+    if len(set(verdicts)) <= 1:
+        return ""
+    return " (" + ", ".join(f"{verdicts.count(v)} {v}" for v in ("stable", "marginal", "unstable")
+                            if v in verdicts) + ")"
+
+
 def _locus_summary(scheme: str, locus, theta2: np.ndarray, time_step: float, name: str = "θ2") -> str:
     analyses = locus.analyses
-    head = f"{scheme}: {len(theta2)} configurations"
+    head = f"{scheme}: {counted(len(theta2), 'configuration')}{verdict_counts(analyses)}"
     worst = _worst(np.array([a.max_abs_z if time_step > 0 else a.max_real_part for a in analyses]))
     if worst is None:
         return f"{head}, no roots besides structural ones"
@@ -447,6 +465,7 @@ class LocusPlan:
     at: list
     theta_sweep: bool
     theta_mode: bool
+    note: str = ""          # said on stderr once the input is checked (the default range)
 
 
 def _joint_index(text: str, names: Sequence[str]) -> int:
@@ -474,11 +493,34 @@ def _at_angles(text: str | None, robot, joint: int, names: Sequence[str]) -> lis
                      f"other than {names[joint]}, in order) or {n} (every joint; {names[joint]}'s is ignored)")
 
 
-def _default_joint_range(plant, joint: int) -> np.ndarray:
+def short_of_limits(lower_deg: float, upper_deg: float) -> tuple[float, float]:
+    """A joint's limits (degrees) moved JOINT_LIMIT_MARGIN_DEG inside (at
+    most a tenth of the span): at a limit itself a discrete plant's
+    joint-limit constraint acts, whose stiff root (|z| ~ 1e4 at 1 ms) is
+    the plant's, not the controller's."""
+    margin = min(JOINT_LIMIT_MARGIN_DEG, 0.1 * (upper_deg - lower_deg))
+    return lower_deg + margin, upper_deg - margin
+
+
+def _default_joint_range(plant, joint: int, name: str = "") -> np.ndarray:
+    """--range's default: the joint's limits, JOINT_LIMIT_MARGIN_DEG inside
+    (said on stderr), or ±180° for a joint without limits."""
     lower, upper = plant.GetPositionLowerLimits()[joint], plant.GetPositionUpperLimits()[joint]
     if not (np.isfinite(lower) and np.isfinite(upper)):
         return np.linspace(-180.0, 180.0, JOINT_RANGE_POINTS)
-    return np.linspace(math.degrees(lower), math.degrees(upper), JOINT_RANGE_POINTS)
+    start, stop = short_of_limits(math.degrees(lower), math.degrees(upper))
+    return np.linspace(start, stop, JOINT_RANGE_POINTS)
+
+
+def _default_range_note(plant, joint: int, name: str) -> str:
+    """The stderr line that says the default --range stops short of the limits."""
+    lower, upper = np.degrees(plant.GetPositionLowerLimits()[joint]), np.degrees(plant.GetPositionUpperLimits()[joint])
+    if not (np.isfinite(lower) and np.isfinite(upper)):
+        return f"hybrid-drake: note: --range -180:180:{JOINT_RANGE_POINTS}: {name} has no limits"
+    start, stop = short_of_limits(lower, upper)
+    return (f"hybrid-drake: note: --range {start:.4g}:{stop:.4g}:{JOINT_RANGE_POINTS}: {name}'s limits "
+            f"{lower:.4g}°…{upper:.4g}° less {start - lower:.2g}° at each end (at a limit the plant's joint-limit "
+            "constraint acts)")
 
 
 def _locus_plan(args) -> LocusPlan:
@@ -508,9 +550,10 @@ def _locus_plan(args) -> LocusPlan:
                          [theta1, 0.0], True, True)
     joint = _joint_index(args.joint, names)
     values = (parse_range(args.joint_range, "--range") if args.joint_range is not None
-              else _default_joint_range(plant, joint))
+              else _default_joint_range(plant, joint, names[joint]))
     at = _at_angles(args.at, robot, joint, names)
-    return LocusPlan(robot, args.robot, joint, names[joint], values, at, two_link and joint == 1, False)
+    note = _default_range_note(plant, joint, names[joint]) if args.joint_range is None else ""
+    return LocusPlan(robot, args.robot, joint, names[joint], values, at, two_link and joint == 1, False, note)
 
 
 def _default_selection(task_axes: Sequence[str]) -> list[float]:
@@ -550,6 +593,8 @@ def run_root_locus(args) -> int:
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json", schemes), _outputs(args.plot, "--plot", schemes)
     configurations = sweep_configurations(plan.joint, plan.values, plan.at)
+    if plan.note:
+        print(plan.note, file=sys.stderr)
     theta = {"theta1_deg": plan.at[0], "theta2_deg": plan.values} if plan.theta_sweep else {}
     name = "θ2" if plan.theta_mode else plan.joint_name
     for i, scheme in enumerate(schemes):
@@ -952,7 +997,7 @@ def task_table(results) -> list[str]:
     for r in results:
         peak = np.asarray(r.peak_torque, dtype=float)
         torque = _with_unit(float(np.max(peak)) if peak.size else None, "N·m")
-        lost = format_contact_loss(r.contact_lost, r.contact_regained)
+        lost = _contact_column(r)
         rows.append(f"{r.scheme:<17} {str(r.diverged):<9} {lost:<13} {format_percent(r.force_error_steady_rel):>9} "
                     f"{_with_unit(1e3 * r.tracking_rms_m, 'mm'):>10} {format_percent(r.force_overshoot_rel):>9} "
                     f"{torque:>10}  {_note(r)}")
@@ -962,27 +1007,51 @@ def task_table(results) -> list[str]:
 STEADY_CONTACT_ERROR = 0.5      # a steady force error above this (of f_d): no steady contact
 
 
+def _episodes(result) -> list:
+    """The run's contact episodes [(lost, regained or None)]; a result made
+    without them (its first loss only) gives that one, regained at an
+    unknown time (NaN) if it was."""
+    episodes = list(getattr(result, "contact_episodes", []) or [])
+    if not episodes and result.contact_lost is not None:
+        episodes = [(result.contact_lost, math.nan if result.contact_regained else None)]
+    return episodes
+
+
+def _contact_column(result) -> str:
+    episodes = _episodes(result)
+    touched = getattr(result, "touched", True)
+    ends_in_contact = bool(episodes) and episodes[-1][1] is not None
+    return format_contact_loss(episodes[0][0] if episodes else None, ends_in_contact, touched, len(episodes))
+
+
 def _note(result) -> str:
-    """Why a run diverged; that it never touched; that it ends out of
-    contact (lost the wall for good, after which event); or each loss and
-    when contact was regained (by the true force)."""
+    """Why a run diverged; that it never touched; or each loss of contact
+    and when it was regained (by the true force), prefixed by how the run
+    ends: out of contact (and after which event), or regained only
+    briefly (no steady contact at the end)."""
     if result.reason:
         return result.reason
     if not getattr(result, "touched", True):
         return "never touched"
-    if result.contact_lost is None:
+    episodes = _episodes(result)
+    if not episodes:
         return ""
-    episodes = getattr(result, "contact_episodes", [])
-    last_lost = episodes[-1][0] if episodes else result.contact_lost
-    regained = result.ends_in_contact if episodes else result.contact_regained
-    if regained:
-        if result.force_error_steady_rel > STEADY_CONTACT_ERROR:
-            return "contact regained only briefly: no steady contact at the end"
-        return result.contact_note if episodes else "contact regained"
-    removed = [e for e in result.events if e["time"] <= last_lost + 1e-9]
-    if removed:
-        return f"ends out of contact: lost after '{removed[-1]['event']}' at {removed[-1]['time']:g} s"
-    return "ends out of contact: lost the wall for good (not regained)"
+    parts = []
+    for lost, back in episodes:
+        text = f"lost {lost:.2f} s"
+        if back is None:
+            removed = [e for e in result.events if e["time"] <= lost + 1e-9]
+            text += (f" after '{removed[-1]['event']}' at {removed[-1]['time']:g} s" if removed
+                     else " for good")
+        else:
+            text += ", regained" + (f" {back:.2f} s" if math.isfinite(back) else "")
+        parts.append(text)
+    listing = "; ".join(parts)
+    if episodes[-1][1] is None:
+        return f"ends out of contact: {listing}"
+    if result.force_error_steady_rel > STEADY_CONTACT_ERROR:
+        return f"contact regained only briefly, no steady contact at the end: {listing}"
+    return listing
 
 
 def _add_tune(subparsers):
@@ -1137,7 +1206,7 @@ def run_stability(args) -> int:
 
 def _stability_summary(result, time_step: float) -> str:
     count = len(result.analyses)
-    head = f"{result.scheme}: {count} {'equilibrium' if count == 1 else 'equilibria'} in contact"
+    head = f"{result.scheme}: {counted(count, 'equilibrium')} in contact{verdict_counts(result.analyses)}"
     worst = _worst(result.max_abs_z if time_step > 0 else result.max_real_parts)
     if worst is None:
         return f"{head}, no roots besides structural ones"
@@ -1177,12 +1246,14 @@ def _add_stability_map(subparsers):
                    help="the two joints swept: 1-based numbers or names (e.g. joint1,joint2)")
     p.add_argument("--grid", type=int, default=41, metavar="N", help=f"points per joint, at most {MAX_GRID}")
     p.add_argument("--range", dest="sweep_range", default="-180:180", metavar="START:STOP",
-                   help="sweep of both joints (degrees), clipped to each joint's limits")
+                   help=f"sweep of both joints (degrees), clipped to each joint's limits less "
+                        f"{JOINT_LIMIT_MARGIN_DEG:g}° at each end")
     p.add_argument("--at", default=None, metavar="DEG,...",
                    help="every joint's angle (degrees) for the joints not swept (default: 0 or mid-range)")
     p.add_argument("--selection", default=None,
-                   help="free space: S, its diagonal in the task frame ('0,1': x force, y position; the default) "
-                        "or a whole matrix; in contact the task sets S")
+                   help="free space: S, its diagonal in the robot's task rows (1 position, 0 force controlled) or "
+                        "a whole matrix (default: as root-locus's — Case 2's 0,1 for the planar arms' x, y rows, "
+                        "1,1,1,1,1,0 for the Panda's rx, ry, rz, x, y, z); in contact the task sets S")
     p.add_argument("--kp", default=None, help="position gains Kp, one per joint (default: Case 2 for two-link in "
                                               "free space, the tasks' gains otherwise)")
     p.add_argument("--kv", default=None, help="velocity gains Kv, one per joint (default: as --kp)")
@@ -1219,7 +1290,7 @@ def _joint_indices(text: str, names: list[str]) -> tuple[int, int]:
 def run_stability_map(args) -> int:
     from hybrid_drake.analysis.maps import MAX_GRID, _joint_names, default_workers, stability_map
     from hybrid_drake.diagrams import MakeArmPlant
-    from hybrid_drake.models import ROBOTS
+    from hybrid_drake.models import ROBOTS, get_robot
     from hybrid_drake.tasks.contact_tasks import task_gains
 
     schemes = _schemes(args.scheme)
@@ -1243,7 +1314,9 @@ def run_stability_map(args) -> int:
             raise InputError(f"--at has {at.size} angles but the arm has {n} joints")
     grids = []
     for j in joints:
-        start, stop = max(bounds[0], lower[j]), min(bounds[1], upper[j])
+        inside = short_of_limits(lower[j], upper[j]) if np.isfinite(lower[j]) and np.isfinite(upper[j]) else (
+            lower[j], upper[j])
+        start, stop = max(bounds[0], inside[0]), min(bounds[1], inside[1])
         if start >= stop:
             raise InputError(f"--range {args.sweep_range} lies outside {names[j]}'s limits")
         grids.append(np.radians(np.linspace(start, stop, args.grid)))
@@ -1252,7 +1325,9 @@ def run_stability_map(args) -> int:
         selection = None
         defaults = task_gains(args.robot)
     else:
-        selection = parse_selection(args.selection or "0,1")
+        axes = tuple(get_robot(args.robot).task_axes)
+        selection = parse_selection(args.selection or ",".join(f"{v:g}" for v in _default_selection(axes)))
+        validate_projection(selection, len(axes), "--selection")
         _require_position_axis(selection)
         defaults = HybridGains() if args.robot == "two-link" else task_gains(args.robot)
     kp = tuple(parse_numbers(args.kp, "--kp")) if args.kp else defaults.kp     # the defaults may be scalars
@@ -1281,8 +1356,10 @@ def run_stability_map(args) -> int:
         worst = float(np.nanmax(result.values)) if np.isfinite(result.values).any() else float("nan")
         missing = f"; no equilibrium at {result.no_equilibrium}" if contact else ""
         failed = f"; error at {result.errors}" if result.errors else ""
+        marginal = (f", marginal at {format_percent(result.marginal_fraction)} (on the boundary to round-off)"
+                    if result.marginal else "")
         print(f"{scheme}: {args.grid}x{args.grid} configurations of {names[joints[0]]}, {names[joints[1]]}"
-              f"{missing}{failed}; stable at {format_percent(result.stable_fraction)}; largest "
+              f"{missing}{failed}; stable at {format_percent(result.stable_fraction)}{marginal}; largest "
               f"{'|z|' if time_step > 0 else 'Re λ'} {worst:+.4g}")
         _print_notes(result.damping_note())
         if result.errors:
@@ -1417,9 +1494,10 @@ def run_sweep_command(args) -> int:
         if client is not None:
             client.close()
     summary = summarize(run.records)
-    print(f"sweep {args.task}, {args.robot}: {len(points)} runs ({run.ran} run now, {run.skipped} already recorded)")
+    print(f"sweep {args.task}, {args.robot}: {counted(len(points), 'run')} ({run.ran} run now, {run.skipped} "
+          "already recorded)")
     for scheme, s in summary.items():
-        print(f"{scheme:<17} success {format_percent(s['success_rate']):>6} of {s['runs']} runs"
+        print(f"{scheme:<17} success {format_percent(s['success_rate']):>6} of {counted(s['runs'], 'run')}"
               + (f" ({s['failed_to_run']} failed to run)" if s["failed_to_run"] else ""))
     wrote(out / "records.jsonl")
     wrote(write_json(out / "summary.json", {"ranges": [vars(r) for r in ranges], "samples": args.samples,

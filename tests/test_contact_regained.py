@@ -90,7 +90,7 @@ def test_approach_after_the_wall_is_gone_searches_at_the_bounded_speed_then_rest
     assert REAPPROACH_DISTANCE < along[-1] - wall < REAPPROACH_DISTANCE + 0.02
     assert result.final_joint_speed < 1e-3 and np.max(np.abs(speed[result.time > 3.8])) < 1e-3
     assert np.all(np.abs(result.joint_angles) < 2 * np.pi)
-    assert "ends out of contact: lost after 'wall removed' at 2.4 s" in task_table([result])[1]
+    assert "ends out of contact: lost 2.40 s after 'wall removed' at 2.4 s" in task_table([result])[1]
 
 
 def test_a_run_that_never_touches_says_so():

@@ -157,7 +157,7 @@ def test_damping_is_reported_where_it_changes_the_law_and_damping_0_is_eq57(tmp_
 
     assert main([*ZP_ARGS, "--json", str(tmp_path / "damped.json")]) == 0
     out = capsys.readouterr().out
-    assert (f"damping acted at 1 of 1 configurations (λ up to {expected_lambda:.3g} m/rad); the paper's undamped "
+    assert (f"damping acted at 1 of 1 configuration (λ up to {expected_lambda:.3g} m/rad); the paper's undamped "
             "law differs there") in out
     damped = json.loads((tmp_path / "damped.json").read_text())
     assert damped["damping_active"] == [True] and damped["damping_lambda_units"] == "m/rad"

@@ -53,6 +53,7 @@ from hybrid_drake.diagrams import ClosedLoop
 from hybrid_drake.models import collision_geometries, describe_shapes
 from hybrid_drake.blocks.mappings import closed_loop_joint_mapping, numerical_rank, pseudoinverse, values_of
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, as_policy, largest_singular_value
+from hybrid_drake.text import counted
 
 ZERO_TOLERANCE = 1e-9
 SUBSPACE_RCOND = 1e-9
@@ -98,6 +99,22 @@ def deflate(A: np.ndarray, V: np.ndarray, W: np.ndarray | None = None) -> tuple[
 
 
 MARGINAL_RATE = 1e-6      # 1/s: a largest real part this close to zero is on the boundary
+MARGINAL_ABS_Z = 1e-5     # a largest |z| this close to 1 is on the unit circle (eigenvalue round-off near z = 1)
+
+
+def stability_verdict(value: float, discrete: bool) -> str:
+    """``stable``, ``unstable`` or ``marginal`` for a loop's worst root:
+    ``value`` its largest |z| (``discrete``) or its largest real part
+    (1/s).  Marginal: |value − 1| ≤ MARGINAL_ABS_Z (discrete) or |value| ≤
+    MARGINAL_RATE (continuous), a root on the boundary to round-off (e.g.
+    an undeflated self-motion of a redundant arm, whose |z| comes out as
+    1 ± 1e-6); ``none`` for NaN (no roots but structural ones)."""
+    if not np.isfinite(value):
+        return "none"
+    boundary, tolerance = (1.0, MARGINAL_ABS_Z) if discrete else (0.0, MARGINAL_RATE)
+    if abs(value - boundary) <= tolerance:
+        return "marginal"
+    return "unstable" if value > boundary else "stable"
 
 
 @dataclass
@@ -179,12 +196,16 @@ class Eigenanalysis:
 
     @property
     def verdict(self) -> str:
-        """``stable``, ``unstable``, or ``marginal`` when the largest s-plane
-        real part is within MARGINAL_RATE of zero (a root on the boundary to
-        round-off, e.g. an undeflated self-motion of a redundant arm)."""
+        """``stable``, ``unstable``, or ``marginal`` when the worst root is on
+        the boundary to round-off: the largest real part within
+        MARGINAL_RATE of zero, or (discrete) the largest |z| within
+        MARGINAL_ABS_Z of 1 (``stability_verdict``)."""
         if abs(self.max_real_part) <= MARGINAL_RATE:
             return "marginal"
-        return "stable" if self.stable else "unstable"
+        verdict = stability_verdict(self.max_abs_z if self.discrete else self.max_real_part, self.discrete)
+        if verdict == "none":           # no roots but structural ones: as ``stable`` says
+            return "stable" if self.stable else "unstable"
+        return verdict
 
     def to_json(self) -> dict:
         def pairs(values):
@@ -580,13 +601,15 @@ class RootLocus:
 
 
 def analyses_json(analyses, damping_units: str | None = None) -> dict:
-    """Per-configuration lists of each ``Eigenanalysis.to_json`` key, plus
+    """Per-configuration lists of each ``Eigenanalysis.to_json`` key and of
+    the verdicts (``verdicts``: ``Eigenanalysis.verdict``), plus
     ``time_step``, the units of ``damping_lambda`` (if given) and the notes
     of ``damping_summary`` and ``deflation_summary`` (null when there is
     nothing to say)."""
     records = [a.to_json() for a in analyses]
     keys = records[0].keys() if records else ("eigenvalues", "structural_zeros", "max_real_part")
     data = {key: [r[key] for r in records] for key in keys}
+    data["verdicts"] = [a.verdict for a in analyses]      # stable, marginal or unstable per configuration
     data["time_step"] = analyses[0].time_step if analyses else 0.0
     if damping_units is not None:
         data["damping_lambda_units"] = damping_units
@@ -603,7 +626,7 @@ def damping_summary(analyses, units: str | None = None) -> str | None:
     if not active:
         return None
     unit = f" {units}" if units else ""
-    return (f"damping acted at {active} of {lambdas.size} configurations (λ up to {lambdas.max():.3g}{unit}); "
+    return (f"damping acted at {active} of {counted(lambdas.size, 'configuration')} (λ up to {lambdas.max():.3g}{unit}); "
             "the paper's undamped law differs there")
 
 
@@ -613,7 +636,7 @@ def deflation_summary(analyses) -> str | None:
     if not skipped:
         return None
     worst = max(a.invariant_residual for a in skipped)
-    return (f"deflation skipped at {len(skipped)} of {len(analyses)} configurations: the joint directions no "
+    return (f"deflation skipped at {len(skipped)} of {counted(len(analyses), 'configuration')}: the joint directions no "
             f"feedback reaches are not invariant under the loop (residual up to {worst:.2g} > "
             f"{DEFLATION_TOLERANCE:g}), so their structural roots stay among the roots")
 

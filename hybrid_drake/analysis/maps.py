@@ -6,7 +6,9 @@ grid of two joints, the others held at given angles.  Each cell holds the
 largest real part of the roots (continuous loop) or the largest |z|
 (discrete loop at ``time_step``); structural roots are deflated as
 everywhere (``analysis.linearization``).  The stability boundary is the zero
-(unit-circle) contour of the map.
+(unit-circle) contour of the map; a cell whose worst root is on it to
+round-off (``stability_verdict``) is ``marginal``, counted apart from the
+stable and the unstable ones.
 
 In contact (``task=``), each grid configuration q gets the task's wall moved
 so that the tool touches it there (the task's normal, pressing f_d:
@@ -34,7 +36,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, NoEquilibriumError, damping_summary
+from hybrid_drake.analysis.linearization import (ClosedLoopLinearizer, NoEquilibriumError, damping_summary,
+                                                 stability_verdict)
+from hybrid_drake.text import counted
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, damping_units
 from hybrid_drake.models import get_robot
 
@@ -85,10 +89,36 @@ class StabilityMap:
         return 1.0 if self.time_step > 0 else 0.0
 
     @property
-    def stable_fraction(self) -> float:
-        """Of the cells with a value (in contact: with an equilibrium)."""
+    def verdicts(self) -> np.ndarray:
+        """Per cell: ``stable``, ``marginal`` (on the boundary to round-off,
+        ``stability_verdict``), ``unstable``, or ``none`` (no value)."""
+        discrete = self.time_step > 0
+        return np.array([[stability_verdict(float(v), discrete) for v in row] for row in self.values],
+                        dtype=object).reshape(self.values.shape)
+
+    def _fraction(self, verdict: str) -> float:
         finite = np.isfinite(self.values)
-        return float(np.mean(self.values[finite] < self.threshold)) if finite.any() else float("nan")
+        return float(np.mean(self.verdicts[finite] == verdict)) if finite.any() else float("nan")
+
+    @property
+    def stable_fraction(self) -> float:
+        """Of the cells with a value (in contact: with an equilibrium), those
+        stable beyond round-off (marginal cells are counted apart)."""
+        return self._fraction("stable")
+
+    @property
+    def marginal_fraction(self) -> float:
+        """Of the cells with a value, those on the boundary to round-off."""
+        return self._fraction("marginal")
+
+    @property
+    def unstable_fraction(self) -> float:
+        return self._fraction("unstable")
+
+    @property
+    def marginal(self) -> int:
+        """Cells whose worst root is on the boundary to round-off."""
+        return int(np.count_nonzero(self.verdicts == "marginal"))
 
     @property
     def missing(self) -> int:
@@ -119,7 +149,7 @@ class StabilityMap:
         if not self.errors:
             return None
         (i, j), message = next(iter(sorted(self.error_messages.items())))
-        return (f"error at {self.errors} of {self.values.size} cells, not an equilibrium's absence (first at "
+        return (f"error at {self.errors} of {counted(self.values.size, 'cell')}, not an equilibrium's absence (first at "
                 f"{self.joint_names[0]} = {np.degrees(self.grid_a[i]):.4g}°, {self.joint_names[1]} = "
                 f"{np.degrees(self.grid_b[j]):.4g}°: {message})")
 
@@ -137,6 +167,9 @@ class StabilityMap:
             "at_deg": np.degrees(self.at).tolist(), "time_step": self.time_step, "metric": self.metric,
             "values": grid(self.values, lambda v: None if not np.isfinite(v) else float(v)),
             "stable_fraction": self.stable_fraction,
+            "marginal_fraction": self.marginal_fraction, "unstable_fraction": self.unstable_fraction,
+            "marginal": self.marginal,
+            "cell_verdict": grid(self.verdicts, str),
             "cell_status": grid(self.status, str),
             "damping_active": grid(self.damping_active, bool),
             "damping_lambda": grid(self.damping, lambda v: None if not np.isfinite(v) else float(v)),

@@ -74,6 +74,8 @@ import numpy as np
 from hybrid_drake.diagrams import HybridGains, MakeArmPlant
 from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
 from hybrid_drake.tasks.contact_tasks import Task, task_gains
+from hybrid_drake.analysis.linearization import stability_verdict
+from hybrid_drake.text import counted, plural
 
 GAINS_FORMAT = "hybrid-drake-gains/1"
 SAMPLING_FRACTION = 0.5          # ω_max h on the arm's fastest inertia-shaped mode
@@ -159,9 +161,10 @@ class Certificate:
     def verdict(self) -> str:
         if not math.isfinite(self.max_abs_z):
             return "no equilibrium"
-        if self.max_abs_z >= 1.0:
-            return "unstable"
-        return "stable" + (f" (and {self.undriven_roots} undriven root(s) at |z| = 1: {self.undriven_reason})"
+        if self.max_abs_z >= 1.0:           # never certified; on the circle to round-off it says so
+            return "marginal" if stability_verdict(self.max_abs_z, True) == "marginal" else "unstable"
+        return "stable" + (f" (and {self.undriven_roots} undriven {plural(self.undriven_roots, 'root')} at |z| = 1: "
+                           f"{self.undriven_reason})"
                            if self.undriven_roots else "")
 
     @property
@@ -170,7 +173,7 @@ class Certificate:
         return 1.0 - self.max_abs_z
 
     def summary(self) -> str:
-        text = (f"certificate: {self.verdict}; largest |z| {self.max_abs_z:.6f} along {self.samples} equilibria "
+        text = (f"certificate: {self.verdict}; largest |z| {self.max_abs_z:.6f} along {counted(self.samples, 'equilibrium')} "
                 f"(slowest decay {self.slowest_decay:+.2f} 1/s, margin {self.margin:.2e})")
         if self.press_overshoot is not None:
             text += f", press overshoot {100 * self.press_overshoot:.1f}%"
@@ -500,7 +503,8 @@ def start_check(task: Task, scheme: str, gains: HybridGains, time_step: float, z
     if undriven:
         on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2 * undriven]
         if on_circle.size:
-            named = f"; {on_circle.size} root(s) at |z| = 1 are {reason}"
+            named = (f"; {counted(on_circle.size, 'root')} at |z| = 1 {'is' if on_circle.size == 1 else 'are'} "
+                     f"{reason}")
         z = np.delete(z, on_circle)
     worst = float(z.max()) if z.size else 0.0
     rate = math.log(worst) / time_step if worst > 0 else float("-inf")
