@@ -227,24 +227,71 @@ def _mark_onset(ax_roots, ax_worst, analyses, parameter, onset: float, parameter
 
 # Task time histories.
 
-MAX_JOINT_PANELS = 3          # more joints than this share one panel
+MAX_JOINT_PANELS = 3          # more joints than this: one panel per scheme, a line per joint
 MARGIN_TOLERANCE = 1e-9       # as the monitor's ``conditions_met_fraction``
+MARGIN_GAP = 0.05             # of the margin axis' span: white between zero and the "fails" shading
+PLANAR_PATH_EXTENT = 1e-3     # m: a path wider than this across the tangent is drawn in the surface's plane
+JOINT_COLOURS = plt.get_cmap("tab10").colors
 
 
 def plot_task_results(results, path, title: str) -> Path:
-    """Normal force (the true one, from Drake's contact results; what the
-    sensor measured dashed and thin beside it), tangential position and
-    each joint angle against time, one line per scheme in its own style
-    (``scheme_style``).  The force
-    axis shows up to FORCE_AXIS_FACTOR · f_d; a run that goes beyond it is
-    marked at the edge with its peak written in the panel.  Task events
-    (the wall taken away) are dotted lines, contact losses crosses."""
+    """``task_figure`` written to ``path``."""
+    return _save(task_figure(results, title), path)
+
+
+def _planar_path(results) -> bool:
+    """Whether the desired path leaves the tangent's line (a circle on the
+    table): then it is drawn in the surface's plane."""
+    for r in results:
+        desired = np.asarray(getattr(r, "desired_surface_path", np.zeros((0, 2))), dtype=float)
+        if desired.ndim == 2 and desired.shape[0] and np.ptp(desired[:, 1]) > PLANAR_PATH_EXTENT:
+            return True
+    return False
+
+
+def task_figure(results, title: str):
+    """Time histories of a task run, one style per scheme (``scheme_style``):
+
+    * the normal force, the true one (Drake's contact results) solid, what
+      the sensor measured dashed and thin; the axis shows up to
+      FORCE_AXIS_FACTOR · f_d, a run beyond it marked at the edge and its
+      peak written beside the panel; task events (the wall taken away) are
+      dotted lines in every panel, contact losses crosses, regains dots;
+    * the path: along a line (wall-slide), the tangential position against
+      time, desired dashed; in the surface's plane (table-circle), the
+      path itself, desired vs actual (mm, equal axes), beside the panels,
+      and the path error (the in-surface distance to the desired point,
+      mm) against time;
+    * the joints: up to MAX_JOINT_PANELS, one panel per joint (deg); more
+      (the Panda's 7), one panel per scheme with a line per joint, its
+      motion from the start (deg);
+    * the smallest margin of Conditions I and II, the passing schemes
+      clear of the "a condition fails" shading.
+
+    Legends sit outside the panels, so that they cover no trace."""
     joints = results[0].joint_angles.shape[1] if results else 0
-    together = joints > MAX_JOINT_PANELS         # many joints: their motions in one panel
+    per_scheme = joints > MAX_JOINT_PANELS
+    joint_rows = len(results) if per_scheme else joints
     margins = any(getattr(r, "kinematic_margins", np.zeros((0, 3))).size for r in results)
-    rows = 2 + (1 if together else joints) + int(margins)
-    figure, axes = plt.subplots(rows, 1, figsize=(9, 3.2 + 2.2 * (rows - 2)), sharex=True)
-    force_ax, position_ax, joint_axes = axes[0], axes[1], axes[2:2 + (1 if together else joints)]
+    planar = _planar_path(results)
+    heights = [2.8, 2.2] + [1.9 if per_scheme else 2.0] * joint_rows + [2.0] * int(margins)
+    rows = len(heights)
+    figure = plt.figure(figsize=(13.0 if planar else 12.0, sum(heights) + 0.6), layout="constrained")
+    grid = figure.add_gridspec(rows, 2, height_ratios=heights, width_ratios=[2.3, 1] if planar else [3.2, 1])
+    axes = [figure.add_subplot(grid[0, 0])]
+    for row in range(1, rows):
+        axes.append(figure.add_subplot(grid[row, 0], sharex=axes[0]))
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    force_ax, position_ax, joint_axes = axes[0], axes[1], axes[2:2 + joint_rows]
+    path_ax = figure.add_subplot(grid[0:2, 1]) if planar else None
+    # The legends' column: beside the force panel (below the path, for a planar one).
+    legend_ax = figure.add_subplot(grid[2 if planar else 0, 1])
+    joint_legend_ax = figure.add_subplot(grid[2 + int(planar), 1]) if per_scheme and joint_rows > int(planar) else None
+    margin_legend_ax = figure.add_subplot(grid[rows - 1, 1]) if margins and rows - 1 > 2 + int(planar) else None
+    for ax in (legend_ax, joint_legend_ax, margin_legend_ax):
+        if ax is not None:
+            ax.axis("off")
     for r in results:
         style = scheme_style(r.scheme)
         label = r.scheme + (" (diverged)" if r.diverged else "")
@@ -252,51 +299,121 @@ def plot_task_results(results, path, title: str) -> Path:
         measured = np.asarray(getattr(r, "measured_normal_force", np.zeros(0)), dtype=float)
         if measured.size == np.size(r.time):
             force_ax.plot(r.time, measured, **{**style, "ls": "--", "lw": 0.8, "alpha": 0.7})
-        position_ax.plot(r.time, 1e3 * r.tangential_position, **style)
-        if together and r.joint_angles.size:
-            thin = {**style, "lw": 1.0}
-            joint_axes[0].plot(r.time, np.degrees(r.joint_angles - r.joint_angles[0]), **thin)
-            continue
-        for j, ax in enumerate(joint_axes):
-            ax.plot(r.time, np.degrees(r.joint_angles[:, j]), **style)
+        if planar:
+            error = np.asarray(getattr(r, "path_error", np.zeros(0)), dtype=float)
+            if error.size == np.size(r.time):
+                position_ax.plot(r.time, 1e3 * error, **style)
+            actual = np.asarray(r.surface_path, dtype=float)
+            if actual.size:
+                path_ax.plot(1e3 * actual[:, 0], 1e3 * actual[:, 1], **style)
+        else:
+            position_ax.plot(r.time, 1e3 * r.tangential_position, **style)
+    _draw_joints(joint_axes, results, per_scheme, joint_legend_ax or legend_ax)
     if margins:
-        _plot_margins(axes[-1], results)
+        _plot_margins(axes[-1], results, margin_legend_ax or legend_ax)
     if results:
         r = results[0]
         force_ax.axhline(r.force, color="k", ls="--", lw=0.8, label="f_d")
-        position_ax.plot(r.time, 1e3 * r.desired_tangential_position, "k--", lw=0.8, label="desired")
+        if planar:
+            desired = 1e3 * np.asarray(r.desired_surface_path, dtype=float)
+            path_ax.plot(desired[:, 0], desired[:, 1], "k--", lw=1.0, zorder=6, label="desired")
+            path_ax.plot(desired[:1, 0], desired[:1, 1], "ko", ms=4, zorder=6, label="start")
+        else:
+            position_ax.plot(r.time, 1e3 * r.desired_tangential_position, "k--", lw=0.8, label="desired")
         _draw_events(axes, results)
         _draw_contact_losses(force_ax, results)
-        _limit_force_axis(force_ax, results)
+        clipped = _limit_force_axis(force_ax, results)
+    else:
+        clipped = []
     force_ax.set_ylabel("normal force (N)\ntrue; dashed: measured")
-    position_ax.set_ylabel("tangential position (mm)")
-    for j, ax in enumerate(joint_axes):
-        ax.set_ylabel(f"θ{j + 1} (deg)" if not together else f"θ_i − θ_i(0), i = 1…{joints}\n(deg)")
+    if planar:
+        position_ax.set_ylabel("path error (mm)\nin the surface")
+        position_ax.set_ylim(bottom=0.0)
+        path_ax.set_aspect("equal", adjustable="datalim")
+        path_ax.set_xlabel("along the tangent (mm)")
+        path_ax.set_ylabel("across, n × t (mm)")
+        path_ax.set_title("path in the surface's plane", fontsize=9)
+        path_ax.grid(alpha=0.3)
+        path_ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
+    else:
+        position_ax.set_ylabel("tangential position (mm)")
     axes[-1].set_xlabel("time (s)")
-    force_ax.set_title(title, fontsize=10)
+    figure.suptitle(title, fontsize=11)
     for ax in axes:
         ax.grid(alpha=0.3)
-    force_ax.legend(fontsize=7, loc="upper right", ncol=2, framealpha=0.9)
-    position_ax.legend(fontsize=7, loc="best")
-    return _save(figure, path)
+    handles, labels = [], []
+    for ax in (force_ax, position_ax):
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
+    for handle, label in clipped:
+        handles.append(handle)
+        labels.append(label)
+    legend_ax.legend(handles, labels, fontsize=7, loc="upper left", borderaxespad=0.0, frameon=False)
+    return figure
 
 
-def _plot_margins(ax, results) -> None:
+def _draw_joints(joint_axes, results, per_scheme: bool, legend_ax) -> None:
+    """One panel per joint (its angle), or, per_scheme, one per scheme with
+    each joint's motion from the start, a colour per joint (its legend in
+    ``legend_ax``)."""
+    if not per_scheme:
+        for r in results:
+            style = scheme_style(r.scheme)
+            for j, ax in enumerate(joint_axes):
+                ax.plot(r.time, np.degrees(r.joint_angles[:, j]), **style)
+        for j, ax in enumerate(joint_axes):
+            ax.set_ylabel(f"joint {j + 1} (deg)")
+        return
+    for ax, r in zip(joint_axes, results):
+        if r.joint_angles.size:
+            motion = np.degrees(r.joint_angles - r.joint_angles[0])
+            for j in range(motion.shape[1]):
+                ax.plot(r.time, motion[:, j], color=JOINT_COLOURS[j % len(JOINT_COLOURS)], lw=1.1,
+                        label=f"joint {j + 1}")
+        ax.text(0.005, 0.95, r.scheme + (" (diverged)" if r.diverged else ""), transform=ax.transAxes,
+                ha="left", va="top", fontsize=8, color=scheme_style(r.scheme)["color"], fontweight="bold",
+                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none", "pad": 1.0})
+        ax.set_ylabel("joint − start\n(deg)")
+    if joint_axes and legend_ax is not None:
+        handles, labels = joint_axes[0].get_legend_handles_labels()
+        legend = legend_ax.legend(handles, [f"{label} − start" for label in labels], fontsize=7, loc="lower left",
+                                  borderaxespad=0.0, frameon=False, title="joint panels, one per scheme",
+                                  title_fontsize=7)
+        legend_ax.add_artist(legend)
+
+
+def _plot_margins(ax, results, legend_ax=None) -> None:
     """The smallest margin of Conditions I and II (the monitor's three) per
-    scheme: below zero a sufficient condition for kinematic stability fails."""
-    largest = 0.0
+    scheme, labelled with the share of the run where both hold: below zero
+    a sufficient condition for kinematic stability fails.  The axis keeps
+    room above zero, so that a scheme whose margin is zero throughout (a
+    redundant arm's null space) is seen clear of the shading."""
+    low, high = 0.0, 0.0
     for r in results:
         if r.kinematic_margins.size:
             margin = np.min(r.kinematic_margins, axis=1)
             margin = np.where(np.abs(margin) < MARGIN_TOLERANCE, 0.0, margin)    # round-off of a zero margin
-            largest = max(largest, float(np.max(np.abs(margin))))
-            ax.plot(r.margin_time, margin, **scheme_style(r.scheme))
-    if largest == 0.0:                    # all margins zero (a redundant arm's null space): a readable axis
-        ax.set_ylim(-0.1, 1.0)
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.axhspan(ax.get_ylim()[0], 0.0, color=UNSTABLE_COLOUR, alpha=UNSTABLE_ALPHA, label="a condition fails")
+            low, high = min(low, float(np.min(margin))), max(high, float(np.max(margin)))
+            met = float(r.conditions_met_fraction)            # the monitor's share, as the JSON's
+            ax.plot(r.margin_time, margin, **scheme_style(r.scheme),
+                    label=f"{r.scheme}: {'met throughout' if met == 1.0 else f'met {100 * met:.0f} % of the run'}")
+    span = max(high - low, 1e-3) if (high > 0 or low < 0) else 1.0
+    bottom = low - 0.08 * span
+    ax.set_ylim(bottom, max(high, 0.0) + 0.35 * span)
+    ax.axhline(0.0, color="k", lw=0.6, ls=":")
+    # The shading stops short of zero: a margin of zero (the condition holding with equality) reads as met.
+    ax.axhspan(bottom, -MARGIN_GAP * span, color=UNSTABLE_COLOUR, alpha=UNSTABLE_ALPHA,
+               label="a condition fails (margin < 0)")
+    ax.text(0.995, 0.97, "met (margin ≥ 0)", transform=ax.transAxes, ha="right", va="top", fontsize=7, color="0.3")
     ax.set_ylabel("Conditions I, II\nsmallest margin")
-    ax.legend(fontsize=7, loc="lower left")
+    if legend_ax is None:
+        ax.legend(fontsize=7, loc="lower left")
+    else:
+        legend = legend_ax.legend(*ax.get_legend_handles_labels(), fontsize=7, loc="lower left", borderaxespad=0.0,
+                                  frameon=False, title="Conditions I and II", title_fontsize=7)
+        legend_ax.add_artist(legend)
 
 
 def _draw_events(axes, results) -> None:
@@ -330,8 +447,10 @@ def _draw_contact_losses(ax, results) -> None:
 
 
 def _limit_force_axis(ax, results) -> None:
-    """Shows up to FORCE_AXIS_FACTOR · f_d; says so, and marks and writes
-    each clipped run's peak, where a run goes beyond it."""
+    """Shows up to FORCE_AXIS_FACTOR · f_d; marks each clipped run's peak at
+    the edge and returns [(handle, label)] that say it, for the legend."""
+    from matplotlib.lines import Line2D
+
     top = FORCE_AXIS_FACTOR * max(r.force for r in results)
     bottom = -0.1 * top
     ax.set_ylim(bottom, top)
@@ -347,11 +466,11 @@ def _limit_force_axis(ax, results) -> None:
         edge = top if peak > top else bottom
         ax.plot([r.time[k]], [edge], marker="^" if peak > top else "v", ms=8, ls="none", clip_on=False,
                 color=scheme_style(r.scheme)["color"], zorder=7)
-        notes.append(f"{r.scheme}: {peak:.4g} N at {r.time[k]:.3g} s")
-    if notes:
-        ax.text(0.01, 0.97, f"axis clipped to {bottom:g}…{top:g} N; peaks beyond it (▲):\n" + "\n".join(notes),
-                transform=ax.transAxes, ha="left", va="top", fontsize=7,
-                bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"})
+        handle = Line2D([], [], marker="^" if peak > top else "v", ms=7, ls="none",
+                        color=scheme_style(r.scheme)["color"])
+        notes.append((handle, f"{r.scheme}: peak {peak:.4g} N at {r.time[k]:.3g} s, beyond the axis "
+                              f"({bottom:g}…{top:g} N)"))
+    return notes
 
 
 # Stability maps.

@@ -662,6 +662,12 @@ class TaskResult:
     measured_force_error_steady_rel: float = float("nan")
     touched: bool = True
     contact_episodes: list = field(default_factory=list)   # [(lost, regained or None)], s
+    # The tool's path in the surface's plane (m): along the tangent and along
+    # n × t (time x 2; the second column zero for a planar arm's line), the
+    # desired one, and the in-surface distance between them (``tracking_rms_m``'s).
+    surface_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    desired_surface_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    path_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def ends_in_contact(self) -> bool:
@@ -753,6 +759,9 @@ class TaskResult:
             "measured_normal_force": self.measured_normal_force.tolist(),
             "tangential_position": self.tangential_position.tolist(),
             "desired_tangential_position": self.desired_tangential_position.tolist(),
+            "surface_path_m": np.asarray(self.surface_path).tolist(),
+            "desired_surface_path_m": np.asarray(self.desired_surface_path).tolist(),
+            "path_error_m": np.asarray(self.path_error).tolist(),
             "joint_angles": self.joint_angles.tolist(),
         }
 
@@ -856,6 +865,9 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     in_surface = along[:, None] * (x - x_d)
     in_surface -= np.outer(task.normal, task.normal @ in_surface)
     path_error = np.linalg.norm(in_surface, axis=0)
+    across = surface_across(task)
+    surface_path = np.column_stack([tangential, across @ (x - task.origin[:, None])])
+    desired_surface_path = np.column_stack([desired, across @ (x_d - task.origin[:, None])])
 
     def window(bounds):
         return (time >= bounds[0] - 1e-12) & (time <= bounds[1] + 1e-12)
@@ -867,6 +879,7 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
         time, state, x = time[:end], state[:, :end], x[:, :end]
         normal_force, tangential, measured = normal_force[:end], tangential[:end], measured[:end]
         desired, path_error = desired[:end], path_error[:end]
+        surface_path, desired_surface_path = surface_path[:end], desired_surface_path[:end]
     steady = window(task.steady_window)
     tracking = window(task.tracking_window)
     force_error = (abs(np.mean(normal_force[steady]) - task.force) / task.force) if steady.any() else float("nan")
@@ -896,7 +909,29 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
                       margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio,
                       peak_applied, velocity_ratio, joint_names, effort_limits, velocity_limits,
                       task.scenario.describe(task.force), measured, float(measured_error), touched,
-                      episodes)
+                      episodes, surface_path, desired_surface_path, path_error)
+
+
+def surface_across(task: Task) -> np.ndarray:
+    """The unit vector in the task rows along n × t (the surface's second
+    in-plane direction, translational rows only); zeros where the task has
+    no third translational row (a planar arm's wall is a line)."""
+    rows = task_axis_indices(task.arm.task_axes)
+    translational = [k for k, a in enumerate(rows) if a >= 3]
+    across = np.zeros(len(rows))
+    if len(translational) < 3:
+        return across
+    n = np.zeros(3)
+    t = np.zeros(3)
+    for k in translational:
+        n[rows[k] - 3], t[rows[k] - 3] = task.normal[k], task.tangent[k]
+    c = np.cross(n, t)
+    if np.linalg.norm(c) < 1e-12:
+        return across
+    c /= np.linalg.norm(c)
+    for k in translational:
+        across[k] = c[rows[k] - 3]
+    return across
 
 
 CONTACT_MADE = 0.5          # of f_d: contact is made once the force first reaches this
