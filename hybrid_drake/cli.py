@@ -436,6 +436,16 @@ def verdict_counts(analyses) -> str:
                             if v in verdicts) + ")"
 
 
+def format_abs_z(value: float) -> str:
+    """A largest |z|: '1.028457', or, within MARGINAL_ABS_Z of 1, its
+    distance from 1 ('1 + 5.4e-10'), which six decimals would hide."""
+    from hybrid_drake.analysis.linearization import MARGINAL_ABS_Z
+
+    if math.isfinite(value) and 0 < abs(value - 1.0) <= MARGINAL_ABS_Z:
+        return f"1 {'+' if value > 1 else '−'} {abs(value - 1.0):.2g}"
+    return f"{value:.6f}"
+
+
 def _locus_summary(scheme: str, locus, theta2: np.ndarray, time_step: float, name: str = "θ2") -> str:
     analyses = locus.analyses
     head = f"{scheme}: {counted(len(theta2), 'configuration')}{verdict_counts(analyses)}"
@@ -445,7 +455,7 @@ def _locus_summary(scheme: str, locus, theta2: np.ndarray, time_step: float, nam
     verdict = analyses[worst].verdict
     where = f"at {name} = {theta2[worst]:.4g}° ({verdict})"
     if time_step > 0:
-        return (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {analyses[worst].max_abs_z:.6f} "
+        return (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {format_abs_z(analyses[worst].max_abs_z)} "
                 f"(ln|z|/h = {analyses[worst].max_real_part:+.4g} 1/s) {where}")
     return f"{head}, largest real part {analyses[worst].max_real_part:+.6g} {where}"
 
@@ -1213,7 +1223,7 @@ def _stability_summary(result, time_step: float) -> str:
     analysis = result.analyses[worst]
     where = f"at s = {1e3 * result.path_positions[worst]:.0f} mm ({analysis.verdict})"
     if time_step > 0:
-        line = (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {analysis.max_abs_z:.6f} "
+        line = (f"{head}, {1e3 * time_step:g} ms loop, largest |z| {format_abs_z(analysis.max_abs_z)} "
                 f"(ln|z|/h = {analysis.max_real_part:+.4g} 1/s) {where}")
     else:
         line = f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"

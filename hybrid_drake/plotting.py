@@ -22,6 +22,7 @@ from matplotlib.patches import Circle  # noqa: E402
 
 MISSING_COLOUR = "0.3"          # heat-map cells without a value (no equilibrium in contact)
 ERROR_COLOUR = "#00a651"        # heat-map cells whose analysis failed with an error (not "no equilibrium")
+MARGINAL_COLOUR = "#f2c500"     # heat-map cells on the stability boundary to round-off (``stability_verdict``)
 
 SCHEME_STYLES = {
     "craig-raibert": {"color": "tab:red", "ls": "-", "lw": 1.3, "zorder": 3},
@@ -61,29 +62,53 @@ def _save(figure, path) -> Path:
 
 def plot_root_locus(locus, parameter: Sequence[float], path, title: str,
                     parameter_name: str = "θ2 (deg)", onset: float | None = None, mirror: bool = True) -> Path:
+    """``root_locus_figure`` written to ``path``."""
+    return _save(root_locus_figure(locus, parameter, title, parameter_name, onset, mirror), path)
+
+
+def root_locus_figure(locus, parameter: Sequence[float], title: str, parameter_name: str = "θ2 (deg)",
+                      onset: float | None = None, mirror: bool = True):
     """Root locus beside its worst root against the swept parameter.
 
     ``locus``: anything with ``analyses`` (``Eigenanalysis`` per sample) and
     ``scheme``.  Continuous analyses: the s plane, the right half plane
     shaded unstable, and the largest Re λ against the parameter.  Discrete
-    ones: the z plane with the unit circle, outside it shaded unstable, and
-    the largest |z| against the parameter with a line at 1.  Roots are
-    coloured by the parameter; a sweep over both signs (θ2 from −90° to 90°)
-    is coloured by its magnitude, positive values as dots and negative ones
-    as rings around them (thinned to rings that can be told apart), so that
-    mirror-image configurations, which have the same roots, both show
-    (``mirror``; False: one colour scale over the values, for sweeps without
-    that symmetry).  Structural roots are grey crosses.  ``onset``: a
-    parameter value where the loop turns unstable, marked in both panels.
+    ones: the z plane with the unit circle, outside it shaded unstable; where
+    the roots near z = 1 (the slow modes of a fast-sampled loop) are lost in
+    the whole plane, a second panel zoomed on them; and the largest |z| − 1
+    against the parameter.  In that panel the band within round-off of the
+    boundary (``stability_verdict``'s marginal tolerance) is grey and only
+    beyond it is shaded unstable, the axis at least a few tolerances wide,
+    so that a |z| of 1 + 1e-9 reads as on the circle, not as unstable.
+    Roots are coloured by the parameter; a sweep over both signs (θ2 from
+    −90° to 90°) is coloured by its magnitude, positive values as dots and
+    negative ones as rings around them (thinned to rings that can be told
+    apart), so that mirror-image configurations, which have the same roots,
+    both show (``mirror``; False: one colour scale over the values, for
+    sweeps without that symmetry).  Structural roots are grey crosses.
+    ``onset``: a parameter value where the loop turns unstable, marked in
+    both panels.
     """
     parameter = np.asarray(parameter, dtype=float)
     analyses = list(locus.analyses)
     discrete = bool(analyses) and bool(analyses[0].discrete)
     scheme = getattr(locus, "scheme", "")
-    figure, (ax_roots, ax_worst) = plt.subplots(1, 2, figsize=(11.5, 4.8), gridspec_kw={"width_ratios": [1.4, 1]})
-    points = _draw_roots(figure, ax_roots, analyses, parameter, parameter_name, mirror)
+    roots = np.concatenate([np.asarray(a.roots, dtype=complex) for a in analyses]) if analyses else np.zeros(0, complex)
+    zoom = _z_zoom(roots) if discrete else None
+    panels = 3 if zoom is not None else 2
+    figure, axes = plt.subplots(1, panels, figsize=(11.5 + 4.6 * (panels - 2), 4.8), layout="constrained",
+                                gridspec_kw={"width_ratios": [1.4, 1.1, 1][:panels] if panels == 3 else [1.4, 1]})
+    ax_roots, ax_worst = axes[0], axes[-1]
+    points = _draw_roots(figure, ax_roots, analyses, parameter, parameter_name, mirror,
+                         colorbar_ax=axes[1] if zoom is not None else None)
     if discrete:
         _z_plane(ax_roots, points)
+        if zoom is not None:
+            _draw_roots(figure, axes[1], analyses, parameter, parameter_name, mirror, colorbar=False)
+            _z_plane(axes[1], points, view=zoom)
+            axes[1].set_title("zoomed on the roots near z = 1", fontsize=10)
+            ax_roots.add_patch(matplotlib.patches.Rectangle((zoom[0], zoom[2]), zoom[1] - zoom[0], zoom[3] - zoom[2],
+                                                            fill=False, ec="k", lw=0.8, ls="--", zorder=6))
     else:
         _s_plane(ax_roots, points)
     worst = np.array([a.max_abs_z if discrete else a.max_real_part for a in analyses])
@@ -92,11 +117,36 @@ def plot_root_locus(locus, parameter: Sequence[float], path, title: str,
         _mark_onset(ax_roots, ax_worst, analyses, parameter, onset, parameter_name)
     ax_roots.set_title(title, fontsize=10)
     ax_roots.legend(loc="best", fontsize=7, framealpha=0.9)
-    return _save(figure, path)
+    return figure
 
 
-def _draw_roots(figure, ax, analyses, parameter, parameter_name, mirror: bool = True) -> np.ndarray:
-    """Scatters the roots coloured by the parameter; returns them all."""
+ZOOM_RADIUS = 0.25          # the z-plane's zoom: roots within this of z = 1 ...
+ZOOM_WHEN = 0.2             # ... when their extent is under this share of the whole view's
+
+
+def _z_zoom(roots: np.ndarray):
+    """(x0, x1, y0, y1) of a square view on the roots near z = 1, or None
+    when they already fill the plane's view (or there are none)."""
+    if roots.size == 0:
+        return None
+    near = roots[np.abs(roots - 1.0) <= ZOOM_RADIUS]
+    if near.size == 0:
+        return None
+    near = np.concatenate([near, [1.0 + 0j]])
+    whole = max(np.ptp(np.concatenate([roots.real, [1.0]])), 2 * np.max(np.abs(roots.imag)), 1e-12)
+    extent = max(np.ptp(near.real), 2 * np.max(np.abs(near.imag)))
+    if extent > ZOOM_WHEN * whole:
+        return None
+    half = 0.5 * max(extent, 1e-6) * 1.25
+    centre = 0.5 * (near.real.min() + near.real.max())
+    return (centre - half, centre + half, -half, half)
+
+
+def _draw_roots(figure, ax, analyses, parameter, parameter_name, mirror: bool = True, colorbar: bool = True,
+                colorbar_ax=None) -> np.ndarray:
+    """Scatters the roots coloured by the parameter (its colour bar beside
+    ``colorbar_ax``, default ``ax``); returns them all."""
+    bar_ax = colorbar_ax if colorbar_ax is not None else ax
     roots = [np.asarray(a.roots, dtype=complex) for a in analyses]
     points = np.concatenate(roots) if roots else np.zeros(0, dtype=complex)
     values = np.concatenate([np.full(r.size, p) for r, p in zip(roots, parameter)]) if roots else np.zeros(0)
@@ -116,11 +166,13 @@ def _draw_roots(figure, ax, analyses, parameter, parameter_name, mirror: bool = 
         ax.scatter(points.real[~negative], points.imag[~negative], s=3, c=cmap(norm(values[~negative])),
                    zorder=3, label=f"{name} ≥ 0 (dots)")
         unit = parameter_name[len(name):]
-        figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label=f"|{name}|{unit}")
+        if colorbar:
+            figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=bar_ax, label=f"|{name}|{unit}")
     else:
         scatter = ax.scatter(points.real, points.imag, c=values, cmap="viridis", s=7, alpha=0.85, zorder=3,
                              label="roots")
-        figure.colorbar(scatter, ax=ax, label=parameter_name)
+        if colorbar:
+            figure.colorbar(scatter, ax=bar_ax, label=parameter_name)
     structural = np.concatenate([np.asarray(a.structural, dtype=complex) for a in analyses]) if analyses else []
     if len(structural):
         ax.scatter(np.real(structural), np.imag(structural), marker="x", color="0.55", s=16, zorder=2,
@@ -156,11 +208,13 @@ def _s_plane(ax, points) -> None:
     ax.set_ylabel("Im λ (1/s)")
 
 
-def _z_plane(ax, points) -> None:
+def _z_plane(ax, points, view=None) -> None:
     """Unit circle; everything outside it shaded unstable.  The view spans
-    the roots and z = 1 (where the roots of a fast-sampled loop crowd)."""
+    the roots and z = 1 (where the roots of a fast-sampled loop crowd), or
+    ``view`` (x0, x1, y0, y1)."""
     ax.set_facecolor((*matplotlib.colors.to_rgb(UNSTABLE_COLOUR), UNSTABLE_ALPHA))
-    ax.add_patch(Circle((0.0, 0.0), 1.0, facecolor="white", edgecolor="k", lw=0.9, zorder=1))
+    angle = np.linspace(-np.pi, np.pi, 20001)       # a polygon, exact to 1e-8 however close the zoom
+    ax.fill(np.cos(angle), np.sin(angle), facecolor="white", edgecolor="k", lw=0.9, zorder=1)
     ax.plot([], [], color="k", lw=0.9, label="unit circle |z| = 1")
     ax.fill([], [], color=UNSTABLE_COLOUR, alpha=2 * UNSTABLE_ALPHA, label="unstable: |z| > 1 (outside)")
     span = np.concatenate([points, [1.0 + 0j]]) if points.size else np.array([1.0 + 0j, -1.0 + 0j])
@@ -168,8 +222,12 @@ def _z_plane(ax, points) -> None:
     top = np.abs(span.imag).max()
     half = 0.5 * max(high - low, 2 * top) * 1.15 + 2e-3      # a square view, the real axis in the middle
     centre = 0.5 * (low + high) + 0.1 * half                   # room outside the circle at z = 1
-    ax.set_xlim(centre - half, centre + half)
-    ax.set_ylim(-half, half)
+    if view is None:
+        ax.set_xlim(centre - half, centre + half)
+        ax.set_ylim(-half, half)
+    else:
+        ax.set_xlim(view[0], view[1])
+        ax.set_ylim(view[2], view[3])
     ax.set_aspect("equal", adjustable="box")
     ax.text(0.98, 0.97, "unstable\n(|z| > 1)", transform=ax.transAxes, ha="right", va="top",
             color=UNSTABLE_COLOUR, fontsize=8, zorder=5)
@@ -179,27 +237,39 @@ def _z_plane(ax, points) -> None:
 
 
 def _draw_worst(ax, parameter, worst, discrete: bool, parameter_name: str, scheme: str) -> None:
-    """The worst root against the parameter, with the stability boundary."""
+    """The worst root against the parameter: largest |z| − 1 (discrete) or
+    largest Re λ, with the boundary at 0, the marginal band (round-off,
+    ``stability_verdict``) grey and the unstable side shaded beyond it; the
+    axis spans at least MARGINAL_VIEW tolerances, so round-off stays flat."""
+    from hybrid_drake.analysis.linearization import MARGINAL_ABS_Z, MARGINAL_RATE
+
     style = scheme_style(scheme)
     marker = "o" if parameter.size <= MAX_MARKED_SAMPLES else None
-    ax.plot(parameter, worst, color=style["color"], lw=1.3, marker=marker, ms=4, label=scheme or None)
-    boundary = 1.0 if discrete else 0.0
-    ax.axhline(boundary, color="k", lw=0.8, label="|z| = 1" if discrete else "Re λ = 0")
-    finite = worst[np.isfinite(worst)]
-    if finite.size:
-        low, high = min(finite.min(), boundary), max(finite.max(), boundary)
-        pad = 0.08 * (high - low) if high > low else (1e-3 if discrete else 1.0)
-        ax.set_ylim(low - pad, high + pad)
-        ax.axhspan(boundary, high + pad, color=UNSTABLE_COLOUR, alpha=UNSTABLE_ALPHA, label="unstable")
+    tolerance = MARGINAL_ABS_Z if discrete else MARGINAL_RATE
+    shown = worst - 1.0 if discrete else worst
+    ax.plot(parameter, shown, color=style["color"], lw=1.3, marker=marker, ms=4, label=scheme or None)
+    ax.axhline(0.0, color="k", lw=0.8, label="|z| = 1" if discrete else "Re λ = 0")
+    finite = shown[np.isfinite(shown)]
+    low, high = (min(finite.min(), 0.0), max(finite.max(), 0.0)) if finite.size else (-1.0, 1.0)
+    low, high = min(low, -MARGINAL_VIEW * tolerance), max(high, MARGINAL_VIEW * tolerance)
+    pad = 0.08 * (high - low)
+    ax.set_ylim(low - pad, high + pad)
+    ax.axhspan(-tolerance, tolerance, color="0.6", alpha=0.35, lw=0,
+               label=f"marginal: within {tolerance:g}{'' if discrete else ' 1/s'} of the boundary (round-off)")
+    if finite.size and finite.max() > tolerance:       # shaded only where a root is beyond round-off
+        ax.axhspan(tolerance, high + pad, color=UNSTABLE_COLOUR, alpha=UNSTABLE_ALPHA, lw=0, label="unstable")
     if parameter.size == 1 and finite.size:      # one sample: say its value
-        ax.annotate(f"{worst[0]:.6g}", (parameter[0], worst[0]), textcoords="offset points", xytext=(8, 6),
-                    fontsize=8)
-    ax.ticklabel_format(axis="y", useOffset=False)
+        text = f"|z| = {worst[0]:.10g}" if discrete else f"{worst[0]:.6g} 1/s"
+        ax.annotate(text, (parameter[0], shown[0]), textcoords="offset points", xytext=(8, 6), fontsize=8)
+    ax.ticklabel_format(axis="y", useOffset=False, style="sci", scilimits=(-3, 4))
     ax.set_xlabel(parameter_name)
-    ax.set_ylabel("largest |z|" if discrete else "largest Re λ (1/s)")
-    ax.set_title(f"largest {'|z|' if discrete else 'real part'} (structural roots excluded)", fontsize=10)
+    ax.set_ylabel("largest |z| − 1" if discrete else "largest Re λ (1/s)")
+    ax.set_title(f"largest {'|z| − 1' if discrete else 'real part'} (structural roots excluded)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
+
+
+MARGINAL_VIEW = 5.0         # the worst-root axis spans at least ± this many marginal tolerances
 
 
 def _mark_onset(ax_roots, ax_worst, analyses, parameter, onset: float, parameter_name: str) -> None:
@@ -481,8 +551,9 @@ CASE2_ONSET_DEG = 79.68      # θ2 where J⁻¹SJ turns unstable at θ1 = 0 (Cas
 def plot_stability_maps(maps, path, title: str) -> Path:
     """One heat map per scheme of the largest Re λ (or |z|) over the grid,
     diverging about the stability boundary (0, or 1 for |z|), whose contour
-    is drawn in black; cells without an equilibrium (in contact) are dark
-    grey, cells whose analysis failed with an error green, each in the
+    is drawn in black; cells on it to round-off (marginal) yellow, cells
+    without an equilibrium (in contact) dark grey, cells whose analysis
+    failed with an error green, each in the
     legend and counted in the title; on the two-link free-space map Case 2's
     onset (θ1 = 0, θ2 = 79.68°) is marked."""
     from matplotlib.colors import ListedColormap, TwoSlopeNorm
@@ -505,6 +576,10 @@ def plot_stability_maps(maps, path, title: str) -> Path:
         if failed.any():
             ax.pcolormesh(a, b, np.ma.masked_where(~failed, np.ones(failed.shape)),
                           cmap=ListedColormap([ERROR_COLOUR]), vmin=0.0, vmax=2.0, shading="nearest")
+        marginal = np.asarray(m.verdicts == "marginal", dtype=bool).T
+        if marginal.any():          # on the boundary to round-off: neither stable nor unstable
+            ax.pcolormesh(a, b, np.ma.masked_where(~marginal, np.ones(marginal.shape)),
+                          cmap=ListedColormap([MARGINAL_COLOUR]), vmin=0.0, vmax=2.0, shading="nearest")
         if np.isfinite(m.values).any() and np.nanmin(m.values) < m.threshold < np.nanmax(m.values):
             ax.contour(a, b, m.values.T, levels=[m.threshold], colors="k", linewidths=1.2)
             ax.plot([], [], color="k", label="stability boundary")
@@ -522,6 +597,10 @@ def plot_stability_maps(maps, path, title: str) -> Path:
         handles, labels = ax.get_legend_handles_labels()
         if m.missing:
             heading += f" of {m.values.size - m.missing}"
+        if m.marginal:
+            heading += f"; marginal at {m.marginal} (yellow)"
+            handles.append(Patch(color=MARGINAL_COLOUR))
+            labels.append(f"marginal: on the boundary to round-off ({m.marginal})")
         if m.no_equilibrium:
             heading += f"; no equilibrium at {m.no_equilibrium} (grey)"
             handles.append(Patch(color=MISSING_COLOUR))
@@ -544,6 +623,23 @@ def plot_stability_maps(maps, path, title: str) -> Path:
 
 # Sweeps.
 
+def parameter_label(name: str) -> str:
+    """A sweep parameter's axis label with its units: 'stiffness (N/m)',
+    'friction (–)' for a dimensionless one; the name for an unknown one."""
+    from hybrid_drake.tasks.sweeps import PARAMETERS
+
+    parameter = PARAMETERS.get(name)
+    if parameter is None:
+        return name
+    return f"{name} ({parameter.unit or '–'}): {parameter.help}"
+
+
+def _wrapped(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)) if len(text) > width else text
+
+
 def plot_sweep_summary(summary: dict, path, title: str) -> Path:
     """Success rate against each varied parameter, one line per scheme."""
     names = sorted({name for s in summary.values() for name in s["by_parameter"]})
@@ -556,12 +652,13 @@ def plot_sweep_summary(summary: dict, path, title: str) -> Path:
                     label=f"{scheme} ({100 * s['success_rate']:.0f} % overall)", **scheme_style(scheme))
         if len(values) > 1 and min(values) > 0 and max(values) / min(values) > 50:
             ax.set_xscale("log")
-        ax.set_xlabel(name)
+        ax.set_xlabel(_wrapped(parameter_label(name), 45), fontsize=9)
         ax.set_ylabel("success rate (%)")
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    figure.suptitle(title + " (no divergence, contact kept, steady force error ≤ 5 %)", fontsize=10)
+    figure.suptitle(_wrapped(title + " (no divergence, contact kept, steady force error ≤ 5 %)",
+                             int(16 * 4.8 * max(1, len(names)))), fontsize=10)
     return _save(figure, path)
 
 
@@ -615,9 +712,11 @@ def plot_sweep_pairs(summary: dict, path, title: str) -> Path:
                         ax.text(i, j, f"{rate:.0f}", ha="center", va="center", fontsize=7)
             for axis, name, ticks in ((ax.xaxis, a, table[a]), (ax.yaxis, b, table[b])):
                 axis.set_ticks(range(len(ticks)), [f"{t:.3g}" for t in ticks], fontsize=7)
-                axis.set_label_text(name, fontsize=8)
+                axis.set_label_text(_wrapped(parameter_label(name), 40), fontsize=8)
             ax.set_title(f"{scheme} ({100 * summary[scheme]['success_rate']:.0f} % overall)", fontsize=9)
     if mesh is not None:
         figure.colorbar(mesh, ax=axes, label="success rate (%); grey: no run", shrink=0.8)
-    figure.suptitle(title + " (no divergence, contact kept, steady force error ≤ 5 %)", fontsize=10)
+    width = 3.6 * max(1, len(schemes)) + 1.0        # inches; the title wraps to it (one scheme: two lines)
+    figure.suptitle(_wrapped(title + " (no divergence, contact kept, steady force error ≤ 5 %)", int(13 * width)),
+                    fontsize=10)
     return _save(figure, path)
