@@ -671,9 +671,14 @@ def run_reproduce(args) -> int:
         check_writable(out / name, "--out")
     S = np.diag([0.0, 1.0])
     rows, written = [], []
+    progress = Progress("reproduce")           # one report over the four loci
+    grand_total = sum(span[2] for _, _, (_, span) in _REPRODUCE_RUNS)
+    progress.start(grand_total)
+    done = 0
     for scheme, mapping, (figure, span) in _REPRODUCE_RUNS:
         theta2 = np.linspace(*span)
-        linearizer, locus = sweep(scheme, 0.0, theta2, S, CASE2_KP, CASE2_KV, Progress(f"reproduce {scheme}"))
+        linearizer, locus = sweep(scheme, 0.0, theta2, S, CASE2_KP, CASE2_KV, progress.stage(done, grand_total))
+        done += span[2]
         written.append(write_json(out / f"{figure}_{scheme}.json", locus.to_json(0.0, theta2)))
         maxima = locus.max_real_parts
         onset = None
@@ -961,6 +966,21 @@ def run_simulate(args) -> int:
     return 0
 
 
+CAMERA_DIRECTION = np.array([-0.35, -0.6, 1.0])     # from above, a little in front and to the side
+CAMERA_DISTANCE = 2.2                               # times the distance from the base to the contact
+
+
+def camera_pose(task) -> tuple[np.ndarray, np.ndarray]:
+    """(camera, target) positions (world, m) that frame the arm and its
+    surface: the target midway between the base (the world origin) and the
+    contact point, the camera CAMERA_DISTANCE times their distance away."""
+    contact = np.asarray(task.scenario.surfaces[0].point, dtype=float)
+    target = 0.5 * contact
+    reach = max(float(np.linalg.norm(contact)), 0.3)
+    direction = CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
+    return target + CAMERA_DISTANCE * reach * direction, target
+
+
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
                       z_theta: str = "posture", constraint_frame: str = "world",
                       z_tau: str = "none", gains: dict | None = None) -> tuple[list, list]:
@@ -978,9 +998,7 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
     for i, scheme in enumerate(schemes):
         if meshcat is not None:
             meshcat.Delete()
-            # Look at the arm and its surface from above and a little in front.
-            target = 0.5 * task.scenario.surfaces[0].point
-            meshcat.SetCameraPose(target + np.array([-0.4, -0.6, 1.4]), target)
+            meshcat.SetCameraPose(*camera_pose(task))
         simulation = build_task_simulation(task, scheme, (gains or {}).get(scheme), time_step=time_step,
                                            meshcat=meshcat, policy=policy,
                                            z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau)

@@ -412,8 +412,10 @@ class ContactScenario:
                 surface_frames[surface.name], X_BS = frame, RigidTransform()
             surface_ids[surface.name] = plant.RegisterCollisionGeometry(body, X_BS, HalfSpace(), surface.name,
                                                                         properties)
-            if self.show_surfaces:
-                plant.RegisterVisualGeometry(body, X_BS @ RigidTransform([0, 0, -0.005]),
+            if self.show_surfaces:      # the patch centred at the surface's point (the tool's touch), not
+                # at the origin's projection, where HalfSpace.MakePose puts the frame
+                p_HP = surface.pose.inverse() @ surface.point
+                plant.RegisterVisualGeometry(body, X_BS @ RigidTransform([p_HP[0], p_HP[1], -0.005]),
                                              Box(SURFACE_PATCH, SURFACE_PATCH, 0.01), f"{surface.name}_visual",
                                              np.array([0.55, 0.7, 0.55, 0.35]))
         tool = ProximityProperties()
