@@ -341,14 +341,15 @@ def test_progress_speaks_at_the_start_and_at_least_every_interval():
     progress.start(100.0)
     assert stream.getvalue() == "job:   0% (0.0 s)\n"
     now[0] = 5.0
-    progress(1.0, 100.0)                          # same tenth, too soon: quiet
+    progress(30.0, 100.0)                         # too soon, even three tenths on: quiet (a log stays sparse)
     now[0] = 12.0
-    progress(2.0, 100.0)                          # same tenth, but 12 s without a word
+    progress(32.0, 100.0)                         # 12 s without a word
     now[0] = 13.0
-    progress(10.0, 100.0)                         # a new tenth
+    progress(60.0, 100.0)                         # quiet again
+    progress(100.0, 100.0)                        # the end, always
     lines = stream.getvalue().splitlines()
-    assert len(lines) == 3 and lines[1].startswith("job:   2% (12.0 s, about 588 s left")
-    assert lines[2].startswith("job:  10%")
+    assert len(lines) == 3 and lines[1].startswith("job:  32% (12.0 s, about 26 s left")
+    assert lines[2].startswith("job: 100%")
     silent = io.StringIO()
     Progress("job", stream=silent, enabled=False).start(10)
     assert silent.getvalue() == ""
@@ -383,15 +384,18 @@ def test_task_plot_colours_events_and_clipping(figures):
                _result("generalized", lost=2.4, events=[{"time": 2.4, "event": "wall removed"}])]
     plotting.plot_task_results(results, "unused.png", "test")
     (figure,) = figures
-    force_ax, *others = figure.axes
+    panels = [ax for ax in figure.axes if ax.axison]
+    legend_ax = next(ax for ax in figure.axes if not ax.axison)  # the legends' column, beside the panels
+    force_ax, *others = panels
     assert len(others) == 3                                    # position, θ1, θ2
     schemes = {to_hex(plotting.scheme_style(r.scheme)["color"]) for r in results}
-    for ax in figure.axes:                                     # each scheme's colour in every panel
+    for ax in panels:                                          # each scheme's colour in every panel
         assert schemes <= {to_hex(line.get_color()) for line in ax.get_lines()}
-    labels = [t.get_text() for t in force_ax.get_legend().get_texts()]
+    labels = [t.get_text() for t in legend_ax.get_legend().get_texts()]
     assert "wall removed (2.4 s)" in labels and "generalized: contact lost" in labels
-    texts = " ".join(t.get_text() for t in force_ax.texts)
-    assert "clipped" in texts and "412 N" in texts and force_ax.get_ylim()[1] == pytest.approx(30.0)
+    clipped = " ".join(label for label in labels if "beyond the axis" in label)
+    assert "zhang-paul: peak 412 N" in clipped and force_ax.get_ylim()[1] == pytest.approx(30.0)
+    assert force_ax.get_legend() is None                       # no legend over the traces
 
 
 def _analyses(values, discrete=False):
@@ -431,11 +435,11 @@ def test_discrete_plot_has_the_unit_circle_and_max_abs_z(figures):
     plotting.plot_root_locus(locus, [0.0, 100.0, 200.0], "unused.png", "in contact",
                              parameter_name="position along the wall (mm)")
     ax_roots, ax_worst = figures[0].axes[:2]
-    assert any(isinstance(p, plotting.Circle) and p.get_radius() == 1.0 for p in ax_roots.patches)
-    assert ax_roots.get_xlabel() == "Re z" and ax_worst.get_ylabel() == "largest |z|"
+    circle = [p for p in ax_roots.patches if np.allclose(np.hypot(*p.get_xy().T), 1.0)]     # the unit circle
+    assert circle and ax_roots.get_xlabel() == "Re z" and ax_worst.get_ylabel() == "largest |z| − 1"
     worst = ax_worst.get_lines()[0]
-    np.testing.assert_allclose(worst.get_ydata(), [0.98, 0.995, 1.01])
-    assert any(np.allclose(line.get_ydata(), 1.0) for line in ax_worst.get_lines()[1:])
+    np.testing.assert_allclose(worst.get_ydata(), [-0.02, -0.005, 0.01], atol=1e-12)
+    assert any(np.allclose(line.get_ydata(), 0.0) for line in ax_worst.get_lines()[1:])
     assert "|z| > 1" in " ".join(t.get_text() for t in ax_roots.get_legend().get_texts())
 
 
