@@ -69,9 +69,25 @@ def test_a_circle_is_drawn_in_the_surfaces_plane_with_its_error_against_time(fig
     x, y = desired.get_xdata(), desired.get_ydata()
     np.testing.assert_allclose(np.hypot(x - 50.0, y), 50.0, atol=1e-9)          # the 100 mm circle, in mm
     assert np.ptp(y) == pytest.approx(100.0) and path_ax.get_aspect() == 1.0    # seen round, not as 0→100→0
+    stable = next(line for line in path_ax.get_lines() if line.get_color() == plotting.scheme_style("stable")["color"])
+    np.testing.assert_allclose(np.hypot(stable.get_xdata() - 50.0, stable.get_ydata()), 53.7, atol=1e-9)
     error_ax = _panel(figure, "path error")
     peaks = sorted(float(np.max(line.get_ydata())) for line in error_ax.get_lines() if len(line.get_ydata()) > 2)
     assert peaks == pytest.approx([3.7, 8.0], rel=1e-6)                      # mm, what the table's RMS is of
+
+
+def test_the_simulated_circle_in_the_surfaces_plane_matches_the_path_error():
+    """A real run (the Panda on the table, the circle's first part): the
+    in-plane coordinates (along t and n × t) are orthonormal in the surface,
+    so their distance is the run's path error (the in-surface part of x − x_d,
+    computed from the task rows); the desired path leaves the tangent's line."""
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    result = run_task(build_task_simulation(make_task("table-circle", "panda", duration=1.5), "stable"))
+    assert not result.diverged and np.ptp(result.desired_surface_path[:, 1]) > 0.01
+    np.testing.assert_allclose(np.linalg.norm(result.surface_path - result.desired_surface_path, axis=1),
+                               result.path_error, atol=1e-9)
+    np.testing.assert_allclose(result.surface_path[:, 0], result.tangential_position)
 
 
 def test_a_seven_joint_arm_gets_one_joint_panel_per_scheme(figures):
