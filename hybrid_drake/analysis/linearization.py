@@ -752,6 +752,9 @@ def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND) -> dict:
     }
 
 
+DIVERGED_RESIDUAL = 1e6      # of the first residual: Newton has left the equilibrium's basin
+
+
 def solve_equilibrium(linearizer: ClosedLoopLinearizer, state, inputs: dict, tolerance: float = 1e-9,
                       max_iterations: int = 40, with_matrix: bool = False):
     """Newton's method on the residual r(x) = ẋ (continuous) or x⁺ − x
@@ -770,6 +773,8 @@ def solve_equilibrium(linearizer: ClosedLoopLinearizer, state, inputs: dict, tol
         scale = scale or max(1.0, np.max(np.abs(residual)))
         if np.max(np.abs(residual)) < tolerance * scale:
             return (x, A) if with_matrix else x
+        if np.max(np.abs(residual)) > DIVERGED_RESIDUAL * scale:
+            break                                   # Newton is running away: no equilibrium near here
         if not np.all(np.isfinite(residual)) or not np.all(np.isfinite(A)):
             break                                   # diverged: Newton left the region the loop is defined in
         try:

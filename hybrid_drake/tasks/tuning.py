@@ -218,18 +218,17 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
     start = _time.perf_counter()
     undriven, reason = _undriven(task, scheme)
     try:
+        # The first contact point alone first: a candidate unstable there is refused without walking the path.
+        first = contact_stability(task, scheme, 1, gains, slide=0.0, time_step=time_step, z_theta=z_theta)
+        if _certified_abs_z(first.analyses[0], undriven, time_step) >= 1.0:
+            worst = _certified_abs_z(first.analyses[0], undriven, time_step)
+            return Certificate(scheme, time_step, 1, worst, -math.log(worst) / time_step, [worst], [0.0],
+                               undriven, reason, seconds=_time.perf_counter() - start)
         result = contact_stability(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta)
     except (ValueError, RuntimeError):
         return Certificate(scheme, time_step, samples, float("inf"), float("-inf"), [], [], undriven, reason,
                            seconds=_time.perf_counter() - start)
-    along = []
-    for analysis in result.analyses:
-        z = np.abs(np.asarray(analysis.eigenvalues if time_step > 0 else np.exp(analysis.eigenvalues), dtype=complex))
-        z = np.sort(z)[::-1]
-        if undriven:        # the undriven roots sit at |z| = 1 to round-off: drop as many
-            on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2 * undriven]   # position and velocity
-            z = np.delete(z, on_circle)
-        along.append(float(z.max()) if z.size else 0.0)
+    along = [_certified_abs_z(analysis, undriven, time_step) for analysis in result.analyses]
     worst = max(along)
     decay = -math.log(worst) / time_step if time_step > 0 and worst > 0 else float("nan")
     certificate = Certificate(scheme, time_step, len(along), worst, decay, along,
@@ -240,6 +239,17 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
         certificate.press_overshoot = press_overshoot(task, scheme, gains, time_step, z_theta)
     certificate.seconds = _time.perf_counter() - start
     return certificate
+
+
+def _certified_abs_z(analysis, undriven: int, time_step: float) -> float:
+    """The largest |z| of an equilibrium's roots without the undriven ones
+    (which sit at |z| = 1 to round-off: as many as the undriven directions'
+    positions and velocities are dropped)."""
+    z = np.abs(np.asarray(analysis.eigenvalues if time_step > 0 else np.exp(analysis.eigenvalues), dtype=complex))
+    z = np.sort(z)[::-1]
+    if undriven:
+        z = np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2 * undriven])
+    return float(z.max()) if z.size else 0.0
 
 
 def static_effort_ratio(task: Task, result) -> float | None:
