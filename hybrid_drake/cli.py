@@ -1351,7 +1351,7 @@ def _add_stability(subparsers):
 
 
 def run_stability(args) -> int:
-    from hybrid_drake.analysis.stability import contact_stability
+    from hybrid_drake.analysis.stability import contact_stability_regimes
     from hybrid_drake.tasks.contact_tasks import make_task
 
     schemes = _schemes(args.scheme)
@@ -1376,27 +1376,33 @@ def run_stability(args) -> int:
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
         progress.start(args.samples)
         try:
-            result = contact_stability(task, scheme, args.samples, used[scheme], progress=progress,
-                                       time_step=time_step, policy=policy, z_theta=args.z_theta,
-                                       constraint_frame=args.constraint_frame)
+            regimes = contact_stability_regimes(task, scheme, args.samples, used[scheme], progress=progress,
+                                                time_step=time_step, policy=policy, z_theta=args.z_theta,
+                                                constraint_frame=args.constraint_frame)
         except (NoEquilibriumError, RuntimeError) as error:   # this scheme's computation; the others go on
             print(f"{scheme}: failed: {' '.join(str(error).split())}")
             failed.append(scheme)
             continue
-        results.append(result)
-        print(_stability_summary(result, time_step))
+        results.append(regimes)
+        result = regimes.sticking
+        sticking_label = "sticking (at rest, regularized friction)" if regimes.sliding is not None else ""
+        print(_stability_summary(result, time_step, sticking_label))
+        if regimes.sliding is not None:
+            print(_stability_summary(regimes.sliding, time_step, "sliding (friction as a force along the path: "
+                                                                 "the frictionless loop)"))
+            print(f"{scheme}: verdict {regimes.verdict} (the worse of the two)")
         gain_lines.append(gains_summary(used[scheme], scheme, source))
         _print_notes(damping_summary(result.analyses, result.damping_units), deflation_summary(result.analyses))
     for line in gain_lines:
         print(line)
     if json_paths and results:
-        data = [{**r.to_json(), "gains": gains_to_json(used[r.scheme])} for r in results]
+        data = [{**r.to_json(), "gains": gains_to_json(used[r.sticking.scheme])} for r in results]
         wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
     if plot_paths:
         from hybrid_drake.plotting import plot_root_locus
 
         loop = f"discrete, h = {1e3 * time_step:g} ms" if time_step > 0 else "continuous"
-        for result in results:
+        for result in [r.worst for r in results]:
             path = plot_paths[schemes.index(result.scheme)]
             wrote(plot_root_locus(result, 1e3 * result.path_positions, path,
                                   f"{result.scheme}: in contact, {args.task}, f_d = {task.force:g} N, "
@@ -1409,9 +1415,11 @@ def run_stability(args) -> int:
     return 0
 
 
-def _stability_summary(result, time_step: float) -> str:
+def _stability_summary(result, time_step: float, regime: str = "") -> str:
     count = len(result.analyses)
     head = f"{result.scheme}: {counted(count, 'equilibrium')} in contact{verdict_counts(result.analyses)}"
+    if regime:
+        head += f", {regime}"
     worst = _worst(result.max_abs_z if time_step > 0 else result.max_real_parts)
     if worst is None:
         return f"{head}, no roots besides structural ones"

@@ -181,6 +181,54 @@ class ContactStability:
         }
 
 
+def sliding_counterpart(task: Task) -> Task:
+    """The task with a frictionless pair: how the analysis sees the surface
+    while the tool slides (see ``contact_stability_regimes``)."""
+    surfaces = [dataclasses.replace(w, material=w.material.replace(friction=0.0)) for w in task.scenario.surfaces]
+    return dataclasses.replace(task, scenario=dataclasses.replace(task.scenario, surfaces=surfaces))
+
+
+def slides(task: Task) -> bool:
+    """Whether the tool slides on a surface with friction during the task."""
+    return task.slide > 0 and task.scenario.friction() > 0
+
+
+@dataclass
+class RegimeStability:
+    """A task's in-contact analysis in the two friction regimes a sliding
+    task goes through (``contact_stability_regimes``): ``sticking`` (at rest,
+    Drake's regularized friction: a stiff viscous damper, ~2 μ f_n / v_s) and
+    ``sliding`` (None when the task does not slide on a surface with friction).
+    Its verdict is the worse of the two."""
+
+    sticking: ContactStability
+    sliding: ContactStability | None = None
+
+    @property
+    def results(self) -> list:
+        return [r for r in (self.sticking, self.sliding) if r is not None]
+
+    @property
+    def worst(self) -> ContactStability:
+        key = (lambda r: np.nanmax(r.max_abs_z)) if self.sticking.time_step > 0 else \
+            (lambda r: np.nanmax(r.max_real_parts))
+        return max(self.results, key=lambda r: key(r) if np.isfinite(key(r)) else -np.inf)
+
+    @property
+    def verdict(self) -> str:
+        order = ["stable", "marginal", "unresolved", "unstable"]
+        verdicts = [r.verdict for r in self.results]
+        return max(verdicts, key=lambda v: order.index(v) if v in order else len(order))
+
+    def to_json(self) -> dict:
+        data = self.sticking.to_json()
+        data["regime"] = "sticking"
+        data["verdict"] = self.verdict
+        if self.sliding is not None:
+            data["sliding"] = {**self.sliding.to_json(), "regime": "sliding"}
+        return data
+
+
 class ContactLinearizer:
     """A task's closed loop in contact (continuous, or discrete at
     ``time_step`` as simulated), converted once.  With ``movable``, the wall's
@@ -306,6 +354,30 @@ class ContactLinearizer:
         q = state[self.linearizer.position_indices]
         _, J = self.linearizer.task_state(q)
         return state, self.linearizer.analyse(A, J, in_contact=True, q=q)
+
+
+def contact_stability_regimes(task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
+                              **options) -> RegimeStability:
+    """``contact_stability`` in both friction regimes of a sliding task.
+
+    At an equilibrium the tool is at rest, and Drake's regularized friction
+    there is a viscous damper of about 2 μ f_n / v_s (v_s its stiction
+    speed, 1e-4 m/s): it damps what a sliding contact does not, so an
+    analysis at rest alone calls stable a loop that oscillates as it slides
+    (Zhang–Paul on the two-link wall-slide), and may call unstable one that
+    only the sticking contact upsets.  While the tool slides, Coulomb
+    friction is μ f_n against the sliding velocity: to first order no
+    damping along the path (and μ f_n/|v| across it), plus μ δf_n along
+    the path, which this analysis leaves out — the frictionless loop.  A task
+    that slides on a surface with friction is analysed both ways: sticking
+    (the task's friction) and sliding (frictionless), and passes only if both
+    do.  ``options``: ``contact_stability``'s."""
+    sticking = contact_stability(task, scheme, samples, gains, **options)
+    sliding = None
+    if slides(task):
+        options = {k: v for k, v in options.items() if k != "progress"}
+        sliding = contact_stability(sliding_counterpart(task), scheme, samples, gains, **options)
+    return RegimeStability(sticking, sliding)
 
 
 def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,

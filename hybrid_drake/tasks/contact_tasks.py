@@ -67,6 +67,13 @@ STRETCH_BEYOND_REACH = 0.005     # m
 # Position gains: 4x An & Hollerbach's Case 2 stiffness, 2x its damping (the
 # Case 2 gains track the slide to about 1.7 mm against wall friction); force
 # law: feedforward, PI and active damping (kd, N·s/m), the integral clamped.
+# With these gains the loop sticking at rest against the wall's regularized
+# friction (μ = 0.2) is weakly unstable at s = 200 mm (|z| 1.0013, the
+# friction force and the force integral oscillating at 3.4 Hz; sliding it is
+# stable, 0.99086), and `stability` says so; kd = 300 N·s/m would keep both
+# regimes stable (sticking 0.99917, sliding 0.99125) at the cost of the
+# press's overshoot (8.3 → 13.8 %), and `hybrid-drake tune` finds certified
+# gains.  They stay the paper-derived gains the figures were measured with.
 TASK_GAINS = HybridGains(kp=tuple(4 * k for k in CASE2_KP), kv=tuple(2 * k for k in CASE2_KV),
                          force_kf=1.0, force_ki=20.0, force_kd=100.0, force_integral_limit=10.0,
                          force_integral_contact_fraction=0.1)

@@ -34,7 +34,9 @@ What is optimised
 -----------------
 Lexicographic, in this order:
 
-1. certified: the largest |z| along the path below 1 with a margin — the
+1. certified: the largest |z| along the path below 1 with a margin, in both
+   friction regimes of a sliding task (sticking at rest and sliding:
+   ``hybrid_drake.analysis.stability.contact_stability_regimes``) — the
    slowest decay rate σ = −max ln|z| / h at least ``min_decay`` (1/s);
    roots of an undriven direction (a redundant arm's self-motion, which no
    feedback of the stable scheme reaches: an exact |z| = 1, a family of
@@ -213,22 +215,29 @@ def _undriven(task: Task, scheme: str) -> tuple[int, str]:
 def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3, samples: int = 11,
             z_theta: str = "posture", press: bool = True, effort: bool = True) -> Certificate:
     """The certificate of ``gains`` on ``task`` (see the module doc)."""
-    from hybrid_drake.analysis.stability import contact_stability
+    from hybrid_drake.analysis.stability import contact_stability_regimes
 
     start = _time.perf_counter()
     undriven, reason = _undriven(task, scheme)
+
+    def worst_along(regimes) -> list:
+        """Per equilibrium, the worse of the friction regimes (sticking, sliding)."""
+        return [max(_certified_abs_z(a, undriven, time_step) for a in analyses)
+                for analyses in zip(*(r.analyses for r in regimes.results))]
+
     try:
         # The first contact point alone first: a candidate unstable there is refused without walking the path.
-        first = contact_stability(task, scheme, 1, gains, slide=0.0, time_step=time_step, z_theta=z_theta)
-        if _certified_abs_z(first.analyses[0], undriven, time_step) >= 1.0:
-            worst = _certified_abs_z(first.analyses[0], undriven, time_step)
-            return Certificate(scheme, time_step, 1, worst, -math.log(worst) / time_step, [worst], [0.0],
+        first = worst_along(contact_stability_regimes(task, scheme, 1, gains, slide=0.0, time_step=time_step,
+                                                      z_theta=z_theta))[0]
+        if first >= 1.0:
+            return Certificate(scheme, time_step, 1, first, -math.log(first) / time_step, [first], [0.0],
                                undriven, reason, seconds=_time.perf_counter() - start)
-        result = contact_stability(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta)
+        regimes = contact_stability_regimes(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta)
     except (ValueError, RuntimeError):
         return Certificate(scheme, time_step, samples, float("inf"), float("-inf"), [], [], undriven, reason,
                            seconds=_time.perf_counter() - start)
-    along = [_certified_abs_z(analysis, undriven, time_step) for analysis in result.analyses]
+    result = regimes.sticking
+    along = worst_along(regimes)
     worst = max(along)
     decay = -math.log(worst) / time_step if time_step > 0 and worst > 0 else float("nan")
     certificate = Certificate(scheme, time_step, len(along), worst, decay, along,
@@ -498,28 +507,25 @@ def start_check(task: Task, scheme: str, gains: HybridGains, time_step: float, z
     """One line when the loop linearized at the task's first contact point is
     unstable or marginal ('' when stable): what ``simulate`` says before it
     runs (one equilibrium, a few milliseconds after the loop is built)."""
-    from hybrid_drake.analysis.stability import contact_stability
-
     if time_step <= 0:
         return ""
+    from hybrid_drake.analysis.stability import contact_stability_regimes
+
     try:
-        result = contact_stability(task, scheme, 1, gains, slide=0.0, time_step=time_step, policy=policy,
-                                   z_theta=z_theta)
+        regimes = contact_stability_regimes(task, scheme, 1, gains, slide=0.0, time_step=time_step, policy=policy,
+                                            z_theta=z_theta)
     except (ValueError, RuntimeError) as error:
         return f"the loop could not be linearized at the start ({str(error).splitlines()[0]})"
     undriven, reason = _undriven(task, scheme)
-    z = np.sort(np.abs(np.asarray(result.analyses[0].eigenvalues, dtype=complex)))[::-1]
-    named = ""
-    if undriven:
-        on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2 * undriven]
-        if on_circle.size:
-            named = (f"; {counted(on_circle.size, 'root')} at |z| = 1 {'is' if on_circle.size == 1 else 'are'} "
-                     f"{reason}")
-        z = np.delete(z, on_circle)
-    worst = float(z.max()) if z.size else 0.0
+    worst = max(_certified_abs_z(r.analyses[0], undriven, time_step) for r in regimes.results)
+    z = np.abs(np.asarray(regimes.sticking.analyses[0].eigenvalues, dtype=complex))
+    on_circle = int(min(np.count_nonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE), 2 * undriven))
+    named = (f"; {counted(on_circle, 'root')} at |z| = 1 {'is' if on_circle == 1 else 'are'} {reason}"
+             if on_circle else "")
+    regime = " (sticking or sliding)" if regimes.sliding is not None else ""
     rate = math.log(worst) / time_step if worst > 0 else float("-inf")
     if worst > 1.0 and rate > 1e-6:
-        return (f"the loop linearized at the start is unstable: largest |z| {worst:.6f} "
+        return (f"the loop linearized at the start is unstable{regime}: largest |z| {worst:.6f} "
                 f"(ln|z|/h = {rate:+.3g} 1/s){named}; try hybrid-drake tune")
     if rate > -1e-6:
         return f"the loop linearized at the start is marginal: largest |z| {worst:.9f}{named}"
