@@ -170,6 +170,7 @@ class HybridController:
     policy: SingularityPolicy = DEFAULT_POLICY
     constraint_frame: str = "world"
     task_axes: tuple = ("x", "y")
+    joint_metric: np.ndarray | None = None     # W of every inverse (n x n; None: Euclidean), as the blocks use it
 
     @property
     def moving_frame(self) -> bool:
@@ -207,7 +208,8 @@ class HybridController:
             if not law.options.inertial_decoupling:
                 return 0.0
             return inertia_damping(J, law.mass_matrix(np.asarray(q, dtype=float)), law.inertia_policy)
-        return mapping_damping(self.position_mapping, J, self.selection if S is None else S, self.policy)
+        return mapping_damping(self.position_mapping, J, self.selection if S is None else S, self.policy,
+                               self.joint_metric)
 
     @property
     def damping_units(self) -> str:
@@ -413,7 +415,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     diagram = builder.Build()
     diagram.set_name(f"{scheme}_controller")
     return HybridController(diagram, scheme, S, n, m, blocks, policy, "end_effector" if moving else "world",
-                            tuple(task_axes))
+                            tuple(task_axes), None if osc else joint_metric)
 
 
 def gravity_acts_on(plant: MultibodyPlant, samples: int = 5) -> bool:

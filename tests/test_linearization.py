@@ -150,13 +150,15 @@ def test_stability_reports_per_equilibrium_where_damping_acted(tmp_path, capsys)
     assert data["deflation_residual"] == [0.0] * 3 and data["deflation"] == ["none"] * 3   # in contact: all driven
 
 
-def test_a_subspace_that_is_not_invariant_is_not_deflated_and_said_so(linearizers):
+def test_directions_the_loop_reaches_are_not_deflated_and_said_so(linearizers):
     """Zhang–Paul's free-space A has the invariant N(G) × N(G) (residual at
-    round-off); coupling it into the rest (A + δ w vᵀ, v in it, w outside)
-    makes it not invariant: nothing is deflated, every eigenvalue of the
-    perturbed A (numpy, on the whole matrix) is a root, and the residual
-    and the reason are reported."""
-    from hybrid_drake.analysis.linearization import DEFLATION_TOLERANCE, analyses_json, deflation_summary
+    round-off).  Coupling its rate direction into the rest (A + δ w vᵀ, v the
+    [0; δv] column, w outside) leaves [δq; 0] invariant: only that one is
+    deflated (``partial``, one coupled direction); coupling the position
+    direction reaches the rate too (q̇ = v): nothing is deflated.  Either way
+    roots and structural roots are every eigenvalue of the perturbed A
+    (numpy, on the whole matrix), and the residual is at round-off."""
+    from hybrid_drake.analysis.linearization import analyses_json, deflation_summary
 
     linearizer = linearizers["zhang-paul"]
     q = np.radians([20.0, 60.0])
@@ -166,18 +168,22 @@ def test_a_subspace_that_is_not_invariant_is_not_deflated_and_said_so(linearizer
     state, inputs, J = linearizer.free_space_equilibrium(q)
     A = linearizer.state_matrix(state, inputs)
     V, W = linearizer.invariant_subspace(J)
+    assert V.shape[1] == 2 and np.all(V[linearizer.velocity_indices, 0] == 0.0)
     delta = 1e-3 * np.linalg.norm(A)
-    coupled = A + delta * np.outer(W[:, 0], V[:, 0])
-    skipped = linearizer.analyse(coupled, J, q=q)
-    assert skipped.deflation == "skipped" and skipped.deflation_skipped
-    assert skipped.invariant_residual == pytest.approx(delta / np.linalg.norm(coupled), rel=1e-6)
-    assert skipped.invariant_residual > DEFLATION_TOLERANCE and skipped.num_structural == 0
-    np.testing.assert_allclose(np.sort_complex(skipped.roots), np.sort_complex(np.linalg.eigvals(coupled)), rtol=1e-9)
-    data = analyses_json([analysis, skipped])
-    assert data["deflation"] == ["deflated", "skipped"]
-    assert data["deflation_residual"][1] == skipped.invariant_residual
-    note = deflation_summary([analysis, skipped])
+    rate_coupled = A + delta * np.outer(W[:, 0], V[:, 1])
+    partial = linearizer.analyse(rate_coupled, J, q=q)
+    assert partial.deflation == "partial" and partial.coupled_directions == 1 and partial.num_structural == 1
+    assert partial.invariant_residual < 1e-12 and abs(partial.structural[0]) < 1e-9     # s = 0: q drifts freely
+    position_coupled = A + delta * np.outer(W[:, 0], V[:, 0])
+    none = linearizer.analyse(position_coupled, J, q=q)
+    assert none.deflation == "none" and none.coupled_directions == 2 and none.num_structural == 0
+    for result, matrix in ((partial, rate_coupled), (none, position_coupled)):
+        np.testing.assert_allclose(np.sort_complex(result.eigenvalues), np.sort_complex(np.linalg.eigvals(matrix)),
+                                   rtol=1e-9, atol=1e-9 * np.linalg.norm(matrix))
+    data = analyses_json([analysis, partial, none])
+    assert data["deflation"] == ["deflated", "partial", "none"] and data["deflation_coupled"] == [0, 1, 2]
+    note = deflation_summary([analysis, partial, none])
     assert data["deflation_note"] == note
-    assert note.startswith("deflation skipped at 1 of 2 configurations: the joint directions no feedback reaches "
-                           f"are not invariant under the loop (residual up to {skipped.invariant_residual:.2g} > 1e-06)")
+    assert note.startswith("at 2 of 3 configurations 3 joint directions that no feedback of the controller reaches "
+                           "are still reached by the loop")
     assert deflation_summary([analysis]) is None

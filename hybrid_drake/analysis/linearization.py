@@ -15,16 +15,21 @@ state matrix off the gradients:
   The force law's contact-mode states are logic, not dynamics: their rows
   and columns vanish in contact and they are left out.
 
-Structural roots are deflated, not picked by size: the known invariant
-subspace V = N_q × N_v of joint directions that no feedback reaches (free
-space: N(G) for the position mapping G; in contact also N(S⊥J)) carries the
-structural zeros (z = 1 discrete); the roots are the eigenvalues of A
-restricted to the complement, Wᵀ A W with [V W] orthonormal.  Deflation
-needs V to be invariant: the residual ‖AV − V(VᵀAV)‖/max(1, ‖A‖) is
-reported per configuration (``deflation_residual``); above
-``DEFLATION_TOLERANCE`` (an unmodelled coupling reaches those directions)
-nothing is deflated there and the analysis says so (``deflation``,
-``deflation_summary``): the structural roots then stay among the roots.
+Structural roots are deflated, not picked by size: the candidate subspace
+of joint directions that no feedback of the controller reaches (free space:
+N(G) for the position mapping G in the controller's joint metric, less what
+the generalized scheme's null-space term N = I − J⁺_W J drives; in contact
+also N(S⊥J)) is cut down to its largest A-invariant part V
+(``largest_invariant_part``: what the structure misses — friction at the
+tool reaching the self-motion's rate, G's change along the self-motion
+times Zhang–Paul's non-zero θ_e in contact — leaves V and its roots stay
+among the roots, counted in ``deflation_coupled``).  V carries the
+structural roots (z = 1 discrete); the roots are the eigenvalues of A
+restricted to the complement, Wᵀ A W with [V W] orthonormal: together they
+are A's eigenvalues.  The residual ‖AV − V(VᵀAV)‖/max(1, ‖A‖) is reported
+per configuration (``deflation_residual``, at round-off); above
+``DEFLATION_TOLERANCE`` (a guard) nothing would be deflated and the analysis
+would say so (``deflation``, ``deflation_summary``).
 
 Each analysis also records the λ with which the controller's singularity
 policy damped its inverse there (``damping_lambda``, 0: the paper's
@@ -51,12 +56,14 @@ from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 
 from hybrid_drake.diagrams import ClosedLoop
 from hybrid_drake.models import collision_geometries, describe_shapes
-from hybrid_drake.blocks.mappings import closed_loop_joint_mapping, numerical_rank, pseudoinverse, values_of
+from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, joint_metric_factor, null_space_projector,
+                                          numerical_rank, pseudoinverse, range_projector, values_of)
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, as_policy, largest_singular_value
 
 ZERO_TOLERANCE = 1e-9
 SUBSPACE_RCOND = 1e-9
 DEFLATION_TOLERANCE = 1e-6    # largest relative residual of an invariant subspace that is deflated
+INVARIANCE_TOLERANCE = 1e-10  # relative leak of a direction counted as invariant (largest_invariant_part)
 
 
 class NoEquilibriumError(ValueError):
@@ -97,6 +104,25 @@ def deflate(A: np.ndarray, V: np.ndarray, W: np.ndarray | None = None) -> tuple[
     return np.linalg.eigvals(W.T @ A @ W), np.linalg.eigvals(V.T @ A @ V)
 
 
+def largest_invariant_part(A: np.ndarray, V: np.ndarray, tolerance: float = INVARIANCE_TOLERANCE) -> np.ndarray:
+    """An orthonormal basis of the largest subspace of span(V) (V orthonormal
+    columns) that A maps into itself, to ``tolerance`` relative to
+    max(1, ‖A‖₂): the fixed point of V ← V·(the right singular vectors of
+    (I − VVᵀ)AV with singular value ≤ tolerance), the directions of span(V)
+    whose image does not leave it (each pass drops at least one direction;
+    the unobservable subspace of (A, Wᵀ), Wonham's V* in ker Wᵀ)."""
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    while V.shape[1]:
+        leak = A @ V
+        leak = leak - V @ (V.T @ leak)
+        _, s, Vt = np.linalg.svd(leak)
+        kept = Vt.T[:, s <= tolerance * scale]
+        if kept.shape[1] == V.shape[1]:
+            return V
+        V = V @ kept
+    return V
+
+
 MARGINAL_RATE = 1e-6      # 1/s: a largest real part this close to zero is on the boundary
 
 
@@ -113,7 +139,9 @@ class Eigenanalysis:
     ``deflation_skipped``: it exceeded ``DEFLATION_TOLERANCE``, so nothing was
     deflated.  ``damping_lambda``: the λ the controller's damped inverse
     applied at this configuration (0: none; units of the controller's
-    ``damping_units``).
+    ``damping_units``).  ``coupled_directions``: how many candidate
+    undriven directions the loop does reach (``deflation_coupled`` in the
+    JSON; their roots are among ``roots``).
     """
 
     roots: np.ndarray
@@ -123,6 +151,7 @@ class Eigenanalysis:
     invariant_residual: float = 0.0
     deflation_skipped: bool = False
     damping_lambda: float = 0.0
+    coupled_directions: int = 0
 
     @property
     def damping_active(self) -> bool:
@@ -130,11 +159,14 @@ class Eigenanalysis:
 
     @property
     def deflation(self) -> str:
-        """``deflated``, ``skipped`` (residual above the tolerance) or
-        ``none`` (no structural subspace to deflate)."""
+        """``deflated`` (every candidate direction), ``partial`` (some
+        candidates are reached by the loop: ``coupled_directions``), ``none``
+        (nothing to deflate) or ``skipped`` (residual above the tolerance)."""
         if self.deflation_skipped:
             return "skipped"
-        return "deflated" if self.structural.size else "none"
+        if not self.structural.size:
+            return "none"
+        return "partial" if self.coupled_directions else "deflated"
 
     @property
     def eigenvalues(self) -> np.ndarray:
@@ -192,7 +224,8 @@ class Eigenanalysis:
 
         data = {"eigenvalues": pairs(self.eigenvalues), "structural_zeros": pairs(self.structural),
                 "max_real_part": self.max_real_part, "deflation": self.deflation,
-                "deflation_residual": self.invariant_residual, "damping_active": self.damping_active,
+                "deflation_residual": self.invariant_residual, "deflation_coupled": self.coupled_directions,
+                "damping_active": self.damping_active,
                 "damping_lambda": self.damping_lambda}
         if self.discrete:
             data["s_plane_eigenvalues"] = pairs(self.to_s_plane(self.eigenvalues))
@@ -458,22 +491,39 @@ class ClosedLoopLinearizer:
             return controller.selection
         return controller.world_selection(values_of(self._orientation_ad.Eval(self._kinematics_context_ad)))
 
-    def invariant_subspace(self, J, in_contact: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def candidate_subspace(self, J, in_contact: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """(V, W): V (kept states x k) spans the joint directions no feedback
-        reaches (see the module doc), as [δq; 0] and [0; δv] columns; W is
-        an orthonormal basis of its complement (S: ``world_selection``)."""
+        of the controller reaches, as [δq; 0] and [0; δv] columns; W is an
+        orthonormal basis of its complement (S: ``world_selection``).
+
+        Position feedback: G (the controller's, in its joint metric), in
+        contact also S⊥J (the wall's stiffness), and the generalized scheme's
+        null-space term N = I − J⁺_W J where its z_θ depends on θ (a posture
+        or z_θ = α θ_e drives the self-motion); velocity feedback: G, S⊥J
+        where the force law damps (k_d > 0) or in contact, and N where z_θ
+        depends on θ̇ (the posture, θ_e's rate, the self-motion damping).
+        These are candidates: what else reaches them (friction at the tool,
+        G's variation with θ times a non-zero θ_e in contact) is found from A
+        (``invariant_subspace``)."""
         controller = self.closed_loop.controller
         S = self.world_selection()
-        G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy)
+        G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
         law = controller.blocks["force_control_law"]
-        N_G, R_G = null_and_row_bases(G)
-        N_q = N_v = N_G
-        R_q = R_v = R_G
+        contact_rows = (np.eye(S.shape[0]) - S) @ J
+        position_rows, velocity_rows = [G], [G]
+        posture = self.closed_loop.extras.get("posture") if controller.null_space_inputs else None
+        if posture is not None:
+            N = null_space_projector(J, None, as_policy(controller.policy).undamped,
+                                     joint_metric_factor(controller.joint_metric))
+            velocity_rows.append(N)
+            if not getattr(posture, "rates_only", False):      # SelfMotionDamping's z_θ = [0; −θ̇]: rates only
+                position_rows.append(N)
+        if in_contact:
+            position_rows.append(contact_rows)
         if in_contact or bool(np.any(law.kd > 0)):
-            N_GF, R_GF = null_and_row_bases(np.vstack([G, (np.eye(S.shape[0]) - S) @ J]))
-            N_v, R_v = N_GF, R_GF
-            if in_contact:
-                N_q, R_q = N_GF, R_GF
+            velocity_rows.append(contact_rows)
+        N_q, R_q = null_and_row_bases(np.vstack(position_rows))
+        N_v, R_v = null_and_row_bases(np.vstack(velocity_rows))
         N = self.num_states
         V = np.zeros((N, N_q.shape[1] + N_v.shape[1]))
         V[self.position_indices, :N_q.shape[1]] = N_q
@@ -484,6 +534,17 @@ class ClosedLoopLinearizer:
         W[self.velocity_indices, R_q.shape[1]:R_q.shape[1] + R_v.shape[1]] = R_v
         W[others, R_q.shape[1] + R_v.shape[1]:] = np.eye(others.size)
         return V, W
+
+    def invariant_subspace(self, J, in_contact: bool = False, A=None) -> tuple[np.ndarray, np.ndarray | None]:
+        """(V, W): the candidate subspace (``candidate_subspace``), or with the
+        state matrix ``A`` (over the kept states) its largest A-invariant part
+        (``largest_invariant_part``) and W its complement (None when V
+        shrank: ``deflate`` completes it)."""
+        V, W = self.candidate_subspace(J, in_contact)
+        if A is None:
+            return V, W
+        invariant = largest_invariant_part(A, V)
+        return (V, W) if invariant.shape[1] == V.shape[1] else (invariant, None)
 
     def current_positions(self) -> np.ndarray:
         """The joint angles of the state last set (values)."""
@@ -500,7 +561,7 @@ class ClosedLoopLinearizer:
         controller = self.closed_loop.controller
         q = self.current_positions() if q is None else np.asarray(q, dtype=float)
         damping = controller.singularity_damping(J, self.world_selection(), q)
-        V, W = self.invariant_subspace(J, in_contact)
+        V, W = self.candidate_subspace(J, in_contact)
         free = np.zeros(0, dtype=complex)
         if not in_contact and "integral" in self._layout:
             undriven = np.searchsorted(self.kept, self._layout["integral"])
@@ -508,14 +569,18 @@ class ClosedLoopLinearizer:
             free = np.diag(A)[undriven].astype(complex)
             A, V = A[np.ix_(keep, keep)], V[keep]
             W = W[np.ix_(keep, np.flatnonzero(~np.any(W[undriven] != 0.0, axis=0)))]    # columns off them
+        candidates = V.shape[1]
+        invariant = largest_invariant_part(A, V)
+        if invariant.shape[1] < candidates:
+            V, W = invariant, None
         residual, skipped = 0.0, False
         if V.shape[1]:
             residual = float(np.linalg.norm(A @ V - V @ (V.T @ A @ V)) / max(1.0, np.linalg.norm(A)))
-            if residual > DEFLATION_TOLERANCE:    # not invariant (an unmodelled coupling): do not deflate
+            if residual > DEFLATION_TOLERANCE:    # (cannot happen after largest_invariant_part; kept as a guard)
                 V, W, skipped = V[:, :0], None, True
         roots, structural = deflate(A, V, W)
         return Eigenanalysis(roots, np.concatenate([structural, free]), self.time_step, J, residual, skipped,
-                             damping)
+                             damping, candidates - invariant.shape[1])
 
     def eigenanalysis(self, q) -> Eigenanalysis:
         """Closed-loop eigenvalues of the free-space equilibrium at q.
@@ -608,14 +673,23 @@ def damping_summary(analyses, units: str | None = None) -> str | None:
 
 
 def deflation_summary(analyses) -> str | None:
-    """One line saying where deflation was skipped and why, or None."""
+    """One line saying where candidate undriven directions turned out to be
+    reached by the loop (their roots stay among the roots) or deflation was
+    skipped, or None."""
+    notes = []
+    coupled = [a for a in analyses if a.coupled_directions]
+    if coupled:
+        notes.append(f"at {len(coupled)} of {len(analyses)} configurations {sum(a.coupled_directions for a in coupled)} "
+                     "joint directions that no feedback of the controller reaches are still reached by the loop "
+                     "(friction at the tool, G(θ)'s change times a non-zero θ_e): not deflated, their roots are "
+                     "among the roots")
     skipped = [a for a in analyses if a.deflation_skipped]
-    if not skipped:
-        return None
-    worst = max(a.invariant_residual for a in skipped)
-    return (f"deflation skipped at {len(skipped)} of {len(analyses)} configurations: the joint directions no "
-            f"feedback reaches are not invariant under the loop (residual up to {worst:.2g} > "
-            f"{DEFLATION_TOLERANCE:g}), so their structural roots stay among the roots")
+    if skipped:
+        worst = max(a.invariant_residual for a in skipped)
+        notes.append(f"deflation skipped at {len(skipped)} of {len(analyses)} configurations: the joint directions "
+                     f"no feedback reaches are not invariant under the loop (residual up to {worst:.2g} > "
+                     f"{DEFLATION_TOLERANCE:g}), so their structural roots stay among the roots")
+    return "; ".join(notes) or None
 
 
 def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],
@@ -631,8 +705,9 @@ def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequen
         result.analyses.append(analysis)
         if conditions:
             J, S = analysis.jacobian, linearizer.world_selection()
-            G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy)
-            result.conditions.append(kinematic_stability_conditions(G, J, S, policy=controller.policy))
+            G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
+            result.conditions.append(kinematic_stability_conditions(G, J, S, policy=controller.policy,
+                                                                    joint_metric=controller.joint_metric))
         if progress is not None:
             progress(i + 1, len(configurations))
     return result
@@ -657,13 +732,16 @@ def instability_onset(linearizer: ClosedLoopLinearizer, configuration: Callable[
 @dataclass
 class KinematicStabilityConditions:
     """The paper's sufficient conditions for a joint mapping θ_es = G θ_e
-    (plus an optional null-space term N z_θ with z_θ = Z θ_e).
+    (plus an optional null-space term N z_θ with z_θ = Z θ_e), in the
+    controller's joint metric W = RᵀR (``kinematic_stability_conditions``;
+    W = I: the paper's Euclidean conditions).
 
     condition_I_range / condition_I_null: the smallest eigenvalue of the
-    symmetric part of P G' and (I − P) G', with P = (SJ)⁺(SJ) (Eq. 45) and
-    G' the full mapping: Eq. 46 holds for every θ_e iff both are ≥ 0.
-    condition_II_gain: the largest singular value of G', ‖θ_es‖ ≤ ‖θ_e‖ for
-    every θ_e iff it is ≤ 1 (Eq. 39 in the Euclidean norm).
+    symmetric part of R P G' R⁻¹ and R (I − P) G' R⁻¹, with P = (SJ)⁺_W (SJ)
+    (Eq. 45) and G' the full mapping: Eq. 46 holds for every θ_e iff both
+    are ≥ 0 (each is the smallest of θ_eᵀ W P G' θ_e / ‖θ_e‖²_W).
+    condition_II_gain: ‖R G' R⁻¹‖₂, so ‖θ_es‖_W ≤ ‖θ_e‖_W for every θ_e iff
+    it is ≤ 1 (Eq. 39 in the norm of W).
     """
 
     condition_I_range: float
@@ -687,35 +765,62 @@ def _min_symmetric_eigenvalue(A: np.ndarray) -> float:
     return float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
 
 
-def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None) -> KinematicStabilityConditions:
-    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e.
-    The projectors P = (SJ)⁺SJ and I − J⁺J take ``policy``'s rank threshold
-    (the controller's; None: ``DEFAULT_POLICY``'s; a number: that rcond)
-    relative to σ_max(J), as the controller's mappings do, without damping
-    (they are the paper's projectors; G carries the controller's damping)."""
+def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None,
+                                   joint_metric=None) -> KinematicStabilityConditions:
+    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e,
+    in the joint metric W (``joint_metric``: the controller's; None: the
+    paper's Euclidean conditions).
+
+    In a metric the paper's inner product and norm are those of W:
+    Eq. 37 reads (P v₁)ᵀ W (P v₂) ≥ 0 with P = (SJ)⁺_W SJ the W-orthogonal
+    projector (W P = Pᵀ W, so it is v₁ᵀ W P v₂, Eq. 38), and the projectors
+    of Eqs. 45 and 35 are the controller's, (SJ)⁺_W SJ and I − J⁺_W J.  With
+    y = R θ (W = RᵀR) the conditions are the Euclidean ones of R G' R⁻¹ and
+    the orthogonal projector R P R⁻¹ = B⁺B (B = S J R⁻¹): Condition I holds
+    iff sym(R P G' R⁻¹) and sym(R (I − P) G' R⁻¹) are positive semidefinite
+    (Eqs. 46, 48, 54), Condition II iff ‖R G' R⁻¹‖₂ ≤ 1 (Eqs. 39, 52, 56);
+    neither depends on W's scale.  For W = Kp, θ_eᵀ W θ_es = θ_eᵀ Kp θ_es
+    is the work the position torque Kp θ_es does along θ_e: Condition I then
+    says that torque never pushes against the error.
+
+    The projectors take ``policy``'s rank threshold (the controller's;
+    None: ``DEFAULT_POLICY``'s; a number: that rcond) relative to σ_max(J R⁻¹),
+    as the controller's mappings do, without damping (they are the paper's
+    projectors; G carries the controller's damping)."""
     G = np.asarray(G, dtype=float)
     J = np.asarray(J, dtype=float)
+    S = np.asarray(S, dtype=float)
     n = J.shape[1]
-    exact, scale = as_policy(policy).undamped, largest_singular_value(J)
-    SJ = np.asarray(S) @ J
-    P = pseudoinverse(SJ, exact, scale) @ SJ
+    exact = as_policy(policy).undamped
+    P = range_projector(J, S, exact, joint_metric)
     full = G.copy()
     if null_space_gain is not None:
-        full = full + (np.eye(n) - pseudoinverse(J, exact, scale) @ J) @ np.asarray(null_space_gain, dtype=float)
+        N = null_space_projector(J, None, exact, joint_metric_factor(joint_metric))
+        full = full + N @ np.asarray(null_space_gain, dtype=float)
+    factor = joint_metric_factor(joint_metric)
+    R, R_inverse = (np.eye(n), np.eye(n)) if factor is None else factor
+    full_y, P_y = R @ full @ R_inverse, R @ P @ R_inverse
     return KinematicStabilityConditions(
-        _min_symmetric_eigenvalue(P @ full),
-        _min_symmetric_eigenvalue((np.eye(n) - P) @ full),
-        float(np.linalg.norm(full, 2)),
+        _min_symmetric_eigenvalue(P_y @ full_y),
+        _min_symmetric_eigenvalue((np.eye(n) - P_y) @ full_y),
+        float(np.linalg.norm(full_y, 2)),
     )
 
 
-def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND) -> dict:
+def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND, joint_metric=None) -> dict:
     """Appendix A's Theorems I–III (and P⁺ = P) as residual norms; a theorem
     whose hypothesis fails (R(PA) ≠ R(P), R(A) ≠ R(P)) has residual None.
-    (PA)⁺'s threshold is relative to σ_max(A), as the mappings' (SJ)⁺."""
+    (PA)⁺ is the controller's: in the joint metric W = RᵀR (``joint_metric``;
+    None: Euclidean) (PA)⁺_W = R⁻¹(P A R⁻¹)⁺, threshold relative to
+    σ_max(A R⁻¹), as the mappings' (SJ)⁺_W.  The theorems hold in any joint
+    metric: they are the Euclidean theorems for A R⁻¹, whose range is A's."""
     P = np.asarray(P, dtype=float)
     A = np.asarray(A, dtype=float)
-    PA_plus = pseudoinverse(P @ A, rcond, largest_singular_value(A))
+    factor = joint_metric_factor(joint_metric)
+    B = A if factor is None else A @ factor[1]
+    PA_plus = pseudoinverse(P @ B, rcond, largest_singular_value(B))
+    if factor is not None:
+        PA_plus = factor[1] @ PA_plus
     rank_P = numerical_rank(P, rcond)
 
     def same_range(B):

@@ -159,16 +159,27 @@ def null_space_projector(J, P=None, policy=DEFAULT_POLICY, metric=None):
     return np.eye(n) - _from_metric(pseudoinverse(B, as_policy(policy).undamped, arm_scale(B)), metric) @ J
 
 
-def mapping_damping(mapping: str, J, P, policy=DEFAULT_POLICY) -> float:
+def mapping_damping(mapping: str, J, P, policy=DEFAULT_POLICY, joint_metric=None) -> float:
     """λ the ``mapping``'s inverse applies at J (``SingularityPolicy.damping_at``
-    of the matrix it inverts: J, or EᵀJ for (SJ)⁺); 0 where damping is not
-    active or the mapping inverts nothing."""
+    of the matrix it inverts: J R⁻¹, or EᵀJ R⁻¹ for (SJ)⁺, with W = RᵀR the
+    controller's ``joint_metric`` normalized as the blocks normalize it, R = I
+    without one); 0 where damping is not active or the mapping inverts
+    nothing."""
     policy = as_policy(policy)
+    B = _in_metric(values_of(J), joint_metric_factor(joint_metric))
     if mapping in ("jacobian_inverse", "zhang_paul"):
-        return policy.damping_at(J)
+        return policy.damping_at(B)
     if mapping == "selected_pseudoinverse":
-        return policy.damping_at(_range_basis(values_of(P)).T @ values_of(J))
+        return policy.damping_at(_range_basis(values_of(P)).T @ B)
     return 0.0
+
+
+def range_projector(J, S, policy=DEFAULT_POLICY, joint_metric=None):
+    """P = (SJ)⁺SJ (Eq. 45) with the policy's rank threshold and no damping;
+    with a ``joint_metric`` W, (SJ)⁺_W SJ, the W-orthogonal projector onto the
+    complement of N(SJ) (W P = Pᵀ W)."""
+    SJ = S @ J
+    return selected_pseudoinverse(J, S, as_policy(policy).undamped, joint_metric_factor(joint_metric)) @ SJ
 
 
 # name -> (matrix function, whether it acts on a task-space signal).

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from hybrid_drake.blocks.mappings import JacobianMapping, null_space_projector
-from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
+from hybrid_drake.blocks.mappings import JacobianMapping, joint_metric_factor, null_space_projector, range_projector
+from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, as_policy
 
 __all__ = ["EffortRedistribution", "JointErrorObjective", "NullSpaceProjection", "PostureObjective",
            "SelfMotionDamping", "effort_cost", "null_space_conditions", "null_space_projector", "posture_reference",
@@ -109,19 +109,27 @@ def JointErrorObjective(num_joints: int, gain: float = 1.0, name: str = "joint_e
     return block
 
 
-def null_space_conditions(J, S, theta_e, z_theta, policy: SingularityPolicy | None = None) -> tuple[float, float]:
-    """(θ_eᵀ N z_θ, ‖[I − (SJ)⁺SJ] θ_e‖ − ‖N z_θ‖): Eq. 48's second
-    inequality and Eq. 52's margin; both ≥ 0 where they hold.  The
-    projectors take ``policy``'s rank threshold (None: ``DEFAULT_POLICY``'s)
-    relative to σ_max(J), without damping."""
-    from hybrid_drake.blocks.pseudoinverse import as_policy, largest_singular_value, pseudoinverse
-
+def null_space_conditions(J, S, theta_e, z_theta, policy: SingularityPolicy | None = None,
+                          joint_metric=None) -> tuple[float, float]:
+    """(θ_eᵀ W N z_θ, ‖[I − (SJ)⁺SJ] θ_e‖_W − ‖N z_θ‖_W): Eq. 48's second
+    inequality and Eq. 52's margin; both ≥ 0 where they hold.  In the
+    controller's joint metric W (``joint_metric``; None: W = I, the paper's
+    Euclidean inequalities) the projectors are the controller's,
+    N = I − J⁺_W J and (SJ)⁺_W SJ (W-orthogonal), and the inner product and
+    norm are W's, ‖y‖²_W = yᵀ W y, with W normalized to det W = 1 as the
+    mappings normalize it (``joint_metric_factor``; the signs do not depend on
+    the scale).  The projectors take ``policy``'s rank threshold (None:
+    ``DEFAULT_POLICY``'s) relative to σ_max(J R⁻¹), without damping."""
     J, theta_e, z_theta = (np.asarray(a, dtype=float) for a in (J, theta_e, z_theta))
+    S = np.asarray(S, dtype=float)
+    n = J.shape[1]
     exact = as_policy(policy).undamped
-    N = null_space_projector(J, policy=exact)
-    SJ = np.asarray(S, dtype=float) @ J
-    complement = np.eye(J.shape[1]) - pseudoinverse(SJ, exact, largest_singular_value(J)) @ SJ
-    return float(theta_e @ N @ z_theta), float(np.linalg.norm(complement @ theta_e) - np.linalg.norm(N @ z_theta))
+    factor = joint_metric_factor(joint_metric)
+    R = np.eye(n) if factor is None else factor[0]
+    N = null_space_projector(J, policy=exact, metric=factor)
+    complement = np.eye(n) - range_projector(J, S, exact, joint_metric)
+    return (float((R @ theta_e) @ (R @ N @ z_theta)),
+            float(np.linalg.norm(R @ complement @ theta_e) - np.linalg.norm(R @ N @ z_theta)))
 
 
 def SelfMotionDamping(num_joints: int, name: str = "self_motion_damping"):
@@ -142,7 +150,9 @@ def SelfMotionDamping(num_joints: int, name: str = "self_motion_damping"):
     n = int(num_joints)
     D = np.zeros((2 * n, 2 * n))
     D[n:, n:] = -np.eye(n)
-    return LinearBlock(name, [("estimated_state", 2 * n)], "z_theta", D)
+    block = LinearBlock(name, [("estimated_state", 2 * n)], "z_theta", D)
+    block.rates_only = True           # z_θ depends on θ̇ only (the analysis' undriven directions)
+    return block
 
 
 def effort_weights(plant) -> np.ndarray:
