@@ -23,8 +23,11 @@ also N(S⊥J)) is cut down to its largest A-invariant part V
 (``largest_invariant_part``: what the structure misses — friction at the
 tool reaching the self-motion's rate, G's change along the self-motion
 times Zhang–Paul's non-zero θ_e in contact — leaves V and its roots stay
-among the roots, counted in ``deflation_coupled``).  V carries the
-structural roots (z = 1 discrete); the roots are the eigenvalues of A
+among the roots, counted in ``deflation_coupled``; an invariant part
+whose roots are not at z = 1 (s = 0) is driven too — the operational-space
+posture's self-motion modes, decoupled by its dynamically consistent null
+space — and is not deflated).  V carries the structural roots (z = 1
+discrete); the roots are the eigenvalues of A
 restricted to the complement, Wᵀ A W with [V W] orthonormal: together they
 are A's eigenvalues.  The residual ‖AV − V(VᵀAV)‖/max(1, ‖A‖) is reported
 per configuration (``deflation_residual``, at round-off); above
@@ -64,6 +67,7 @@ ZERO_TOLERANCE = 1e-9
 SUBSPACE_RCOND = 1e-9
 DEFLATION_TOLERANCE = 1e-6    # largest relative residual of an invariant subspace that is deflated
 INVARIANCE_TOLERANCE = 1e-10  # relative leak of a direction counted as invariant (largest_invariant_part)
+STRUCTURAL_TOLERANCE = 1e-6   # |z − 1| (or |s|/‖A‖) of a root on the undriven subspace
 
 
 class NoEquilibriumError(ValueError):
@@ -571,6 +575,8 @@ class ClosedLoopLinearizer:
             W = W[np.ix_(keep, np.flatnonzero(~np.any(W[undriven] != 0.0, axis=0)))]    # columns off them
         candidates = V.shape[1]
         invariant = largest_invariant_part(A, V)
+        if invariant.shape[1] and not self._structural(np.linalg.eigvals(invariant.T @ A @ invariant), A):
+            invariant = invariant[:, :0]      # invariant but moving (a null-space posture's own modes): driven
         if invariant.shape[1] < candidates:
             V, W = invariant, None
         residual, skipped = 0.0, False
@@ -581,6 +587,14 @@ class ClosedLoopLinearizer:
         roots, structural = deflate(A, V, W)
         return Eigenanalysis(roots, np.concatenate([structural, free]), self.time_step, J, residual, skipped,
                              damping, candidates - invariant.shape[1])
+
+    def _structural(self, eigenvalues, A) -> bool:
+        """Whether every eigenvalue is a structural root: z = 1 (discrete) or
+        s = 0 (continuous), to ``STRUCTURAL_TOLERANCE`` (relative to
+        max(1, ‖A‖) for s; a defective pair is exact only to √ε)."""
+        if self.discrete:
+            return bool(np.all(np.abs(eigenvalues - 1.0) <= STRUCTURAL_TOLERANCE))
+        return bool(np.all(np.abs(eigenvalues) <= STRUCTURAL_TOLERANCE * max(1.0, float(np.linalg.norm(A, 2)))))
 
     def eigenanalysis(self, q) -> Eigenanalysis:
         """Closed-loop eigenvalues of the free-space equilibrium at q.
