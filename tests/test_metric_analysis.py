@@ -265,3 +265,36 @@ def test_generalized_free_space_undriven_directions_are_in_the_controllers_metri
     A = linearizer.state_matrix(state, inputs)
     np.testing.assert_allclose(np.sort_complex(analysis.eigenvalues), np.sort_complex(np.linalg.eigvals(A)), atol=1e-9)
     assert linearizer.candidate_subspace(J, in_contact=True)[0].shape[1] == 0
+
+
+def test_joint_metric_factor_accepts_weights_and_refuses_what_is_no_metric():
+    """A vector is its diagonal; W/det(W)^(1/n) = RᵀR; one-line refusals."""
+    R, R_inverse = joint_metric_factor([4.0, 1.0, 2.0])
+    np.testing.assert_allclose(R.T @ R, np.diag([4.0, 1.0, 2.0]) / 2.0, atol=1e-12)
+    np.testing.assert_allclose(R @ R_inverse, np.eye(3), atol=1e-12)
+    assert joint_metric_factor(None) is None
+    np.testing.assert_allclose(joint_metric_factor(np.diag([1, 4]))[0].T @ joint_metric_factor(np.diag([1, 4]))[0],
+                               np.diag([0.5, 2.0]), atol=1e-12)
+    with pytest.raises(ValueError, match=r"^a joint metric must be a square matrix or a vector of weights, got shape "
+                                         r"\(2, 3\)$"):
+        joint_metric_factor(np.ones((2, 3)))
+    for singular in (np.diag([1.0, 0.0]), np.diag([1.0, -1.0]), np.diag([np.inf, 1.0])):
+        with pytest.raises(ValueError, match=r"^a joint metric must be symmetric positive definite$"):
+            joint_metric_factor(singular)
+
+
+def test_zhang_paul_of_a_redundant_arm_takes_the_metric_and_the_policy():
+    """J⁺_W S J for a 2 x 3 J: the KKT weighted inverse (undamped) and, with a
+    damping policy active everywhere, W⁻¹Jᵀ(JW⁻¹Jᵀ + λ²I)⁻¹ S J."""
+    rng = np.random.default_rng(21)
+    J = rng.normal(size=(2, 3))
+    S = np.diag([1.0, 0.0])
+    W = np.diag([9.0, 1.0, 0.25])
+    Wn = W / np.linalg.det(W) ** (1 / 3)
+    G = closed_loop_joint_mapping("zhang_paul", J, S, UNDAMPED, W)
+    np.testing.assert_allclose(G, _kkt_inverse(J, W) @ S @ J, atol=1e-10)
+    assert np.abs(G - closed_loop_joint_mapping("zhang_paul", J, S, UNDAMPED)).max() > 1e-2
+    damped = SingularityPolicy(damping=0.2, damping_threshold=0.0)
+    Winv = np.linalg.inv(Wn)
+    expected = Winv @ J.T @ np.linalg.inv(J @ Winv @ J.T + 0.04 * np.eye(2)) @ S @ J
+    np.testing.assert_allclose(closed_loop_joint_mapping("zhang_paul", J, S, damped, W), expected, atol=1e-10)

@@ -154,3 +154,385 @@ def test_cli_tune_then_simulate_with_the_file(tmp_path):
     assert data["gains"]["joint_metric"] == "stiffness" and len(data["gains"]["kp"]) == 7
     bad = _cli("simulate", "--robot", "panda", "--task", "table-circle", "--kp", "1,2,3", "--duration", "0.1")
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "kp" in bad.stderr
+
+
+# ---------------------------------------------------------------- the gain family and the certificate's pieces
+# (fast: each against an independent computation — Drake's inverse dynamics,
+# numpy's roots and generalized eigenvalues, a Jacobian's numerical rank)
+
+@pytest.fixture(scope="module")
+def three_link_task():
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    return make_task("wall-slide", robot="three-link")
+
+
+def _mass_matrix_by_inverse_dynamics(task):
+    """M column by column: τ(q, v = 0, a = e_i) − τ(q, 0, 0), Drake's inverse dynamics."""
+    from pydrake.multibody.tree import MultibodyForces
+
+    from hybrid_drake.diagrams import MakeArmPlant
+
+    plant = MakeArmPlant(task.arm, load=task.scenario.add_tool_load)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, task.q0)
+    forces = MultibodyForces(plant)
+    n = plant.num_velocities()
+    bias = plant.CalcInverseDynamics(context, np.zeros(n), forces)
+    return np.column_stack([plant.CalcInverseDynamics(context, e, forces) - bias for e in np.eye(n)])
+
+
+def test_joint_inertias_are_the_arm_and_tools_mass_matrix(three_link_task):
+    from hybrid_drake.tasks.tuning import joint_inertias
+
+    D, M = joint_inertias(three_link_task)
+    expected = _mass_matrix_by_inverse_dynamics(three_link_task)
+    np.testing.assert_allclose(M, expected, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(D, np.diag(expected), rtol=1e-10)
+
+
+def test_sampling_limit_puts_the_fastest_inertia_shaped_mode_at_the_fraction(three_link_task):
+    """ω h max √eig(M⁻¹Kp), Kp = ω² D, is the fraction at the limit (numpy's
+    generalized eigenvalues), unless capped at MAX_BANDWIDTH."""
+    from hybrid_drake.tasks.tuning import MAX_BANDWIDTH, SAMPLING_FRACTION, sampling_limit
+
+    M = _mass_matrix_by_inverse_dynamics(three_link_task)
+    D = np.diag(np.diag(M))
+    h = 0.02
+    omega = sampling_limit(three_link_task, h)
+    assert omega < MAX_BANDWIDTH
+    fastest = np.sqrt(np.max(np.linalg.eigvals(np.linalg.solve(M, omega ** 2 * D)).real))
+    assert fastest * h == pytest.approx(SAMPLING_FRACTION, rel=1e-9)
+    assert sampling_limit(three_link_task, h, 0.25) == pytest.approx(omega / 2, rel=1e-12)
+    assert sampling_limit(three_link_task, 1e-6) == MAX_BANDWIDTH
+
+
+def test_needed_bandwidth_holds_the_friction_force_to_the_friction_error(three_link_task):
+    """At ω_needed the tip's selected-direction deflection under μ f_d with
+    Kp = ω² D, x = J Kp⁻¹ Jᵀ f (a static spring), is FRICTION_ERROR in the
+    worst selected direction; frictionless walls count μ = 0.05."""
+    import dataclasses as dc
+
+    from hybrid_drake.blocks.kinematics import task_jacobian
+    from hybrid_drake.diagrams import MakeArmPlant
+    from hybrid_drake.tasks.tuning import FRICTION_ERROR, needed_bandwidth
+
+    task = three_link_task
+    omega = needed_bandwidth(task)
+    M = _mass_matrix_by_inverse_dynamics(task)
+    Kp = omega ** 2 * np.diag(np.diag(M))
+    J = task_jacobian(MakeArmPlant(task.arm), task.q0, task.arm.end_effector, task.arm.task_axes)
+    compliance = J @ np.linalg.solve(Kp, J.T)
+    S = task.selection
+    mu = task.scenario.surfaces[0].material.friction
+    values, vectors = np.linalg.eigh(S @ compliance @ S)
+    worst = vectors[:, -1]
+    deflection = worst @ compliance @ (mu * task.force * worst)
+    assert deflection == pytest.approx(FRICTION_ERROR, rel=1e-9)
+    assert needed_bandwidth(task, 4 * FRICTION_ERROR) == pytest.approx(omega / 2, rel=1e-12)
+    surface = dc.replace(task.scenario.surfaces[0], material=dc.replace(task.scenario.surfaces[0].material,
+                                                                         friction=0.0))
+    frictionless = dc.replace(task, scenario=dc.replace(task.scenario, surfaces=[surface]))
+    assert needed_bandwidth(frictionless) == pytest.approx(omega * np.sqrt(0.05 / mu), rel=1e-12)
+
+
+@pytest.mark.parametrize("zeta", [0.4, 1.0])
+def test_designed_gains_give_each_joint_the_bandwidth_and_damping_ratio(three_link_task, zeta):
+    """Each joint's own mode D_i s² + kv_i s + kp_i = 0 (numpy's roots): |s| = ω,
+    and ζ = −Re s/|s| when underdamped; the metric is W = Kp; the force gains as given."""
+    from hybrid_drake.tasks.tuning import designed_gains, joint_inertias
+
+    D, _ = joint_inertias(three_link_task)
+    gains = designed_gains(three_link_task, "stable", 30.0, zeta, 7.0, 70.0)
+    for d, kp, kv in zip(D, gains.kp, gains.kv):
+        s = np.roots([d, kv, kp])
+        np.testing.assert_allclose(np.abs(s), 30.0, rtol=1e-6)
+        if zeta < 1:
+            np.testing.assert_allclose(-s.real / np.abs(s), zeta, rtol=1e-9)
+    assert gains.joint_metric == "stiffness" and gains.metric_matrix(3) == pytest.approx(np.diag(gains.kp))
+    assert (gains.force_kf, gains.force_ki, gains.force_kd) == (1.0, 7.0, 70.0)
+    osc = designed_gains(three_link_task, "operational-space", 30.0, zeta, 7.0, 70.0)
+    assert osc.operational_space.damping_ratio == zeta
+    assert designed_gains(three_link_task, "operational-space", 40.0).operational_space.stiffness == pytest.approx(1600.0)
+    assert osc.operational_space.damping is None and osc.joint_metric is None
+    assert (osc.force_kf, osc.force_ki, osc.force_kd) == (1.0, 7.0, 70.0)
+
+
+def test_undriven_directions_are_the_self_motion_of_the_schemes_without_a_null_space_term(three_link_task):
+    """n − rank J (numpy's rank of Drake's Jacobian) for stable and craig-raibert, else 0."""
+    from hybrid_drake.blocks.kinematics import task_jacobian
+    from hybrid_drake.diagrams import MakeArmPlant
+    from hybrid_drake.tasks.contact_tasks import make_task
+    from hybrid_drake.tasks.tuning import _undriven
+
+    task = three_link_task
+    J = task_jacobian(MakeArmPlant(task.arm), task.q0, task.arm.end_effector, task.arm.task_axes)
+    extra = J.shape[1] - np.linalg.matrix_rank(J)
+    assert extra == 1
+    for scheme in ("stable", "craig-raibert"):
+        count, reason = _undriven(task, scheme)
+        assert count == extra and reason == (f"the arm's self-motion (1 direction), which the {scheme} scheme does "
+                                             "not drive")
+    assert _undriven(task, "generalized") == (0, "") and _undriven(task, "zhang-paul") == (0, "")
+    assert _undriven(make_task("wall-slide", robot="two-link"), "stable") == (0, "")
+
+
+def test_certificate_verdicts_margins_and_json():
+    from hybrid_drake.tasks.tuning import Certificate
+
+    stable = Certificate("stable", 1e-3, 3, 0.999, 1.0005, [0.99, 0.999, 0.998], [0.0, 0.1, 0.2], 1, "the self-motion",
+                         press_overshoot=0.125, effort_ratio=0.9)
+    assert stable.verdict == "stable (and 1 undriven root(s) at |z| = 1: the self-motion)"
+    assert stable.margin == pytest.approx(1e-3, rel=1e-9)
+    assert stable.summary() == ("certificate: stable (and 1 undriven root(s) at |z| = 1: the self-motion); largest |z| "
+                                "0.999000 along 3 equilibria (slowest decay +1.00 1/s, margin 1.00e-03), press "
+                                "overshoot 12.5%, static effort 90% of the limits")
+    assert stable.to_json()["margin"] == pytest.approx(1e-3, rel=1e-9)
+    assert Certificate("stable", 1e-3, 1, 0.9, 105.0, [0.9], [0.0]).verdict == "stable"
+    assert Certificate("stable", 1e-3, 1, 1.0, 0.0, [1.0], [0.0]).verdict == "unstable"
+    lost = Certificate("stable", 1e-3, 1, float("inf"), float("-inf"), [], [])
+    assert lost.verdict == "no equilibrium" and lost.summary().startswith("certificate: no equilibrium;")
+    data = lost.to_json()
+    assert data["max_abs_z"] is None and data["slowest_decay"] is None and data["margin"] is None
+    assert data["verdict"] == "no equilibrium" and data["undriven_roots"] == 0
+    assert json.loads(json.dumps(stable.to_json()))["abs_z_along_path"] == [0.99, 0.999, 0.998]
+
+
+def test_gains_round_trip_through_json_with_matrices_options_and_infinities():
+    from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
+    from hybrid_drake.diagrams import HybridGains
+    from hybrid_drake.tasks.tuning import gains_from_json, gains_summary, gains_to_json
+
+    kp = np.array([[4.0, 1.0], [1.0, 3.0]])
+    gains = HybridGains(kp=kp, kv=(2.0, 1.0), force_ki=(3.0, 4.0), force_integral_limit=12.5,
+                        joint_metric=(2.0, 5.0),
+                        operational_space=OperationalSpaceOptions(stiffness=(100.0, 200.0), damping_ratio=0.7))
+    data = json.loads(json.dumps(gains_to_json(gains)))
+    assert data["force_integral_limit"] == 12.5 and data["kp"] == kp.tolist()
+    back = gains_from_json(data)
+    assert isinstance(back.kp, np.ndarray)
+    np.testing.assert_array_equal(back.kp, kp)
+    assert back.kv == (2.0, 1.0) and back.force_ki == (3.0, 4.0) and back.joint_metric == (2.0, 5.0)
+    assert back.force_integral_limit == 12.5
+    assert gains_to_json(HybridGains())["force_integral_limit"] is None
+    assert gains_from_json(gains_to_json(HybridGains())).force_integral_limit == float("inf")
+    assert back.operational_space == gains.operational_space
+    assert gains_from_json(gains_to_json(HybridGains())) == HybridGains()
+    with pytest.raises(ValueError, match=r"unknown gain field\(s\) a, b"):
+        gains_from_json({"b": 1, "a": 2})
+    line = gains_summary(gains, "stable", "from f.json")
+    assert line == ("gains of stable (from f.json): kp 2x2 matrix N·m/rad, kv 2/1 N·m·s/rad, joint metric given; "
+                    "force k_f 0, k_i 3/4 1/s, k_d 0 N·s/m")
+    assert gains_summary(HybridGains(joint_metric="stiffness"), "stable", "s").endswith(
+        "joint metric stiffness; force k_f 0, k_i 0 1/s, k_d 0 N·s/m")
+    assert gains_summary(gains, "operational-space", "x") == ("gains of operational-space (x): K_x 100/200 1/s², "
+                                                               "ζ 0.7; force k_f 0, k_i 3/4 1/s, k_d 0 N·s/m")
+
+
+def test_gains_file_with_several_schemes(tmp_path):
+    from hybrid_drake.diagrams import HybridGains
+    from hybrid_drake.tasks.tuning import gains_to_json, read_gains_file
+
+    path = tmp_path / "all.json"
+    path.write_text(json.dumps({"schemes": {name: {"scheme": name, "gains": gains_to_json(
+        HybridGains(kp=(1.0, 2.0)))} for name in ("stable", "zhang-paul")}}))
+    assert read_gains_file(path, "stable").kp == (1.0, 2.0)
+    with pytest.raises(ValueError, match=rf"--gains {path}: no gains for scheme generalized; it has stable, zhang-paul$"):
+        read_gains_file(path, "generalized")
+    path.write_text(json.dumps({"kv": [3.0, 4.0]}))                        # a bare gains dict
+    assert read_gains_file(path, None).kv == (3.0, 4.0)
+    path.write_text("[1]")
+    with pytest.raises(ValueError, match="expected a JSON object"):
+        read_gains_file(path, "stable")
+    with pytest.raises(ValueError, match="cannot read it"):
+        read_gains_file(tmp_path / "missing.json", "stable")
+
+
+def test_the_default_gains_come_from_a_cache_keyed_by_every_setting(three_link_task, tmp_path, monkeypatch):
+    import dataclasses as dc
+
+    from hybrid_drake.diagrams import HybridGains
+    from hybrid_drake.tasks import tuning
+
+    monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
+    assert tuning.cache_directory() == tmp_path
+    key = tuning._task_key(three_link_task, "stable", 1e-3, "posture")
+    assert key == tuning._task_key(three_link_task, "stable", 1e-3, "posture") and len(key) == 20
+    others = {tuning._task_key(three_link_task, "generalized", 1e-3, "posture"),
+              tuning._task_key(three_link_task, "stable", 2e-3, "posture"),
+              tuning._task_key(three_link_task, "stable", 1e-3, "none"),
+              tuning._task_key(dc.replace(three_link_task, force=11.0), "stable", 1e-3, "posture")}
+    assert key not in others and len(others) == 4
+    certificate = tuning.Certificate("stable", 1e-3, 2, 0.99, 10.0, [0.99, 0.98], [0.0, 0.1])
+    result = tuning.TuneResult(HybridGains(kp=(9.0, 8.0, 7.0)), certificate, {})
+    tuning.write_gains_file(tmp_path / f"gains-{key}.json", three_link_task, "stable", result, 1e-3)
+    gains, cached, from_cache = tuning.default_tuned_gains(three_link_task, "stable", 1e-3)
+    assert from_cache and gains.kp == (9.0, 8.0, 7.0) and cached == certificate
+
+
+def test_needed_bandwidth_on_a_spatial_arm_takes_the_selected_translational_rows():
+    """The iiwa14's wall slide (rows rx, ry, rz, x, y, z; y and z selected):
+    the same static-spring deflection, from the translational rows only."""
+    from hybrid_drake.blocks.kinematics import task_jacobian
+    from hybrid_drake.diagrams import MakeArmPlant
+    from hybrid_drake.tasks.contact_tasks import make_task
+    from hybrid_drake.tasks.tuning import FRICTION_ERROR, needed_bandwidth
+
+    task = make_task("wall-slide", robot=IIWA, end_effector="iiwa_link_7")
+    omega = needed_bandwidth(task)
+    M = _mass_matrix_by_inverse_dynamics(task)
+    J = task_jacobian(MakeArmPlant(task.arm), task.q0, task.arm.end_effector, task.arm.task_axes)[3:]
+    compliance = J @ np.linalg.solve(omega ** 2 * np.diag(np.diag(M)), J.T)
+    S = np.diag([0.0, 1.0, 1.0])
+    values, vectors = np.linalg.eigh(S @ compliance @ S)
+    worst = vectors[:, -1]
+    mu = task.scenario.surfaces[0].material.friction
+    assert worst @ compliance @ (mu * task.force * worst) == pytest.approx(FRICTION_ERROR, rel=1e-9)
+    # The x/y swap: a wall whose normal is y selects x.
+    from hybrid_drake.tasks.contact_tasks import make_task as make
+
+    turned = make("wall-slide", robot="three-link", wall_angle_deg=90.0)
+    M = _mass_matrix_by_inverse_dynamics(turned)
+    J = task_jacobian(MakeArmPlant(turned.arm), turned.q0, turned.arm.end_effector, turned.arm.task_axes)
+    w = needed_bandwidth(turned)
+    c = (J @ np.linalg.solve(w ** 2 * np.diag(np.diag(M)), J.T))[0, 0]
+    assert c * turned.scenario.surfaces[0].material.friction * turned.force == pytest.approx(FRICTION_ERROR, rel=1e-6)
+
+
+def _independent_abs_z(task, scheme, gains, positions):
+    """|z| of numpy's eigenvalues of Drake's discrete A at each equilibrium
+    (Newton from the pressed pose, as simulate's loop), largest first."""
+    from hybrid_drake.analysis.linearization import solve_equilibrium
+    from hybrid_drake.analysis.stability import ContactLinearizer
+
+    analysis = ContactLinearizer(task, scheme, gains)
+    q, out = task.q0, []
+    for s in positions:
+        state, A = solve_equilibrium(analysis.linearizer, analysis.initial_guess(s, q), analysis.references(s),
+                                     with_matrix=True)
+        q = state[analysis.linearizer.position_indices]
+        out.append(np.sort(np.abs(np.linalg.eigvals(A)))[::-1])
+    return out
+
+
+def test_certify_reports_the_loops_eigenvalues_along_the_path(three_link_task):
+    """certify's |z| along the path are numpy's of the linearized loop, with the
+    self-motion's undriven pair (|z| = 1 to 1e-7) left out; decay −ln|z|/h."""
+    from hybrid_drake.tasks.contact_tasks import task_gains
+    from hybrid_drake.tasks.tuning import UNDRIVEN_TOLERANCE, certify
+
+    task = three_link_task
+    gains = task_gains(task.arm)
+    c = certify(task, "stable", gains, samples=2, press=False, effort=False)
+    positions = np.linspace(0.0, task.slide, 2)
+    expected = []
+    for z in _independent_abs_z(task, "stable", gains, positions):
+        on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]
+        expected.append(np.delete(z, on_circle).max())
+    np.testing.assert_allclose(c.abs_z_along_path, expected, rtol=1e-12)
+    assert c.max_abs_z == pytest.approx(max(expected), rel=1e-12) and c.samples == 2 and c.scheme == "stable" and c.time_step == 1e-3
+    assert c.slowest_decay == pytest.approx(-np.log(max(expected)) / 1e-3, rel=1e-12)
+    np.testing.assert_allclose(c.path_positions, positions)
+    assert c.undriven_roots == 1 and "self-motion" in c.undriven_reason
+    assert c.press_overshoot is None and c.effort_ratio is None and 0 < c.seconds < 30
+
+
+def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
+    from hybrid_drake.analysis import stability
+    from hybrid_drake.tasks.contact_tasks import task_gains
+    from hybrid_drake.tasks.tuning import Certificate, certify
+
+    def refuse(*args, **kwargs):
+        raise ValueError("no equilibrium found near the start")
+
+    monkeypatch.setattr(stability, "contact_stability", refuse)
+    c = certify(three_link_task, "stable", task_gains(three_link_task.arm), 2e-3, samples=4)
+    expected = Certificate("stable", 2e-3, 4, float("inf"), float("-inf"), [], [], 1,
+                           "the arm's self-motion (1 direction), which the stable scheme does not drive")
+    assert dataclasses.replace(c, seconds=0.0) == expected and 0 <= c.seconds < 1
+    assert c.verdict == "no equilibrium"
+
+
+def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypatch):
+    """start_check's line against numpy's |z| of the loop at the first contact
+    point: unstable (three-link, the task's gains, μ = 0.2), stable with the
+    undriven pair named (the same loop frictionless), and its refusals."""
+    import math
+
+    from hybrid_drake.analysis import stability
+    from hybrid_drake.tasks.contact_tasks import make_task, task_gains
+    from hybrid_drake.tasks.tuning import UNDRIVEN_TOLERANCE, start_check
+
+    gains = task_gains(three_link_task.arm)
+    z = _independent_abs_z(three_link_task, "stable", gains, [0.0])[0]
+    named = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]
+    worst = np.delete(z, named).max()
+    text = start_check(three_link_task, "stable", gains, 1e-3)
+    assert worst > 1.0 and named.size == 1           # friction damps the self-motion's rate: one root at 1
+    assert text == (f"the loop linearized at the start is unstable: largest |z| {worst:.6f} (ln|z|/h = "
+                    f"{math.log(worst) / 1e-3:+.3g} 1/s); 1 root(s) at |z| = 1 are the arm's self-motion "
+                    "(1 direction), which the stable scheme does not drive; try hybrid-drake tune")
+    frictionless = make_task("wall-slide", robot="three-link", friction=0.0)
+    z = _independent_abs_z(frictionless, "stable", gains, [0.0])[0]
+    assert np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max() < 1.0
+    assert start_check(frictionless, "stable", gains, 1e-3) == (
+        "the loop is stable at the start; 2 root(s) at |z| = 1 are the arm's self-motion (1 direction), which the "
+        "stable scheme does not drive")
+    assert start_check(frictionless, "generalized", gains, 1e-3) == ""
+    assert start_check(frictionless, "stable", gains, 0.0) == ""
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("first line\nsecond line")
+
+    monkeypatch.setattr(stability, "contact_stability", refuse)
+    assert start_check(frictionless, "stable", gains, 1e-3) == (
+        "the loop could not be linearized at the start (first line)")
+
+
+def test_cache_directory_follows_the_environment(monkeypatch, tmp_path):
+    from pathlib import Path as P
+
+    from hybrid_drake.tasks.tuning import cache_directory
+
+    monkeypatch.delenv("HYBRID_DRAKE_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert cache_directory() == tmp_path / "hybrid_drake"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache_directory() == tmp_path / "home" / ".cache" / "hybrid_drake"
+    monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path / "c"))
+    assert cache_directory() == P(tmp_path / "c")
+
+
+def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, monkeypatch):
+    """A cache miss tunes (quick) and writes the file; the next call reads it;
+    a corrupt file is tuned again; an unwritable cache still returns gains."""
+    from hybrid_drake.diagrams import HybridGains
+    from hybrid_drake.tasks import tuning
+
+    calls = []
+    certificate = tuning.Certificate("stable", 1e-3, 2, 0.99, 10.0, [0.99, 0.98], [0.0, 0.1])
+
+    def fake_tune(task, scheme, time_step, z_theta, quick=False, progress=None):
+        calls.append((scheme, time_step, z_theta, quick))
+        return tuning.TuneResult(HybridGains(kp=(5.0, 4.0, 3.0)), certificate, {"omega": 1.0}, [], 0.5)
+
+    monkeypatch.setattr(tuning, "tune", fake_tune)
+    monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
+    gains, cert, cached = tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")
+    assert calls == [("stable", 1e-3, "none", True)] and not cached and gains.kp == (5.0, 4.0, 3.0)
+    path = tmp_path / f"gains-{tuning._task_key(three_link_task, 'stable', 1e-3, 'none')}.json"
+    data = json.loads(path.read_text())
+    assert data["format"] == tuning.GAINS_FORMAT and data["scheme"] == "stable" and data["task"] == "wall-slide"
+    assert data["robot"] == "three-link" and data["end_effector"] == three_link_task.arm.end_effector
+    assert data["time_step"] == 1e-3 and data["force"] == three_link_task.force and data["tune_seconds"] == 0.5
+    assert data["friction"] == three_link_task.scenario.surfaces[0].material.friction
+    assert data["design"] == {"omega": 1.0} and data["certificate"]["verdict"] == "stable"
+    gains, cert, cached = tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")
+    assert cached and len(calls) == 1 and gains.kp == (5.0, 4.0, 3.0) and cert == certificate
+    path.write_text("{")
+    assert not tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")[2] and len(calls) == 2
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(blocked / "sub"))
+    assert tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")[0].kp == (5.0, 4.0, 3.0)
