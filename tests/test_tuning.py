@@ -399,13 +399,13 @@ def test_needed_bandwidth_on_a_spatial_arm_takes_the_selected_translational_rows
     assert c * turned.scenario.surfaces[0].material.friction * turned.force == pytest.approx(FRICTION_ERROR, rel=1e-6)
 
 
-def _independent_abs_z(task, scheme, gains, positions):
+def _independent_abs_z(task, scheme, gains, positions, time_step=1e-3):
     """|z| of numpy's eigenvalues of Drake's discrete A at each equilibrium
     (Newton from the pressed pose, as simulate's loop), largest first."""
     from hybrid_drake.analysis.linearization import solve_equilibrium
     from hybrid_drake.analysis.stability import ContactLinearizer
 
-    analysis = ContactLinearizer(task, scheme, gains)
+    analysis = ContactLinearizer(task, scheme, gains, time_step)
     q, out = task.q0, []
     for s in positions:
         state, A = solve_equilibrium(analysis.linearizer, analysis.initial_guess(s, q), analysis.references(s),
@@ -435,6 +435,10 @@ def test_certify_reports_the_loops_eigenvalues_along_the_path(three_link_task):
     np.testing.assert_allclose(c.path_positions, positions)
     assert c.undriven_roots == 1 and "self-motion" in c.undriven_reason
     assert c.press_overshoot is None and c.effort_ratio is None and 0 < c.seconds < 30
+    slow = certify(task, "stable", gains, 2e-3, samples=1, press=False, effort=False)
+    z = _independent_abs_z(task, "stable", gains, [0.0], 2e-3)[0]
+    assert slow.max_abs_z == pytest.approx(np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max(),
+                                           rel=1e-12) and slow.time_step == 2e-3
 
 
 def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
@@ -479,6 +483,11 @@ def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypat
         "the loop is stable at the start; 2 root(s) at |z| = 1 are the arm's self-motion (1 direction), which the "
         "stable scheme does not drive")
     assert start_check(frictionless, "generalized", gains, 1e-3) == ""
+    # The gains and the period given are the ones linearized (softer gains, a 2 ms loop).
+    soft = dataclasses.replace(gains, kp=tuple(k / 4 for k in gains.kp), kv=tuple(k / 2 for k in gains.kv))
+    z = _independent_abs_z(three_link_task, "stable", soft, [0.0], 2e-3)[0]
+    worst = np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max()
+    assert worst > 1.0 and f"largest |z| {worst:.6f}" in start_check(three_link_task, "stable", soft, 2e-3)
     assert start_check(frictionless, "stable", gains, 0.0) == ""
 
     def refuse(*args, **kwargs):

@@ -695,8 +695,8 @@ def deflation_summary(analyses) -> str | None:
     if coupled:
         notes.append(f"at {len(coupled)} of {len(analyses)} configurations {sum(a.coupled_directions for a in coupled)} "
                      "joint directions that no feedback of the controller reaches are still reached by the loop "
-                     "(friction at the tool, G(θ)'s change times a non-zero θ_e): not deflated, their roots are "
-                     "among the roots")
+                     "(friction at the tool, G(θ)'s change times a non-zero θ_e, a null-space posture's own modes): "
+                     "not deflated, their roots are among the roots")
     skipped = [a for a in analyses if a.deflation_skipped]
     if skipped:
         worst = max(a.invariant_residual for a in skipped)
