@@ -35,7 +35,7 @@ the force-controlled task directions, before the force mapping (see
 ``hybrid_drake.blocks.control_laws``), so (S⊥J)ᵀ = JᵀS⊥ is the last thing the force
 path does and its torque stays in that range.  The linear blocks (junctions,
 S, S⊥, the PD law, the torque sum) are Drake C++ primitives behind named
-ports; the blocks that need J are Python ``LeafSystem``s.
+ports; the blocks that need J are Python ``LeafSystem`` blocks.
 
 Discrete loops (``time_step`` > 0) are built so that one periodic discrete
 update of the whole diagram is one control period: the plant without sampled

@@ -3,16 +3,16 @@
 Every mapping of the paper is a matrix built from the task Jacobian J and a
 projection (S or S⊥), applied to a stacked signal:
 
-========================  =================  =======  ==============
-mapping                   matrix             acts on  paper
-========================  =================  =======  ==============
-``jacobian_inverse``      J⁻¹                task     Eq. 4, Fig. 1
-``zhang_paul``            J⁻¹ S J            joint    Eq. 8, Fig. 2
-``selected_pseudoinverse`` (S J)⁺            task     Eq. 33, Figs. 3–4
-``jacobian_transpose``    Jᵀ                 task     Eq. 7, Fig. 1
-``force``                 (S⊥ J)ᵀ            task     Eq. 34, Fig. 3
-``null_space``            I − J⁺ J           joint    Eqs. 35–36
-========================  =================  =======  ==============
+==========================  =================  =======  ==============
+mapping                     matrix             acts on  paper
+==========================  =================  =======  ==============
+``jacobian_inverse``        J⁻¹                task     Eq. 4, Fig. 1
+``zhang_paul``              J⁻¹ S J            joint    Eq. 8, Fig. 2
+``selected_pseudoinverse``  (S J)⁺             task     Eq. 33, Figs. 3–4
+``jacobian_transpose``      Jᵀ                 task     Eq. 7, Fig. 1
+``force``                   (S⊥ J)ᵀ            task     Eq. 34, Fig. 3
+``null_space``              I − J⁺ J           joint    Eqs. 35–36
+==========================  =================  =======  ==============
 
 All of them run on float and AutoDiffXd arrays, so Drake's linearization
 differentiates through them.  Every inverse (J⁻¹ included: for a square J it

@@ -51,7 +51,7 @@ Invariance.  A length unit m → mm scales translational task rows
 (T = diag(1, 1000, 1000) on [φ; x; y]); twists referred to an origin moved
 by r mix φ into x, y (v' = v + ω × r); wrenches go as w' = T⁻ᵀ w.  Which
 joint outputs change (position path θ_es or the motion torque; the force
-torque), no damping active, full-rank task (tests/test_operational_space.py):
+torque), no damping active, full-rank task (tests/test_operational_space.py)::
 
     rows, selection                 change   J⁻¹S, J⁻¹SJ, Λ S    (SJ)⁺
     x, y of a point (the blocks)    both     nothing             nothing
