@@ -29,7 +29,6 @@ import argparse
 import dataclasses
 import importlib.metadata
 import json
-import logging
 import math
 import os
 import re
@@ -42,6 +41,7 @@ from typing import Sequence
 import numpy as np
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, BuildClosedLoop, HybridGains
+from hybrid_drake.drake_messages import drake_messages
 from hybrid_drake.progress import Progress
 from hybrid_drake.runs import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises
 from hybrid_drake.analysis.linearization import NoEquilibriumError, damping_summary, deflation_summary
@@ -1822,40 +1822,9 @@ def _run(argv: Sequence[str] | None) -> int:
     return args.run(args)
 
 
-# Drake messages that every run would print and that say nothing about the
-# user's input: the surfaces are rigid half-spaces, which Drake's deformable
-# contact (not used here) does not support.
-_DRAKE_NOISE = ("half spaces are not currently supported for deformable contact",)
-
-
-class _DrakeMessages(logging.Handler):
-    """Drake's warnings (the parser's model-validity diagnostics among them:
-    unsupported elements, bad inertias) as one ``hybrid-drake: drake: ...``
-    line each on stderr, each message once (a robot file is parsed several
-    times in a run), but for ``_DRAKE_NOISE``."""
-
-    def __init__(self, level):
-        super().__init__(level)
-        self.shown: set = set()
-
-    def emit(self, record) -> None:
-        message = " ".join(record.getMessage().split())
-        if message in self.shown or any(noise in message for noise in _DRAKE_NOISE):
-            return
-        self.shown.add(message)
-        level = "" if f"{record.levelname.lower()}:" in message else f"{record.levelname.lower()}: "
-        print(f"hybrid-drake: drake: {level}{message}", file=sys.stderr)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    drake_logger = logging.getLogger("drake")     # pydrake's spdlog messages, shown (see _DrakeMessages)
-    level, propagate = drake_logger.level, drake_logger.propagate
-    handler = _DrakeMessages(logging.WARNING)
-    drake_logger.addHandler(handler)
-    drake_logger.setLevel(logging.WARNING)
-    drake_logger.propagate = False
     try:
-        with sigterm_raises():
+        with drake_messages(), sigterm_raises():     # Drake's warnings, one line each (drake_messages)
             return _run(argv)
     except (InputError, ValueError) as error:
         print(f"hybrid-drake: error: {' '.join(str(error).split())}", file=sys.stderr)
@@ -1871,9 +1840,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     finally:
         release_placeholders()
-        drake_logger.removeHandler(handler)
-        drake_logger.setLevel(level)
-        drake_logger.propagate = propagate
 
 
 if __name__ == "__main__":
