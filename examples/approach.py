@@ -1,7 +1,10 @@
 """Approach: free-space approach under force control, impact, force
 regulation, then the wall is taken away (contact loss).
 
-The stable scheme stays bounded and comes to rest.
+The stable scheme stays bounded and comes to rest: after the wall is taken
+away its force law re-approaches at 0.05 m/s for 0.05 m, then gives up and
+only damps.  Prints each scheme's figures of merit (the table of
+``hybrid-drake simulate``) and final joint speed, and writes a plot.
 
     python examples/approach.py [--schemes stable] [--duration 4] [--plot approach.png]
 """
@@ -9,6 +12,9 @@ The stable scheme stays bounded and comes to rest.
 from __future__ import annotations
 
 import argparse
+
+from hybrid_drake.cli import task_table, wrote
+from hybrid_drake.drake_messages import drake_messages
 
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
@@ -22,21 +28,25 @@ def build_approach(scheme: str, force: float = 10.0, duration: float = 4.0, gap:
 
 
 def main(argv=None) -> list:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--schemes", default="stable,zhang-paul")
-    parser.add_argument("--duration", type=float, default=4.0)
-    parser.add_argument("--force", type=float, default=10.0)
-    parser.add_argument("--gap", type=float, default=0.03, help="start distance from the wall (m)")
-    parser.add_argument("--plot", default="approach.png")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--schemes", default="stable,zhang-paul", help="comma list of schemes (default: %(default)s)")
+    parser.add_argument("--duration", type=float, default=4.0,
+                        help="seconds of the task's timeline to simulate; the wall goes at 0.6 of it "
+                             "(default: %(default)s)")
+    parser.add_argument("--force", type=float, default=10.0, help="desired normal force f_d, N (default: %(default)s)")
+    parser.add_argument("--gap", type=float, default=0.03, help="start distance from the wall, m (default: %(default)s)")
+    parser.add_argument("--plot", default="approach.png", metavar="PATH",
+                        help="the runs' figure, PNG/PDF/SVG (default: %(default)s)")
     args = parser.parse_args(argv)
     results = []
-    for scheme in args.schemes.split(","):
-        result = run_task(build_approach(scheme, args.force, args.duration, args.gap),
-                          progress=Progress(f"approach {scheme}"))
-        print(f"{scheme:<14} diverged={result.diverged} {result.reason} overshoot "
-              f"{100 * result.force_overshoot_rel:.3g}% final joint speed {result.final_joint_speed:.3g} rad/s")
-        results.append(result)
-    plot_task_results(results, args.plot, f"approach and contact loss, f_d = {args.force:g} N")
+    with drake_messages():
+        for scheme in args.schemes.split(","):
+            results.append(run_task(build_approach(scheme, args.force, args.duration, args.gap),
+                                    progress=Progress(f"approach {scheme}")))
+        print("\n".join(task_table(results)))
+        for result in results:
+            print(f"{result.scheme}: final joint speed {result.final_joint_speed:.3g} rad/s")
+        wrote(plot_task_results(results, args.plot, f"approach and contact loss, f_d = {args.force:g} N"))
     return results
 
 

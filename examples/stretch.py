@@ -14,6 +14,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from hybrid_drake.cli import task_table, wrote
+from hybrid_drake.drake_messages import drake_messages
+
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, UNDAMPED, SingularityPolicy
@@ -26,19 +29,22 @@ def build_stretch(policy: SingularityPolicy, force: float = 10.0, duration: floa
 
 
 def main(argv=None) -> list:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=4.0)
-    parser.add_argument("--force", type=float, default=10.0)
-    parser.add_argument("--plot", default="stretch.png")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--duration", type=float, default=4.0,
+                        help="seconds of the task's timeline to simulate (default: %(default)s)")
+    parser.add_argument("--force", type=float, default=10.0, help="desired normal force f_d, N (default: %(default)s)")
+    parser.add_argument("--plot", default="stretch.png", metavar="PATH",
+                        help="both runs' figure, PNG/PDF/SVG (default: %(default)s)")
     args = parser.parse_args(argv)
     results = []
-    for label, policy in (("undamped", UNDAMPED), ("damped (default)", DEFAULT_POLICY)):
-        result = run_task(build_stretch(policy, args.force, args.duration), progress=Progress(f"stretch {label}"))
-        result = dataclasses.replace(result, scheme=f"stable, {label}")
-        print(f"{label:<17} diverged={result.diverged} {result.reason:<28} peak joint speed "
-              f"{result.peak_joint_speed:.2f} rad/s, peak torque {result.peak_torque.round(0).tolist()} N·m")
-        results.append(result)
-    plot_task_results(results, args.plot, f"stretch to 5 mm beyond reach, f_d = {args.force:g} N")
+    with drake_messages():
+        for label, policy in (("undamped", UNDAMPED), ("damped", DEFAULT_POLICY)):   # damped: the default policy
+            result = run_task(build_stretch(policy, args.force, args.duration), progress=Progress(f"stretch {label}"))
+            results.append(dataclasses.replace(result, scheme=f"stable {label}"))
+        print("\n".join(task_table(results)))
+        for result in results:
+            print(f"{result.scheme}: peak joint speed {result.peak_joint_speed:.2f} rad/s")
+        wrote(plot_task_results(results, args.plot, f"stretch to 5 mm beyond reach, f_d = {args.force:g} N"))
     return results
 
 

@@ -17,33 +17,39 @@ from __future__ import annotations
 import argparse
 
 from hybrid_drake.analysis.stability import contact_stability
-from hybrid_drake.cli import format_percent
+from hybrid_drake.cli import task_table, wrote
+from hybrid_drake.drake_messages import drake_messages
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
+from hybrid_drake.text import counted
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 
 def main(argv=None) -> tuple[list, list]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="table-circle", choices=("table-circle", "incline-circle"))
-    parser.add_argument("--schemes", default="stable,generalized,operational-space")
-    parser.add_argument("--duration", type=float, default=5.0)
-    parser.add_argument("--samples", type=int, default=5, help="equilibria around the circle for the analysis")
-    parser.add_argument("--plot", default="table_circle.png")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", default="table-circle", choices=("table-circle", "incline-circle"),
+                        help="the flat table or the surface tilted 30° about y (default: %(default)s)")
+    parser.add_argument("--schemes", default="stable,generalized,operational-space",
+                        help="comma list of schemes (default: %(default)s)")
+    parser.add_argument("--duration", type=float, default=5.0,
+                        help="seconds of the task's timeline to simulate (default: %(default)s)")
+    parser.add_argument("--samples", type=int, default=5,
+                        help="equilibria around the circle for the analysis (default: %(default)s)")
+    parser.add_argument("--plot", default="table_circle.png", metavar="PATH",
+                        help="the runs' figure, PNG/PDF/SVG (default: %(default)s)")
     args = parser.parse_args(argv)
     task = make_task(args.task, "panda", duration=args.duration)
-    analysis_task = make_task(args.task, "panda", friction=0.0)        # the analysis is frictionless (README)
+    analysis_task = make_task(args.task, "panda", friction=0.0)        # the analysis is frictionless (docs/tasks.md)
     results, analyses = [], []
-    for scheme in args.schemes.split(","):
-        result = run_task(build_task_simulation(task, scheme), progress=Progress(f"{args.task} {scheme}"))
-        stability = contact_stability(analysis_task, scheme, samples=args.samples)
-        lost = "-" if result.contact_lost is None else f"{result.contact_lost:.2f} s"
-        print(f"{scheme:<17} diverged={result.diverged} contact lost {lost} force error "
-              f"{format_percent(result.force_error_steady_rel)} tracking RMS {1e3 * result.tracking_rms_m:.3g} mm; "
-              f"1 ms loop in contact: largest |z| {stability.max_abs_z.max():.6f}")
-        results.append(result)
-        analyses.append(stability)
-    plot_task_results(results, args.plot, f"{args.task}, Panda, f_d = {task.force:g} N")
+    with drake_messages():
+        for scheme in args.schemes.split(","):
+            results.append(run_task(build_task_simulation(task, scheme), progress=Progress(f"{args.task} {scheme}")))
+            analyses.append(contact_stability(analysis_task, scheme, samples=args.samples))
+        print("\n".join(task_table(results)))
+        for scheme, stability in zip(args.schemes.split(","), analyses):
+            print(f"{scheme}: 1 ms loop in contact, largest |z| {stability.max_abs_z.max():.6f} "
+                  f"at {counted(args.samples, 'point')} around the circle")
+        wrote(plot_task_results(results, args.plot, f"{args.task}, Panda, f_d = {task.force:g} N"))
     return results, analyses
 
 

@@ -2,8 +2,10 @@
 slides 0.2 m along it and back, every scheme side by side.
 
 The arm starts at θ = (0°, 75°), where the free-space analysis finds the
-original J⁻¹SJ formulation unstable.  Writes a plot (normal force, tangential
-position, joint angles) and JSON with the figures of merit.
+original J⁻¹SJ formulation unstable.  Prints each scheme's figures of merit
+(contact kept or lost, steady force error, tracking RMS, overshoot, peak
+torque: the table of ``hybrid-drake simulate``), writes a plot (normal
+force, tangential position, joint angles) and, with ``--json``, JSON.
 
     python examples/wall_slide.py [--schemes stable,zhang-paul] [--duration 5] [--plot wall_slide.png]
 """
@@ -12,8 +14,10 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
-from hybrid_drake.cli import format_percent
+from hybrid_drake.cli import task_table, wrote
+from hybrid_drake.drake_messages import drake_messages
 from hybrid_drake.diagrams import SCHEMES
 from hybrid_drake.plotting import plot_task_results
 from hybrid_drake.progress import Progress
@@ -27,26 +31,27 @@ def build_wall_slide(scheme: str, force: float = 10.0, duration: float = 5.0, **
 
 
 def main(argv=None) -> list:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--schemes", default=",".join(SCHEMES))
-    parser.add_argument("--duration", type=float, default=5.0)
-    parser.add_argument("--force", type=float, default=10.0)
-    parser.add_argument("--plot", default="wall_slide.png")
-    parser.add_argument("--json", default=None)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--schemes", default=",".join(SCHEMES),
+                        help="comma list of schemes (default: %(default)s)")
+    parser.add_argument("--duration", type=float, default=5.0,
+                        help="seconds of the task's timeline to simulate (default: %(default)s)")
+    parser.add_argument("--force", type=float, default=10.0, help="desired normal force f_d, N (default: %(default)s)")
+    parser.add_argument("--plot", default="wall_slide.png", metavar="PATH",
+                        help="the runs' figure, PNG/PDF/SVG (default: %(default)s)")
+    parser.add_argument("--json", default=None, metavar="PATH",
+                        help="also write the runs' figures of merit and time series as JSON (default: none)")
     args = parser.parse_args(argv)
     results = []
-    for scheme in args.schemes.split(","):
-        simulation = build_wall_slide(scheme, args.force, args.duration)
-        result = run_task(simulation, progress=Progress(f"wall-slide {scheme}"))
-        lost = "-" if result.contact_lost is None else f"{result.contact_lost:.2f} s"
-        print(f"{scheme:<14} diverged={result.diverged} contact lost {lost} force error "
-              f"{format_percent(result.force_error_steady_rel)} tracking RMS {1e3 * result.tracking_rms_m:.3g} mm "
-              f"overshoot {format_percent(result.force_overshoot_rel)}")
-        results.append(result)
-    plot_task_results(results, args.plot, f"wall-slide, f_d = {args.force:g} N")
-    if args.json:
-        with open(args.json, "w") as stream:
-            json.dump([r.to_json() for r in results], stream)
+    with drake_messages():
+        for scheme in args.schemes.split(","):
+            simulation = build_wall_slide(scheme, args.force, args.duration)
+            results.append(run_task(simulation, progress=Progress(f"wall-slide {scheme}")))
+        print("\n".join(task_table(results)))
+        wrote(plot_task_results(results, args.plot, f"wall-slide, f_d = {args.force:g} N"))
+        if args.json:
+            Path(args.json).write_text(json.dumps([r.to_json() for r in results]))
+            wrote(args.json)
     return results
 
 
