@@ -1,6 +1,7 @@
 """Every example runs, for a short fixed duration, and its numbers hold."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -24,19 +25,30 @@ def _eq57_max_root(theta2_deg):
     return np.max(eig[np.argsort(np.abs(eig))[2:]].real)
 
 
-def test_case2_root_locus(tmp_path):
+def test_case2_root_locus(tmp_path, capsys):
     """The onset bisected on Drake's linearization brackets Eq. 57's crossing
     from both sides, for J⁻¹SJ (Zhang–Paul); (SJ)⁺ is stable throughout."""
     worst = load("case2_root_locus").main(["--points", "11", "--plot", str(tmp_path / "c.png")])
+    assert capsys.readouterr().out.endswith(f"wrote {tmp_path / 'c.png'}\n")
     onset = worst["onset_deg"]
     assert _eq57_max_root(onset - 1e-3) > 0 > _eq57_max_root(onset + 1e-3)
     assert onset == pytest.approx(79.677, abs=1e-3)
     assert worst["zhang-paul"] > 0 > worst["stable"]
 
 
-def test_wall_slide(tmp_path):
+def test_wall_slide(tmp_path, capfd, caplog):
+    """Both schemes press the wall; the example prints the simulate table,
+    one `wrote PATH` per file as it is written, and none of Drake's
+    messages (the rigid half-space warning every scene with a wall logs)."""
     results = load("wall_slide").main(["--schemes", "stable,zhang-paul", "--duration", "0.4",
-                                       "--plot", str(tmp_path / "w.png")])
+                                       "--plot", str(tmp_path / "w.png"), "--json", str(tmp_path / "w.json")])
+    out, err = capfd.readouterr()
+    lines = out.splitlines()
+    assert lines[0].startswith("scheme ") and lines[1].startswith("stable ") and lines[2].startswith("zhang-paul ")
+    assert lines[-2:] == [f"wrote {tmp_path / 'w.png'}", f"wrote {tmp_path / 'w.json'}"]
+    assert "drake" not in err.lower() and "half spaces" not in out + err
+    assert not [r for r in caplog.records if r.name.startswith("drake")]     # none reached Python's logging
+    assert [r["scheme"] for r in json.loads((tmp_path / "w.json").read_text())] == ["stable", "zhang-paul"]
     assert [r.scheme for r in results] == ["stable", "zhang-paul"]
     assert not results[0].diverged and results[0].normal_force.max() > 5.0
     assert (tmp_path / "w.png").stat().st_size > 10_000
@@ -80,3 +92,23 @@ def test_table_circle_on_the_panda(tmp_path):
         assert abs(result.normal_force[-1] - 15.0) < 1.5
         assert stability.max_abs_z.max() < 1.0
     assert (tmp_path / "c.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in EXAMPLES.glob("*.py")))
+def test_help_describes_the_example_and_every_option(name, capsys):
+    """``--help`` shows the module's whole docstring (not its first line
+    only) and a description with its default for every option."""
+    module = load(name)
+    with pytest.raises(SystemExit) as done:
+        module.main(["--help"])
+    assert done.value.code == 0
+    help_text = capsys.readouterr().out
+    paragraphs = [" ".join(p.split()) for p in module.__doc__.split("\n\n") if p.strip()]
+    flat = " ".join(help_text.split())
+    assert len(paragraphs) >= 2 and all(p in flat for p in paragraphs)
+    options = help_text.split("options:", 1)[1]
+    entries = [e for e in options.split("\n  -") if e.strip()][1:]          # less -h, --help
+    assert entries
+    for entry in entries:
+        words = " ".join(entry.split())
+        assert "(default:" in words, words
