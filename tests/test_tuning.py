@@ -282,14 +282,15 @@ def test_certificate_verdicts_margins_and_json():
 
     stable = Certificate("stable", 1e-3, 3, 0.999, 1.0005, [0.99, 0.999, 0.998], [0.0, 0.1, 0.2], 1, "the self-motion",
                          press_overshoot=0.125, effort_ratio=0.9)
-    assert stable.verdict == "stable (and 1 undriven root(s) at |z| = 1: the self-motion)"
+    assert stable.verdict == "stable (and 1 undriven root at |z| = 1: the self-motion)"
     assert stable.margin == pytest.approx(1e-3, rel=1e-9)
-    assert stable.summary() == ("certificate: stable (and 1 undriven root(s) at |z| = 1: the self-motion); largest |z| "
+    assert stable.summary() == ("certificate: stable (and 1 undriven root at |z| = 1: the self-motion); largest |z| "
                                 "0.999000 along 3 equilibria (slowest decay +1.00 1/s, margin 1.00e-03), press "
                                 "overshoot 12.5%, static effort 90% of the limits")
     assert stable.to_json()["margin"] == pytest.approx(1e-3, rel=1e-9)
     assert Certificate("stable", 1e-3, 1, 0.9, 105.0, [0.9], [0.0]).verdict == "stable"
-    assert Certificate("stable", 1e-3, 1, 1.0, 0.0, [1.0], [0.0]).verdict == "unstable"
+    assert Certificate("stable", 1e-3, 1, 1.0, 0.0, [1.0], [0.0]).verdict == "marginal"        # on the circle
+    assert Certificate("stable", 1e-3, 1, 1.01, -9.9, [1.01], [0.0]).verdict == "unstable"
     lost = Certificate("stable", 1e-3, 1, float("inf"), float("-inf"), [], [])
     assert lost.verdict == "no equilibrium" and lost.summary().startswith("certificate: no equilibrium;")
     data = lost.to_json()
@@ -424,13 +425,16 @@ def test_certify_reports_the_loops_eigenvalues_along_the_path(three_link_task):
     task = three_link_task
     gains = task_gains(task.arm)
     c = certify(task, "stable", gains, samples=2, press=False, effort=False)
-    positions = np.linspace(0.0, task.slide, 2)
+    # These gains are unstable at the first contact point (sticking, +6 1/s): certify refuses them there,
+    # without walking the path (one sample, s = 0).
+    positions = np.zeros(1)
     expected = []
     for z in _independent_abs_z(task, "stable", gains, positions):
         on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]
         expected.append(np.delete(z, on_circle).max())
+    assert max(expected) > 1.0
     np.testing.assert_allclose(c.abs_z_along_path, expected, rtol=1e-12)
-    assert c.max_abs_z == pytest.approx(max(expected), rel=1e-12) and c.samples == 2 and c.scheme == "stable" and c.time_step == 1e-3
+    assert c.max_abs_z == pytest.approx(max(expected), rel=1e-12) and c.samples == 1 and c.scheme == "stable" and c.time_step == 1e-3
     assert c.slowest_decay == pytest.approx(-np.log(max(expected)) / 1e-3, rel=1e-12)
     np.testing.assert_allclose(c.path_positions, positions)
     assert c.undriven_roots == 1 and "self-motion" in c.undriven_reason
@@ -473,14 +477,14 @@ def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypat
     worst = np.delete(z, named).max()
     text = start_check(three_link_task, "stable", gains, 1e-3)
     assert worst > 1.0 and named.size == 1           # friction damps the self-motion's rate: one root at 1
-    assert text == (f"the loop linearized at the start is unstable: largest |z| {worst:.6f} (ln|z|/h = "
-                    f"{math.log(worst) / 1e-3:+.3g} 1/s); 1 root(s) at |z| = 1 are the arm's self-motion "
+    assert text == (f"the loop linearized at the start is unstable (sticking or sliding): largest |z| {worst:.6f} "
+                    f"(ln|z|/h = {math.log(worst) / 1e-3:+.3g} 1/s); 1 root at |z| = 1 is the arm's self-motion "
                     "(1 direction), which the stable scheme does not drive; try hybrid-drake tune")
     frictionless = make_task("wall-slide", robot="three-link", friction=0.0)
     z = _independent_abs_z(frictionless, "stable", gains, [0.0])[0]
     assert np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max() < 1.0
     assert start_check(frictionless, "stable", gains, 1e-3) == (
-        "the loop is stable at the start; 2 root(s) at |z| = 1 are the arm's self-motion (1 direction), which the "
+        "the loop is stable at the start; 2 roots at |z| = 1 are the arm's self-motion (1 direction), which the "
         "stable scheme does not drive")
     assert start_check(frictionless, "generalized", gains, 1e-3) == ""
     # The gains and the period given are the ones linearized (softer gains, a 2 ms loop).
