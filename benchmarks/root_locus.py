@@ -28,7 +28,7 @@ def main(argv=None) -> None:
 
     theta2 = np.radians(np.linspace(-90.0, 90.0, args.points))
     configurations = [(0.0, t) for t in theta2]
-    stable = SCHEMES[args.scheme][1] == "selected_pseudoinverse"
+    stable = SCHEMES[args.scheme].position_mapping == "selected_pseudoinverse"
 
     start = time.perf_counter()
     linearizer = ClosedLoopLinearizer(BuildClosedLoop(args.scheme))

@@ -67,17 +67,8 @@ from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, Op
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
 from hybrid_drake.blocks.selection import (SelectionProjection, ToolFrameSelection, complement, task_rotation,
                                            validate_projection)
-
-# scheme -> (figure, name of the position mapping in hybrid_drake.blocks.mappings).
-SCHEMES = {
-    "craig-raibert": ("Figure 1", "jacobian_inverse"),
-    "zhang-paul": ("Figure 2", "zhang_paul"),
-    "generalized": ("Figure 3", "selected_pseudoinverse"),
-    "stable": ("Figure 4", "selected_pseudoinverse"),
-    # No joint-error mapping: (SJ)⁺ stands for it where one is asked for (its
-    # null space N(SJ) is the directions no motion feedback reaches).
-    "operational-space": ("Khatib 1987", "selected_pseudoinverse"),
-}
+from hybrid_drake.engines import check_engine
+from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, Scheme, check_scheme  # noqa: F401
 
 # An & Hollerbach's Case 2 (paper Appendix B).
 CASE2_SELECTION = np.diag([0.0, 1.0])
@@ -151,12 +142,6 @@ def check_constraint_frame(frame: str) -> str:
     return frame
 
 
-def check_scheme(scheme: str) -> str:
-    if scheme not in SCHEMES:
-        raise ValueError(f"unknown scheme {scheme!r}; choose one of {', '.join(SCHEMES)}")
-    return scheme
-
-
 @dataclass
 class HybridController:
     """Handles to a controller diagram built by ``MakeHybridController``."""
@@ -170,6 +155,14 @@ class HybridController:
     policy: SingularityPolicy = DEFAULT_POLICY
     constraint_frame: str = "world"
     task_axes: tuple = ("x", "y")
+    engine: str = "blocks"
+
+    @property
+    def operational_space_law(self):
+        """The system whose ``mass_matrix``, ``options`` and
+        ``inertia_policy`` are the operational-space law's (the block, or
+        the fused engine itself)."""
+        return self.blocks["operational_space_law"] if self.engine == "blocks" else self.diagram.operational_space_law
 
     @property
     def moving_frame(self) -> bool:
@@ -185,25 +178,30 @@ class HybridController:
         return R @ self.selection @ R.T
 
     @property
+    def row(self) -> Scheme:
+        """The scheme's row of ``hybrid_drake.schemes.SCHEMES``."""
+        return SCHEMES[self.scheme]
+
+    @property
     def position_reference(self) -> str:
-        """``desired_joint_state`` for Zhang–Paul, else ``desired_task_state``."""
-        return "desired_joint_state" if self.scheme == "zhang-paul" else "desired_task_state"
+        """``desired_joint_state`` for a joint reference (Zhang–Paul), else ``desired_task_state``."""
+        return self.row.position_reference
 
     @property
     def position_mapping(self) -> str:
-        return SCHEMES[self.scheme][1]
+        return self.row.position_mapping
 
     @property
     def null_space_inputs(self) -> tuple[str, ...]:
-        return ("z_theta", "z_tau") if self.scheme == "generalized" else ()
+        return self.row.null_space_inputs
 
     def singularity_damping(self, J, S=None, q=None) -> float:
         """λ of the damped least squares the controller applies at the task
         Jacobian J (S: S in world axes, default ``selection``; q: joint
         angles, for the operational-space Λ's M(q)); 0 where the paper's
         undamped law runs.  In ``damping_units``."""
-        if self.scheme == "operational-space":
-            law = self.blocks["operational_space_law"]
+        if self.row.operational_space:
+            law = self.operational_space_law
             if not law.options.inertial_decoupling:
                 return 0.0
             return inertia_damping(J, law.mass_matrix(np.asarray(q, dtype=float)), law.inertia_policy)
@@ -233,7 +231,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                          policy: SingularityPolicy | None = None,
                          gravity_compensation: bool | None = None,
                          posture: Sequence[float] | None = None,
-                         constraint_frame: str = "world") -> HybridController:
+                         constraint_frame: str = "world", engine: str = "blocks") -> HybridController:
     """Builds the controller diagram of ``scheme`` for ``plant`` (the arm alone,
     finalized; the controller keeps its own model of it).
 
@@ -266,6 +264,10 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
             S⊥, the operational-space law) and R to the force law's
             ``constraint_rotation``; the diagram then also outputs
             ``selection`` S_W.
+        engine: ``blocks`` (the figure's block diagram, which the analysis
+            linearizes) or ``fused`` (``hybrid_drake.engines.fused``: the
+            same law in one float system, for simulation; its handle's
+            ``diagram`` is that system, ``blocks`` is empty).
     """
     check_scheme(scheme)
     gains = gains or HybridGains()
@@ -275,6 +277,16 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     S = validate_projection(selection, m)
     S_perp = complement(S)
     moving = check_constraint_frame(constraint_frame) == "end_effector"
+    if check_engine(engine) == "fused":
+        from hybrid_drake.engines.fused import FusedHybridController
+
+        fused = FusedHybridController(plant, scheme, S, gains, end_effector_frame=end_effector_frame,
+                                      task_axes=task_axes, time_step=time_step, policy=policy,
+                                      gravity_compensation=gravity_compensation, posture=posture,
+                                      constraint_frame=constraint_frame)
+        fused.set_name(f"{scheme}_controller")
+        return HybridController(fused, scheme, S, n, m, {}, policy, "end_effector" if moving else "world",
+                                tuple(task_axes), "fused")
     kp = gain_matrix("kp", gains.kp, n)
     kv = gain_matrix("kv", gains.kv, n)
     joint_metric = gains.metric_matrix(n)
@@ -302,8 +314,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
             builder.Connect(frame.GetOutputPort(output), block.GetInputPort(port))
         return block
 
-    generalized = scheme == "generalized"
-    osc = scheme == "operational-space"
+    row = SCHEMES[scheme]
+    osc = row.operational_space
     if osc:
         options = (gains.operational_space or OperationalSpaceOptions()).with_posture(posture)
         position_law = select_from(add("operational_space_law",
@@ -311,7 +323,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
         builder.ConnectInput("estimated_state", position_law.GetInputPort("estimated_state"))
         builder.Connect(jacobian, position_law.GetInputPort("jacobian"))
     else:
-        position_law = add("position_control_law", PositionControlLaw(kp, kv, null_space_input=generalized))
+        position_law = add("position_control_law",
+                           PositionControlLaw(kp, kv, null_space_input="z_theta" in row.null_space_inputs))
     force_law = add("force_control_law", ForceControlLaw(S_perp, gains.force_kf, gains.force_ki, gains.force_kd,
                                                          time_step, gains.force_integral_limit,
                                                          gains.force_integral_contact_fraction,
@@ -320,8 +333,12 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                                                          gains.force_reapproach_distance))
     select_from(force_law, "constraint_rotation")
 
-    def mapping_block(name, mapping, projection, num_stacked, signal_source, selection=None):
-        """``selection``: the moving frame's output that replaces ``projection``."""
+    def mapping_block(name, mapping, num_stacked, signal_source):
+        """A ``JacobianMapping`` block; its projection (S for the position
+        mappings that use it, S⊥ for the force mapping) follows the moving
+        frame when there is one."""
+        projection, selection = {"zhang_paul": (S, "selection"), "selected_pseudoinverse": (S, "selection"),
+                                 "force": (S_perp, "selection_perp")}.get(mapping, (None, None))
         block = add(name, JacobianMapping(mapping, n, m, projection, num_stacked, policy,
                                           moving and selection is not None, joint_metric))
         if selection is not None:
@@ -333,13 +350,12 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
             builder.Connect(signal_source, block.GetInputPort("signal"))
         return block.GetOutputPort("joint_signal")
 
-    # Position path.
-    if scheme == "zhang-paul":
+    # Position path: the error (joint or task), S if it comes first, the mapping.
+    if row.reference == "joint":
         joint_error = add("joint_error", ErrorJunction(2 * n))
         builder.ExportInput(joint_error.GetInputPort("desired"), "desired_joint_state")
         builder.ConnectInput("estimated_state", joint_error.GetInputPort("measured"))
-        selected_joint_error = mapping_block("J_inverse_S_J", "zhang_paul", S, 2, joint_error.GetOutputPort("error"),
-                                             "selection")
+        error = joint_error.GetOutputPort("error")
     else:
         if rotational_rows(task_axes):      # orientation error: the rotation vector of R_d R_WEᵀ
             position_error = add("position_error", PoseErrorJunction(task_axes))
@@ -348,19 +364,16 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
             position_error = add("position_error", ErrorJunction(2 * m))
         builder.ExportInput(position_error.GetInputPort("desired"), "desired_task_state")
         builder.Connect(task_state, position_error.GetInputPort("measured"))
-        if scheme == "craig-raibert":
-            select = select_from(add("S", SelectionProjection(S, 2, selection_input=moving)))
-            builder.Connect(position_error.GetOutputPort("error"), select.GetInputPort("cartesian_signal"))
-            selected_joint_error = mapping_block("J_inverse", "jacobian_inverse", None, 2,
-                                                 select.GetOutputPort("selected_cartesian_signal"))
-        elif osc:
-            selected_joint_error = None
-            builder.Connect(position_error.GetOutputPort("error"), position_law.GetInputPort("position_error"))
-        else:
-            selected_joint_error = mapping_block("SJ_pseudoinverse", "selected_pseudoinverse", S, 2,
-                                                 position_error.GetOutputPort("error"), "selection")
-    if selected_joint_error is not None:
-        builder.Connect(selected_joint_error, position_law.GetInputPort("selected_joint_error"))
+        error = position_error.GetOutputPort("error")
+    if row.select_before_mapping:
+        select = select_from(add("S", SelectionProjection(S, 2, selection_input=moving)))
+        builder.Connect(error, select.GetInputPort("cartesian_signal"))
+        error = select.GetOutputPort("selected_cartesian_signal")
+    if osc:                                 # Khatib's law takes the task error itself
+        builder.Connect(error, position_law.GetInputPort("position_error"))
+    else:
+        builder.Connect(mapping_block(row.position_block, row.position_mapping, 2, error),
+                        position_law.GetInputPort("selected_joint_error"))
 
     # Force path: the law in the force-controlled directions, then the mapping.
     force_error = add("force_error", ForceErrorJunction(m))
@@ -368,22 +381,21 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     builder.ExportInput(force_error.GetInputPort("measured_force"), "measured_force")
     builder.Connect(task_state, force_error.GetInputPort("task_state"))
     torques = [position_law.GetOutputPort("torque")]
-    if generalized:
-        builder.Connect(force_error.GetOutputPort("force_signal"), force_law.GetInputPort("force_signal"))
-        torques.append(mapping_block("S_perp_J_transpose", "force", S_perp, 1,
-                                     force_law.GetOutputPort("force_command"), "selection_perp"))
-        null_theta = mapping_block("position_null_space", "null_space", None, 2, "z_theta")
-        builder.Connect(null_theta, position_law.GetInputPort("null_space_term"))
-        torques.append(mapping_block("torque_null_space", "null_space", None, 1, "z_tau"))
-    else:
+    force_signal = force_error.GetOutputPort("force_signal")
+    if row.force_path != LAW_THEN_MAPPING:
         select = select_from(add("S_perp", SelectionProjection(S_perp, 3, selection_input=moving)), "selection_perp")
-        builder.Connect(force_error.GetOutputPort("force_signal"), select.GetInputPort("cartesian_signal"))
-        builder.Connect(select.GetOutputPort("selected_cartesian_signal"), force_law.GetInputPort("force_signal"))
-        if osc:
-            builder.Connect(force_law.GetOutputPort("force_command"), position_law.GetInputPort("force_command"))
-        else:
-            torques.append(mapping_block("J_transpose", "jacobian_transpose", None, 1,
-                                         force_law.GetOutputPort("force_command")))
+        builder.Connect(force_signal, select.GetInputPort("cartesian_signal"))
+        force_signal = select.GetOutputPort("selected_cartesian_signal")
+    builder.Connect(force_signal, force_law.GetInputPort("force_signal"))
+    if row.force_mapping is None:           # the torque model maps the force command itself
+        builder.Connect(force_law.GetOutputPort("force_command"), position_law.GetInputPort("force_command"))
+    else:
+        torques.append(mapping_block(row.force_block, row.force_mapping, 1, force_law.GetOutputPort("force_command")))
+    if "z_theta" in row.null_space_inputs:
+        builder.Connect(mapping_block("position_null_space", "null_space", 2, "z_theta"),
+                        position_law.GetInputPort("null_space_term"))
+    if "z_tau" in row.null_space_inputs:
+        torques.append(mapping_block("torque_null_space", "null_space", 1, "z_tau"))
 
     if gains.inverse_dynamics and not osc:     # (the operational-space law has its own inertia)
         # Computed torque: τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ), a = the position law's output.
@@ -485,7 +497,7 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
                     task_axes: Sequence | None = None, environment=None, meshcat=None,
                     posture: Sequence[float] | None = None,
                     joint_error_gain: float | None = None, self_motion_damping: bool = False,
-                    constraint_frame: str = "world") -> ClosedLoop:
+                    constraint_frame: str = "world", engine: str = "blocks") -> ClosedLoop:
     """The closed loop of ``scheme`` around a ``MultibodyPlant`` of ``robot``.
 
     Args:
@@ -511,6 +523,8 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
         constraint_frame: ``world`` or ``end_effector`` (``selection`` is
             then S_E, in the tool's axes; see ``MakeHybridController``); the
             loop then also outputs ``selection`` S_W.
+        engine: the controller's engine, ``blocks`` (default: what every
+            linearization needs) or ``fused`` (``MakeHybridController``).
         meshcat: optional ``pydrake.geometry.Meshcat``; adds a
             ``MeshcatVisualizer`` (extras["visualizer"]).  Keep it out of
             diagrams meant for ``Linearize``.
@@ -531,7 +545,7 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     controller = MakeHybridController(MakeArmPlant(robot, load=load), scheme, selection, gains,
                                       end_effector_frame=robot.end_effector,
                                       task_axes=task_axes, time_step=time_step, policy=policy, posture=posture,
-                                      constraint_frame=constraint_frame)
+                                      constraint_frame=constraint_frame, engine=engine)
     system = AddHybridController(builder, plant, controller)
     if environment is not None:
         extras.update(environment.add_systems(builder, plant, scene_graph, controller, system, extras))

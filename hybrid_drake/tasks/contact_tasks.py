@@ -37,6 +37,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from hybrid_drake.engines import check_engine
 from hybrid_drake.diagrams import (CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGains, MakeArmPlant,
                                    check_constraint_frame, check_scheme)
 from hybrid_drake.analysis.monitor import KinematicStabilityMonitor
@@ -548,7 +549,7 @@ def tool_frame_selection(task: Task) -> np.ndarray:
 def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = None, time_step: float = 1e-3,
                           meshcat=None, policy: SingularityPolicy | None = None,
                           z_theta: str = "posture", z_tau: str = "none",
-                          constraint_frame: str = "world") -> TaskSimulation:
+                          constraint_frame: str = "world", engine: str = "fused") -> TaskSimulation:
     """The task's closed loop (discrete plant, controller and sensor at
     1/time_step Hz, one discrete update per period: the loop that
     ``stability --time-step`` linearizes) with its reference sources and
@@ -556,8 +557,12 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     (``loop_options``); z_tau: its null-space torque, none or ``effort``
     (``EffortRedistribution``: the task's torques redistributed by the
     joints' effort limits).  constraint_frame: ``world`` (the task's S) or
-    ``end_effector`` (``tool_frame_selection``: S turns with the tool)."""
+    ``end_effector`` (``tool_frame_selection``: S turns with the tool).
+    engine: the controller's engine, ``fused`` (one system per tick: the
+    same law as the block diagram, tested equal in tests/test_engines.py)
+    or ``blocks`` (the figure's diagram, the one the analyses linearize)."""
     check_scheme(scheme)
+    check_engine(engine)
     if z_tau not in Z_TAU_SOURCES:
         raise ValueError(f"unknown z_tau source {z_tau!r}; choose one of {', '.join(Z_TAU_SOURCES)}")
     if not (math.isfinite(time_step) and time_step > 0):
@@ -567,7 +572,7 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     moving = check_constraint_frame(constraint_frame) == "end_effector"
     loop = BuildClosedLoop(scheme, tool_frame_selection(task) if moving else task.selection, gains, robot=task.arm,
                            time_step=time_step, environment=task.scenario, meshcat=meshcat, policy=policy,
-                           constraint_frame=constraint_frame, **options)
+                           constraint_frame=constraint_frame, engine=engine, **options)
     builder = DiagramBuilder()
     builder.AddSystem(loop.diagram)
     joint_input = loop.diagram.HasInputPort("desired_joint_state")

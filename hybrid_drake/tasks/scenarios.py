@@ -45,6 +45,7 @@ from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 from pydrake.systems.framework import LeafSystem
 
 from hybrid_drake.models import collision_geometries, resolve_url
+from hybrid_drake.blocks.kinematics import task_axis_indices
 from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
@@ -450,7 +451,7 @@ class ContactScenario:
 
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
-        task_axes = controller.blocks["forward_kinematics"].task_axes
+        task_axes = task_axis_indices(controller.task_axes)
         sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"],
                                                task_axes, self.sensor, period)
         builder.Connect(sensor_filter.get_output_port(), controller_system.GetInputPort("measured_force"))

@@ -1,0 +1,347 @@
+"""The fused engine: a scheme's whole control law in one ``LeafSystem`` tick.
+
+``MakeHybridController`` wires a scheme's row (``hybrid_drake.schemes``) as
+the paper's block diagram: one block per box, the form the analysis
+linearizes and the wiring tests check.  A simulation does not need the
+boxes, only the law: ``FusedHybridController`` evaluates the same row with
+the blocks' own functions (``hybrid_drake.blocks``: the error junctions,
+the pseudoinverse's gains g(σ), the force law's matrices and step, Khatib's
+torque) in one Python system (float only), so each 1 ms step pays one
+output calculation and one discrete update instead of one per block.
+
+Per tick:
+
+* one kinematics pass on the controller's own arm model (x, ẋ, J, R_WE and
+  the gravity torque from one ``SetPositionsAndVelocities``), cached per
+  context — the plant context lives in that cache entry, so every context
+  of the system has its own;
+* one factorisation of B = J R⁻¹ (R from the joint metric W = RᵀR; R = I
+  without one): its SVD B = U Σ Vᵀ gives σ_max(B) (every rank threshold's
+  scale), J⁺_W = R⁻¹ V g(Σ) Uᵀ and N_W = I − J⁺_W J (undamped), and the
+  selected (SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ (S = EEᵀ) comes from the small SVD of
+  EᵀUΣ, since EᵀB = (EᵀUΣ) Vᵀ;
+* the force law (``ForceControlLaw``'s matrices, modes and zero-order-hold
+  step) with the same discrete state groups.
+
+Ports are the controller diagram's: ``estimated_state``,
+``desired_task_state`` or ``desired_joint_state``, ``desired_force``,
+``measured_force``, the row's null-space inputs; ``actuation``,
+``task_state``, ``jacobian`` (and ``selection`` for a tool-fixed frame).
+``tests/test_engines.py`` checks it equals the block diagram per tick and
+over closed-loop runs; that equality is what lets the analysis of the
+diagram certify the fused loop.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import MultibodyForces
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from hybrid_drake.blocks.control_laws import (LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
+                                              gain_matrix, reapproach_command, _mode_of)
+from hybrid_drake.blocks.junctions import pose_error
+from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, task_kinematics, task_rows
+from hybrid_drake.blocks.mappings import joint_metric_factor
+from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, \
+    operational_space_torque
+from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, as_policy, singular_gains
+from hybrid_drake.blocks.selection import apply_stacked, complement, orthonormal_range, task_rotation, \
+    validate_projection
+from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_scheme
+
+
+class _Kinematics:
+    """One context's kinematics pass (the value of the cache entry), with
+    that context's own plant context."""
+
+    __slots__ = ("plant_context", "task_state", "J", "R_WE", "gravity", "rotation", "S", "S_perp", "E")
+
+    def __init__(self, plant_context):
+        self.plant_context = plant_context
+        self.task_state = self.J = self.R_WE = self.gravity = None
+        self.rotation = self.S = self.S_perp = self.E = None
+
+
+class JacobianFactorization:
+    """The SVD of B = J R⁻¹ (R⁻¹: the joint metric's, or None) shared by
+    every mapping of a tick (see the module doc)."""
+
+    __slots__ = ("J", "B", "U", "s", "Vt", "scale", "metric_inverse")
+
+    def __init__(self, J, metric_inverse=None):
+        self.J, self.metric_inverse = J, metric_inverse
+        self.B = J if metric_inverse is None else J @ metric_inverse
+        self.U, self.s, self.Vt = np.linalg.svd(self.B, full_matrices=False)
+        self.scale = float(self.s[0]) if self.s.size else 0.0
+
+    def _from_metric(self, X):
+        return X if self.metric_inverse is None else self.metric_inverse @ X
+
+    def inverse(self, policy: SingularityPolicy):
+        """J⁺_W under ``policy`` (``jacobian_inverse``, Eq. 4)."""
+        g = singular_gains(self.s, policy, self.scale)[0]
+        return self._from_metric((self.Vt.T * g) @ self.U.T)
+
+    def null_space(self, policy: SingularityPolicy):
+        """I − J⁺_W J with ``policy``'s threshold, undamped (Eqs. 35, 36)."""
+        g = singular_gains(self.s, policy.undamped, self.scale)[0]
+        return np.eye(self.J.shape[1]) - self._from_metric((self.Vt.T * g) @ self.U.T) @ self.J
+
+    def selected_inverse(self, E, policy: SingularityPolicy):
+        """(SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ, S = EEᵀ (Eq. 33), from the SVD of EᵀUΣ."""
+        if E.shape[1] == 0:
+            return np.zeros((self.J.shape[1], E.shape[0]))
+        U2, s2, W2t = np.linalg.svd((E.T @ self.U) * self.s, full_matrices=False)
+        g = singular_gains(s2, policy, self.scale)[0]
+        return self._from_metric(((self.Vt.T @ W2t.T) * g) @ U2.T) @ E.T
+
+
+class FusedHybridController(LeafSystem):
+    """A scheme's controller (``hybrid_drake.schemes``) as one system; the
+    same law as ``MakeHybridController``'s diagram (see the module doc).
+
+    .. pydrake_system::
+
+        name: FusedHybridController
+        input_ports:
+        - estimated_state
+        - desired_task_state (or desired_joint_state)
+        - desired_force
+        - measured_force
+        - z_theta (generalized)
+        - z_tau (generalized)
+        output_ports:
+        - actuation
+        - task_state
+        - jacobian
+        - selection (tool-fixed constraint frame)
+
+    The arguments are ``MakeHybridController``'s.
+    """
+
+    def __init__(self, plant, scheme: str, selection, gains=None, *, end_effector_frame: str = "end_effector",
+                 task_axes: Sequence = ("x", "y"), time_step: float = 0.0,
+                 policy: SingularityPolicy | None = None, gravity_compensation: bool | None = None,
+                 posture: Sequence[float] | None = None, constraint_frame: str = "world"):
+        super().__init__()
+        from hybrid_drake.diagrams import HybridGains, check_constraint_frame, gravity_acts_on
+
+        self.row = SCHEMES[check_scheme(scheme)]
+        gains = gains or HybridGains()
+        self.policy = as_policy(policy)
+        self._plant = plant
+        n, m = plant.num_velocities(), len(task_axes)
+        self.num_joints, self.task_size = n, m
+        self.task_axes = task_axis_indices(task_axes)
+        self.selection = validate_projection(selection, m)
+        self.moving = check_constraint_frame(constraint_frame) == "end_effector"
+        S_perp = complement(self.selection)
+        self.kp, self.kv = gain_matrix("kp", gains.kp, n), gain_matrix("kv", gains.kv, n)
+        self._metric = joint_metric_factor(gains.metric_matrix(n))
+        self._metric_inverse = None if self._metric is None else self._metric[1]
+        self._frame_E = plant.GetFrameByName(end_effector_frame)
+        self._rows = task_rows(self.task_axes)
+        self._pose_rows = bool(rotational_rows(self.task_axes))
+        self._E = orthonormal_range(self.selection)           # S = E Eᵀ ((EᵀJ)⁺Eᵀ does not depend on E's choice)
+        self._identity = np.eye(m)
+        # The force law's parameters, validated and derived by the block itself (never added to a diagram).
+        self.force_law = ForceControlLaw(S_perp, gains.force_kf, gains.force_ki, gains.force_kd, time_step,
+                                         gains.force_integral_limit, gains.force_integral_contact_fraction,
+                                         gains.force_contact_loss_time, self.moving, gains.force_approach_speed,
+                                         gains.force_reapproach_distance)
+        self._law_matrices = self.force_law.matrices
+        self.osc = self.row.operational_space
+        if self.osc:
+            options = (gains.operational_space or OperationalSpaceOptions()).with_posture(posture)
+            self.operational_space_law = OperationalSpaceControlLaw(plant, self.selection, options, self.policy,
+                                                                    self.moving)
+            self.options, self.inertia_policy = options, self.operational_space_law.inertia_policy
+            self.mass_matrix = self.operational_space_law.mass_matrix
+        self.inverse_dynamics = bool(gains.inverse_dynamics) and not self.osc
+        if self.inverse_dynamics:
+            gravity_compensation = False                      # inverse dynamics includes it
+        elif gravity_compensation is None:
+            gravity_compensation = gravity_acts_on(plant)
+        self.gravity_compensation = bool(gravity_compensation)
+        self._null_theta = "z_theta" in self.row.null_space_inputs
+        self._null_tau = "z_tau" in self.row.null_space_inputs
+
+        self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
+        reference_size = 2 * n if self.row.reference == "joint" else 2 * m
+        self._reference = self.DeclareVectorInputPort(self.row.position_reference, reference_size)
+        self._desired_force = self.DeclareVectorInputPort("desired_force", m)
+        self._measured_force = self.DeclareVectorInputPort("measured_force", m)
+        self._z_theta = self.DeclareVectorInputPort("z_theta", 2 * n) if self._null_theta else None
+        self._z_tau = self.DeclareVectorInputPort("z_tau", n) if self._null_tau else None
+
+        law = self.force_law
+        self._integral_group = self._mode_group = None
+        r = law.num_directions
+        self.discrete = law.discrete
+        if law.has_integral and not law.discrete:
+            self.DeclareContinuousState(r)
+        if law.discrete and law.has_integral:
+            self._integral_group = self.DeclareDiscreteState(r)
+        if law.has_modes:
+            self._mode_group = self.DeclareDiscreteState(2)
+        if law.discrete and (law.has_integral or law.has_modes):
+            self.DeclarePeriodicDiscreteUpdateEvent(law.time_step, 0.0, self._update)
+
+        self._kinematics = self.DeclareCacheEntry(
+            "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics(plant.CreateDefaultContext())),
+                                        calc=self._calc_kinematics),
+            {self._state.ticket()})
+        self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
+        self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state, {self._kinematics.ticket()})
+        self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian, {self._kinematics.ticket()})
+        if self.moving:
+            self.DeclareVectorOutputPort("selection", m * m, self._calc_selection, {self._kinematics.ticket()})
+
+    # One kinematics pass per context and state.
+    def _calc_kinematics(self, context, value):
+        k = value.get_mutable_value()
+        state = self._state.Eval(context)
+        k.task_state, k.J, R_WE = task_kinematics(self._plant, k.plant_context, self._frame_E, self._rows, state,
+                                                  self.num_joints)
+        if R_WE is None and self.moving:
+            R_WE = self._plant.CalcRelativeRotationMatrix(k.plant_context, self._plant.world_frame(),
+                                                          self._frame_E).matrix().reshape(-1)
+        k.R_WE = R_WE
+        k.gravity = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
+                     else None)
+        if self.moving:                      # ToolFrameSelection's S_W = R S_E Rᵀ, E_W = R E_E
+            R = task_rotation(self.task_axes, R_WE)
+            if np.max(np.abs(R.T @ R - self._identity)) > 1e-6:
+                raise RuntimeError(f"the tool frame turns the task rows {list(self.task_axes)} out of "
+                                   "themselves; a tool-fixed constraint frame needs rows it maps onto themselves")
+            k.rotation, k.S = R, R @ self.selection @ R.T
+            k.S_perp, k.E = self._identity - k.S, R @ self._E
+        else:
+            k.rotation, k.S, k.S_perp, k.E = None, self.selection, self.force_law.force_projection, self._E
+
+    def _calc_task_state(self, context, output):
+        output.SetFromVector(self._kinematics.Eval(context).task_state)
+
+    def _calc_jacobian(self, context, output):
+        output.SetFromVector(self._kinematics.Eval(context).J.reshape(-1))
+
+    def _calc_selection(self, context, output):
+        output.SetFromVector(self._kinematics.Eval(context).S.reshape(-1))
+
+    # The force law.
+    def _law_input(self, context, k):
+        """The force law's input [f_d; f_e; ẋ_e] (after S⊥ where the row's
+        force path selects first), in the constraint frame's axes."""
+        f_d = self._desired_force.Eval(context)
+        m = self.task_size
+        u = np.concatenate([f_d, f_d - self._measured_force.Eval(context), -k.task_state[m:]])
+        if self.row.force_path != LAW_THEN_MAPPING:
+            u = apply_stacked(k.S_perp, u, 3)
+        return u if k.rotation is None else apply_stacked(k.rotation.T, u, 3)
+
+    def integral(self, context) -> np.ndarray:
+        law = self.force_law
+        if not law.has_integral:
+            return np.zeros(law.num_directions)
+        if law.discrete:
+            return context.get_discrete_state(self._integral_group).CopyToVector()
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def mode(self, context) -> int:
+        from hybrid_drake.blocks.control_laws import CONTACT
+
+        if not self.force_law.has_modes:
+            return CONTACT
+        return _mode_of(context.get_discrete_state(self._mode_group).GetAtIndex(0))
+
+    def _force_command(self, context, k, u):
+        mode = self.mode(context)
+        if mode == REAPPROACH:
+            w = reapproach_command(self._law_matrices, u, self.force_law.approach_speed)
+        else:
+            w = force_command(self._law_matrices, u, self.integral(context), mode == LOST)
+        return w if k.rotation is None else k.rotation @ w
+
+    def _update(self, context, discrete_state):
+        from hybrid_drake.blocks.control_laws import CONTACT
+
+        law = self.force_law
+        u = self._law_input(context, self._kinematics.Eval(context))
+        if law.has_modes:
+            mode, without = context.get_discrete_state(self._mode_group).CopyToVector()
+            mode, fraction = _mode_of(mode), law.contact_fraction
+        else:
+            mode, without, fraction = CONTACT, 0.0, 0.0
+        integral, mode, without = force_law_step(self._law_matrices, law._bound, law.time_step, fraction,
+                                                 law.contact_loss_time, u, self.integral(context), mode, without,
+                                                 law.reapproach_time)
+        if law.has_integral:
+            discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
+        if law.has_modes:
+            discrete_state.get_mutable_vector(self._mode_group).SetFromVector([float(mode), float(without)])
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self.force_law.has_integral and not self.force_law.discrete:
+            u = self._law_input(context, self._kinematics.Eval(context))
+            derivatives.get_mutable_vector().SetFromVector(self._law_matrices["C_error"] @ u)
+
+    # The whole law.
+    def _position_error(self, context, k):
+        reference = self._reference.Eval(context)
+        if self.row.reference == "joint":
+            return reference - self._state.Eval(context)
+        if self._pose_rows:
+            return pose_error(reference, k.task_state, k.R_WE, self.task_axes)
+        return reference - k.task_state
+
+    def torque(self, context) -> np.ndarray:
+        """τ: the scheme's law at ``context`` (N·m; the ``actuation`` output)."""
+        k = self._kinematics.Eval(context)
+        n, J, row = self.num_joints, k.J, self.row
+        error = self._position_error(context, k)
+        if row.select_before_mapping:
+            error = apply_stacked(k.S, error, 2)
+        w = self._force_command(context, k, self._law_input(context, k))
+        if self.osc:
+            law = self.operational_space_law
+            state = self._state.Eval(context)
+            M = self._plant.CalcMassMatrix(k.plant_context)
+            tau = operational_space_torque(M, J, k.S, law.K, law.D, error, w,
+                                           decoupling=law.options.inertial_decoupling, policy=law.inertia_policy,
+                                           posture=law.posture, state=state, posture_gains=law.posture_gains)
+        else:
+            factors = JacobianFactorization(J, self._metric_inverse)
+            mapping = row.position_mapping
+            if mapping == "selected_pseudoinverse":
+                G = factors.selected_inverse(k.E, self.policy)
+            elif mapping == "jacobian_inverse":
+                G = factors.inverse(self.policy)
+            elif mapping == "zhang_paul":
+                G = factors.inverse(self.policy) @ (k.S @ J)
+            else:
+                raise NotImplementedError(f"the fused engine has no position mapping {mapping!r}")
+            selected = apply_stacked(G, error, 2)
+            N = factors.null_space(self.policy) if (self._null_theta or self._null_tau) else None
+            if self._null_theta:
+                selected = selected + apply_stacked(N, self._z_theta.Eval(context), 2)
+            tau = self.kp @ selected[:n] + self.kv @ selected[n:]
+            if self.inverse_dynamics:
+                forces = MultibodyForces(self._plant)
+                self._plant.CalcForceElementsContribution(k.plant_context, forces)
+                tau = self._plant.CalcInverseDynamics(k.plant_context, tau, forces)
+            if row.force_mapping == "jacobian_transpose":
+                tau = tau + J.T @ w
+            elif row.force_mapping == "force":
+                tau = tau + (k.S_perp @ J).T @ w
+            if self._null_tau:
+                tau = tau + N @ self._z_tau.Eval(context)
+        if k.gravity is not None:
+            tau = tau + k.gravity
+        return tau
+
+    def _calc_actuation(self, context, output):
+        output.SetFromVector(self.torque(context))

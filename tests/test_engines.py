@@ -1,0 +1,189 @@
+"""The fused engine computes the block diagram's law: per tick and over runs.
+
+The block diagram (``MakeHybridController``, engine ``blocks``) is what the
+analysis linearizes and the wiring tests check; the fused engine
+(``hybrid_drake.engines.fused``) is what simulations run.  These tests are
+what lets the first certify the second: every output and every discrete
+update equal, over seeded random states (singular ones included), for every
+scheme, arm, constraint frame, null-space objective and joint metric; and
+whole closed-loop contact runs equal.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybrid_drake.diagrams import SCHEMES, BuildClosedLoop, HybridGains, MakeArmPlant, MakeHybridController
+from hybrid_drake.models import ROBOTS, get_robot
+from hybrid_drake.schemes import Scheme
+
+IIWA14 = Path(__file__).parent / "data" / "iiwa14" / "iiwa14_no_collision.urdf"
+ARMS = ("two-link", "three-link", "panda", "iiwa14")
+FRAMES = ("world", "end_effector")
+TOLERANCE = 1e-12          # relative, per output vector (‖Δ‖ / ‖y‖)
+
+
+def arm(name):
+    return get_robot(str(IIWA14), "iiwa_link_7") if name == "iiwa14" else ROBOTS[name]
+
+
+def gains(robot, metric=None) -> HybridGains:
+    """Gains that exercise every term: per-joint Kp, Kv, the force law's
+    feedforward, PI and damping with its contact modes (a discrete state)."""
+    n = MakeArmPlant(robot).num_velocities()
+    return HybridGains(kp=np.linspace(400.0, 150.0, n), kv=np.linspace(40.0, 15.0, n), force_kf=0.4,
+                       force_ki=3.0, force_kd=5.0, force_integral_limit=20.0, force_integral_contact_fraction=0.2,
+                       joint_metric=metric)
+
+
+def selection(m: int) -> np.ndarray:
+    """The last task row force controlled, the others position controlled."""
+    return np.diag([1.0] * (m - 1) + [0.0])
+
+
+def random_states(plant, rng, count: int) -> list[np.ndarray]:
+    """[q; v] within the joint limits (π where unlimited); the first is
+    singular: every joint at zero (a stretched arm: J loses rank)."""
+    n = plant.num_positions()
+    lower = np.where(np.isfinite(plant.GetPositionLowerLimits()), plant.GetPositionLowerLimits(), -np.pi)
+    upper = np.where(np.isfinite(plant.GetPositionUpperLimits()), plant.GetPositionUpperLimits(), np.pi)
+    states = [np.r_[np.zeros(n), rng.standard_normal(n)]]
+    for _ in range(count - 1):
+        states.append(np.r_[rng.uniform(lower, upper), rng.standard_normal(n)])
+    return states
+
+
+def relative(a, b) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(a), 1e-300))
+
+
+def discrete_state(values) -> np.ndarray:
+    """All groups of ``DiscreteValues``, concatenated."""
+    return np.concatenate([values.get_vector(i).CopyToVector() for i in range(values.num_groups())])
+
+
+def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int = 8, **loop_options) -> float:
+    """The largest relative difference between the two engines' closed loops
+    (the arm at random states with random references, forces and null-space
+    inputs, random force-law states): the controller's outputs and one
+    periodic discrete update of the whole loop."""
+    rng = np.random.default_rng(seed)
+    loops = [BuildClosedLoop(scheme, selection(len(robot.task_axes)), gains(robot, metric), robot=robot,
+                             time_step=1e-3, constraint_frame=frame, engine=engine, **loop_options)
+             for engine in ("blocks", "fused")]
+    contexts = [loop.diagram.CreateDefaultContext() for loop in loops]
+    worst = 0.0
+    for state in random_states(loops[0].plant, rng, states):
+        inputs = {loops[0].diagram.get_input_port(i).get_name(): rng.standard_normal(
+            loops[0].diagram.get_input_port(i).size()) for i in range(loops[0].diagram.num_input_ports())}
+        law_state = rng.standard_normal(16)
+        law_state[-2] = rng.integers(0, 4)                     # the contact mode, then the time without contact
+        law_state[-1] = abs(law_state[-1]) * 0.02
+        outputs = []
+        for loop, context in zip(loops, contexts):
+            loop.plant.SetPositionsAndVelocities(loop.plant.GetMyMutableContextFromRoot(context), state)
+            for name, value in inputs.items():
+                loop.diagram.GetInputPort(name).FixValue(context, value)
+            controller = loop.controller_system.GetMyMutableContextFromRoot(context)
+            groups = [controller.get_discrete_state(i) for i in range(controller.num_discrete_state_groups())]
+            groups[0].SetFromVector(law_state[:groups[0].size()])      # ξ, one per force-controlled direction
+            groups[-1].SetFromVector(law_state[-2:])                    # [mode, time without contact]
+            outputs.append([loop.diagram.GetOutputPort(name).Eval(context)
+                            for name in ("actuation", "task_state", "jacobian")]
+                           + [discrete_state(loop.diagram.EvalUniquePeriodicDiscreteUpdate(context))])
+        worst = max([worst] + [relative(a, b) for a, b in zip(*outputs)])
+    return worst
+
+
+# Every scheme × arm × constraint frame, the joint metric alternating with the
+# frame, and every scheme × arm in the world frame with the stiffness metric.
+CASES = [(a, s, f, None if f == "world" else "stiffness") for a, s, f in itertools.product(ARMS, SCHEMES, FRAMES)]
+CASES += [(a, s, "world", "stiffness") for a, s in itertools.product(ARMS, SCHEMES)]
+
+
+@pytest.mark.parametrize("arm_name, scheme, frame, metric", CASES)
+def test_fused_tick_equals_the_block_diagram(arm_name, scheme, frame, metric):
+    robot = arm(arm_name)
+    seed = 20261217 + CASES.index((arm_name, scheme, frame, metric))
+    assert compare_loops(robot, scheme, frame, metric, seed) < TOLERANCE
+
+
+Z_THETA = {"posture": {"posture": "start"}, "joint-error": {"joint_error_gain": 0.7},
+           "damping": {"self_motion_damping": True}, "none": {}}
+
+
+@pytest.mark.parametrize("arm_name, z_theta", list(itertools.product(ARMS, Z_THETA)))
+def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_name, z_theta):
+    robot = arm(arm_name)
+    posture = 0.3 * np.ones(MakeArmPlant(robot).num_positions())
+    options = {k: (posture if v == "start" else v) for k, v in Z_THETA[z_theta].items()}
+    seed = 7 + ARMS.index(arm_name) * 10 + list(Z_THETA).index(z_theta)
+    assert compare_loops(robot, "generalized", "world", "stiffness", seed, **options) < TOLERANCE
+
+
+def test_the_comparison_sees_a_changed_law():
+    """The check can fail: a fused law with one gain changed by 1e-9
+    relative is caught (so equality above is not a tautology)."""
+    robot = ROBOTS["panda"]
+    plant = MakeArmPlant("panda")
+    controllers = [MakeHybridController(plant, "stable", selection(6), gains(robot, metric), engine=engine,
+                                        end_effector_frame=robot.end_effector, task_axes=robot.task_axes,
+                                        time_step=1e-3)
+                   for engine, metric in (("blocks", None), ("fused", None))]
+    controllers[1].diagram.kp = controllers[1].diagram.kp * (1 + 1e-9)
+    rng = np.random.default_rng(3)
+    contexts = [c.diagram.CreateDefaultContext() for c in controllers]
+    state = random_states(plant, rng, 2)[1]
+    values = {"estimated_state": state, "desired_task_state": rng.standard_normal(12),
+              "desired_force": rng.standard_normal(6), "measured_force": rng.standard_normal(6)}
+    torques = []
+    for controller, context in zip(controllers, contexts):
+        for name, value in values.items():
+            controller.diagram.GetInputPort(name).FixValue(context, value)
+        torques.append(controller.diagram.GetOutputPort("actuation").Eval(context))
+    assert relative(*torques) > 10 * TOLERANCE
+
+
+def test_every_scheme_is_one_row_the_handles_read():
+    for name, row in SCHEMES.items():
+        assert isinstance(row, Scheme) and row.name == name
+    controller = MakeHybridController(MakeArmPlant("two-link"), "zhang-paul", np.diag([0.0, 1.0]))
+    assert controller.position_reference == "desired_joint_state" == SCHEMES["zhang-paul"].position_reference
+    assert controller.diagram.HasInputPort("desired_joint_state")
+    generalized = MakeHybridController(MakeArmPlant("two-link"), "generalized", np.diag([0.0, 1.0]), engine="fused")
+    assert generalized.null_space_inputs == ("z_theta", "z_tau")
+    assert all(generalized.diagram.HasInputPort(name) for name in generalized.null_space_inputs)
+
+
+def test_an_unknown_engine_is_refused():
+    with pytest.raises(ValueError, match="unknown engine 'turbo'; choose blocks or fused"):
+        MakeHybridController(MakeArmPlant("two-link"), "stable", np.diag([0.0, 1.0]), engine="turbo")
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Closed-loop contact runs of both engines: the two-link wall slide
+    (1 s) and the Panda's table circle (0.5 s), stable scheme."""
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    results = {}
+    for robot, task_name, duration in (("two-link", "wall-slide", 1.0), ("panda", "table-circle", 0.5)):
+        for engine in ("blocks", "fused"):
+            task = make_task(task_name, robot, duration=duration)
+            results[robot, engine] = run_task(build_task_simulation(task, "stable", engine=engine))
+    return results
+
+
+@pytest.mark.parametrize("robot", ["two-link", "panda"])
+def test_closed_loop_runs_are_equal(runs, robot):
+    blocks, fused = runs[robot, "blocks"], runs[robot, "fused"]
+    assert blocks.time.shape == fused.time.shape
+    assert np.max(np.abs(blocks.joint_angles - fused.joint_angles)) < 1e-9          # rad
+    # The true contact force (Drake's contact results), N: equal to 1e-9 of f_d.
+    assert np.max(np.abs(blocks.normal_force - fused.normal_force)) < 1e-9 * blocks.force
+    assert np.max(np.abs(blocks.normal_force)) > 0.5 * blocks.force                 # the runs did press
