@@ -823,6 +823,10 @@ def _add_simulate(subparsers):
     p.add_argument("--time-step", type=float, default=1e-3, metavar="S", help="plant and controller period (s)")
     p.add_argument("--html", metavar="PATH", help="write a Meshcat recording as a self-contained HTML page "
                                                   "(several schemes: PATH_<scheme>.html per scheme)")
+    p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                   help="how the controller runs: fused (default; the whole law in one system per tick) or blocks "
+                        "(the figure's block diagram, the one stability and root-locus linearize); the same law, "
+                        "tested equal")
     p.set_defaults(run=run_simulate)
 
 
@@ -885,7 +889,7 @@ def run_simulate(args) -> int:
         if warning:
             print(f"hybrid-drake: note: {scheme}: {warning}", file=sys.stderr)
     results, written = _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta,
-                                         args.constraint_frame, args.z_tau, gains)
+                                         args.constraint_frame, args.z_tau, gains, args.engine)
     print(f"{surface_header(task, time_step)}, {task.duration:g} s")
     for line in task_table(results) + gain_lines:
         print(line)
@@ -908,9 +912,11 @@ def run_simulate(args) -> int:
 
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
                       z_theta: str = "posture", constraint_frame: str = "world",
-                      z_tau: str = "none", gains: dict | None = None) -> tuple[list, list]:
+                      z_tau: str = "none", gains: dict | None = None,
+                      engine: str = "fused") -> tuple[list, list]:
     """(results, HTML pages written): the task run with each scheme, each
-    run recorded to its own page if ``html_paths``."""
+    run recorded to its own page if ``html_paths``; ``engine``: the
+    controller's (``build_task_simulation``)."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     meshcat = None
@@ -928,7 +934,8 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
             meshcat.SetCameraPose(target + np.array([-0.4, -0.6, 1.4]), target)
         simulation = build_task_simulation(task, scheme, (gains or {}).get(scheme), time_step=time_step,
                                            meshcat=meshcat, policy=policy,
-                                           z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau)
+                                           z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau,
+                                           engine=engine)
         progress = Progress(f"simulate {task.name} {scheme}")
         progress.start(task.duration)
         results.append(run_task(simulation, progress=progress, chunks=chunks))
