@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hybrid_drake.engines import kernel
 from hybrid_drake.diagrams import SCHEMES, BuildClosedLoop, HybridGains, MakeArmPlant, MakeHybridController
 from hybrid_drake.models import ROBOTS, get_robot
 from hybrid_drake.schemes import Scheme
@@ -24,7 +25,8 @@ from hybrid_drake.schemes import Scheme
 IIWA14 = Path(__file__).parent / "data" / "iiwa14" / "iiwa14_no_collision.urdf"
 ARMS = ("two-link", "three-link", "panda", "iiwa14")
 FRAMES = ("world", "end_effector")
-TOLERANCE = 1e-12          # relative, per output vector (‖Δ‖ / ‖y‖)
+TOLERANCE = 1e-12          # relative, per output vector (‖Δ‖ / ‖y‖), ...
+ROUND_OFF = 10 * np.finfo(float).eps   # ... or this times κ where the inverses are ill conditioned (see below)
 
 
 def arm(name):
@@ -67,16 +69,31 @@ def discrete_state(values) -> np.ndarray:
     return np.concatenate([values.get_vector(i).CopyToVector() for i in range(values.num_groups())])
 
 
+def allowed(J, metric_inverse, rcond: float = 1e-6) -> float:
+    """The tolerance at J: 1e-12, or 10 ε κ with κ = σ_max/σ_min of the
+    singular values of J R⁻¹ the inverses retain (rank threshold rcond
+    σ_max).  Near a singularity an undamped inverse (the null-space
+    projector's) amplifies round-off by κ in *any* implementation: two
+    SVDs (LAPACK's, the kernel's Jacobi) then agree to ε κ, no better."""
+    s = np.linalg.svd(J if metric_inverse is None else J @ metric_inverse, compute_uv=False)
+    retained = s[s > rcond * s[0]]
+    return max(TOLERANCE, ROUND_OFF * retained[0] / retained[-1])
+
+
 def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int = 8, **loop_options) -> float:
-    """The largest relative difference between the two engines' closed loops
-    (the arm at random states with random references, forces and null-space
-    inputs, random force-law states): the controller's outputs and one
-    periodic discrete update of the whole loop."""
+    """The largest difference between the two engines' closed loops (the
+    arm at random states with random references, forces and null-space
+    inputs, random force-law states) — the controller's outputs and one
+    periodic discrete update of the whole loop — relative to each output
+    and to what the conditioning there allows (``allowed``): < 1 passes."""
+    from hybrid_drake.blocks.mappings import joint_metric_factor
     rng = np.random.default_rng(seed)
     loops = [BuildClosedLoop(scheme, selection(len(robot.task_axes)), gains(robot, metric), robot=robot,
                              time_step=1e-3, constraint_frame=frame, engine=engine, **loop_options)
              for engine in ("blocks", "fused")]
     contexts = [loop.diagram.CreateDefaultContext() for loop in loops]
+    factor = joint_metric_factor(gains(robot, metric).metric_matrix(loops[0].controller.num_joints))
+    metric_inverse = None if factor is None else factor[1]
     worst = 0.0
     for state in random_states(loops[0].plant, rng, states):
         inputs = {loops[0].diagram.get_input_port(i).get_name(): rng.standard_normal(
@@ -96,7 +113,8 @@ def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int
             outputs.append([loop.diagram.GetOutputPort(name).Eval(context)
                             for name in ("actuation", "task_state", "jacobian")]
                            + [discrete_state(loop.diagram.EvalUniquePeriodicDiscreteUpdate(context))])
-        worst = max([worst] + [relative(a, b) for a, b in zip(*outputs)])
+        J = outputs[0][2].reshape(loops[0].controller.task_size, -1)
+        worst = max([worst] + [relative(a, b) / allowed(J, metric_inverse) for a, b in zip(*outputs)])
     return worst
 
 
@@ -106,24 +124,41 @@ CASES = [(a, s, f, None if f == "world" else "stiffness") for a, s, f in itertoo
 CASES += [(a, s, "world", "stiffness") for a, s in itertools.product(ARMS, SCHEMES)]
 
 
-@pytest.mark.parametrize("arm_name, scheme, frame, metric", CASES)
-def test_fused_tick_equals_the_block_diagram(arm_name, scheme, frame, metric):
+# The fused engine's numeric core: numpy's SVD, or the kernel (compiled by
+# numba where it is installed; else the same kernel as plain Python, slow,
+# so on a third of the cases).
+CORES = [("numpy", case) for case in CASES] + [("kernel", case) for i, case in enumerate(CASES)
+                                              if kernel.COMPILED or i % 3 == 0]
+
+
+@pytest.fixture
+def core(request, monkeypatch):
+    """Selects the fused engine's core (``FusedHybridController(compiled=None)``
+    reads ``kernel.COMPILED``)."""
+    monkeypatch.setattr(kernel, "COMPILED", request.param == "kernel")
+    return request.param
+
+
+@pytest.mark.parametrize("core, case", CORES, indirect=["core"], ids=[f"{c}-{'-'.join(map(str, k))}" for c, k in CORES])
+def test_fused_tick_equals_the_block_diagram(core, case):
+    arm_name, scheme, frame, metric = case
     robot = arm(arm_name)
-    seed = 20261217 + CASES.index((arm_name, scheme, frame, metric))
-    assert compare_loops(robot, scheme, frame, metric, seed) < TOLERANCE
+    seed = 20261217 + CASES.index(case)
+    assert compare_loops(robot, scheme, frame, metric, seed) < 1.0
 
 
 Z_THETA = {"posture": {"posture": "start"}, "joint-error": {"joint_error_gain": 0.7},
            "damping": {"self_motion_damping": True}, "none": {}}
 
 
+@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
 @pytest.mark.parametrize("arm_name, z_theta", list(itertools.product(ARMS, Z_THETA)))
-def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_name, z_theta):
+def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_name, z_theta, core):
     robot = arm(arm_name)
     posture = 0.3 * np.ones(MakeArmPlant(robot).num_positions())
     options = {k: (posture if v == "start" else v) for k, v in Z_THETA[z_theta].items()}
     seed = 7 + ARMS.index(arm_name) * 10 + list(Z_THETA).index(z_theta)
-    assert compare_loops(robot, "generalized", "world", "stiffness", seed, **options) < TOLERANCE
+    assert compare_loops(robot, "generalized", "world", "stiffness", seed, **options) < 1.0
 
 
 def test_the_comparison_sees_a_changed_law():

@@ -41,7 +41,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from hybrid_drake.blocks.control_laws import (LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
+from hybrid_drake.engines import kernel
+from hybrid_drake.blocks.control_laws import (CONTACT, LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
                                               gain_matrix, reapproach_command, _mode_of)
 from hybrid_drake.blocks.junctions import pose_error
 from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, task_kinematics, task_rows
@@ -120,13 +121,19 @@ class FusedHybridController(LeafSystem):
         - jacobian
         - selection (tool-fixed constraint frame)
 
-    The arguments are ``MakeHybridController``'s.
+    The arguments are ``MakeHybridController``'s, and ``compiled``: run
+    the joint-PD schemes' numeric core through ``hybrid_drake.engines.kernel``
+    (None: where numba is installed, ``kernel.COMPILED``; True without numba:
+    the kernel as plain Python, slow, for tests; False: numpy's SVD,
+    ``JacobianFactorization``).  The operational-space law always runs on
+    numpy (``operational_space_torque``).
     """
 
     def __init__(self, plant, scheme: str, selection, gains=None, *, end_effector_frame: str = "end_effector",
                  task_axes: Sequence = ("x", "y"), time_step: float = 0.0,
                  policy: SingularityPolicy | None = None, gravity_compensation: bool | None = None,
-                 posture: Sequence[float] | None = None, constraint_frame: str = "world"):
+                 posture: Sequence[float] | None = None, constraint_frame: str = "world",
+                 compiled: bool | None = None):
         super().__init__()
         from hybrid_drake.diagrams import HybridGains, check_constraint_frame, gravity_acts_on
 
@@ -169,6 +176,13 @@ class FusedHybridController(LeafSystem):
         self.gravity_compensation = bool(gravity_compensation)
         self._null_theta = "z_theta" in self.row.null_space_inputs
         self._null_tau = "z_tau" in self.row.null_space_inputs
+        self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
+        if self.compiled:
+            self._kernel_constants = (
+                np.eye(n) if self._metric is None else np.ascontiguousarray(self._metric[1]), self._metric is not None)
+            self._position_code = kernel.POSITION_CODES[self.row.position_mapping]
+            self._force_code = kernel.FORCE_CODES[self.row.force_mapping]
+            self._zeros = np.zeros(2 * n)
 
         self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
         reference_size = 2 * n if self.row.reference == "joint" else 2 * m
@@ -252,8 +266,6 @@ class FusedHybridController(LeafSystem):
         return context.get_continuous_state_vector().CopyToVector()
 
     def mode(self, context) -> int:
-        from hybrid_drake.blocks.control_laws import CONTACT
-
         if not self.force_law.has_modes:
             return CONTACT
         return _mode_of(context.get_discrete_state(self._mode_group).GetAtIndex(0))
@@ -267,8 +279,6 @@ class FusedHybridController(LeafSystem):
         return w if k.rotation is None else k.rotation @ w
 
     def _update(self, context, discrete_state):
-        from hybrid_drake.blocks.control_laws import CONTACT
-
         law = self.force_law
         u = self._law_input(context, self._kinematics.Eval(context))
         if law.has_modes:
@@ -313,6 +323,15 @@ class FusedHybridController(LeafSystem):
             tau = operational_space_torque(M, J, k.S, law.K, law.D, error, w,
                                            decoupling=law.options.inertial_decoupling, policy=law.inertia_policy,
                                            posture=law.posture, state=state, posture_gains=law.posture_gains)
+        elif self.compiled:
+            metric_inverse, has_metric = self._kernel_constants
+            policy = self.policy
+            a, rest = kernel.joint_law(
+                np.ascontiguousarray(J), metric_inverse, has_metric, np.ascontiguousarray(k.E), k.S, k.S_perp,
+                error, self.kp, self.kv, self._z_theta.Eval(context) if self._null_theta else self._zeros,
+                self._null_theta, self._z_tau.Eval(context) if self._null_tau else self._zeros[:n], self._null_tau,
+                w, self._position_code, self._force_code, policy.rcond, policy.damping, policy.damping_threshold)
+            tau = self._inverse_dynamics(k, a) + rest
         else:
             factors = JacobianFactorization(J, self._metric_inverse)
             mapping = row.position_mapping
@@ -328,11 +347,7 @@ class FusedHybridController(LeafSystem):
             N = factors.null_space(self.policy) if (self._null_theta or self._null_tau) else None
             if self._null_theta:
                 selected = selected + apply_stacked(N, self._z_theta.Eval(context), 2)
-            tau = self.kp @ selected[:n] + self.kv @ selected[n:]
-            if self.inverse_dynamics:
-                forces = MultibodyForces(self._plant)
-                self._plant.CalcForceElementsContribution(k.plant_context, forces)
-                tau = self._plant.CalcInverseDynamics(k.plant_context, tau, forces)
+            tau = self._inverse_dynamics(k, self.kp @ selected[:n] + self.kv @ selected[n:])
             if row.force_mapping == "jacobian_transpose":
                 tau = tau + J.T @ w
             elif row.force_mapping == "force":
@@ -342,6 +357,15 @@ class FusedHybridController(LeafSystem):
         if k.gravity is not None:
             tau = tau + k.gravity
         return tau
+
+    def _inverse_dynamics(self, k, a):
+        """τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) (Drake's ``InverseDynamics``) with
+        inverse dynamics, else a itself (the position law's torque)."""
+        if not self.inverse_dynamics:
+            return a
+        forces = MultibodyForces(self._plant)
+        self._plant.CalcForceElementsContribution(k.plant_context, forces)
+        return self._plant.CalcInverseDynamics(k.plant_context, a, forces)
 
     def _calc_actuation(self, context, output):
         output.SetFromVector(self.torque(context))

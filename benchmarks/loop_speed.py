@@ -1,0 +1,183 @@
+"""Benchmark: how fast a contact task's 1 kHz loop runs, per engine, in one JSON line.
+
+    python benchmarks/loop_speed.py --robot panda --task table-circle --scheme stable --engine fused
+
+Prints {"robot", "task", "scheme", "engine", "numba", "duration", "rtf", "plant_rtf", "tick_us",
+"update_us", "idc_tick_us", ...}, all measured in the same run, interleaved where they are compared:
+
+* ``rtf``: simulated seconds per wall second of the task's simulation
+  (``build_task_simulation``: plant, contact, sensor, controller, loggers,
+  monitor), timing only ``AdvanceTo``;
+* ``plant_rtf``: the same plant, tool and contact alone, driven by a
+  constant torque (the start's gravity torque plus Jᵀ f_d), the same duration;
+* ``tick_us``: the controller's ``actuation`` output evaluated once (median,
+  µs), the estimated state switched between two nearby states every tick so
+  no cached value survives; ``update_us``: its periodic discrete update (the
+  force law's state), likewise;
+* ``idc_tick_us``: Drake's C++ ``InverseDynamicsController`` on the same arm,
+  its control output evaluated the same way.
+
+Goals (issue 13): two-link wall-slide stable ≥ 10× real time and
+rtf ≥ plant_rtf / 2.5; Panda table-circle ≥ 5× and rtf ≥ plant_rtf / 3;
+the Panda's tick_us ≤ 3 × idc_tick_us.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from hybrid_drake.blocks.kinematics import task_jacobian
+from hybrid_drake.diagrams import SCHEMES, MakeArmPlant, MakeHybridController
+from hybrid_drake.engines import ENGINES
+from hybrid_drake.models import ROBOTS
+from hybrid_drake.tasks.contact_tasks import TASKS, build_task_simulation, make_task, task_gains
+
+TIME_STEP = 1e-3
+
+
+def loop_seconds(task, scheme: str, engine: str, duration: float) -> float:
+    """Wall seconds of ``AdvanceTo(duration)`` for the task's simulation."""
+    simulation = build_task_simulation(task, scheme, time_step=TIME_STEP, engine=engine)
+    simulation.simulator.Initialize()
+    start = time.perf_counter()
+    simulation.simulator.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+def plant_seconds(task, duration: float) -> float:
+    """Wall seconds of ``AdvanceTo(duration)`` for the task's plant and contact alone."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, TIME_STEP)
+    plant.SetUseSampledOutputPorts(False)
+    task.arm.add_to(plant)
+    task.scenario.add_geometry(plant, scene_graph)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, task.q0)
+    J = task_jacobian(plant, task.q0, task.arm.end_effector, task.arm.task_axes)
+    torque = J.T @ (task.force * task.normal) - plant.CalcGravityGeneralizedForces(context)
+    builder.Connect(builder.AddSystem(ConstantVectorSource(torque)).get_output_port(), plant.get_actuation_input_port())
+    simulator = Simulator(builder.Build())
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+def two_states(task) -> list[np.ndarray]:
+    """Two nearby states [q; v] around the task's start (seeded)."""
+    rng = np.random.default_rng(20261217)
+    n = len(task.q0)
+    return [np.concatenate([task.q0 + 0.02 * rng.standard_normal(n), 0.1 * rng.standard_normal(n)])
+            for _ in range(2)]
+
+
+class Ticker:
+    """Times ``evaluate(context)``, the state input switched between two
+    states before each call (outside the timed region)."""
+
+    def __init__(self, system, state_port, states, evaluate):
+        self.context = system.CreateDefaultContext()
+        self.state_port, self.states, self.evaluate = state_port, states, evaluate
+        self.count = 0
+
+    def run(self, ticks: int) -> np.ndarray:
+        times = np.empty(ticks)
+        clock = time.perf_counter
+        for i in range(ticks):
+            self.count += 1
+            self.state_port.FixValue(self.context, self.states[self.count % 2])
+            start = clock()
+            self.evaluate(self.context)
+            times[i] = clock() - start
+        return times
+
+
+def controller_tickers(task, scheme: str, engine: str, states) -> tuple[Ticker, Ticker]:
+    """(actuation, discrete update) tickers of the task's controller."""
+    arm = task.arm
+    controller = MakeHybridController(MakeArmPlant(arm, load=task.scenario.add_tool_load), scheme, task.selection,
+                                      task_gains(arm), end_effector_frame=arm.end_effector, task_axes=arm.task_axes,
+                                      time_step=TIME_STEP, posture=task.q0, engine=engine)
+    system = controller.diagram
+    tickers = []
+    for evaluate in (system.GetOutputPort("actuation").Eval, system.EvalUniquePeriodicDiscreteUpdate):
+        ticker = Ticker(system, system.GetInputPort("estimated_state"), states, evaluate)
+        ticker.state_port.FixValue(ticker.context, states[0])
+        task_state = system.GetOutputPort("task_state").Eval(ticker.context)
+        reference = controller.position_reference
+        system.GetInputPort(reference).FixValue(
+            ticker.context, task_state if reference == "desired_task_state" else states[0])
+        system.GetInputPort("desired_force").FixValue(ticker.context, task.force * task.normal)
+        system.GetInputPort("measured_force").FixValue(ticker.context, 0.9 * task.force * task.normal)
+        for name in controller.null_space_inputs:
+            port = system.GetInputPort(name)
+            port.FixValue(ticker.context, np.zeros(port.size()))
+        tickers.append(ticker)
+    return tickers[0], tickers[1]
+
+
+def drake_ticker(task, states) -> Ticker:
+    plant = MakeArmPlant(task.arm, load=task.scenario.add_tool_load)
+    n = plant.num_positions()
+    system = InverseDynamicsController(plant, np.full(n, 100.0), np.full(n, 1.0), np.full(n, 20.0),
+                                       has_reference_acceleration=False)
+    ticker = Ticker(system, system.get_input_port_estimated_state(), states, system.get_output_port_control().Eval)
+    system.get_input_port_desired_state().FixValue(ticker.context, states[0])
+    return ticker
+
+
+def numba_available() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="two-link", choices=list(ROBOTS))
+    parser.add_argument("--task", default="wall-slide", choices=list(TASKS))
+    parser.add_argument("--scheme", default="stable", choices=list(SCHEMES))
+    parser.add_argument("--engine", default="fused", choices=ENGINES)
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
+    parser.add_argument("--repeats", type=int, default=2, help="interleaved rounds (the best of each is kept)")
+    parser.add_argument("--ticks", type=int, default=2000, help="controller ticks per round")
+    args = parser.parse_args(argv)
+
+    task = make_task(args.task, args.robot, duration=args.duration)
+    states = two_states(task)
+    tick, update = controller_tickers(task, args.scheme, args.engine, states)
+    idc = drake_ticker(task, states)
+    for ticker in (tick, update, idc):
+        ticker.run(100)                                     # warm up
+    loop, plant, ticks, updates, drakes = [], [], [], [], []
+    for _ in range(args.repeats):                           # interleaved: each sees the same machine load
+        loop.append(loop_seconds(task, args.scheme, args.engine, args.duration))
+        plant.append(plant_seconds(task, args.duration))
+        ticks.append(tick.run(args.ticks))
+        updates.append(update.run(args.ticks))
+        drakes.append(idc.run(args.ticks))
+    print(json.dumps({
+        "robot": args.robot, "task": args.task, "scheme": args.scheme, "engine": args.engine,
+        "numba": numba_available(), "duration": args.duration,
+        "rtf": round(args.duration / min(loop), 3), "plant_rtf": round(args.duration / min(plant), 3),
+        "tick_us": round(1e6 * float(np.median(np.concatenate(ticks))), 2),
+        "update_us": round(1e6 * float(np.median(np.concatenate(updates))), 2),
+        "idc_tick_us": round(1e6 * float(np.median(np.concatenate(drakes))), 2),
+    }))
+
+
+if __name__ == "__main__":
+    main()
