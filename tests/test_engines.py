@@ -161,16 +161,20 @@ def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_n
     assert compare_loops(robot, "generalized", "world", "stiffness", seed, **options) < 1.0
 
 
-def test_the_comparison_sees_a_changed_law():
-    """The check can fail: a fused law with one gain changed by 1e-9
-    relative is caught (so equality above is not a tautology)."""
+@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+def test_the_comparison_sees_a_changed_law(core):
+    """The check can fail: a fused law whose Kp differs by 1e-9 relative is
+    caught (so the equality above is not a tautology)."""
+    import dataclasses
+
     robot = ROBOTS["panda"]
     plant = MakeArmPlant("panda")
-    controllers = [MakeHybridController(plant, "stable", selection(6), gains(robot, metric), engine=engine,
+    exact = gains(robot)
+    changed = dataclasses.replace(exact, kp=np.asarray(exact.kp) * (1 + 1e-9))
+    controllers = [MakeHybridController(plant, "stable", selection(6), g, engine=engine,
                                         end_effector_frame=robot.end_effector, task_axes=robot.task_axes,
                                         time_step=1e-3)
-                   for engine, metric in (("blocks", None), ("fused", None))]
-    controllers[1].diagram.kp = controllers[1].diagram.kp * (1 + 1e-9)
+                   for engine, g in (("blocks", exact), ("fused", changed))]
     rng = np.random.default_rng(3)
     contexts = [c.diagram.CreateDefaultContext() for c in controllers]
     state = random_states(plant, rng, 2)[1]
@@ -222,3 +226,31 @@ def test_closed_loop_runs_are_equal(runs, robot):
     # The true contact force (Drake's contact results), N: equal to 1e-9 of f_d.
     assert np.max(np.abs(blocks.normal_force - fused.normal_force)) < 1e-9 * blocks.force
     assert np.max(np.abs(blocks.normal_force)) > 0.5 * blocks.force                 # the runs did press
+
+
+def test_simulate_runs_either_engine_with_the_same_figures(tmp_path):
+    """``simulate --engine blocks|fused``: the same figures of merit (JSON)."""
+    import json
+
+    from hybrid_drake.cli import main
+
+    figures = {}
+    for engine in ("blocks", "fused"):
+        path = tmp_path / f"{engine}.json"
+        assert main(["simulate", "--duration", "0.3", "--engine", engine, "--json", str(path)]) == 0
+        result = json.loads(path.read_text())
+        result = result[0] if isinstance(result, list) else result
+        figures[engine] = {k: v for k, v in result.items() if isinstance(v, float)}
+    assert figures["blocks"].keys() == figures["fused"].keys() and figures["blocks"]
+    for name, value in figures["blocks"].items():
+        assert figures["fused"][name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
+
+
+def test_an_unknown_engine_at_the_command_line_is_one_line(capsys):
+    from hybrid_drake.cli import main
+
+    assert main(["simulate", "--engine", "turbo"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hybrid-drake: error: argument --engine: invalid choice: 'turbo'")
+    assert captured.out == ""

@@ -113,8 +113,11 @@ def tool_wrench(F_CJc_Jc, R_WJc, weight_W, p_JcScm_W) -> np.ndarray:
     R_WJc: Jc's orientation in the world; weight_W: the tool's weight m g
     (N, world); p_JcScm_W: its centre of mass from Jc's origin (m, world)."""
     in_world = (R_WJc @ F_CJc_Jc.get_coeffs().reshape(2, 3).T).T.reshape(-1)     # [R τ; R f]
-    weight_W = np.asarray(weight_W, dtype=float)
-    in_world[:3] += np.cross(p_JcScm_W, weight_W)
+    (px, py, pz), (wx, wy, wz) = p_JcScm_W, weight_W
+    # p × W in scalar arithmetic (np.cross costs ~10 µs a call, in the 1 kHz loop).
+    in_world[0] += py * wz - pz * wy
+    in_world[1] += pz * wx - px * wz
+    in_world[2] += px * wy - py * wx
     in_world[3:] += weight_W
     return in_world
 

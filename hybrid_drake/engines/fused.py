@@ -49,7 +49,8 @@ from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, t
 from hybrid_drake.blocks.mappings import joint_metric_factor
 from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, \
     operational_space_torque
-from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, as_policy, singular_gains
+from hybrid_drake.blocks.pseudoinverse import (SingularityPolicy, as_policy, largest_singular_value, pseudoinverse,
+                                               singular_gains)
 from hybrid_drake.blocks.selection import apply_stacked, complement, orthonormal_range, task_rotation, \
     validate_projection
 from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_scheme
@@ -68,37 +69,57 @@ class _Kinematics:
 
 
 class JacobianFactorization:
-    """The SVD of B = J R⁻¹ (R⁻¹: the joint metric's, or None) shared by
-    every mapping of a tick (see the module doc)."""
+    """The factorisation of B = J R⁻¹ (R⁻¹: the joint metric's, or None)
+    shared by every mapping of a tick (see the module doc), computed once,
+    on first need: σ_max(B) (closed form for one or two rows, as
+    ``largest_singular_value``), the SVD B = U Σ Vᵀ for J⁺_W and N_W."""
 
-    __slots__ = ("J", "B", "U", "s", "Vt", "scale", "metric_inverse")
+    __slots__ = ("J", "B", "metric_inverse", "_svd", "_scale")
 
     def __init__(self, J, metric_inverse=None):
         self.J, self.metric_inverse = J, metric_inverse
         self.B = J if metric_inverse is None else J @ metric_inverse
-        self.U, self.s, self.Vt = np.linalg.svd(self.B, full_matrices=False)
-        self.scale = float(self.s[0]) if self.s.size else 0.0
+        self._svd = self._scale = None
+
+    @property
+    def svd(self):
+        if self._svd is None:
+            self._svd = np.linalg.svd(self.B, full_matrices=False)
+        return self._svd
+
+    @property
+    def scale(self) -> float:
+        """σ_max(B): every rank threshold's scale."""
+        if self._scale is None:
+            if self.B.shape[0] <= 2 and self._svd is None:
+                self._scale = largest_singular_value(self.B)
+            else:
+                s = self.svd[1]
+                self._scale = float(s[0]) if s.size else 0.0
+        return self._scale
 
     def _from_metric(self, X):
         return X if self.metric_inverse is None else self.metric_inverse @ X
 
     def inverse(self, policy: SingularityPolicy):
         """J⁺_W under ``policy`` (``jacobian_inverse``, Eq. 4)."""
-        g = singular_gains(self.s, policy, self.scale)[0]
-        return self._from_metric((self.Vt.T * g) @ self.U.T)
+        U, s, Vt = self.svd
+        g = singular_gains(s, policy, self.scale)[0]
+        return self._from_metric((Vt.T * g) @ U.T)
 
     def null_space(self, policy: SingularityPolicy):
         """I − J⁺_W J with ``policy``'s threshold, undamped (Eqs. 35, 36)."""
-        g = singular_gains(self.s, policy.undamped, self.scale)[0]
-        return np.eye(self.J.shape[1]) - self._from_metric((self.Vt.T * g) @ self.U.T) @ self.J
+        U, s, Vt = self.svd
+        g = singular_gains(s, policy.undamped, self.scale)[0]
+        return np.eye(self.J.shape[1]) - self._from_metric((Vt.T * g) @ U.T) @ self.J
 
     def selected_inverse(self, E, policy: SingularityPolicy):
-        """(SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ, S = EEᵀ (Eq. 33), from the SVD of EᵀUΣ."""
+        """(SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ, S = EEᵀ (Eq. 33): the block's own
+        ``pseudoinverse`` of EᵀB (closed form for one row), threshold
+        relative to σ_max(B)."""
         if E.shape[1] == 0:
             return np.zeros((self.J.shape[1], E.shape[0]))
-        U2, s2, W2t = np.linalg.svd((E.T @ self.U) * self.s, full_matrices=False)
-        g = singular_gains(s2, policy, self.scale)[0]
-        return self._from_metric(((self.Vt.T @ W2t.T) * g) @ U2.T) @ E.T
+        return self._from_metric(pseudoinverse(E.T @ self.B, policy, self.scale)) @ E.T
 
 
 class FusedHybridController(LeafSystem):
@@ -178,11 +199,21 @@ class FusedHybridController(LeafSystem):
         self._null_tau = "z_tau" in self.row.null_space_inputs
         self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
         if self.compiled:
+            matrices, law_directions = self._law_matrices, self.force_law.num_directions
             self._kernel_constants = (
-                np.eye(n) if self._metric is None else np.ascontiguousarray(self._metric[1]), self._metric is not None)
-            self._position_code = kernel.POSITION_CODES[self.row.position_mapping]
-            self._force_code = kernel.FORCE_CODES[self.row.force_mapping]
+                np.ascontiguousarray(self.selection), np.ascontiguousarray(S_perp),
+                np.array(self.task_axes, dtype=np.int64), self._pose_rows, self.row.reference == "joint",
+                self.row.select_before_mapping, self.row.force_path != LAW_THEN_MAPPING,
+                *(np.ascontiguousarray(matrices[name]) for name in ("W_u", "W_xi", "W_lost", "E")),
+                np.ascontiguousarray(matrices["kd"], dtype=float),
+                np.ascontiguousarray(matrices["C_contact"][law_directions:]),
+                np.ascontiguousarray(matrices["C_velocity"]), float(self.force_law.approach_speed),
+                np.eye(n) if self._metric is None else np.ascontiguousarray(self._metric[1]),
+                self._metric is not None, np.ascontiguousarray(self.kp), np.ascontiguousarray(self.kv),
+                kernel.POSITION_CODES[self.row.position_mapping], kernel.FORCE_CODES[self.row.force_mapping],
+                self.policy.rcond, self.policy.damping, self.policy.damping_threshold)
             self._zeros = np.zeros(2 * n)
+            self._no_rotation = (np.zeros(9), np.eye(m))
 
         self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
         reference_size = 2 * n if self.row.reference == "joint" else 2 * m
@@ -310,6 +341,8 @@ class FusedHybridController(LeafSystem):
 
     def torque(self, context) -> np.ndarray:
         """τ: the scheme's law at ``context`` (N·m; the ``actuation`` output)."""
+        if self.compiled:
+            return self._compiled_torque(context)
         k = self._kinematics.Eval(context)
         n, J, row = self.num_joints, k.J, self.row
         error = self._position_error(context, k)
@@ -323,15 +356,6 @@ class FusedHybridController(LeafSystem):
             tau = operational_space_torque(M, J, k.S, law.K, law.D, error, w,
                                            decoupling=law.options.inertial_decoupling, policy=law.inertia_policy,
                                            posture=law.posture, state=state, posture_gains=law.posture_gains)
-        elif self.compiled:
-            metric_inverse, has_metric = self._kernel_constants
-            policy = self.policy
-            a, rest = kernel.joint_law(
-                np.ascontiguousarray(J), metric_inverse, has_metric, np.ascontiguousarray(k.E), k.S, k.S_perp,
-                error, self.kp, self.kv, self._z_theta.Eval(context) if self._null_theta else self._zeros,
-                self._null_theta, self._z_tau.Eval(context) if self._null_tau else self._zeros[:n], self._null_tau,
-                w, self._position_code, self._force_code, policy.rcond, policy.damping, policy.damping_threshold)
-            tau = self._inverse_dynamics(k, a) + rest
         else:
             factors = JacobianFactorization(J, self._metric_inverse)
             mapping = row.position_mapping
@@ -357,6 +381,30 @@ class FusedHybridController(LeafSystem):
         if k.gravity is not None:
             tau = tau + k.gravity
         return tau
+
+    def _compiled_torque(self, context) -> np.ndarray:
+        """``torque`` through the kernel's ``joint_tick`` (one call per tick)."""
+        k = self._kinematics.Eval(context)
+        (S, S_perp, axes, rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law,
+         kd, C_desired, C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond,
+         damping, threshold) = self._kernel_constants
+        zeros, n = self._zeros, self.num_joints
+        R_WE, rotation = self._no_rotation
+        if k.R_WE is not None:
+            R_WE = k.R_WE
+        if k.rotation is not None:
+            rotation, S, S_perp = k.rotation, k.S, k.S_perp
+        a, rest, _ = kernel.joint_tick(
+            k.J, k.task_state, R_WE, self._reference.Eval(context), self._state.Eval(context),
+            self._desired_force.Eval(context), self._measured_force.Eval(context),
+            self._z_theta.Eval(context) if self._null_theta else zeros, self._null_theta,
+            self._z_tau.Eval(context) if self._null_tau else zeros[:n], self._null_tau,
+            self.integral(context), self.mode(context), rotation, k.rotation is not None, S, S_perp, k.E, axes,
+            rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired,
+            C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping,
+            threshold)
+        tau = self._inverse_dynamics(k, a) + rest
+        return tau if k.gravity is None else tau + k.gravity
 
     def _inverse_dynamics(self, k, a):
         """τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) (Drake's ``InverseDynamics``) with

@@ -226,8 +226,122 @@ def joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_thet
     return a, rest
 
 
-python_joint_law = joint_law
-"""The kernel as plain Python (numba's ``py_func``), for tests without numba."""
+def rotation_matrix(r):
+    """exp([r]×), Rodrigues' formula in ``hybrid_drake.blocks.orientation``'s
+    float form (the same operations, the same round-off)."""
+    x, y, z = r[0], r[1], r[2]
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-8:
+        a, b = 1 - theta2 / 6, 0.5
+    else:
+        theta = math.sqrt(theta2)
+        a, b = math.sin(theta) / theta, (1 - math.cos(theta)) / theta2
+    xx, yy, zz, xy, xz, yz = b * x * x, b * y * y, b * z * z, b * x * y, b * x * z, b * y * z
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - yy - zz, xy - a * z, xz + a * y
+    R[1, 0], R[1, 1], R[1, 2] = xy + a * z, 1 - xx - zz, yz - a * x
+    R[2, 0], R[2, 1], R[2, 2] = xz - a * y, yz + a * x, 1 - xx - yy
+    return R
+
+
+def rotation_vector(R):
+    """log(R) as θ a, θ ∈ [0, π] (``hybrid_drake.blocks.orientation``'s float form)."""
+    v0, v1, v2 = 0.5 * (R[2, 1] - R[1, 2]), 0.5 * (R[0, 2] - R[2, 0]), 0.5 * (R[1, 0] - R[0, 1])
+    cosine = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)
+    s2 = v0 * v0 + v1 * v1 + v2 * v2
+    out = np.empty(3)
+    if cosine > 0:
+        f = 1 + s2 / 6 if s2 < 1e-8 else math.asin(math.sqrt(s2)) / math.sqrt(s2)
+    elif s2 < 1e-24:                            # θ = π: the axis from R + I = 2 a aᵀ
+        k = 0
+        for i in range(1, 3):
+            if R[i, i] > R[k, k]:
+                k = i
+        scale = math.pi / math.sqrt(2 * (R[k, k] + 1))
+        for i in range(3):
+            out[i] = scale * (R[i, k] + (1.0 if i == k else 0.0))
+        return out
+    else:
+        sq = math.sqrt(s2)
+        f = math.atan2(sq, cosine) / sq
+    out[0], out[1], out[2] = f * v0, f * v1, f * v2
+    return out
+
+
+def task_error(reference, task_state, R_WE, axes, rotational):
+    """[x_e; ẋ_e] = desired − measured, the rotational rows of x_e the
+    rotation vector of R_d R_WEᵀ (``hybrid_drake.blocks.junctions.pose_error``);
+    ``rotational``: whether any task row is rotational."""
+    error = reference - task_state
+    if rotational:
+        m = axes.shape[0]
+        count = 0
+        for i in range(m):
+            if axes[i] < 3:
+                count += 1
+        R = R_WE.reshape(3, 3)
+        r_d = np.zeros(3) if count == 3 else rotation_vector(R)
+        for i in range(m):
+            if axes[i] < 3:
+                r_d[axes[i]] = reference[i]
+        e = rotation_vector(_mm(rotation_matrix(r_d), R.T))
+        for i in range(m):
+            if axes[i] < 3:
+                error[i] = e[axes[i]]
+    return error
+
+
+def force_command(u, integral, mode, W_u, W_xi, W_lost, E, kd, C_desired, C_velocity, speed):
+    """w of ``hybrid_drake.blocks.control_laws``: ``force_command`` in
+    contact or before it (W_u u + W_ξ ξ), only the damping once lost
+    (W_lost u), ``reapproach_command`` while re-approaching (modes 2, 3)."""
+    if mode == 3:
+        desired = _mv(C_desired, u)
+        norm = math.sqrt(np.sum(desired * desired))
+        d = desired / norm if norm > 0 else 0.0 * desired
+        return _mv(E, kd * (speed * d + _mv(C_velocity, u)))
+    if mode == 2:
+        return _mv(W_lost, u)
+    return _mv(W_u, u) + _mv(W_xi, integral)
+
+
+def joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, use_z_tau,
+               integral, mode, rotation, moving, S, S_perp, E, axes, rotational, joint_reference,
+               select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed,
+               metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping, threshold):
+    """(a, τ_rest, u) of one tick of a joint-PD scheme: the position error,
+    S where it comes first, the force law's input u = [f_d; f_d − f; −ẋ]
+    (after S⊥ where the row selects first; in the constraint frame's axes
+    for a moving frame: Rᵀ u) and its command w (rotated back), then
+    ``joint_law``; u for the force law's discrete update."""
+    m = S.shape[0]
+    n = J.shape[1]
+    if joint_reference:
+        error = reference - state
+    else:
+        error = task_error(reference, task_state, R_WE, axes, rotational)
+        if select_first:
+            error[:m] = _mv(S, error[:m])
+            error[m:] = _mv(S, error[m:])
+    u = np.empty(3 * m)
+    for i in range(m):
+        u[i] = f_d[i]
+        u[m + i] = f_d[i] - f[i]
+        u[2 * m + i] = -task_state[m + i]
+    if force_select_first:
+        for k in range(3):
+            u[k * m:(k + 1) * m] = _mv(S_perp, u[k * m:(k + 1) * m])
+    if moving:
+        for k in range(3):
+            u[k * m:(k + 1) * m] = _mv(rotation.T, u[k * m:(k + 1) * m])
+    w = force_command(u, integral, mode, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed)
+    if moving:
+        w = _mv(rotation, w)
+    a, rest = joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_theta, use_z_theta,
+                        z_tau, use_z_tau, w, position_code, force_code, rcond, damping, threshold)
+    return a, rest, u
+
+
 
 if COMPILED:
     _jit = numba.njit(cache=True)
@@ -238,3 +352,8 @@ if COMPILED:
     _mv = _jit(_mv)
     _product = _jit(_product)
     joint_law = _jit(joint_law)
+    rotation_matrix = _jit(rotation_matrix)
+    rotation_vector = _jit(rotation_vector)
+    task_error = _jit(task_error)
+    force_command = _jit(force_command)
+    joint_tick = _jit(joint_tick)
