@@ -61,14 +61,15 @@ from hybrid_drake.blocks.control_laws import (APPROACH_SPEED, REAPPROACH_DISTANC
 from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction, PoseErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics, rotational_rows
 from hybrid_drake.blocks.mappings import JacobianMapping, mapping_damping
-from hybrid_drake.models import ROBOTS as ROBOT_NAMES, Robot, get_robot, load_arm
+from hybrid_drake.models import ROBOTS as ROBOT_NAMES, Robot, get_robot, gravity_acts_on, load_arm  # noqa: F401
 from hybrid_drake.blocks.null_space import JointErrorObjective, PostureObjective, SelfMotionDamping
 from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, inertia_damping
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
 from hybrid_drake.blocks.selection import (SelectionProjection, ToolFrameSelection, complement, task_rotation,
                                            validate_projection)
 from hybrid_drake.engines import check_engine
-from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, Scheme, check_scheme  # noqa: F401
+from hybrid_drake.schemes import (CONSTRAINT_FRAMES, LAW_THEN_MAPPING, SCHEMES, Scheme,  # noqa: F401
+                                  check_constraint_frame, check_scheme)
 
 # An & Hollerbach's Case 2 (paper Appendix B).
 CASE2_SELECTION = np.diag([0.0, 1.0])
@@ -129,17 +130,6 @@ class HybridGains:
                 raise ValueError(f"unknown joint metric {self.joint_metric!r}; choose stiffness, a matrix or None")
             return gain_matrix("kp", self.kp, num_joints)
         return gain_matrix("joint_metric", self.joint_metric, num_joints)
-
-
-CONSTRAINT_FRAMES = ("world", "end_effector")
-
-
-def check_constraint_frame(frame: str) -> str:
-    """``world`` or ``end_effector`` (``end-effector`` accepted)."""
-    frame = str(frame).replace("-", "_")
-    if frame not in CONSTRAINT_FRAMES:
-        raise ValueError(f"unknown constraint frame {frame!r}; choose world or end-effector")
-    return frame
 
 
 @dataclass
@@ -428,19 +418,6 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                             tuple(task_axes))
 
 
-def gravity_acts_on(plant: MultibodyPlant, samples: int = 5) -> bool:
-    """Whether gravity exerts joint torques on the arm anywhere: τ_g(θ) at a
-    few seeded configurations within its limits (π where unlimited)."""
-    context = plant.CreateDefaultContext()
-    lower = np.where(np.isfinite(plant.GetPositionLowerLimits()), plant.GetPositionLowerLimits(), -np.pi)
-    upper = np.where(np.isfinite(plant.GetPositionUpperLimits()), plant.GetPositionUpperLimits(), np.pi)
-    for q in np.random.default_rng(0).uniform(lower, upper, size=(samples, plant.num_positions())):
-        plant.SetPositions(context, q)
-        if np.max(np.abs(plant.CalcGravityGeneralizedForces(context))) > 1e-9:
-            return True
-    return False
-
-
 def MakeArmPlant(robot, time_step: float = 0.0, load=None) -> MultibodyPlant:
     """A finalized plant holding only the arm (the controller's model of the
     robot): a ``Robot``, a robot's name, or a model URL / file path.
@@ -550,23 +527,22 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     if environment is not None:
         extras.update(environment.add_systems(builder, plant, scene_graph, controller, system, extras))
     exported = [controller.position_reference, "desired_force", *controller.null_space_inputs]
-    if joint_error_gain is not None and controller.null_space_inputs:
-        # Section 5.3.1's z_θ = α θ_e, which keeps Conditions I and II.
-        extras["posture"] = builder.AddSystem(JointErrorObjective(controller.num_joints, joint_error_gain))
-        builder.Connect(plant.get_state_output_port(), extras["posture"].GetInputPort("estimated_state"))
-        builder.Connect(extras["posture"].GetOutputPort("z_theta"), system.GetInputPort("z_theta"))
-        builder.ExportInput(extras["posture"].GetInputPort("desired_joint_state"), "desired_joint_state")
-        exported.remove("z_theta")
-    elif self_motion_damping and controller.null_space_inputs:
-        extras["posture"] = builder.AddSystem(SelfMotionDamping(controller.num_joints))
-        builder.Connect(plant.get_state_output_port(), extras["posture"].GetInputPort("estimated_state"))
-        builder.Connect(extras["posture"].GetOutputPort("z_theta"), system.GetInputPort("z_theta"))
-        exported.remove("z_theta")
-    elif posture is not None and controller.null_space_inputs:
-        # Figure 3's z_θ from a posture objective on the measured state.
-        extras["posture"] = builder.AddSystem(PostureObjective(posture))
-        builder.Connect(plant.get_state_output_port(), extras["posture"].GetInputPort("estimated_state"))
-        builder.Connect(extras["posture"].GetOutputPort("z_theta"), system.GetInputPort("z_theta"))
+    # Figure 3's z_θ from an objective on the measured state, inside the loop (so the analysis sees it):
+    # Section 5.3.1's z_θ = α θ_e (keeps Conditions I and II), the self-motion damped, or a posture.
+    objective = None
+    if "z_theta" in controller.null_space_inputs:
+        if joint_error_gain is not None:
+            objective = JointErrorObjective(controller.num_joints, joint_error_gain)
+        elif self_motion_damping:
+            objective = SelfMotionDamping(controller.num_joints)
+        elif posture is not None:
+            objective = PostureObjective(posture)
+    if objective is not None:
+        extras["posture"] = builder.AddSystem(objective)
+        builder.Connect(plant.get_state_output_port(), objective.GetInputPort("estimated_state"))
+        builder.Connect(objective.GetOutputPort("z_theta"), system.GetInputPort("z_theta"))
+        if objective.HasInputPort("desired_joint_state"):
+            builder.ExportInput(objective.GetInputPort("desired_joint_state"), "desired_joint_state")
         exported.remove("z_theta")
     for name in exported:
         builder.ExportInput(system.GetInputPort(name), name)

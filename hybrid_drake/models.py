@@ -345,3 +345,16 @@ def resolve_url(url: str) -> str:
     package_map = PackageMap()
     add_package(package_map)
     return package_map.ResolveUrl(url)
+
+
+def gravity_acts_on(plant, samples: int = 5) -> bool:
+    """Whether gravity exerts joint torques on the arm anywhere: τ_g(θ) at a
+    few seeded configurations within its limits (π where unlimited)."""
+    context = plant.CreateDefaultContext()
+    lower = np.where(np.isfinite(plant.GetPositionLowerLimits()), plant.GetPositionLowerLimits(), -np.pi)
+    upper = np.where(np.isfinite(plant.GetPositionUpperLimits()), plant.GetPositionUpperLimits(), np.pi)
+    for q in np.random.default_rng(0).uniform(lower, upper, size=(samples, plant.num_positions())):
+        plant.SetPositions(context, q)
+        if np.max(np.abs(plant.CalcGravityGeneralizedForces(context))) > 1e-9:
+            return True
+    return False

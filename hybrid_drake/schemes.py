@@ -108,3 +108,14 @@ def check_scheme(scheme: str) -> str:
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; choose one of {', '.join(SCHEMES)}")
     return scheme
+
+
+CONSTRAINT_FRAMES = ("world", "end_effector")
+
+
+def check_constraint_frame(frame: str) -> str:
+    """``world`` or ``end_effector`` (``end-effector`` accepted)."""
+    frame = str(frame).replace("-", "_")
+    if frame not in CONSTRAINT_FRAMES:
+        raise ValueError(f"unknown constraint frame {frame!r}; choose world or end-effector")
+    return frame

@@ -53,7 +53,8 @@ from hybrid_drake.blocks.pseudoinverse import (SingularityPolicy, as_policy, lar
                                                singular_gains)
 from hybrid_drake.blocks.selection import apply_stacked, complement, orthonormal_range, task_rotation, \
     validate_projection
-from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_scheme
+from hybrid_drake.models import gravity_acts_on
+from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_constraint_frame, check_scheme
 
 
 class _Kinematics:
@@ -142,7 +143,8 @@ class FusedHybridController(LeafSystem):
         - jacobian
         - selection (tool-fixed constraint frame)
 
-    The arguments are ``MakeHybridController``'s, and ``compiled``: run
+    The arguments are ``MakeHybridController``'s (``gains`` a
+    ``hybrid_drake.diagrams.HybridGains``), and ``compiled``: run
     the joint-PD schemes' numeric core through ``hybrid_drake.engines.kernel``
     (None: where numba is installed, ``kernel.COMPILED``; True without numba:
     the kernel as plain Python, slow, for tests; False: numpy's SVD,
@@ -150,16 +152,13 @@ class FusedHybridController(LeafSystem):
     numpy (``operational_space_torque``).
     """
 
-    def __init__(self, plant, scheme: str, selection, gains=None, *, end_effector_frame: str = "end_effector",
+    def __init__(self, plant, scheme: str, selection, gains, *, end_effector_frame: str = "end_effector",
                  task_axes: Sequence = ("x", "y"), time_step: float = 0.0,
                  policy: SingularityPolicy | None = None, gravity_compensation: bool | None = None,
                  posture: Sequence[float] | None = None, constraint_frame: str = "world",
                  compiled: bool | None = None):
         super().__init__()
-        from hybrid_drake.diagrams import HybridGains, check_constraint_frame, gravity_acts_on
-
         self.row = SCHEMES[check_scheme(scheme)]
-        gains = gains or HybridGains()
         self.policy = as_policy(policy)
         self._plant = plant
         n, m = plant.num_velocities(), len(task_axes)
