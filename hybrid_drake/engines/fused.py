@@ -213,6 +213,10 @@ class FusedHybridController(LeafSystem):
                 self.policy.rcond, self.policy.damping, self.policy.damping_threshold)
             self._zeros = np.zeros(2 * n)
             self._no_rotation = (np.zeros(9), np.eye(m))
+            law = self.force_law
+            self._step_constants = (np.ascontiguousarray(matrices["C_contact"]),
+                                    np.ascontiguousarray(matrices["C_error"]),
+                                    np.ascontiguousarray(law._bound, dtype=float), law.time_step)
 
         self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
         reference_size = 2 * n if self.row.reference == "joint" else 2 * m
@@ -310,15 +314,24 @@ class FusedHybridController(LeafSystem):
 
     def _update(self, context, discrete_state):
         law = self.force_law
-        u = self._law_input(context, self._kinematics.Eval(context))
+        k = self._kinematics.Eval(context)
         if law.has_modes:
             mode, without = context.get_discrete_state(self._mode_group).CopyToVector()
             mode, fraction = _mode_of(mode), law.contact_fraction
         else:
             mode, without, fraction = CONTACT, 0.0, 0.0
-        integral, mode, without = force_law_step(self._law_matrices, law._bound, law.time_step, fraction,
-                                                 law.contact_loss_time, u, self.integral(context), mode, without,
-                                                 law.reapproach_time)
+        if self.compiled:
+            S_perp, rotation = (self._kernel_constants[1], self._no_rotation[1]) if k.rotation is None \
+                else (k.S_perp, k.rotation)
+            u = kernel.law_input(k.task_state, self._desired_force.Eval(context), self._measured_force.Eval(context),
+                                 S_perp, rotation, k.rotation is not None, self.row.force_path != LAW_THEN_MAPPING)
+            integral, mode, without = kernel.force_law_step(u, self.integral(context), mode, without,
+                                                            *self._step_constants, fraction,
+                                                            law.contact_loss_time, law.reapproach_time)
+        else:
+            integral, mode, without = force_law_step(self._law_matrices, law._bound, law.time_step, fraction,
+                                                     law.contact_loss_time, self._law_input(context, k),
+                                                     self.integral(context), mode, without, law.reapproach_time)
         if law.has_integral:
             discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
         if law.has_modes:

@@ -305,6 +305,55 @@ def force_command(u, integral, mode, W_u, W_xi, W_lost, E, kd, C_desired, C_velo
     return _mv(W_u, u) + _mv(W_xi, integral)
 
 
+def law_input(task_state, f_d, f, S_perp, rotation, moving, force_select_first):
+    """The force law's input u = [f_d; f_d − f; −ẋ] (``ForceErrorJunction``),
+    after S⊥ where the force path selects first, in the constraint frame's
+    axes (Rᵀ u) for a moving frame (``ForceControlLaw.law_input``)."""
+    m = S_perp.shape[0]
+    u = np.empty(3 * m)
+    for i in range(m):
+        u[i] = f_d[i]
+        u[m + i] = f_d[i] - f[i]
+        u[2 * m + i] = -task_state[m + i]
+    if force_select_first:
+        for k in range(3):
+            u[k * m:(k + 1) * m] = _mv(S_perp, u[k * m:(k + 1) * m])
+    if moving:
+        for k in range(3):
+            u[k * m:(k + 1) * m] = _mv(rotation.T, u[k * m:(k + 1) * m])
+    return u
+
+
+def force_law_step(u, integral, mode, without, C_contact, C_error, bound, h, fraction, loss_time,
+                   reapproach_time):
+    """(ξ, mode, time without contact) after one period:
+    ``hybrid_drake.blocks.control_laws.force_law_step`` (and its
+    ``in_contact``), the same operations."""
+    if fraction <= 0.0:
+        xi = integral + h * _mv(C_error, u)
+        return np.minimum(np.maximum(xi, -bound), bound), 1, 0.0
+    forces = _mv(C_contact, u)
+    r = forces.shape[0] // 2
+    measured, desired = forces[:r], forces[r:]
+    desired2 = np.sum(desired * desired)
+    if desired2 == 0.0:
+        touching = np.sum(measured * measured) > 0.0
+    else:
+        along = np.sum(measured * desired)
+        touching = along > 0.0 and along >= fraction * desired2
+    without = 0.0 if touching else without + h
+    if touching:
+        mode = 1
+    elif (mode == 1 or mode == 3) and without >= loss_time - 1e-12:
+        mode = 2 if without >= loss_time + reapproach_time - 1e-12 else 3
+    xi = integral.copy()
+    if touching:
+        xi = integral + h * _mv(C_error, u)
+    elif mode == 2 or mode == 3:
+        xi = 0.0 * integral
+    return np.minimum(np.maximum(xi, -bound), bound), mode, without
+
+
 def joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, use_z_tau,
                integral, mode, rotation, moving, S, S_perp, E, axes, rotational, joint_reference,
                select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed,
@@ -323,17 +372,7 @@ def joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_the
         if select_first:
             error[:m] = _mv(S, error[:m])
             error[m:] = _mv(S, error[m:])
-    u = np.empty(3 * m)
-    for i in range(m):
-        u[i] = f_d[i]
-        u[m + i] = f_d[i] - f[i]
-        u[2 * m + i] = -task_state[m + i]
-    if force_select_first:
-        for k in range(3):
-            u[k * m:(k + 1) * m] = _mv(S_perp, u[k * m:(k + 1) * m])
-    if moving:
-        for k in range(3):
-            u[k * m:(k + 1) * m] = _mv(rotation.T, u[k * m:(k + 1) * m])
+    u = law_input(task_state, f_d, f, S_perp, rotation, moving, force_select_first)
     w = force_command(u, integral, mode, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed)
     if moving:
         w = _mv(rotation, w)
@@ -356,4 +395,6 @@ if COMPILED:
     rotation_vector = _jit(rotation_vector)
     task_error = _jit(task_error)
     force_command = _jit(force_command)
+    law_input = _jit(law_input)
+    force_law_step = _jit(force_law_step)
     joint_tick = _jit(joint_tick)
