@@ -204,23 +204,31 @@ def test_an_unknown_engine_is_refused():
         MakeHybridController(MakeArmPlant("two-link"), "stable", np.diag([0.0, 1.0]), engine="turbo")
 
 
+ENGINE_RUNS = ["blocks", "fused"] + (["fused-kernel"] if kernel.COMPILED else [])
+
+
 @pytest.fixture(scope="module")
 def runs():
-    """Closed-loop contact runs of both engines: the two-link wall slide
-    (1 s) and the Panda's table circle (0.5 s), stable scheme."""
+    """Closed-loop contact runs of each engine: the two-link wall slide
+    (1 s) and the Panda's table circle (0.5 s), stable scheme; the fused
+    engine on numpy's SVD, and on the compiled kernel where numba is
+    installed."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
     results = {}
     for robot, task_name, duration in (("two-link", "wall-slide", 1.0), ("panda", "table-circle", 0.5)):
-        for engine in ("blocks", "fused"):
-            task = make_task(task_name, robot, duration=duration)
-            results[robot, engine] = run_task(build_task_simulation(task, "stable", engine=engine))
+        for engine in ENGINE_RUNS:
+            with pytest.MonkeyPatch.context() as patch:
+                patch.setattr(kernel, "COMPILED", engine == "fused-kernel")
+                task = make_task(task_name, robot, duration=duration)
+                results[robot, engine] = run_task(build_task_simulation(task, "stable", engine=engine.split("-")[0]))
     return results
 
 
+@pytest.mark.parametrize("engine", ENGINE_RUNS[1:])
 @pytest.mark.parametrize("robot", ["two-link", "panda"])
-def test_closed_loop_runs_are_equal(runs, robot):
-    blocks, fused = runs[robot, "blocks"], runs[robot, "fused"]
+def test_closed_loop_runs_are_equal(runs, robot, engine):
+    blocks, fused = runs[robot, "blocks"], runs[robot, engine]
     assert blocks.time.shape == fused.time.shape
     assert np.max(np.abs(blocks.joint_angles - fused.joint_angles)) < 1e-9          # rad
     # The true contact force (Drake's contact results), N: equal to 1e-9 of f_d.
