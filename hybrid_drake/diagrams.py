@@ -1,7 +1,9 @@
 """The paper's block diagrams (Figures 1–4) as Drake diagrams.
 
 One call, ``MakeHybridController``, builds the controller of any scheme for any
-arm; ``AddHybridController`` wires it to a ``MultibodyPlant`` in a builder and
+arm, wired from the scheme's row of ``hybrid_drake.schemes.SCHEMES`` (or, with
+``engine="fused"``, the same law in one system, ``hybrid_drake.engines.fused``);
+``AddHybridController`` wires it to a ``MultibodyPlant`` in a builder and
 ``BuildClosedLoop`` makes the whole closed loop with its references exported.
 Subsystems are named after the figures' blocks:
 

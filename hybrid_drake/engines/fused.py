@@ -407,7 +407,7 @@ class FusedHybridController(LeafSystem):
         if k.rotation is not None:
             rotation, S, S_perp = k.rotation, k.S, k.S_perp
         a, rest, _ = kernel.joint_tick(
-            k.J, k.task_state, R_WE, self._reference.Eval(context), self._state.Eval(context),
+            np.ascontiguousarray(k.J), k.task_state, R_WE, self._reference.Eval(context), self._state.Eval(context),
             self._desired_force.Eval(context), self._measured_force.Eval(context),
             self._z_theta.Eval(context) if self._null_theta else zeros, self._null_theta,
             self._z_tau.Eval(context) if self._null_tau else zeros[:n], self._null_tau,
