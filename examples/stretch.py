@@ -20,9 +20,11 @@ from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, UNDAMPED, Singular
 from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
-def build_stretch(policy: SingularityPolicy, force: float = 10.0, duration: float = 4.0) -> TaskSimulation:
-    """The stretch diagram of the stable scheme under ``policy``."""
-    return build_task_simulation(make_task("stretch", force=force, duration=duration), "stable", policy=policy)
+def build_stretch(policy: SingularityPolicy, force: float = 10.0, duration: float = 4.0,
+                  engine: str = "fused") -> TaskSimulation:
+    """The stretch diagram of the stable scheme under ``policy`` (``engine``: the controller's)."""
+    return build_task_simulation(make_task("stretch", force=force, duration=duration), "stable", policy=policy,
+                                 engine=engine)
 
 
 def main(argv=None) -> list:
@@ -30,10 +32,12 @@ def main(argv=None) -> list:
     parser.add_argument("--duration", type=float, default=4.0)
     parser.add_argument("--force", type=float, default=10.0)
     parser.add_argument("--plot", default="stretch.png")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine (the same law; blocks is the figure's diagram)")
     args = parser.parse_args(argv)
     results = []
     for label, policy in (("undamped", UNDAMPED), ("damped (default)", DEFAULT_POLICY)):
-        result = run_task(build_stretch(policy, args.force, args.duration), progress=Progress(f"stretch {label}"))
+        result = run_task(build_stretch(policy, args.force, args.duration, args.engine), progress=Progress(f"stretch {label}"))
         result = dataclasses.replace(result, scheme=f"stable, {label}")
         print(f"{label:<17} diverged={result.diverged} {result.reason:<28} peak joint speed "
               f"{result.peak_joint_speed:.2f} rad/s, peak torque {result.peak_torque.round(0).tolist()} N·m")

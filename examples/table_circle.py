@@ -30,12 +30,14 @@ def main(argv=None) -> tuple[list, list]:
     parser.add_argument("--duration", type=float, default=5.0)
     parser.add_argument("--samples", type=int, default=5, help="equilibria around the circle for the analysis")
     parser.add_argument("--plot", default="table_circle.png")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine (the same law; blocks is the figure's diagram)")
     args = parser.parse_args(argv)
     task = make_task(args.task, "panda", duration=args.duration)
     analysis_task = make_task(args.task, "panda", friction=0.0)        # the analysis is frictionless (README)
     results, analyses = [], []
     for scheme in args.schemes.split(","):
-        result = run_task(build_task_simulation(task, scheme), progress=Progress(f"{args.task} {scheme}"))
+        result = run_task(build_task_simulation(task, scheme, engine=args.engine), progress=Progress(f"{args.task} {scheme}"))
         stability = contact_stability(analysis_task, scheme, samples=args.samples)
         lost = "-" if result.contact_lost is None else f"{result.contact_lost:.2f} s"
         print(f"{scheme:<17} diverged={result.diverged} contact lost {lost} force error "

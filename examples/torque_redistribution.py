@@ -26,11 +26,14 @@ def main(argv=None) -> list:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=5.0)
     parser.add_argument("--plot", default="torque_redistribution.png")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine (the same law; blocks is the figure's diagram)")
     args = parser.parse_args(argv)
     task = make_task("wall-slide", "three-link", duration=args.duration, start_deg=START_DEG)
     results, labels = [], ["z_τ = 0", "z_τ: effort redistribution"]
     for label, z_tau in zip(labels, ("none", "effort")):
-        simulation = build_task_simulation(task, "generalized", z_theta="damping", z_tau=z_tau)
+        simulation = build_task_simulation(task, "generalized", z_theta="damping", z_tau=z_tau,
+                                           engine=args.engine)
         result = dataclasses.replace(run_task(simulation, progress=Progress(f"wall-slide {label}")),
                                      scheme=f"generalized, {label}")
         print(f"{label:<27} force error {100 * result.force_error_steady_rel:.2f} %, tracking "

@@ -20,10 +20,12 @@ from hybrid_drake.progress import Progress
 from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
-def build_wall_slide(scheme: str, force: float = 10.0, duration: float = 5.0, **task_options) -> TaskSimulation:
+def build_wall_slide(scheme: str, force: float = 10.0, duration: float = 5.0, engine: str = "fused",
+                     **task_options) -> TaskSimulation:
     """The wall-slide diagram for ``scheme``: handles to the closed loop,
-    its simulator and loggers."""
-    return build_task_simulation(make_task("wall-slide", force=force, duration=duration, **task_options), scheme)
+    its simulator and loggers (``engine``: the controller's)."""
+    return build_task_simulation(make_task("wall-slide", force=force, duration=duration, **task_options), scheme,
+                                 engine=engine)
 
 
 def main(argv=None) -> list:
@@ -33,10 +35,12 @@ def main(argv=None) -> list:
     parser.add_argument("--force", type=float, default=10.0)
     parser.add_argument("--plot", default="wall_slide.png")
     parser.add_argument("--json", default=None)
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine (the same law; blocks is the figure's diagram)")
     args = parser.parse_args(argv)
     results = []
     for scheme in args.schemes.split(","):
-        simulation = build_wall_slide(scheme, args.force, args.duration)
+        simulation = build_wall_slide(scheme, args.force, args.duration, args.engine)
         result = run_task(simulation, progress=Progress(f"wall-slide {scheme}"))
         lost = "-" if result.contact_lost is None else f"{result.contact_lost:.2f} s"
         print(f"{scheme:<14} diverged={result.diverged} contact lost {lost} force error "
