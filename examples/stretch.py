@@ -37,7 +37,8 @@ def main(argv=None) -> list:
     args = parser.parse_args(argv)
     results = []
     for label, policy in (("undamped", UNDAMPED), ("damped (default)", DEFAULT_POLICY)):
-        result = run_task(build_stretch(policy, args.force, args.duration, args.engine), progress=Progress(f"stretch {label}"))
+        result = run_task(build_stretch(policy, args.force, args.duration, args.engine),
+                          progress=Progress(f"stretch {label}"))
         result = dataclasses.replace(result, scheme=f"stable, {label}")
         print(f"{label:<17} diverged={result.diverged} {result.reason:<28} peak joint speed "
               f"{result.peak_joint_speed:.2f} rad/s, peak torque {result.peak_torque.round(0).tolist()} N·m")

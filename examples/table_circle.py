@@ -37,7 +37,8 @@ def main(argv=None) -> tuple[list, list]:
     analysis_task = make_task(args.task, "panda", friction=0.0)        # the analysis is frictionless (README)
     results, analyses = [], []
     for scheme in args.schemes.split(","):
-        result = run_task(build_task_simulation(task, scheme, engine=args.engine), progress=Progress(f"{args.task} {scheme}"))
+        result = run_task(build_task_simulation(task, scheme, engine=args.engine),
+                          progress=Progress(f"{args.task} {scheme}"))
         stability = contact_stability(analysis_task, scheme, samples=args.samples)
         lost = "-" if result.contact_lost is None else f"{result.contact_lost:.2f} s"
         print(f"{scheme:<17} diverged={result.diverged} contact lost {lost} force error "

@@ -8,15 +8,15 @@ wires the block diagram from a row, and ``hybrid_drake.engines.fused``
 evaluates the same law from the same row in one system; adding a scheme is
 adding a row (and, for a new kind of block, teaching both what it does).
 
-=====================  =========  =====================  ========  ====================  ============  ===========
-scheme                 reference  position mapping       S first   force path            null space    torque
-=====================  =========  =====================  ========  ====================  ============  ===========
-craig-raibert (Fig 1)  task       J⁻¹ (``J_inverse``)    yes       S⊥ → law → Jᵀ         —             joint PD
-zhang-paul (Fig 2)     joint      J⁻¹SJ                  no        S⊥ → law → Jᵀ         —             joint PD
-generalized (Fig 3)    task       (SJ)⁺                  no        law → (S⊥J)ᵀ          z_θ, z_τ      joint PD
-stable (Fig 4)         task       (SJ)⁺                  no        S⊥ → law → Jᵀ         —             joint PD
-operational-space      task       — (Λ S in the law)     no        S⊥ → law → (the law)  —             Khatib
-=====================  =========  =====================  ========  ====================  ============  ===========
+===================  =========  ==================  =======  ===================  ========  =========
+scheme               reference  position mapping    S first  force path           z inputs  torque
+===================  =========  ==================  =======  ===================  ========  =========
+craig-raibert (F1)   task       J⁻¹ (J_inverse)     yes      S⊥ → law → Jᵀ        —         joint PD
+zhang-paul (F2)      joint      J⁻¹SJ               no       S⊥ → law → Jᵀ        —         joint PD
+generalized (F3)     task       (SJ)⁺               no       law → (S⊥J)ᵀ         z_θ, z_τ  joint PD
+stable (F4)          task       (SJ)⁺               no       S⊥ → law → Jᵀ        —         joint PD
+operational-space    task       — (Λ S in the law)  no       S⊥ → law → the law   —         Khatib
+===================  =========  ==================  =======  ===================  ========  =========
 """
 
 from __future__ import annotations

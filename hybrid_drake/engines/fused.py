@@ -39,7 +39,7 @@ from typing import Sequence
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import MultibodyForces
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from hybrid_drake.engines import kernel
 from hybrid_drake.blocks.control_laws import (CONTACT, LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
@@ -173,7 +173,7 @@ class FusedHybridController(LeafSystem):
         self._frame_E = plant.GetFrameByName(end_effector_frame)
         self._rows = task_rows(self.task_axes)
         self._pose_rows = bool(rotational_rows(self.task_axes))
-        self._E = orthonormal_range(self.selection)           # S = E Eᵀ ((EᵀJ)⁺Eᵀ does not depend on E's choice)
+        self._E = orthonormal_range(self.selection)           # S = E Eᵀ ((EᵀJ)⁺Eᵀ: any such E)
         self._identity = np.eye(m)
         # The force law's parameters, validated and derived by the block itself (never added to a diagram).
         self.force_law = ForceControlLaw(S_perp, gains.force_kf, gains.force_ki, gains.force_kd, time_step,

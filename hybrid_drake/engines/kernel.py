@@ -364,7 +364,6 @@ def joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_the
     for a moving frame: Rᵀ u) and its command w (rotated back), then
     ``joint_law``; u for the force law's discrete update."""
     m = S.shape[0]
-    n = J.shape[1]
     if joint_reference:
         error = reference - state
     else:
