@@ -150,6 +150,12 @@ class HybridController:
     engine: str = "blocks"
 
     @property
+    def force_law(self):
+        """The ``ForceControlLaw`` whose gains, E⊥ and modes the controller
+        runs (the block, or the one the fused engine evaluates)."""
+        return self.blocks["force_control_law"] if self.engine == "blocks" else self.diagram.force_law
+
+    @property
     def operational_space_law(self):
         """The system whose ``mass_matrix``, ``options`` and
         ``inertia_policy`` are the operational-space law's (the block, or

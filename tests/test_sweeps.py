@@ -197,12 +197,14 @@ def test_a_varied_gain_reaches_the_built_controller():
     point = SweepPoint(0, "wall-slide", "two-link", "stable",
                        (("force_ki", 7.0), ("force_kd", 30.0), ("kp2", 500.0), ("kv_scale", 2.0)), seed=1)
     task, gains, time_step = point_setup(point)
-    blocks = build_task_simulation(task, point.scheme, gains, time_step).closed_loop.controller.blocks
-    law, position = blocks["force_control_law"], blocks["position_control_law"]
-    np.testing.assert_array_equal(law.ki, [7.0])
-    np.testing.assert_array_equal(law.kd, [30.0])
-    np.testing.assert_array_equal(position.kp, np.diag([10000.0, 500.0]))
-    np.testing.assert_array_equal(position.kv, np.diag([1200.0, 120.0]))
+    for engine in ("fused", "blocks"):          # the one simulated (fused), and the figure's diagram
+        controller = build_task_simulation(task, point.scheme, gains, time_step, engine=engine).closed_loop.controller
+        law = controller.force_law
+        position = controller.diagram if engine == "fused" else controller.blocks["position_control_law"]
+        np.testing.assert_array_equal(law.ki, [7.0])
+        np.testing.assert_array_equal(law.kd, [30.0])
+        np.testing.assert_array_equal(position.kp, np.diag([10000.0, 500.0]))
+        np.testing.assert_array_equal(position.kv, np.diag([1200.0, 120.0]))
 
 
 def test_a_varied_gain_runs_as_a_direct_run_with_it():
