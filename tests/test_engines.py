@@ -262,3 +262,28 @@ def test_an_unknown_engine_at_the_command_line_is_one_line(capsys):
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("hybrid-drake: error: argument --engine: invalid choice: 'turbo'")
     assert captured.out == ""
+
+
+def test_a_continuous_force_integrator_has_the_blocks_derivative():
+    """time_step = 0: the force law's integral is continuous state in both
+    engines, with the same ξ̇ = E⊥ᵀ f_e and the same torque."""
+    robot = ROBOTS["three-link"]
+    plant = MakeArmPlant("three-link")
+    rng = np.random.default_rng(11)
+    controllers = [MakeHybridController(plant, "stable", selection(2), gains(robot), engine=engine,
+                                        end_effector_frame=robot.end_effector, task_axes=robot.task_axes,
+                                        time_step=0.0) for engine in ("blocks", "fused")]
+    values = {"estimated_state": random_states(plant, rng, 2)[1], "desired_task_state": rng.standard_normal(4),
+              "desired_force": rng.standard_normal(2), "measured_force": rng.standard_normal(2)}
+    xi = rng.standard_normal(1)
+    results = []
+    for controller in controllers:
+        context = controller.diagram.CreateDefaultContext()
+        context.SetContinuousState(xi)
+        for name, value in values.items():
+            controller.diagram.GetInputPort(name).FixValue(context, value)
+        results.append((controller.diagram.EvalTimeDerivatives(context).CopyToVector(),
+                        controller.diagram.GetOutputPort("actuation").Eval(context)))
+    (d_blocks, tau_blocks), (d_fused, tau_fused) = results
+    assert d_blocks.size == 1 and abs(d_blocks[0]) > 0.01
+    assert relative(d_blocks, d_fused) < TOLERANCE and relative(tau_blocks, tau_fused) < TOLERANCE
