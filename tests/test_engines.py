@@ -33,13 +33,13 @@ def arm(name):
     return get_robot(str(IIWA14), "iiwa_link_7") if name == "iiwa14" else ROBOTS[name]
 
 
-def gains(robot, metric=None) -> HybridGains:
+def gains(robot, metric=None, **options) -> HybridGains:
     """Gains that exercise every term: per-joint Kp, Kv, the force law's
     feedforward, PI and damping with its contact modes (a discrete state)."""
     n = MakeArmPlant(robot).num_velocities()
     return HybridGains(kp=np.linspace(400.0, 150.0, n), kv=np.linspace(40.0, 15.0, n), force_kf=0.4,
                        force_ki=3.0, force_kd=5.0, force_integral_limit=20.0, force_integral_contact_fraction=0.2,
-                       joint_metric=metric)
+                       joint_metric=metric, **options)
 
 
 def selection(m: int) -> np.ndarray:
@@ -80,7 +80,8 @@ def allowed(J, metric_inverse, rcond: float = 1e-6) -> float:
     return max(TOLERANCE, ROUND_OFF * retained[0] / retained[-1])
 
 
-def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int = 8, **loop_options) -> float:
+def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int = 8, gain_options=None,
+                  **loop_options) -> float:
     """The largest difference between the two engines' closed loops (the
     arm at random states with random references, forces and null-space
     inputs, random force-law states) — the controller's outputs and one
@@ -88,7 +89,8 @@ def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int
     and to what the conditioning there allows (``allowed``): < 1 passes."""
     from hybrid_drake.blocks.mappings import joint_metric_factor
     rng = np.random.default_rng(seed)
-    loops = [BuildClosedLoop(scheme, selection(len(robot.task_axes)), gains(robot, metric), robot=robot,
+    loops = [BuildClosedLoop(scheme, selection(len(robot.task_axes)), gains(robot, metric, **(gain_options or {})),
+                             robot=robot,
                              time_step=1e-3, constraint_frame=frame, engine=engine, **loop_options)
              for engine in ("blocks", "fused")]
     contexts = [loop.diagram.CreateDefaultContext() for loop in loops]
@@ -159,6 +161,14 @@ def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_n
     options = {k: (posture if v == "start" else v) for k, v in Z_THETA[z_theta].items()}
     seed = 7 + ARMS.index(arm_name) * 10 + list(Z_THETA).index(z_theta)
     assert compare_loops(robot, "generalized", "world", "stiffness", seed, **options) < 1.0
+
+
+@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("arm_name, scheme", [("panda", "stable"), ("iiwa14", "generalized"),
+                                              ("three-link", "zhang-paul")])
+def test_fused_tick_equals_the_block_diagram_with_inverse_dynamics(arm_name, scheme, core):
+    """Computed torque: τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ), a the PD law's output."""
+    assert compare_loops(arm(arm_name), scheme, "world", None, 99, gain_options={"inverse_dynamics": True}) < 1.0
 
 
 @pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
