@@ -1362,6 +1362,8 @@ def _add_sweep(subparsers):
                    help="run on the Dask distributed cluster at ADDRESS (e.g. tcp://host:8786; needs "
                         "pip install \"hybrid-drake[dask]\") instead of a local process pool")
     p.add_argument("--resume", action="store_true", help="skip the points already in OUT/records.jsonl")
+    p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                   help="how each run's controller runs, as simulate's (the same law)")
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json, success.png and (two or more --vary) pairs.png go here")
     p.set_defaults(run=run_sweep_command)
@@ -1411,7 +1413,8 @@ def run_sweep_command(args) -> int:
     out = Path(args.out)
     for name in ("records.jsonl", "summary.json", "success.png", "pairs.png"):
         check_writable(out / name, "--out")
-    points = sweep_points(args.task, args.robot, schemes, ranges, args.samples, args.seed, args.duration)
+    points = sweep_points(args.task, args.robot, schemes, ranges, args.samples, args.seed, args.duration,
+                          args.engine)
     from hybrid_drake.analysis.maps import default_workers
 
     client = dask_client(args.scheduler) if args.scheduler else None

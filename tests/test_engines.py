@@ -297,3 +297,17 @@ def test_a_continuous_force_integrator_has_the_blocks_derivative():
     (d_blocks, tau_blocks), (d_fused, tau_fused) = results
     assert d_blocks.size == 1 and abs(d_blocks[0]) > 0.01
     assert relative(d_blocks, d_fused) < TOLERANCE and relative(tau_blocks, tau_fused) < TOLERANCE
+
+
+def test_a_sweep_point_gives_the_same_record_with_either_engine():
+    from hybrid_drake.tasks import sweeps
+
+    ranges = [sweeps.parse_parameter_range("force_ki=5:5:1")]
+    records = {engine: sweeps.run_point(sweeps.sweep_points("wall-slide", "two-link", ["stable"], ranges,
+                                                            duration=0.3, engine=engine)[0])
+               for engine in ("blocks", "fused")}
+    numbers = {engine: {k: v for k, v in record.items() if isinstance(v, float) and k != "seconds"}
+               for engine, record in records.items()}
+    assert numbers["blocks"] and numbers["blocks"].keys() == numbers["fused"].keys()
+    for name, value in numbers["blocks"].items():
+        assert numbers["fused"][name] == pytest.approx(value, rel=1e-9, abs=1e-12), name

@@ -209,6 +209,7 @@ class SweepPoint:
     parameters: tuple            # ((name, value), ...)
     seed: int
     duration: float | None = None
+    engine: str = "fused"        # the controller's (the same law either way: not part of the key)
 
     def key(self) -> str:
         return json.dumps([self.scheme, list(self.parameters)], sort_keys=True)
@@ -220,9 +221,11 @@ def point_seed(sweep_seed: int, index: int) -> int:
 
 
 def sweep_points(task: str, robot: str, schemes: Sequence[str], ranges: Sequence[ParameterRange],
-                 samples: int | None = None, seed: int = 0, duration: float | None = None) -> list[SweepPoint]:
+                 samples: int | None = None, seed: int = 0, duration: float | None = None,
+                 engine: str = "fused") -> list[SweepPoint]:
     """Every combination of the ranges' values (or ``samples`` seeded random
-    draws within them), for each scheme."""
+    draws within them), for each scheme; ``engine``: the controller's
+    (``build_task_simulation``)."""
     if samples is None:
         combinations = list(itertools.product(*[[(r.name, float(v)) for v in r.values] for r in ranges]))
     else:
@@ -233,7 +236,7 @@ def sweep_points(task: str, robot: str, schemes: Sequence[str], ranges: Sequence
         for combination in combinations:
             index = len(points)
             points.append(SweepPoint(index, task, robot, scheme, tuple(combination), point_seed(seed, index),
-                                     duration))
+                                     duration, engine))
     return points
 
 
@@ -248,7 +251,7 @@ def run_point(point: SweepPoint) -> dict:
     start = time.perf_counter()
     try:
         task, gains, time_step = point_setup(point)
-        result = run_task(build_task_simulation(task, point.scheme, gains, time_step))
+        result = run_task(build_task_simulation(task, point.scheme, gains, time_step, engine=point.engine))
         record.update({
             "diverged": result.diverged, "divergence_reason": result.reason,
             "contact_lost": result.contact_lost, "contact_regained": result.contact_regained,
