@@ -21,10 +21,12 @@ from hybrid_drake.progress import Progress
 from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
-def build_approach(scheme: str, force: float = 10.0, duration: float = 4.0, gap: float = 0.03) -> TaskSimulation:
+def build_approach(scheme: str, force: float = 10.0, duration: float = 4.0, gap: float = 0.03,
+                   engine: str = "fused") -> TaskSimulation:
     """The approach diagram for ``scheme`` (the wall is removed at 0.6 of
-    the duration by the task's event)."""
-    return build_task_simulation(make_task("approach", force=force, duration=duration, gap=gap), scheme)
+    the duration by the task's event; ``engine``: the controller's)."""
+    return build_task_simulation(make_task("approach", force=force, duration=duration, gap=gap), scheme,
+                                 engine=engine)
 
 
 def main(argv=None) -> list:
@@ -37,11 +39,14 @@ def main(argv=None) -> list:
     parser.add_argument("--gap", type=float, default=0.03, help="start distance from the wall, m (default: %(default)s)")
     parser.add_argument("--plot", default="approach.png", metavar="PATH",
                         help="the runs' figure, PNG/PDF/SVG (default: %(default)s)")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine: the fused tick or the figure's block diagram, the same law "
+                             "(default: %(default)s)")
     args = parser.parse_args(argv)
     results = []
     with drake_messages():
         for scheme in args.schemes.split(","):
-            results.append(run_task(build_approach(scheme, args.force, args.duration, args.gap),
+            results.append(run_task(build_approach(scheme, args.force, args.duration, args.gap, args.engine),
                                     progress=Progress(f"approach {scheme}")))
         print("\n".join(task_table(results)))
         for result in results:

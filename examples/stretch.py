@@ -23,9 +23,11 @@ from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, UNDAMPED, Singular
 from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
-def build_stretch(policy: SingularityPolicy, force: float = 10.0, duration: float = 4.0) -> TaskSimulation:
-    """The stretch diagram of the stable scheme under ``policy``."""
-    return build_task_simulation(make_task("stretch", force=force, duration=duration), "stable", policy=policy)
+def build_stretch(policy: SingularityPolicy, force: float = 10.0, duration: float = 4.0,
+                  engine: str = "fused") -> TaskSimulation:
+    """The stretch diagram of the stable scheme under ``policy`` (``engine``: the controller's)."""
+    return build_task_simulation(make_task("stretch", force=force, duration=duration), "stable", policy=policy,
+                                 engine=engine)
 
 
 def main(argv=None) -> list:
@@ -35,11 +37,15 @@ def main(argv=None) -> list:
     parser.add_argument("--force", type=float, default=10.0, help="desired normal force f_d, N (default: %(default)s)")
     parser.add_argument("--plot", default="stretch.png", metavar="PATH",
                         help="both runs' figure, PNG/PDF/SVG (default: %(default)s)")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine: the fused tick or the figure's block diagram, the same law "
+                             "(default: %(default)s)")
     args = parser.parse_args(argv)
     results = []
     with drake_messages():
         for label, policy in (("undamped", UNDAMPED), ("damped", DEFAULT_POLICY)):   # damped: the default policy
-            result = run_task(build_stretch(policy, args.force, args.duration), progress=Progress(f"stretch {label}"))
+            result = run_task(build_stretch(policy, args.force, args.duration, args.engine),
+                              progress=Progress(f"stretch {label}"))
             results.append(dataclasses.replace(result, scheme=f"stable {label}"))
         print("\n".join(task_table(results)))
         for result in results:

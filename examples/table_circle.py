@@ -37,13 +37,17 @@ def main(argv=None) -> tuple[list, list]:
                         help="equilibria around the circle for the analysis (default: %(default)s)")
     parser.add_argument("--plot", default="table_circle.png", metavar="PATH",
                         help="the runs' figure, PNG/PDF/SVG (default: %(default)s)")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine: the fused tick or the figure's block diagram, the same law "
+                             "(default: %(default)s)")
     args = parser.parse_args(argv)
     task = make_task(args.task, "panda", duration=args.duration)
     analysis_task = make_task(args.task, "panda", friction=0.0)        # the analysis is frictionless (docs/tasks.md)
     results, analyses = [], []
     with drake_messages():
         for scheme in args.schemes.split(","):
-            results.append(run_task(build_task_simulation(task, scheme), progress=Progress(f"{args.task} {scheme}")))
+            results.append(run_task(build_task_simulation(task, scheme, engine=args.engine),
+                                    progress=Progress(f"{args.task} {scheme}")))
             analyses.append(contact_stability(analysis_task, scheme, samples=args.samples))
         print("\n".join(task_table(results)))
         for scheme, stability in zip(args.schemes.split(","), analyses):

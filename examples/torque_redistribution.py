@@ -32,12 +32,16 @@ def main(argv=None) -> list:
                         help="seconds of the wall-slide timeline to simulate (default: %(default)s)")
     parser.add_argument("--plot", default="torque_redistribution.png", metavar="PATH",
                         help="the effort ratios against time, PNG/PDF/SVG (default: %(default)s)")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine: the fused tick or the figure's block diagram, the same law "
+                             "(default: %(default)s)")
     args = parser.parse_args(argv)
     task = make_task("wall-slide", "three-link", duration=args.duration, start_deg=START_DEG)
     results, labels = [], ["z_τ = 0", "z_τ: effort redistribution"]
     with drake_messages():
         for label, z_tau in zip(labels, ("none", "effort")):
-            simulation = build_task_simulation(task, "generalized", z_theta="damping", z_tau=z_tau)
+            simulation = build_task_simulation(task, "generalized", z_theta="damping", z_tau=z_tau,
+                                               engine=args.engine)
             result = dataclasses.replace(run_task(simulation, progress=Progress(f"wall-slide {label}")),
                                          scheme=f"generalized, {label}")
             tracking = f"{1e3 * result.tracking_rms_m:.2f} mm" if math.isfinite(result.tracking_rms_m) else "–"

@@ -24,10 +24,12 @@ from hybrid_drake.progress import Progress
 from hybrid_drake.tasks.contact_tasks import TaskSimulation, build_task_simulation, make_task, run_task
 
 
-def build_wall_slide(scheme: str, force: float = 10.0, duration: float = 5.0, **task_options) -> TaskSimulation:
+def build_wall_slide(scheme: str, force: float = 10.0, duration: float = 5.0, engine: str = "fused",
+                     **task_options) -> TaskSimulation:
     """The wall-slide diagram for ``scheme``: handles to the closed loop,
-    its simulator and loggers."""
-    return build_task_simulation(make_task("wall-slide", force=force, duration=duration, **task_options), scheme)
+    its simulator and loggers (``engine``: the controller's)."""
+    return build_task_simulation(make_task("wall-slide", force=force, duration=duration, **task_options), scheme,
+                                 engine=engine)
 
 
 def main(argv=None) -> list:
@@ -41,11 +43,14 @@ def main(argv=None) -> list:
                         help="the runs' figure, PNG/PDF/SVG (default: %(default)s)")
     parser.add_argument("--json", default=None, metavar="PATH",
                         help="also write the runs' figures of merit and time series as JSON (default: none)")
+    parser.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                        help="the controller's engine: the fused tick or the figure's block diagram, the same law "
+                             "(default: %(default)s)")
     args = parser.parse_args(argv)
     results = []
     with drake_messages():
         for scheme in args.schemes.split(","):
-            simulation = build_wall_slide(scheme, args.force, args.duration)
+            simulation = build_wall_slide(scheme, args.force, args.duration, args.engine)
             results.append(run_task(simulation, progress=Progress(f"wall-slide {scheme}")))
         print("\n".join(task_table(results)))
         wrote(plot_task_results(results, args.plot, f"wall-slide, f_d = {args.force:g} N"))

@@ -1008,6 +1008,10 @@ def _add_simulate(subparsers):
     p.add_argument("--time-step", type=float, default=1e-3, metavar="S", help="plant and controller period (s)")
     p.add_argument("--html", metavar="PATH", help="write a Meshcat recording as a self-contained HTML page "
                                                   "(several schemes: PATH_<scheme>.html per scheme)")
+    p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                   help="how the controller runs: fused (default; the whole law in one system per tick) or blocks "
+                        "(the figure's block diagram, the one stability and root-locus linearize); the same law, "
+                        "tested equal")
     p.set_defaults(run=run_simulate)
 
 
@@ -1113,7 +1117,7 @@ def run_simulate(args) -> int:
     results = []
     try:
         _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta, args.constraint_frame,
-                          args.z_tau, gains, results=results)
+                          args.z_tau, gains, results=results, engine=args.engine)
     except KeyboardInterrupt:           # the schemes finished are shown and written (not the plot: be quick)
         if results:
             print(file=sys.stderr)
@@ -1143,11 +1147,12 @@ def camera_pose(task) -> tuple[np.ndarray, np.ndarray]:
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
                       z_theta: str = "posture", constraint_frame: str = "world",
                       z_tau: str = "none", gains: dict | None = None,
-                      results: list | None = None) -> tuple[list, list]:
+                      results: list | None = None, engine: str = "fused") -> tuple[list, list]:
     """(results, HTML pages written): the task run with each scheme, each
     run recorded to its own page if ``html_paths`` (``wrote PATH`` as each
     is written).  ``results``: the list each result is appended to as it
-    finishes (an interrupt leaves there the schemes already run)."""
+    finishes (an interrupt leaves there the schemes already run); ``engine``:
+    the controller's (``build_task_simulation``)."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     meshcat = None
@@ -1164,7 +1169,8 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
             meshcat.SetCameraPose(*camera_pose(task))
         simulation = build_task_simulation(task, scheme, (gains or {}).get(scheme), time_step=time_step,
                                            meshcat=meshcat, policy=policy,
-                                           z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau)
+                                           z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau,
+                                           engine=engine)
         progress = Progress(f"simulate {task.name} {scheme}")
         progress.start(task.duration)
         results.append(run_task(simulation, progress=progress, chunks=chunks))
@@ -1674,6 +1680,8 @@ def _add_sweep(subparsers):
     p.add_argument("--overwrite", action="store_true",
                    help="replace the records already in OUT (without --resume or --overwrite, a folder holding "
                         "records is refused)")
+    p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
+                   help="how each run's controller runs, as simulate's (the same law)")
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json, success.png and (two or more --vary) pairs.png go here")
     p.set_defaults(run=run_sweep_command)
@@ -1744,7 +1752,8 @@ def run_sweep_command(args) -> int:
     gains, sources = {}, {}
     for scheme in schemes:
         gains[scheme], sources[scheme] = resolve_gains(args, nominal, scheme, SWEEP_TIME_STEP)
-    points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains)
+    points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains,
+                          args.engine)
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     for name in names:
         reserve_output(out / name, "--out")

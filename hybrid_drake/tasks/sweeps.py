@@ -255,10 +255,11 @@ class SweepPoint:
     seed: int
     duration: float | None = None
     gains: dict | None = None
+    engine: str = "fused"        # the controller's (the same law either way: not part of the key)
 
     def description(self) -> dict:
         """Every setting of the run (all but its place in the sweep's list)."""
-        return {name: value for name, value in dataclasses.asdict(self).items() if name != "index"}
+        return {name: value for name, value in dataclasses.asdict(self).items() if name not in ("index", "engine")}
 
     def key(self) -> str:
         """A hash of ``description``: the same for the same run, whatever
@@ -283,11 +284,12 @@ def point_seed(sweep_seed: int, index: int) -> int:
 
 def sweep_points(task: str, robot, schemes: Sequence[str], ranges: Sequence[ParameterRange],
                  samples: int | None = None, seed: int = 0, duration: float | None = None,
-                 gains: Mapping | None = None) -> list[SweepPoint]:
+                 gains: Mapping | None = None, engine: str = "fused") -> list[SweepPoint]:
     """Every combination of the ranges' values (or ``samples`` seeded random
     draws within them), for each scheme; ``gains``: each scheme's base gains
     (scheme → ``HybridGains`` or its ``gains_to_json`` dict; a scheme without
-    them, or None: the robot's task gains)."""
+    them, or None: the robot's task gains); ``engine``: the controller's
+    (``build_task_simulation``)."""
     from hybrid_drake.tasks.tuning import gains_to_json
 
     base = {scheme: g if isinstance(g, dict) or g is None else gains_to_json(g) for scheme, g in (gains or {}).items()}
@@ -301,7 +303,7 @@ def sweep_points(task: str, robot, schemes: Sequence[str], ranges: Sequence[Para
         for combination in combinations:
             index = len(points)
             points.append(SweepPoint(index, task, robot, scheme, tuple(combination), point_seed(seed, index),
-                                     duration, base.get(scheme)))
+                                     duration, base.get(scheme), engine))
     return points
 
 
@@ -319,7 +321,7 @@ def run_point(point: SweepPoint) -> dict:
     try:
         task, gains, time_step = point_setup(point)
         record["gains"] = gains_to_json(gains)          # as simulated: the base with the varied gains applied
-        result = run_task(build_task_simulation(task, point.scheme, gains, time_step))
+        result = run_task(build_task_simulation(task, point.scheme, gains, time_step, engine=point.engine))
         record.update({
             "diverged": result.diverged, "divergence_reason": result.reason,
             "contact_lost": result.contact_lost, "contact_regained": result.contact_regained,

@@ -1,0 +1,431 @@
+"""The fused engine: a scheme's whole control law in one ``LeafSystem`` tick.
+
+``MakeHybridController`` wires a scheme's row (``hybrid_drake.schemes``) as
+the paper's block diagram: one block per box, the form the analysis
+linearizes and the wiring tests check.  A simulation does not need the
+boxes, only the law: ``FusedHybridController`` evaluates the same row with
+the blocks' own functions (``hybrid_drake.blocks``: the error junctions,
+the pseudoinverse's gains g(σ), the force law's matrices and step, Khatib's
+torque) in one Python system (float only), so each 1 ms step pays one
+output calculation and one discrete update instead of one per block.
+
+Per tick:
+
+* one kinematics pass on the controller's own arm model (x, ẋ, J, R_WE and
+  the gravity torque from one ``SetPositionsAndVelocities``), cached per
+  context — the plant context lives in that cache entry, so every context
+  of the system has its own;
+* one factorisation of B = J R⁻¹ (R from the joint metric W = RᵀR; R = I
+  without one): its SVD B = U Σ Vᵀ gives σ_max(B) (every rank threshold's
+  scale), J⁺_W = R⁻¹ V g(Σ) Uᵀ and N_W = I − J⁺_W J (undamped), and the
+  selected (SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ (S = EEᵀ) comes from the small SVD of
+  EᵀUΣ, since EᵀB = (EᵀUΣ) Vᵀ;
+* the force law (``ForceControlLaw``'s matrices, modes and zero-order-hold
+  step) with the same discrete state groups.
+
+Ports are the controller diagram's: ``estimated_state``,
+``desired_task_state`` or ``desired_joint_state``, ``desired_force``,
+``measured_force``, the row's null-space inputs; ``actuation``,
+``task_state``, ``jacobian`` (and ``selection`` for a tool-fixed frame).
+``tests/test_engines.py`` checks it equals the block diagram per tick and
+over closed-loop runs; that equality is what lets the analysis of the
+diagram certify the fused loop.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import MultibodyForces
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from hybrid_drake.engines import kernel
+from hybrid_drake.blocks.control_laws import (CONTACT, LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
+                                              gain_matrix, reapproach_command, _mode_of)
+from hybrid_drake.blocks.junctions import pose_error
+from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, task_kinematics, task_rows
+from hybrid_drake.blocks.mappings import joint_metric_factor
+from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, \
+    operational_space_torque
+from hybrid_drake.blocks.pseudoinverse import (SingularityPolicy, as_policy, largest_singular_value, pseudoinverse,
+                                               singular_gains)
+from hybrid_drake.blocks.selection import apply_stacked, complement, orthonormal_range, task_rotation, \
+    validate_projection
+from hybrid_drake.models import gravity_acts_on
+from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_constraint_frame, check_scheme
+
+
+class _Kinematics:
+    """One context's kinematics pass (the value of the cache entry), with
+    that context's own plant context."""
+
+    __slots__ = ("plant_context", "task_state", "J", "R_WE", "gravity", "rotation", "S", "S_perp", "E")
+
+    def __init__(self, plant_context):
+        self.plant_context = plant_context
+        self.task_state = self.J = self.R_WE = self.gravity = None
+        self.rotation = self.S = self.S_perp = self.E = None
+
+
+class JacobianFactorization:
+    """The factorisation of B = J R⁻¹ (R⁻¹: the joint metric's, or None)
+    shared by every mapping of a tick (see the module doc), computed once,
+    on first need: σ_max(B) (closed form for one or two rows, as
+    ``largest_singular_value``), the SVD B = U Σ Vᵀ for J⁺_W and N_W."""
+
+    __slots__ = ("J", "B", "metric_inverse", "_svd", "_scale")
+
+    def __init__(self, J, metric_inverse=None):
+        self.J, self.metric_inverse = J, metric_inverse
+        self.B = J if metric_inverse is None else J @ metric_inverse
+        self._svd = self._scale = None
+
+    @property
+    def svd(self):
+        if self._svd is None:
+            self._svd = np.linalg.svd(self.B, full_matrices=False)
+        return self._svd
+
+    @property
+    def scale(self) -> float:
+        """σ_max(B): every rank threshold's scale."""
+        if self._scale is None:
+            if self.B.shape[0] <= 2 and self._svd is None:
+                self._scale = largest_singular_value(self.B)
+            else:
+                s = self.svd[1]
+                self._scale = float(s[0]) if s.size else 0.0
+        return self._scale
+
+    def _from_metric(self, X):
+        return X if self.metric_inverse is None else self.metric_inverse @ X
+
+    def inverse(self, policy: SingularityPolicy):
+        """J⁺_W under ``policy`` (``jacobian_inverse``, Eq. 4)."""
+        U, s, Vt = self.svd
+        g = singular_gains(s, policy, self.scale)[0]
+        return self._from_metric((Vt.T * g) @ U.T)
+
+    def null_space(self, policy: SingularityPolicy):
+        """I − J⁺_W J with ``policy``'s threshold, undamped (Eqs. 35, 36)."""
+        U, s, Vt = self.svd
+        g = singular_gains(s, policy.undamped, self.scale)[0]
+        return np.eye(self.J.shape[1]) - self._from_metric((Vt.T * g) @ U.T) @ self.J
+
+    def selected_inverse(self, E, policy: SingularityPolicy):
+        """(SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ, S = EEᵀ (Eq. 33): the block's own
+        ``pseudoinverse`` of EᵀB (closed form for one row), threshold
+        relative to σ_max(B)."""
+        if E.shape[1] == 0:
+            return np.zeros((self.J.shape[1], E.shape[0]))
+        return self._from_metric(pseudoinverse(E.T @ self.B, policy, self.scale)) @ E.T
+
+
+class FusedHybridController(LeafSystem):
+    """A scheme's controller (``hybrid_drake.schemes``) as one system; the
+    same law as ``MakeHybridController``'s diagram (see the module doc).
+
+    .. pydrake_system::
+
+        name: FusedHybridController
+        input_ports:
+        - estimated_state
+        - desired_task_state (or desired_joint_state)
+        - desired_force
+        - measured_force
+        - z_theta (generalized)
+        - z_tau (generalized)
+        output_ports:
+        - actuation
+        - task_state
+        - jacobian
+        - selection (tool-fixed constraint frame)
+
+    The arguments are ``MakeHybridController``'s (``gains`` a
+    ``hybrid_drake.diagrams.HybridGains``), and ``compiled``: run
+    the joint-PD schemes' numeric core through ``hybrid_drake.engines.kernel``
+    (None: where numba is installed, ``kernel.COMPILED``; True without numba:
+    the kernel as plain Python, slow, for tests; False: numpy's SVD,
+    ``JacobianFactorization``).  The operational-space law always runs on
+    numpy (``operational_space_torque``).
+    """
+
+    def __init__(self, plant, scheme: str, selection, gains, *, end_effector_frame: str = "end_effector",
+                 task_axes: Sequence = ("x", "y"), time_step: float = 0.0,
+                 policy: SingularityPolicy | None = None, gravity_compensation: bool | None = None,
+                 posture: Sequence[float] | None = None, constraint_frame: str = "world",
+                 compiled: bool | None = None):
+        super().__init__()
+        self.row = SCHEMES[check_scheme(scheme)]
+        self.policy = as_policy(policy)
+        self._plant = plant
+        n, m = plant.num_velocities(), len(task_axes)
+        self.num_joints, self.task_size = n, m
+        self.task_axes = task_axis_indices(task_axes)
+        self.selection = validate_projection(selection, m)
+        self.moving = check_constraint_frame(constraint_frame) == "end_effector"
+        S_perp = complement(self.selection)
+        self.kp, self.kv = gain_matrix("kp", gains.kp, n), gain_matrix("kv", gains.kv, n)
+        self._metric = joint_metric_factor(gains.metric_matrix(n))
+        self._metric_inverse = None if self._metric is None else self._metric[1]
+        self._frame_E = plant.GetFrameByName(end_effector_frame)
+        self._rows = task_rows(self.task_axes)
+        self._pose_rows = bool(rotational_rows(self.task_axes))
+        self._E = orthonormal_range(self.selection)           # S = E Eᵀ ((EᵀJ)⁺Eᵀ: any such E)
+        self._identity = np.eye(m)
+        # The force law's parameters, validated and derived by the block itself (never added to a diagram).
+        self.force_law = ForceControlLaw(S_perp, gains.force_kf, gains.force_ki, gains.force_kd, time_step,
+                                         gains.force_integral_limit, gains.force_integral_contact_fraction,
+                                         gains.force_contact_loss_time, self.moving, gains.force_approach_speed,
+                                         gains.force_reapproach_distance)
+        self._law_matrices = self.force_law.matrices
+        self.osc = self.row.operational_space
+        if self.osc:
+            options = (gains.operational_space or OperationalSpaceOptions()).with_posture(posture)
+            self.operational_space_law = OperationalSpaceControlLaw(plant, self.selection, options, self.policy,
+                                                                    self.moving)
+            self.options, self.inertia_policy = options, self.operational_space_law.inertia_policy
+            self.mass_matrix = self.operational_space_law.mass_matrix
+        self.inverse_dynamics = bool(gains.inverse_dynamics) and not self.osc
+        if self.inverse_dynamics:
+            gravity_compensation = False                      # inverse dynamics includes it
+        elif gravity_compensation is None:
+            gravity_compensation = gravity_acts_on(plant)
+        self.gravity_compensation = bool(gravity_compensation)
+        self._null_theta = "z_theta" in self.row.null_space_inputs
+        self._null_tau = "z_tau" in self.row.null_space_inputs
+        self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
+        if self.compiled:
+            matrices, law_directions = self._law_matrices, self.force_law.num_directions
+            self._kernel_constants = (
+                np.ascontiguousarray(self.selection), np.ascontiguousarray(S_perp),
+                np.array(self.task_axes, dtype=np.int64), self._pose_rows, self.row.reference == "joint",
+                self.row.select_before_mapping, self.row.force_path != LAW_THEN_MAPPING,
+                *(np.ascontiguousarray(matrices[name]) for name in ("W_u", "W_xi", "W_lost", "E")),
+                np.ascontiguousarray(matrices["kd"], dtype=float),
+                np.ascontiguousarray(matrices["C_contact"][law_directions:]),
+                np.ascontiguousarray(matrices["C_velocity"]), float(self.force_law.approach_speed),
+                np.eye(n) if self._metric is None else np.ascontiguousarray(self._metric[1]),
+                self._metric is not None, np.ascontiguousarray(self.kp), np.ascontiguousarray(self.kv),
+                kernel.POSITION_CODES[self.row.position_mapping], kernel.FORCE_CODES[self.row.force_mapping],
+                self.policy.rcond, self.policy.damping, self.policy.damping_threshold)
+            self._zeros = np.zeros(2 * n)
+            self._no_rotation = (np.zeros(9), np.eye(m))
+            law = self.force_law
+            self._step_constants = (np.ascontiguousarray(matrices["C_contact"]),
+                                    np.ascontiguousarray(matrices["C_error"]),
+                                    np.ascontiguousarray(law._bound, dtype=float), law.time_step)
+
+        self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
+        reference_size = 2 * n if self.row.reference == "joint" else 2 * m
+        self._reference = self.DeclareVectorInputPort(self.row.position_reference, reference_size)
+        self._desired_force = self.DeclareVectorInputPort("desired_force", m)
+        self._measured_force = self.DeclareVectorInputPort("measured_force", m)
+        self._z_theta = self.DeclareVectorInputPort("z_theta", 2 * n) if self._null_theta else None
+        self._z_tau = self.DeclareVectorInputPort("z_tau", n) if self._null_tau else None
+
+        law = self.force_law
+        self._integral_group = self._mode_group = None
+        r = law.num_directions
+        self.discrete = law.discrete
+        if law.has_integral and not law.discrete:
+            self.DeclareContinuousState(r)
+        if law.discrete and law.has_integral:
+            self._integral_group = self.DeclareDiscreteState(r)
+        if law.has_modes:
+            self._mode_group = self.DeclareDiscreteState(2)
+        if law.discrete and (law.has_integral or law.has_modes):
+            self.DeclarePeriodicDiscreteUpdateEvent(law.time_step, 0.0, self._update)
+
+        self._kinematics = self.DeclareCacheEntry(
+            "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics(plant.CreateDefaultContext())),
+                                        calc=self._calc_kinematics),
+            {self._state.ticket()})
+        self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
+        self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state, {self._kinematics.ticket()})
+        self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian, {self._kinematics.ticket()})
+        if self.moving:
+            self.DeclareVectorOutputPort("selection", m * m, self._calc_selection, {self._kinematics.ticket()})
+
+    # One kinematics pass per context and state.
+    def _calc_kinematics(self, context, value):
+        k = value.get_mutable_value()
+        state = self._state.Eval(context)
+        k.task_state, k.J, R_WE = task_kinematics(self._plant, k.plant_context, self._frame_E, self._rows, state,
+                                                  self.num_joints)
+        if R_WE is None and self.moving:
+            R_WE = self._plant.CalcRelativeRotationMatrix(k.plant_context, self._plant.world_frame(),
+                                                          self._frame_E).matrix().reshape(-1)
+        k.R_WE = R_WE
+        k.gravity = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
+                     else None)
+        if self.moving:                      # ToolFrameSelection's S_W = R S_E Rᵀ, E_W = R E_E
+            R = task_rotation(self.task_axes, R_WE)
+            if np.max(np.abs(R.T @ R - self._identity)) > 1e-6:
+                raise RuntimeError(f"the tool frame turns the task rows {list(self.task_axes)} out of "
+                                   "themselves; a tool-fixed constraint frame needs rows it maps onto themselves")
+            k.rotation, k.S = R, R @ self.selection @ R.T
+            k.S_perp, k.E = self._identity - k.S, R @ self._E
+        else:
+            k.rotation, k.S, k.S_perp, k.E = None, self.selection, self.force_law.force_projection, self._E
+
+    def _calc_task_state(self, context, output):
+        output.SetFromVector(self._kinematics.Eval(context).task_state)
+
+    def _calc_jacobian(self, context, output):
+        output.SetFromVector(self._kinematics.Eval(context).J.reshape(-1))
+
+    def _calc_selection(self, context, output):
+        output.SetFromVector(self._kinematics.Eval(context).S.reshape(-1))
+
+    # The force law.
+    def _law_input(self, context, k):
+        """The force law's input [f_d; f_e; ẋ_e] (after S⊥ where the row's
+        force path selects first), in the constraint frame's axes."""
+        f_d = self._desired_force.Eval(context)
+        m = self.task_size
+        u = np.concatenate([f_d, f_d - self._measured_force.Eval(context), -k.task_state[m:]])
+        if self.row.force_path != LAW_THEN_MAPPING:
+            u = apply_stacked(k.S_perp, u, 3)
+        return u if k.rotation is None else apply_stacked(k.rotation.T, u, 3)
+
+    def integral(self, context) -> np.ndarray:
+        law = self.force_law
+        if not law.has_integral:
+            return np.zeros(law.num_directions)
+        if law.discrete:
+            return context.get_discrete_state(self._integral_group).CopyToVector()
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def mode(self, context) -> int:
+        if not self.force_law.has_modes:
+            return CONTACT
+        return _mode_of(context.get_discrete_state(self._mode_group).GetAtIndex(0))
+
+    def _force_command(self, context, k, u):
+        mode = self.mode(context)
+        if mode == REAPPROACH:
+            w = reapproach_command(self._law_matrices, u, self.force_law.approach_speed)
+        else:
+            w = force_command(self._law_matrices, u, self.integral(context), mode == LOST)
+        return w if k.rotation is None else k.rotation @ w
+
+    def _update(self, context, discrete_state):
+        law = self.force_law
+        k = self._kinematics.Eval(context)
+        if law.has_modes:
+            mode, without = context.get_discrete_state(self._mode_group).CopyToVector()
+            mode, fraction = _mode_of(mode), law.contact_fraction
+        else:
+            mode, without, fraction = CONTACT, 0.0, 0.0
+        if self.compiled:
+            S_perp, rotation = (self._kernel_constants[1], self._no_rotation[1]) if k.rotation is None \
+                else (k.S_perp, k.rotation)
+            u = kernel.law_input(k.task_state, self._desired_force.Eval(context), self._measured_force.Eval(context),
+                                 S_perp, rotation, k.rotation is not None, self.row.force_path != LAW_THEN_MAPPING)
+            integral, mode, without = kernel.force_law_step(u, self.integral(context), mode, without,
+                                                            *self._step_constants, fraction,
+                                                            law.contact_loss_time, law.reapproach_time)
+        else:
+            integral, mode, without = force_law_step(self._law_matrices, law._bound, law.time_step, fraction,
+                                                     law.contact_loss_time, self._law_input(context, k),
+                                                     self.integral(context), mode, without, law.reapproach_time)
+        if law.has_integral:
+            discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
+        if law.has_modes:
+            discrete_state.get_mutable_vector(self._mode_group).SetFromVector([float(mode), float(without)])
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self.force_law.has_integral and not self.force_law.discrete:
+            u = self._law_input(context, self._kinematics.Eval(context))
+            derivatives.get_mutable_vector().SetFromVector(self._law_matrices["C_error"] @ u)
+
+    # The whole law.
+    def _position_error(self, context, k):
+        reference = self._reference.Eval(context)
+        if self.row.reference == "joint":
+            return reference - self._state.Eval(context)
+        if self._pose_rows:
+            return pose_error(reference, k.task_state, k.R_WE, self.task_axes)
+        return reference - k.task_state
+
+    def torque(self, context) -> np.ndarray:
+        """τ: the scheme's law at ``context`` (N·m; the ``actuation`` output)."""
+        if self.compiled:
+            return self._compiled_torque(context)
+        k = self._kinematics.Eval(context)
+        n, J, row = self.num_joints, k.J, self.row
+        error = self._position_error(context, k)
+        if row.select_before_mapping:
+            error = apply_stacked(k.S, error, 2)
+        w = self._force_command(context, k, self._law_input(context, k))
+        if self.osc:
+            law = self.operational_space_law
+            state = self._state.Eval(context)
+            M = self._plant.CalcMassMatrix(k.plant_context)
+            tau = operational_space_torque(M, J, k.S, law.K, law.D, error, w,
+                                           decoupling=law.options.inertial_decoupling, policy=law.inertia_policy,
+                                           posture=law.posture, state=state, posture_gains=law.posture_gains)
+        else:
+            factors = JacobianFactorization(J, self._metric_inverse)
+            mapping = row.position_mapping
+            if mapping == "selected_pseudoinverse":
+                G = factors.selected_inverse(k.E, self.policy)
+            elif mapping == "jacobian_inverse":
+                G = factors.inverse(self.policy)
+            elif mapping == "zhang_paul":
+                G = factors.inverse(self.policy) @ (k.S @ J)
+            else:
+                raise NotImplementedError(f"the fused engine has no position mapping {mapping!r}")
+            selected = apply_stacked(G, error, 2)
+            N = factors.null_space(self.policy) if (self._null_theta or self._null_tau) else None
+            if self._null_theta:
+                selected = selected + apply_stacked(N, self._z_theta.Eval(context), 2)
+            tau = self._inverse_dynamics(k, self.kp @ selected[:n] + self.kv @ selected[n:])
+            if row.force_mapping == "jacobian_transpose":
+                tau = tau + J.T @ w
+            elif row.force_mapping == "force":
+                tau = tau + (k.S_perp @ J).T @ w
+            if self._null_tau:
+                tau = tau + N @ self._z_tau.Eval(context)
+        if k.gravity is not None:
+            tau = tau + k.gravity
+        return tau
+
+    def _compiled_torque(self, context) -> np.ndarray:
+        """``torque`` through the kernel's ``joint_tick`` (one call per tick)."""
+        k = self._kinematics.Eval(context)
+        (S, S_perp, axes, rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law,
+         kd, C_desired, C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond,
+         damping, threshold) = self._kernel_constants
+        zeros, n = self._zeros, self.num_joints
+        R_WE, rotation = self._no_rotation
+        if k.R_WE is not None:
+            R_WE = k.R_WE
+        if k.rotation is not None:
+            rotation, S, S_perp = k.rotation, k.S, k.S_perp
+        a, rest, _ = kernel.joint_tick(
+            np.ascontiguousarray(k.J), k.task_state, R_WE, self._reference.Eval(context), self._state.Eval(context),
+            self._desired_force.Eval(context), self._measured_force.Eval(context),
+            self._z_theta.Eval(context) if self._null_theta else zeros, self._null_theta,
+            self._z_tau.Eval(context) if self._null_tau else zeros[:n], self._null_tau,
+            self.integral(context), self.mode(context), rotation, k.rotation is not None, S, S_perp, k.E, axes,
+            rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired,
+            C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping,
+            threshold)
+        tau = self._inverse_dynamics(k, a) + rest
+        return tau if k.gravity is None else tau + k.gravity
+
+    def _inverse_dynamics(self, k, a):
+        """τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) (Drake's ``InverseDynamics``) with
+        inverse dynamics, else a itself (the position law's torque)."""
+        if not self.inverse_dynamics:
+            return a
+        forces = MultibodyForces(self._plant)
+        self._plant.CalcForceElementsContribution(k.plant_context, forces)
+        return self._plant.CalcInverseDynamics(k.plant_context, a, forces)
+
+    def _calc_actuation(self, context, output):
+        output.SetFromVector(self.torque(context))

@@ -1,0 +1,313 @@
+"""The fused engine computes the block diagram's law: per tick and over runs.
+
+The block diagram (``MakeHybridController``, engine ``blocks``) is what the
+analysis linearizes and the wiring tests check; the fused engine
+(``hybrid_drake.engines.fused``) is what simulations run.  These tests are
+what lets the first certify the second: every output and every discrete
+update equal, over seeded random states (singular ones included), for every
+scheme, arm, constraint frame, null-space objective and joint metric; and
+whole closed-loop contact runs equal.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybrid_drake.engines import kernel
+from hybrid_drake.diagrams import SCHEMES, BuildClosedLoop, HybridGains, MakeArmPlant, MakeHybridController
+from hybrid_drake.models import ROBOTS, get_robot
+from hybrid_drake.schemes import Scheme
+
+IIWA14 = Path(__file__).parent / "data" / "iiwa14" / "iiwa14_no_collision.urdf"
+ARMS = ("two-link", "three-link", "panda", "iiwa14")
+FRAMES = ("world", "end_effector")
+TOLERANCE = 1e-12          # relative, per output vector (‖Δ‖ / ‖y‖), ...
+ROUND_OFF = 10 * np.finfo(float).eps   # ... or this times κ where the inverses are ill conditioned (see below)
+
+
+def arm(name):
+    return get_robot(str(IIWA14), "iiwa_link_7") if name == "iiwa14" else ROBOTS[name]
+
+
+def gains(robot, metric=None, **options) -> HybridGains:
+    """Gains that exercise every term: per-joint Kp, Kv, the force law's
+    feedforward, PI and damping with its contact modes (a discrete state)."""
+    n = MakeArmPlant(robot).num_velocities()
+    return HybridGains(kp=np.linspace(400.0, 150.0, n), kv=np.linspace(40.0, 15.0, n), force_kf=0.4,
+                       force_ki=3.0, force_kd=5.0, force_integral_limit=20.0, force_integral_contact_fraction=0.2,
+                       joint_metric=metric, **options)
+
+
+def selection(m: int) -> np.ndarray:
+    """The last task row force controlled, the others position controlled."""
+    return np.diag([1.0] * (m - 1) + [0.0])
+
+
+def random_states(plant, rng, count: int) -> list[np.ndarray]:
+    """[q; v] within the joint limits (π where unlimited); the first is
+    singular: every joint at zero (a stretched arm: J loses rank)."""
+    n = plant.num_positions()
+    lower = np.where(np.isfinite(plant.GetPositionLowerLimits()), plant.GetPositionLowerLimits(), -np.pi)
+    upper = np.where(np.isfinite(plant.GetPositionUpperLimits()), plant.GetPositionUpperLimits(), np.pi)
+    states = [np.r_[np.zeros(n), rng.standard_normal(n)]]
+    for _ in range(count - 1):
+        states.append(np.r_[rng.uniform(lower, upper), rng.standard_normal(n)])
+    return states
+
+
+def relative(a, b) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(a), 1e-300))
+
+
+def discrete_state(values) -> np.ndarray:
+    """All groups of ``DiscreteValues``, concatenated."""
+    return np.concatenate([values.get_vector(i).CopyToVector() for i in range(values.num_groups())])
+
+
+def allowed(J, metric_inverse, rcond: float = 1e-6) -> float:
+    """The tolerance at J: 1e-12, or 10 ε κ with κ = σ_max/σ_min of the
+    singular values of J R⁻¹ the inverses retain (rank threshold rcond
+    σ_max).  Near a singularity an undamped inverse (the null-space
+    projector's) amplifies round-off by κ in *any* implementation: two
+    SVDs (LAPACK's, the kernel's Jacobi) then agree to ε κ, no better."""
+    s = np.linalg.svd(J if metric_inverse is None else J @ metric_inverse, compute_uv=False)
+    retained = s[s > rcond * s[0]]
+    return max(TOLERANCE, ROUND_OFF * retained[0] / retained[-1])
+
+
+def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int = 8, gain_options=None,
+                  **loop_options) -> float:
+    """The largest difference between the two engines' closed loops (the
+    arm at random states with random references, forces and null-space
+    inputs, random force-law states) — the controller's outputs and one
+    periodic discrete update of the whole loop — relative to each output
+    and to what the conditioning there allows (``allowed``): < 1 passes."""
+    from hybrid_drake.blocks.mappings import joint_metric_factor
+    rng = np.random.default_rng(seed)
+    loops = [BuildClosedLoop(scheme, selection(len(robot.task_axes)), gains(robot, metric, **(gain_options or {})),
+                             robot=robot,
+                             time_step=1e-3, constraint_frame=frame, engine=engine, **loop_options)
+             for engine in ("blocks", "fused")]
+    contexts = [loop.diagram.CreateDefaultContext() for loop in loops]
+    factor = joint_metric_factor(gains(robot, metric).metric_matrix(loops[0].controller.num_joints))
+    metric_inverse = None if factor is None else factor[1]
+    worst = 0.0
+    for state in random_states(loops[0].plant, rng, states):
+        inputs = {loops[0].diagram.get_input_port(i).get_name(): rng.standard_normal(
+            loops[0].diagram.get_input_port(i).size()) for i in range(loops[0].diagram.num_input_ports())}
+        law_state = rng.standard_normal(16)
+        law_state[-2] = rng.integers(0, 4)                     # the contact mode, then the time without contact
+        law_state[-1] = abs(law_state[-1]) * 0.02
+        outputs = []
+        for loop, context in zip(loops, contexts):
+            loop.plant.SetPositionsAndVelocities(loop.plant.GetMyMutableContextFromRoot(context), state)
+            for name, value in inputs.items():
+                loop.diagram.GetInputPort(name).FixValue(context, value)
+            controller = loop.controller_system.GetMyMutableContextFromRoot(context)
+            groups = [controller.get_discrete_state(i) for i in range(controller.num_discrete_state_groups())]
+            groups[0].SetFromVector(law_state[:groups[0].size()])      # ξ, one per force-controlled direction
+            groups[-1].SetFromVector(law_state[-2:])                    # [mode, time without contact]
+            outputs.append([loop.diagram.GetOutputPort(name).Eval(context)
+                            for name in ("actuation", "task_state", "jacobian")]
+                           + [discrete_state(loop.diagram.EvalUniquePeriodicDiscreteUpdate(context))])
+        J = outputs[0][2].reshape(loops[0].controller.task_size, -1)
+        worst = max([worst] + [relative(a, b) / allowed(J, metric_inverse) for a, b in zip(*outputs)])
+    return worst
+
+
+# Every scheme × arm × constraint frame, the joint metric alternating with the
+# frame, and every scheme × arm in the world frame with the stiffness metric.
+CASES = [(a, s, f, None if f == "world" else "stiffness") for a, s, f in itertools.product(ARMS, SCHEMES, FRAMES)]
+CASES += [(a, s, "world", "stiffness") for a, s in itertools.product(ARMS, SCHEMES)]
+
+
+# The fused engine's numeric core: numpy's SVD, or the kernel (compiled by
+# numba where it is installed; else the same kernel as plain Python, slow,
+# so on a third of the cases).
+CORES = [("numpy", case) for case in CASES] + [("kernel", case) for i, case in enumerate(CASES)
+                                              if kernel.COMPILED or i % 3 == 0]
+
+
+@pytest.fixture
+def core(request, monkeypatch):
+    """Selects the fused engine's core (``FusedHybridController(compiled=None)``
+    reads ``kernel.COMPILED``)."""
+    monkeypatch.setattr(kernel, "COMPILED", request.param == "kernel")
+    return request.param
+
+
+@pytest.mark.parametrize("core, case", CORES, indirect=["core"], ids=[f"{c}-{'-'.join(map(str, k))}" for c, k in CORES])
+def test_fused_tick_equals_the_block_diagram(core, case):
+    arm_name, scheme, frame, metric = case
+    robot = arm(arm_name)
+    seed = 20261217 + CASES.index(case)
+    assert compare_loops(robot, scheme, frame, metric, seed) < 1.0
+
+
+Z_THETA = {"posture": {"posture": "start"}, "joint-error": {"joint_error_gain": 0.7},
+           "damping": {"self_motion_damping": True}, "none": {}}
+
+
+@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("arm_name, z_theta", list(itertools.product(ARMS, Z_THETA)))
+def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_name, z_theta, core):
+    robot = arm(arm_name)
+    posture = 0.3 * np.ones(MakeArmPlant(robot).num_positions())
+    options = {k: (posture if v == "start" else v) for k, v in Z_THETA[z_theta].items()}
+    seed = 7 + ARMS.index(arm_name) * 10 + list(Z_THETA).index(z_theta)
+    assert compare_loops(robot, "generalized", "world", "stiffness", seed, **options) < 1.0
+
+
+@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("arm_name, scheme", [("panda", "stable"), ("iiwa14", "generalized"),
+                                              ("three-link", "zhang-paul")])
+def test_fused_tick_equals_the_block_diagram_with_inverse_dynamics(arm_name, scheme, core):
+    """Computed torque: τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ), a the PD law's output."""
+    assert compare_loops(arm(arm_name), scheme, "world", None, 99, gain_options={"inverse_dynamics": True}) < 1.0
+
+
+@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+def test_the_comparison_sees_a_changed_law(core):
+    """The check can fail: a fused law whose Kp differs by 1e-9 relative is
+    caught (so the equality above is not a tautology)."""
+    import dataclasses
+
+    robot = ROBOTS["panda"]
+    plant = MakeArmPlant("panda")
+    exact = gains(robot)
+    changed = dataclasses.replace(exact, kp=np.asarray(exact.kp) * (1 + 1e-9))
+    controllers = [MakeHybridController(plant, "stable", selection(6), g, engine=engine,
+                                        end_effector_frame=robot.end_effector, task_axes=robot.task_axes,
+                                        time_step=1e-3)
+                   for engine, g in (("blocks", exact), ("fused", changed))]
+    rng = np.random.default_rng(3)
+    contexts = [c.diagram.CreateDefaultContext() for c in controllers]
+    state = random_states(plant, rng, 2)[1]
+    values = {"estimated_state": state, "desired_task_state": rng.standard_normal(12),
+              "desired_force": rng.standard_normal(6), "measured_force": rng.standard_normal(6)}
+    torques = []
+    for controller, context in zip(controllers, contexts):
+        for name, value in values.items():
+            controller.diagram.GetInputPort(name).FixValue(context, value)
+        torques.append(controller.diagram.GetOutputPort("actuation").Eval(context))
+    assert relative(*torques) > 10 * TOLERANCE
+
+
+def test_every_scheme_is_one_row_the_handles_read():
+    for name, row in SCHEMES.items():
+        assert isinstance(row, Scheme) and row.name == name
+    controller = MakeHybridController(MakeArmPlant("two-link"), "zhang-paul", np.diag([0.0, 1.0]))
+    assert controller.position_reference == "desired_joint_state" == SCHEMES["zhang-paul"].position_reference
+    assert controller.diagram.HasInputPort("desired_joint_state")
+    generalized = MakeHybridController(MakeArmPlant("two-link"), "generalized", np.diag([0.0, 1.0]), engine="fused")
+    assert generalized.null_space_inputs == ("z_theta", "z_tau")
+    assert all(generalized.diagram.HasInputPort(name) for name in generalized.null_space_inputs)
+
+
+def test_an_unknown_engine_is_refused():
+    with pytest.raises(ValueError, match="unknown engine 'turbo'; choose blocks or fused"):
+        MakeHybridController(MakeArmPlant("two-link"), "stable", np.diag([0.0, 1.0]), engine="turbo")
+
+
+ENGINE_RUNS = ["blocks", "fused"] + (["fused-kernel"] if kernel.COMPILED else [])
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Closed-loop contact runs of each engine: the two-link wall slide
+    (1 s) and the Panda's table circle (0.5 s), stable scheme; the fused
+    engine on numpy's SVD, and on the compiled kernel where numba is
+    installed."""
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    results = {}
+    for robot, task_name, duration in (("two-link", "wall-slide", 1.0), ("panda", "table-circle", 0.5)):
+        for engine in ENGINE_RUNS:
+            with pytest.MonkeyPatch.context() as patch:
+                patch.setattr(kernel, "COMPILED", engine == "fused-kernel")
+                task = make_task(task_name, robot, duration=duration)
+                results[robot, engine] = run_task(build_task_simulation(task, "stable", engine=engine.split("-")[0]))
+    return results
+
+
+@pytest.mark.parametrize("engine", ENGINE_RUNS[1:])
+@pytest.mark.parametrize("robot", ["two-link", "panda"])
+def test_closed_loop_runs_are_equal(runs, robot, engine):
+    blocks, fused = runs[robot, "blocks"], runs[robot, engine]
+    assert blocks.time.shape == fused.time.shape
+    assert np.max(np.abs(blocks.joint_angles - fused.joint_angles)) < 1e-9          # rad
+    # The true contact force (Drake's contact results), N: equal to 1e-9 of f_d.
+    assert np.max(np.abs(blocks.normal_force - fused.normal_force)) < 1e-9 * blocks.force
+    assert np.max(np.abs(blocks.normal_force)) > 0.5 * blocks.force                 # the runs did press
+
+
+def test_simulate_runs_either_engine_with_the_same_figures(tmp_path):
+    """``simulate --engine blocks|fused``: the same figures of merit (JSON)."""
+    import json
+
+    from hybrid_drake.cli import main
+
+    figures = {}
+    for engine in ("blocks", "fused"):
+        path = tmp_path / f"{engine}.json"
+        assert main(["simulate", "--duration", "0.3", "--engine", engine, "--json", str(path)]) == 0
+        result = json.loads(path.read_text())
+        result = result[0] if isinstance(result, list) else result
+        figures[engine] = {k: v for k, v in result.items() if isinstance(v, float)}
+    assert figures["blocks"].keys() == figures["fused"].keys() and figures["blocks"]
+    for name, value in figures["blocks"].items():
+        assert figures["fused"][name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
+
+
+def test_an_unknown_engine_at_the_command_line_is_one_line(capsys):
+    from hybrid_drake.cli import main
+
+    assert main(["simulate", "--engine", "turbo"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hybrid-drake: error: argument --engine: invalid choice: 'turbo'")
+    assert captured.out == ""
+
+
+def test_a_continuous_force_integrator_has_the_blocks_derivative():
+    """time_step = 0: the force law's integral is continuous state in both
+    engines, with the same ξ̇ = E⊥ᵀ f_e and the same torque."""
+    robot = ROBOTS["three-link"]
+    plant = MakeArmPlant("three-link")
+    rng = np.random.default_rng(11)
+    controllers = [MakeHybridController(plant, "stable", selection(2), gains(robot), engine=engine,
+                                        end_effector_frame=robot.end_effector, task_axes=robot.task_axes,
+                                        time_step=0.0) for engine in ("blocks", "fused")]
+    values = {"estimated_state": random_states(plant, rng, 2)[1], "desired_task_state": rng.standard_normal(4),
+              "desired_force": rng.standard_normal(2), "measured_force": rng.standard_normal(2)}
+    xi = rng.standard_normal(1)
+    results = []
+    for controller in controllers:
+        context = controller.diagram.CreateDefaultContext()
+        context.SetContinuousState(xi)
+        for name, value in values.items():
+            controller.diagram.GetInputPort(name).FixValue(context, value)
+        results.append((controller.diagram.EvalTimeDerivatives(context).CopyToVector(),
+                        controller.diagram.GetOutputPort("actuation").Eval(context)))
+    (d_blocks, tau_blocks), (d_fused, tau_fused) = results
+    assert d_blocks.size == 1 and abs(d_blocks[0]) > 0.01
+    assert relative(d_blocks, d_fused) < TOLERANCE and relative(tau_blocks, tau_fused) < TOLERANCE
+
+
+def test_a_sweep_point_gives_the_same_record_with_either_engine():
+    from hybrid_drake.tasks import sweeps
+
+    ranges = [sweeps.parse_parameter_range("force_ki=5:5:1")]
+    records = {engine: sweeps.run_point(sweeps.sweep_points("wall-slide", "two-link", ["stable"], ranges,
+                                                            duration=0.3, engine=engine)[0])
+               for engine in ("blocks", "fused")}
+    numbers = {engine: {k: v for k, v in record.items() if isinstance(v, float) and k != "seconds"}
+               for engine, record in records.items()}
+    assert numbers["blocks"] and numbers["blocks"].keys() == numbers["fused"].keys()
+    for name, value in numbers["blocks"].items():
+        assert numbers["fused"][name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
