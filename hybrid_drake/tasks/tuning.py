@@ -51,7 +51,8 @@ Lexicographic, in this order:
    (a short simulation of the task's first phase, force read from Drake's
    contact results) overshoots f_d by at most ``max_overshoot`` — the
    contact is unilateral: a press that overshoots rebounds and can lift off
-   — and whose static torques along the path (Jᵀf − τ_g, read from the
+   — and asks no joint for more torque or speed than its limits in it, and
+   whose static torques along the path (Jᵀf − τ_g, read from the
    equilibria) stay within ``max_effort_ratio`` of the effort limits.
 
 The certificate (largest |z| along the path, slowest decay, margins, the
@@ -158,6 +159,7 @@ class Certificate:
     press_overshoot: float | None = None  # of f_d, from contact results in a press simulation
     effort_ratio: float | None = None     # max static |τ_i|/τ_max,i along the path
     seconds: float = 0.0
+    press_limit_ratio: float | None = None  # max |τ_i|/τ_max,i and |θ̇_i|/θ̇_max,i in the press simulation
 
     @property
     def verdict(self) -> str:
@@ -181,6 +183,8 @@ class Certificate:
             text += f", press overshoot {100 * self.press_overshoot:.1f}%"
         if self.effort_ratio is not None:
             text += f", static effort {100 * self.effort_ratio:.0f}% of the limits"
+        if self.press_limit_ratio is not None:
+            text += f", {100 * self.press_limit_ratio:.0f}% of a limit in the press"
         return text
 
     def to_json(self) -> dict:
@@ -245,7 +249,8 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
     if effort:
         certificate.effort_ratio = static_effort_ratio(task, result)
     if press and worst < 1.0:
-        certificate.press_overshoot = press_overshoot(task, scheme, gains, time_step, z_theta)
+        certificate.press_overshoot, certificate.press_limit_ratio = press_response(task, scheme, gains, time_step,
+                                                                                    z_theta)
     certificate.seconds = _time.perf_counter() - start
     return certificate
 
@@ -282,16 +287,27 @@ def static_effort_ratio(task: Task, result) -> float | None:
 
 def press_overshoot(task: Task, scheme: str, gains: HybridGains, time_step: float, z_theta: str) -> float:
     """The true normal force's overshoot of f_d (relative) while the task
-    presses (its first 0.1 of the timeline, until the path starts), from a
-    simulation of the loop with Drake's contact results."""
+    presses (``press_response``)."""
+    return press_response(task, scheme, gains, time_step, z_theta)[0]
+
+
+def press_response(task: Task, scheme: str, gains: HybridGains, time_step: float,
+                   z_theta: str) -> tuple[float, float | None]:
+    """(the true normal force's overshoot of f_d, relative; the largest
+    ratio of a joint's commanded torque or speed to its limit, None without
+    limits) while the task presses (its first 0.1 of the timeline, until the
+    path starts), from a simulation of the loop with Drake's contact results."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     press_time = task.tracking_window[0] if task.tracking_window[0] > 0 else 0.5
     short = dataclasses.replace(task, duration=press_time, events=[])
     result = run_task(build_task_simulation(short, scheme, gains, time_step, z_theta=z_theta))
     if result.diverged or not result.normal_force.size:
-        return float("inf")
-    return float(max(0.0, (np.max(result.normal_force) - task.force) / task.force))
+        return float("inf"), None
+    ratios = [float(np.nanmax(r)) for r in (result.peak_effort_ratio, result.peak_velocity_ratio)
+              if np.size(r) and np.any(np.isfinite(r))]
+    return (float(max(0.0, (np.max(result.normal_force) - task.force) / task.force)),
+            max(ratios) if ratios else None)
 
 
 @dataclass
@@ -349,6 +365,8 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
                 continue
             if c.press_overshoot is not None and c.press_overshoot > max_overshoot:
                 continue
+            if c.press_limit_ratio is not None and c.press_limit_ratio > 1.0:
+                continue                # the press asks a joint for more torque or speed than it has
             if c.effort_ratio is not None and c.effort_ratio > max_effort_ratio:
                 raise ValueError(f"the task needs {100 * c.effort_ratio:.0f}% of an effort limit at rest "
                                  f"(> {100 * max_effort_ratio:.0f}%): lower --force or move the task")
