@@ -549,3 +549,24 @@ def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, 
     blocked.write_text("")
     monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(blocked / "sub"))
     assert tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")[0].kp == (5.0, 4.0, 3.0)
+
+
+def test_a_refused_search_is_cached_too(monkeypatch, tmp_path):
+    """default_tuned_gains caches a search that certified nothing: the same
+    one-line refusal again without searching."""
+    from hybrid_drake.tasks import tuning
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
+    calls = []
+
+    def refuse(*args, **kwargs):
+        calls.append(1)
+        raise ValueError("no gains certified for zhang-paul on this task: best largest |z| 1.2")
+
+    monkeypatch.setattr(tuning, "tune", refuse)
+    task = make_task("wall-slide", robot="two-link", duration=0.1)
+    for _ in range(2):
+        with pytest.raises(ValueError, match="no gains certified for zhang-paul"):
+            tuning.default_tuned_gains(task, "zhang-paul", 1e-3)
+    assert calls == [1]

@@ -497,21 +497,38 @@ def _task_key(task: Task, scheme: str, time_step: float, z_theta: str) -> str:
     return hashlib.sha256(description.encode()).hexdigest()[:20]
 
 
+class _CachedRefusal(Exception):
+    """A cached search that certified nothing."""
+
+
 def default_tuned_gains(task: Task, scheme: str, time_step: float, z_theta: str = "posture",
                         progress=None) -> tuple[HybridGains, Certificate, bool]:
     """Tuned gains for a user's arm (``tune(quick=True)``), cached on disk by
     the model's content and every setting of the task; (gains, certificate,
-    whether it came from the cache)."""
+    whether it came from the cache).  A search that certified nothing is
+    cached too: the same ValueError again, at once."""
     key = _task_key(task, scheme, time_step, z_theta)
     path = cache_directory() / f"gains-{key}.json"
     if path.is_file():
         try:
             data = json.loads(path.read_text())
+            if "refused" in data:
+                raise _CachedRefusal(data["refused"])
             return gains_from_json(data["gains"]), Certificate(**{k: v for k, v in data["certificate"].items()
                                                                    if k not in ("verdict", "margin")}), True
+        except _CachedRefusal as refusal:
+            raise ValueError(str(refusal)) from None
         except (OSError, ValueError, KeyError, TypeError):
             pass
-    result = tune(task, scheme, time_step, z_theta, quick=True, progress=progress)
+    try:
+        result = tune(task, scheme, time_step, z_theta, quick=True, progress=progress)
+    except ValueError as error:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps({"format": GAINS_FORMAT, "scheme": scheme, "refused": str(error)}) + "\n")
+        except OSError:
+            pass
+        raise
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_gains_file(path, task, scheme, result, time_step)
