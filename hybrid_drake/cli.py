@@ -1442,7 +1442,7 @@ def _stability_summary(result, time_step: float, regime: str = "") -> str:
 
     undriven, reason = _undriven(result.task, result.scheme)
     if undriven:        # the verdict excludes them: say what they are and what they do
-        line += (f"; besides {2 * undriven} root(s) at |z| = 1 from {reason}: it does not come back "
+        line += (f"; besides {counted(2 * undriven, 'root')} at |z| = 1 from {reason}: it does not come back "
                  "after a disturbance and can drift")
     return line
 
