@@ -2,14 +2,16 @@
 
     python benchmarks/loop_speed.py --robot panda --task table-circle --scheme stable --engine fused
 
-Prints {"robot", "task", "scheme", "engine", "numba", "duration", "rtf", "plant_rtf", "tick_us",
+Prints {"robot", "task", "scheme", "engine", "sensor", "numba", "duration", "rtf", "plant_rtf", "tick_us",
 "update_us", "idc_tick_us", ...}, all measured in the same run, interleaved where they are compared:
 
 * ``rtf``: simulated seconds per wall second of the task's simulation
   (``build_task_simulation``: plant, contact, sensor, controller, loggers,
   monitor), timing only ``AdvanceTo``;
-* ``plant_rtf``: the same plant, tool and contact alone, driven by a
-  constant torque (the start's gravity torque plus Jᵀ f_d), the same duration;
+* ``plant_rtf``: the same plant, tool and contact alone, holding the task's
+  contact (``plant_alone``: the start's gravity torque plus Jᵀ f_d and a C++
+  joint damping), the same duration; ``plant_contact_fraction`` checks it
+  holds (the share of samples pressing above f_d / 2, an untimed run);
 * ``tick_us``: the controller's ``actuation`` output evaluated once (median,
   µs), the estimated state switched between two nearby states every tick so
   no cached value survives; ``update_us``: its periodic discrete update (the
@@ -35,11 +37,12 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from hybrid_drake.blocks.kinematics import task_jacobian
+from hybrid_drake.blocks.kinematics import task_axis_indices, task_jacobian
+from hybrid_drake.blocks.sensing import SENSORS, SensorOptions
 from hybrid_drake.diagrams import SCHEMES, MakeArmPlant, MakeHybridController
 from hybrid_drake.engines import ENGINES
 from hybrid_drake.models import ROBOTS
-from hybrid_drake.tasks.contact_tasks import TASKS, build_task_simulation, make_task, task_gains
+from hybrid_drake.tasks.contact_tasks import TASKS, _touching_start, build_task_simulation, make_task, task_gains
 
 TIME_STEP = 1e-3
 
@@ -53,25 +56,68 @@ def loop_seconds(task, scheme: str, engine: str, duration: float) -> float:
     return time.perf_counter() - start
 
 
-def plant_seconds(task, duration: float) -> float:
-    """Wall seconds of ``AdvanceTo(duration)`` for the task's plant and contact alone."""
+def plant_alone(task, log_contact: bool = False):
+    """The task's plant, tool and contact alone, holding the task's contact:
+    from the start (where the tool touches), the gravity torque plus Jᵀ f_d
+    pressing, and C++ joint damping −D θ̇ (D = 2 N·m·s/rad) so the press
+    settles instead of bouncing off.  Returns (simulator, true-force logger
+    or None)."""
+    from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain
+
+    from hybrid_drake.tasks.scenarios import SurfaceContactForce
+
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, TIME_STEP)
     plant.SetUseSampledOutputPorts(False)
     task.arm.add_to(plant)
-    task.scenario.add_geometry(plant, scene_graph)
+    extras = task.scenario.add_geometry(plant, scene_graph)
     plant.Finalize()
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, task.q0)
-    J = task_jacobian(plant, task.q0, task.arm.end_effector, task.arm.task_axes)
+    q_start = _touching_start(task)
+    plant.SetPositions(context, q_start)
+    J = task_jacobian(plant, q_start, task.arm.end_effector, task.arm.task_axes)
     torque = J.T @ (task.force * task.normal) - plant.CalcGravityGeneralizedForces(context)
-    builder.Connect(builder.AddSystem(ConstantVectorSource(torque)).get_output_port(), plant.get_actuation_input_port())
+    n = plant.num_velocities()
+    damping = builder.AddSystem(MatrixGain(np.hstack([np.zeros((n, plant.num_positions())), -2.0 * np.eye(n)])))
+    total = builder.AddSystem(Adder(2, n))
+    builder.Connect(plant.get_state_output_port(), damping.get_input_port())
+    builder.Connect(damping.get_output_port(), total.get_input_port(0))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(torque)).get_output_port(), total.get_input_port(1))
+    builder.Connect(total.get_output_port(), plant.get_actuation_input_port())
+    logger = None
+    if log_contact:
+        truth = builder.AddSystem(SurfaceContactForce(extras["tool_ids"], extras["surface_ids"].values()))
+        builder.Connect(plant.get_contact_results_output_port(), truth.get_input_port())
+        logger = LogVectorOutput(truth.get_output_port(), builder, TIME_STEP)
     simulator = Simulator(builder.Build())
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q_start)
+    return simulator, logger
+
+
+def plant_seconds(task, duration: float) -> float:
+    """Wall seconds of ``AdvanceTo(duration)`` for ``plant_alone``."""
+    simulator, _ = plant_alone(task)
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
     return time.perf_counter() - start
+
+
+def plant_contact_fraction(task, duration: float) -> float:
+    """The fraction of ``plant_alone``'s 1 ms samples (after the first 0.1 s)
+    at which the true force along the press direction is above f_d / 2 (an
+    untimed run with a logger): the check that plant_rtf holds contact."""
+    simulator, logger = plant_alone(task, log_contact=True)
+    simulator.AdvanceTo(duration)
+    log = logger.FindLog(simulator.get_context())
+    rows = [a - 3 for a in task_axis_indices(task.arm.task_axes)]
+    normal = np.zeros(3)
+    for row, value in zip(rows, task.normal):
+        if row >= 0:
+            normal[row] = value
+    pressed = normal @ log.data()
+    late = log.sample_times() >= 0.1
+    return float(np.mean(pressed[late] > 0.5 * task.force))
 
 
 def two_states(task) -> list[np.ndarray]:
@@ -151,12 +197,13 @@ def main(argv=None) -> None:
     parser.add_argument("--task", default="wall-slide", choices=list(TASKS))
     parser.add_argument("--scheme", default="stable", choices=list(SCHEMES))
     parser.add_argument("--engine", default="fused", choices=ENGINES)
+    parser.add_argument("--sensor", default=SensorOptions().kind, choices=SENSORS)
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     parser.add_argument("--repeats", type=int, default=2, help="interleaved rounds (the best of each is kept)")
     parser.add_argument("--ticks", type=int, default=2000, help="controller ticks per round")
     args = parser.parse_args(argv)
 
-    task = make_task(args.task, args.robot, duration=args.duration)
+    task = make_task(args.task, args.robot, duration=args.duration, sensor=SensorOptions(kind=args.sensor))
     states = two_states(task)
     tick, update = controller_tickers(task, args.scheme, args.engine, states)
     idc = drake_ticker(task, states)
@@ -170,12 +217,13 @@ def main(argv=None) -> None:
         updates.append(update.run(args.ticks))
         drakes.append(idc.run(args.ticks))
     print(json.dumps({
-        "robot": args.robot, "task": args.task, "scheme": args.scheme, "engine": args.engine,
+        "robot": args.robot, "task": args.task, "scheme": args.scheme, "engine": args.engine, "sensor": args.sensor,
         "numba": numba_available(), "duration": args.duration,
         "rtf": round(args.duration / min(loop), 3), "plant_rtf": round(args.duration / min(plant), 3),
         "tick_us": round(1e6 * float(np.median(np.concatenate(ticks))), 2),
         "update_us": round(1e6 * float(np.median(np.concatenate(updates))), 2),
         "idc_tick_us": round(1e6 * float(np.median(np.concatenate(drakes))), 2),
+        "plant_contact_fraction": round(plant_contact_fraction(task, args.duration), 3),
     }))
 
 

@@ -286,7 +286,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                                       constraint_frame=constraint_frame)
         fused.set_name(f"{scheme}_controller")
         return HybridController(fused, scheme, S, n, m, {}, policy, "end_effector" if moving else "world",
-                                tuple(task_axes), "fused")
+                                tuple(task_axes), None if SCHEMES[scheme].operational_space else gains.metric_matrix(n),
+                                engine="fused")
     kp = gain_matrix("kp", gains.kp, n)
     kv = gain_matrix("kv", gains.kv, n)
     joint_metric = gains.metric_matrix(n)
@@ -564,8 +565,9 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
         extras["visualizer"] = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     if "force_sensor" in extras:
         builder.ExportOutput(extras["sensor_filter"].get_output_port(), "measured_force")
-        for name in ("contact_force", "wrench"):
-            builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)
+        for name in ("contact_force", "wrench"):       # the joint-torque sensor has no full wrench
+            if extras["force_sensor"].HasOutputPort(name):
+                builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)
     if environment is not None:       # the truth the figures of merit read (ContactResults)
         builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_state_output_port(), "state")

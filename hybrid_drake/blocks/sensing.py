@@ -1,4 +1,15 @@
-"""Force sensing: a wrist force/torque sensor from Drake's own ports.
+"""Force sensing from Drake's own ports: a wrist force/torque sensor, or
+joint-torque sensing (the arm's external wrench from its joints).
+
+Two sensors (``SensorOptions.kind``), both through the same C++ filter and
+with the same faults:
+
+* ``wrist`` (``WristForceTorqueSensor``), below;
+* ``joint-torque`` (``JointTorqueForceEstimator``): the plant's generalized
+  contact forces τ_c (``get_generalized_contact_forces_output_port``, C++,
+  scalar-convertible) mapped to the tool as the Panda and the iiwa estimate
+  their external wrench, f = −(Jᵀ)⁺ τ_c with J the controller's task
+  Jacobian (see that block).
 
 The tool is its own body C, welded to the arm's end-effector frame; the
 weld's reaction wrench (``MultibodyPlant.get_reaction_forces_output_port``,
@@ -54,11 +65,23 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake.blocks._template import SCALAR_TYPES
 from hybrid_drake.blocks.kinematics import task_axis_indices
+from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, pseudoinverse
+
+
+SENSORS = ("wrist", "joint-torque")
+
+
+def check_sensor(kind: str) -> str:
+    """``kind`` if it names a sensor (``SENSORS``), else ValueError (one line)."""
+    if kind not in SENSORS:
+        raise ValueError(f"unknown sensor {kind!r}; choose one of {', '.join(SENSORS)}")
+    return kind
 
 
 @dataclass
 class SensorOptions:
-    """Force sensor settings.  time_constant (s) > 0; noise_std (N) and bias
+    """Force sensor settings.  kind: ``wrist`` (the weld's reaction) or
+    ``joint-torque`` (−(Jᵀ)⁺ τ_c, see the module doc); time_constant (s) > 0; noise_std (N) and bias
     (N, one per task axis or a scalar) need a sampled sensor; dropouts is a
     list of (start, end) times (s) with the output held; seed for the noise."""
 
@@ -67,8 +90,10 @@ class SensorOptions:
     bias: float | Sequence[float] = 0.0
     dropouts: Sequence[tuple[float, float]] = field(default_factory=tuple)
     seed: int = 0
+    kind: str = "wrist"
 
     def validate(self, sampled: bool) -> None:
+        check_sensor(self.kind)
         if not (np.isfinite(self.time_constant) and self.time_constant > 0):
             raise ValueError(f"sensor time constant must be > 0 s, got {self.time_constant}")
         if not (np.isfinite(self.noise_std) and self.noise_std >= 0):
@@ -246,7 +271,108 @@ def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, o
     sensor.set_name("force_sensor")
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
     builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
-    m = len(task_axes)
+    return sensor, _add_filter_and_faults(builder, sensor, len(task_axes), options, period)
+
+
+@TemplateSystem.define("JointTorqueForceEstimator_", T_list=SCALAR_TYPES)
+def JointTorqueForceEstimator_(T):
+    class Impl(LeafSystem_[T]):
+        """Joint-torque force sensing: the force the tool exerts on the
+        environment along the task axes, estimated from the generalized
+        contact forces τ_c (N·m, the arm's joints) as the Panda and the iiwa
+        estimate their external wrench:
+
+            f = −(Jᵀ)⁺ τ_c,
+
+        with J (m x n) the controller's task Jacobian at the measured state
+        (the loop's ``jacobian``, world axes, the tool point, [ω; v] rows) and
+        (Jᵀ)⁺ the Moore–Penrose pseudoinverse (``pseudoinverse``, undamped,
+        AutoDiff-exact).  τ_c = J_Cᵀ F_C sums every contact on the arm's
+        bodies (the tool's and any link's); gravity, inertia and the motors
+        are not in it, so nothing is tared.  With a single contact on the
+        tool whose wrench lies in the task rows the estimate is exact, static
+        or moving; a contact moment outside the task rows (friction at the
+        sphere's rim) or a contact on a link leaks into f through (Jᵀ)⁺.
+
+        .. pydrake_system::
+
+            name: JointTorqueForceEstimator
+            input_ports:
+            - generalized_contact_forces
+            - jacobian
+            - noise (with noise)
+            - held_force (with dropouts)
+            output_ports:
+            - contact_force
+            - sample
+
+        ``contact_force`` (m) is the estimate (the filter's input without
+        faults); ``sample`` (with faults only) what the filter gets, as the
+        wrist sensor's (``sensor_sample``).
+        """
+
+        def _construct(self, num_joints: int, task_axes=("x", "y"), options: SensorOptions | None = None,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.num_joints = int(num_joints)
+            self.task_axes = task_axis_indices(task_axes)
+            self.options = options or SensorOptions(kind="joint-torque")
+            m = len(self.task_axes)
+            self._bias = np.broadcast_to(np.asarray(self.options.bias, dtype=float), (m,)).copy()
+            self._torque = self.DeclareVectorInputPort("generalized_contact_forces", self.num_joints)
+            self._jacobian = self.DeclareVectorInputPort("jacobian", m * self.num_joints)
+            self._noise = self.DeclareVectorInputPort("noise", m) if self.options.noise_std > 0 else None
+            self._held = self.DeclareVectorInputPort("held_force", m) if self.options.dropouts else None
+            self._force = self.DeclareVectorOutputPort("contact_force", m, self._calc_force)
+            if self.options.has_faults:
+                self.DeclareVectorOutputPort("sample", m, self._calc_sample, {self.all_sources_ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.num_joints, other.task_axes, other.options, converter=converter)
+
+        def estimate(self, context):
+            m = len(self.task_axes)
+            J = self._jacobian.Eval(context).reshape(m, self.num_joints)
+            return -joint_torque_wrench(J, self._torque.Eval(context))
+
+        def _calc_force(self, context, output):
+            output.SetFromVector(self.estimate(context))
+
+        def _calc_sample(self, context, output):
+            force = self._force.Eval(context)
+            t = context.get_time()
+            dropped = any(start <= t < end for start, end in self.options.dropouts)
+            noise = self._noise.Eval(context) if self._noise is not None else None
+            held = self._held.Eval(context) if self._held is not None else None
+            output.SetFromVector(sensor_sample(force, self._bias, self.options.noise_std, noise, held, dropped))
+
+    return Impl
+
+
+JointTorqueForceEstimator = JointTorqueForceEstimator_[None]
+
+
+def joint_torque_wrench(J, tau):
+    """(Jᵀ)⁺ τ: the task wrench whose joint torques Jᵀ f best match τ (least
+    squares; the Moore–Penrose pseudoinverse's, ``pseudoinverse`` undamped).
+    Float, well conditioned (σ_min²/σ_max² of J Jᵀ provably above the
+    pseudoinverse's rank threshold, from det(JJᵀ)/tr(JJᵀ)^m, which bounds
+    it from below): the normal equations (J Jᵀ) f = J τ, a fifth of the
+    SVD's cost in the 1 kHz loop; otherwise, and for AutoDiffXd, the
+    pseudoinverse."""
+    J = np.asarray(J)
+    if J.dtype == np.float64:
+        A = J @ J.T
+        m = A.shape[0]
+        trace = float(np.trace(A))
+        if trace > 0 and np.linalg.det(A) > (DEFAULT_RCOND ** 2) * (trace ** m):
+            return np.linalg.solve(A, J @ tau)
+    return pseudoinverse(J.T) @ tau
+
+
+def _add_filter_and_faults(builder: DiagramBuilder, sensor, m: int, options: SensorOptions, period: float):
+    """The sensor's C++ filter (fed its ``sample`` with faults, else its
+    ``contact_force``), its noise source and its dropout hold; the filter."""
     filt = builder.AddSystem(SensorFilter(m, options.time_constant, period))
     builder.Connect(sensor.GetOutputPort("sample" if options.has_faults else "contact_force"), filt.get_input_port())
     if options.noise_std > 0:
@@ -255,7 +381,26 @@ def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, o
         builder.Connect(noise.get_output_port(), sensor.GetInputPort("noise"))
     if options.dropouts:
         builder.Connect(filt.get_output_port(), sensor.GetInputPort("held_force"))
-    return sensor, filt
+    return filt
+
+
+def AddJointTorqueSensor(builder: DiagramBuilder, plant, model_instance, jacobian_port, task_axes,
+                         options: SensorOptions, period: float):
+    """Adds joint-torque sensing (``JointTorqueForceEstimator``) of the arm
+    ``model_instance`` of ``plant`` (finalized), reading J from
+    ``jacobian_port`` (the controller's ``jacobian``), its filter and faults
+    to ``builder``; returns (sensor, filter), named as the wrist sensor's."""
+    options.validate(period > 0)
+    n = plant.num_velocities(model_instance)
+    sensor = builder.AddSystem(JointTorqueForceEstimator(n, task_axes, options))
+    sensor.set_name("force_sensor")
+    if jacobian_port.size() != len(task_axes) * n:
+        raise ValueError(f"the joint-torque sensor needs a {len(task_axes)} x {n} Jacobian, "
+                         f"got {jacobian_port.size()} entries")
+    builder.Connect(plant.get_generalized_contact_forces_output_port(model_instance),
+                    sensor.GetInputPort("generalized_contact_forces"))
+    builder.Connect(jacobian_port, sensor.GetInputPort("jacobian"))
+    return sensor, _add_filter_and_faults(builder, sensor, len(task_axes), options, period)
 
 
 def seed_sensor_noise(diagram, context, seed: int) -> None:

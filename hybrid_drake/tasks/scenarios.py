@@ -46,7 +46,7 @@ from pydrake.systems.framework import LeafSystem
 
 from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.kinematics import task_axis_indices
-from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
+from hybrid_drake.blocks.sensing import AddForceSensor, AddJointTorqueSensor, SensorOptions
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
 _DRAKE = "{http://drake.mit.edu}"
@@ -454,8 +454,13 @@ class ContactScenario:
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
         task_axes = task_axis_indices(controller.task_axes)
-        sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"],
-                                               task_axes, self.sensor, period)
+        if self.sensor.kind == "joint-torque":      # the arm's joints, J from the controller
+            sensor, sensor_filter = AddJointTorqueSensor(builder, plant, extras["tool_body"].model_instance(),
+                                                         controller_system.GetOutputPort("jacobian"), task_axes,
+                                                         self.sensor, period)
+        else:
+            sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"],
+                                                   task_axes, self.sensor, period)
         builder.Connect(sensor_filter.get_output_port(), controller_system.GetInputPort("measured_force"))
         return {"force_sensor": sensor, "sensor_filter": sensor_filter}
 
