@@ -902,6 +902,7 @@ def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     p.add_argument("--constraint-frame", default="world", choices=("world", "end-effector"),
                    help="the task's constraint frame: fixed in the world (the surface's), or moving with the "
                         "tool from where it is at the start (S_W = R_WE S_E R_WEᵀ each step)")
+    _add_sensor_argument(p)
     _add_policy_arguments(p)
     _add_gain_arguments(p)
     p.add_argument("--json", metavar="PATH", help=json_help)
@@ -1034,6 +1035,33 @@ def _duration(duration: float | None, task: str, time_step: float) -> float:
     return float(duration)
 
 
+def _add_sensor_argument(p) -> None:
+    """--sensor wrist|joint-torque, the same for simulate, stability and sweep."""
+    from hybrid_drake.blocks.sensing import SENSORS, SensorOptions
+
+    p.add_argument("--sensor", default=SensorOptions().kind, metavar="|".join(SENSORS),
+                   help="the force the controller measures: the wrist F/T sensor (the tool's weld reaction, its "
+                        "weight tared) or joint-torque sensing (the arm's generalized contact forces mapped to "
+                        "the tool, -(J^T)^+ tau_c); both through the same first-order filter (docs/tasks.md)")
+
+
+def sensor_kind(args) -> str:
+    """--sensor checked (InputError, one line, for an unknown sensor)."""
+    from hybrid_drake.blocks.sensing import check_sensor
+
+    try:
+        return check_sensor(args.sensor)
+    except ValueError as error:
+        raise InputError(f"--sensor: {error}") from None
+
+
+def sensor_keywords(args) -> dict:
+    """make_task's ``sensor`` from --sensor (the default options otherwise)."""
+    from hybrid_drake.blocks.sensing import SensorOptions
+
+    return {"sensor": SensorOptions(kind=sensor_kind(args))}
+
+
 def _robot_options(args) -> dict:
     """make_task's end_effector, start_deg and package_paths from
     --end-effector, --start and --package-path."""
@@ -1084,7 +1112,8 @@ def run_simulate(args) -> int:
     policy = _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
     html_paths = _outputs(args.html, "--html", schemes)
-    task = make_task(args.task, args.robot, duration=duration, **surface_keywords(args), **_robot_options(args))
+    task = make_task(args.task, args.robot, duration=duration, **surface_keywords(args), **_robot_options(args),
+                     **sensor_keywords(args))
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
@@ -1369,7 +1398,7 @@ def run_stability(args) -> int:
     surface = surface_keywords(args)
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
-    task = make_task(args.task, args.robot, **surface, **_robot_options(args))
+    task = make_task(args.task, args.robot, **surface, **_robot_options(args), **sensor_keywords(args))
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
@@ -1682,6 +1711,7 @@ def _add_sweep(subparsers):
                         "records is refused)")
     p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
                    help="how each run's controller runs, as simulate's (the same law)")
+    _add_sensor_argument(p)
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json, success.png and (two or more --vary) pairs.png go here")
     p.set_defaults(run=run_sweep_command)
@@ -1747,13 +1777,14 @@ def run_sweep_command(args) -> int:
         check_writable(out / name, "--out")
     # The base gains, once per scheme here (a robot file's tuned here, never in the workers): the task with its
     # default parameters and the sweep's 1 ms step.
-    nominal = make_task(args.task, robot, duration=args.duration)
+    sensor = sensor_kind(args)
+    nominal = make_task(args.task, robot, duration=args.duration, **sensor_keywords(args))
     check_placement(nominal)
     gains, sources = {}, {}
     for scheme in schemes:
         gains[scheme], sources[scheme] = resolve_gains(args, nominal, scheme, SWEEP_TIME_STEP)
     points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains,
-                          args.engine)
+                          args.engine, sensor)
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     for name in names:
         reserve_output(out / name, "--out")

@@ -219,7 +219,7 @@ def point_setup(point: "SweepPoint"):
         settings[parameter.target][(parameter.key, parameter.joint) if parameter.joint is not None
                                    else parameter.key] = value
     bias = settings["sensor"].pop("bias", None)
-    sensor = SensorOptions(**settings["sensor"], seed=point.seed % (2 ** 31))
+    sensor = SensorOptions(**settings["sensor"], seed=point.seed % (2 ** 31), kind=point.sensor)
     task = make_task(point.task, point.robot, **{"duration": point.duration, **settings["task"]}, sensor=sensor,
                      tool=ToolTip(**settings["tool"]) if settings["tool"] else None)
     if bias is not None:
@@ -256,10 +256,12 @@ class SweepPoint:
     duration: float | None = None
     gains: dict | None = None
     engine: str = "fused"        # the controller's (the same law either way: not part of the key)
+    sensor: str = "wrist"        # SensorOptions.kind (part of the key, left out at the wrist's: old keys stay)
 
     def description(self) -> dict:
         """Every setting of the run (all but its place in the sweep's list)."""
-        return {name: value for name, value in dataclasses.asdict(self).items() if name not in ("index", "engine")}
+        return {name: value for name, value in dataclasses.asdict(self).items()
+                if name not in ("index", "engine") and not (name == "sensor" and value == "wrist")}
 
     def key(self) -> str:
         """A hash of ``description``: the same for the same run, whatever
@@ -284,12 +286,13 @@ def point_seed(sweep_seed: int, index: int) -> int:
 
 def sweep_points(task: str, robot, schemes: Sequence[str], ranges: Sequence[ParameterRange],
                  samples: int | None = None, seed: int = 0, duration: float | None = None,
-                 gains: Mapping | None = None, engine: str = "fused") -> list[SweepPoint]:
+                 gains: Mapping | None = None, engine: str = "fused", sensor: str = "wrist") -> list[SweepPoint]:
     """Every combination of the ranges' values (or ``samples`` seeded random
     draws within them), for each scheme; ``gains``: each scheme's base gains
     (scheme → ``HybridGains`` or its ``gains_to_json`` dict; a scheme without
     them, or None: the robot's task gains); ``engine``: the controller's
-    (``build_task_simulation``)."""
+    (``build_task_simulation``); ``sensor``: the force sensor's kind
+    (``SensorOptions.kind``)."""
     from hybrid_drake.tasks.tuning import gains_to_json
 
     base = {scheme: g if isinstance(g, dict) or g is None else gains_to_json(g) for scheme, g in (gains or {}).items()}
@@ -303,7 +306,7 @@ def sweep_points(task: str, robot, schemes: Sequence[str], ranges: Sequence[Para
         for combination in combinations:
             index = len(points)
             points.append(SweepPoint(index, task, robot, scheme, tuple(combination), point_seed(seed, index),
-                                     duration, base.get(scheme), engine))
+                                     duration, base.get(scheme), engine, sensor))
     return points
 
 
