@@ -184,11 +184,11 @@ def drake_ticker(task, states) -> Ticker:
 
 
 def numba_available() -> bool:
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether the fused kernel is compiled (numba importable and not
+    disabled by HYBRID_DRAKE_NUMBA=0)."""
+    from hybrid_drake.engines import kernel
+
+    return kernel.COMPILED
 
 
 def main(argv=None) -> None:
