@@ -286,7 +286,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                                       constraint_frame=constraint_frame)
         fused.set_name(f"{scheme}_controller")
         return HybridController(fused, scheme, S, n, m, {}, policy, "end_effector" if moving else "world",
-                                tuple(task_axes), "fused")
+                                tuple(task_axes), None if SCHEMES[scheme].operational_space
+                                else gains.metric_matrix(n), engine="fused")
     kp = gain_matrix("kp", gains.kp, n)
     kv = gain_matrix("kv", gains.kv, n)
     joint_metric = gains.metric_matrix(n)
