@@ -13,6 +13,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake.blocks._template import SCALAR_TYPES
+from hybrid_drake.blocks.axes import task_axis_indices
+from hybrid_drake.blocks.kinematics import task_error
 from hybrid_drake.blocks.linear_blocks import LinearBlock
 
 
@@ -73,8 +75,6 @@ def pose_error(desired, measured, R_WE, task_axes) -> np.ndarray:
     which are the rotation vector of R_d R_WEᵀ (world axes; R_d from the
     desired rotational rows, any missing ones taken from the measured
     orientation; ``hybrid_drake.blocks.kinematics.task_error``)."""
-    from hybrid_drake.blocks.kinematics import task_error
-
     m = len(task_axes)
     R = np.asarray(R_WE).reshape(3, 3)
     return np.concatenate([task_error(desired[:m], measured[:m], R, list(task_axes)),
@@ -104,8 +104,6 @@ def PoseErrorJunction_(T):
         """
 
         def _construct(self, task_axes, converter=None):
-            from hybrid_drake.blocks.kinematics import task_axis_indices
-
             LeafSystem_[T].__init__(self, converter)
             self.task_axes = task_axis_indices(task_axes)
             m = len(self.task_axes)

@@ -23,34 +23,14 @@ from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake.blocks._template import SCALAR_TYPES
+from hybrid_drake.blocks.axes import SPATIAL_AXES, rotational_rows, task_axis_indices  # noqa: F401  (re-exported)
 from hybrid_drake.blocks.orientation import orientation_error, rotation_matrix, rotation_vector
-
-SPATIAL_AXES = {"rx": 0, "ry": 1, "rz": 2, "x": 3, "y": 4, "z": 5}
-AXIS_NAMES = tuple(SPATIAL_AXES)
+from hybrid_drake.blocks.pseudoinverse import pseudoinverse
 
 
 def plant_for_scalar(plant, T):
     """``plant`` itself for T = float, else ``plant.ToScalarType[T]()``."""
     return plant if T is float else plant.ToScalarType[T]()
-
-
-def task_axis_indices(task_axes: Sequence) -> tuple[int, ...]:
-    """Spatial row indices (0…5 = rx, ry, rz, x, y, z: Drake's [ω; v] order,
-    world axes) of the task space, in the order given."""
-    indices = []
-    for axis in task_axes:
-        index = SPATIAL_AXES.get(axis, axis) if isinstance(axis, str) else axis
-        if isinstance(index, str) or int(index) != index or not 0 <= int(index) <= 5:
-            raise ValueError(f"task axis {axis!r} is not one of {', '.join(AXIS_NAMES)} (0…5)")
-        indices.append(int(index))
-    if len(set(indices)) != len(indices) or not indices:
-        raise ValueError(f"task axes must be distinct and non-empty, got {list(task_axes)}")
-    return tuple(indices)
-
-
-def rotational_rows(task_axes: Sequence) -> list[int]:
-    """Positions, within the task rows, of the rotational ones."""
-    return [i for i, axis in enumerate(task_axis_indices(task_axes)) if axis < 3]
 
 
 @TemplateSystem.define("TaskKinematics_", T_list=SCALAR_TYPES)
@@ -228,8 +208,6 @@ def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_e
     from the previous one (so a path keeps its branch).  Raises ValueError if
     a target is not reached (``UnreachableError``), unless ``strict`` is False: then the last
     iterate (for a target beyond reach, the nearest stretched pose)."""
-    from hybrid_drake.blocks.mappings import pseudoinverse
-
     axes = list(task_axis_indices(task_axes))
     context = plant.CreateDefaultContext()
     frame = plant.GetFrameByName(end_effector_frame)

@@ -12,6 +12,10 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from hybrid_drake.blocks.control_laws import gain_matrix
+from hybrid_drake.blocks.junctions import error_matrix
+from hybrid_drake.blocks.kinematics import spatial_jacobian_rows, task_axis_indices
+from hybrid_drake.blocks.linear_blocks import LinearBlock
 from hybrid_drake.blocks.mappings import JacobianMapping, joint_metric_factor, null_space_projector, range_projector
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, as_policy
 
@@ -96,9 +100,6 @@ def JointErrorObjective(num_joints: int, gain: float = 1.0, name: str = "joint_e
         output_ports:
         - z_theta
     """
-    from hybrid_drake.blocks.junctions import error_matrix
-    from hybrid_drake.blocks.linear_blocks import LinearBlock
-
     gain = float(gain)
     if not (0.0 <= gain <= 1.0):
         raise ValueError(f"the joint-error z_θ gain must be in [0, 1] (Eqs. 48 and 52), got {gain}")
@@ -145,8 +146,6 @@ def SelfMotionDamping(num_joints: int, name: str = "self_motion_damping"):
         output_ports:
         - z_theta
     """
-    from hybrid_drake.blocks.linear_blocks import LinearBlock
-
     n = int(num_joints)
     D = np.zeros((2 * n, 2 * n))
     D[n:, n:] = -np.eye(n)
@@ -168,8 +167,6 @@ def static_torque(plant, context, frame, task_axes, q, wrench) -> np.ndarray:
     """τ_s(θ) = J(θ)ᵀ f − τ_g(θ): the joint torques that hold the arm at rest
     at θ against gravity while it exerts ``wrench`` f (task rows) on the
     environment (Drake's τ_g = the generalized force of gravity)."""
-    from hybrid_drake.blocks.kinematics import spatial_jacobian_rows, task_axis_indices
-
     plant.SetPositions(context, q)
     J = spatial_jacobian_rows(plant, context, frame, task_axis_indices(task_axes))
     return J.T @ wrench - plant.CalcGravityGeneralizedForces(context)
@@ -210,8 +207,6 @@ class EffortRedistribution(LeafSystem):
     def __init__(self, plant, end_effector_frame: str, task_axes, damping, rate: float = 100.0,
                  max_speed: float = 0.3, period: float = 0.02):
         super().__init__()
-        from hybrid_drake.blocks.control_laws import gain_matrix
-
         self._plant = plant
         self._context = plant.CreateDefaultContext()
         self._frame = plant.GetFrameByName(end_effector_frame)
@@ -244,8 +239,6 @@ class EffortRedistribution(LeafSystem):
     def command(self, q, wrench) -> np.ndarray:
         """Kv v_s, v_s = −γ N ∇c saturated at ``max_speed`` (the gradient's
         self-motion part: its range(Jᵀ) part would only be projected away)."""
-        from hybrid_drake.blocks.kinematics import spatial_jacobian_rows, task_axis_indices
-
         self._plant.SetPositions(self._context, q)
         J = spatial_jacobian_rows(self._plant, self._context, self._frame, task_axis_indices(self.task_axes))
         speed = -self.rate * (null_space_projector(J) @ self.gradient(q, wrench))

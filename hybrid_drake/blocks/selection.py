@@ -26,6 +26,7 @@ from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake.blocks._template import SCALAR_TYPES
+from hybrid_drake.blocks.axes import task_axis_indices
 from hybrid_drake.blocks.linear_blocks import LinearBlock
 
 PROJECTION_TOLERANCE = 1e-9
@@ -74,8 +75,6 @@ def _rotation_indices(task_axes: tuple) -> tuple[np.ndarray, np.ndarray, np.ndar
     """(row, column, same kind) index arrays of ``task_rotation``: entry
     (i, j) is R_C[row, column] where rows i and j are of the same kind
     (both rotational or both translational), else 0."""
-    from hybrid_drake.blocks.kinematics import task_axis_indices
-
     axes = np.array(task_axis_indices(task_axes))
     same_kind = ((axes[:, None] < 3) == (axes[None, :] < 3)).astype(float)
     return axes[:, None] % 3 + 0 * axes[None, :], axes[None, :] % 3 + 0 * axes[:, None], same_kind
@@ -238,8 +237,6 @@ def ToolFrameSelection_(T):
         """
 
         def _construct(self, task_axes, selection, converter=None):
-            from hybrid_drake.blocks.kinematics import task_axis_indices
-
             LeafSystem_[T].__init__(self, converter)
             self.task_axes = task_axis_indices(task_axes)
             self.tool_selection = validate_projection(selection, len(self.task_axes))

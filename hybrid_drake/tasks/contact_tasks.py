@@ -42,8 +42,8 @@ from hybrid_drake.diagrams import (CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGa
                                    check_constraint_frame, check_scheme)
 from hybrid_drake.analysis.monitor import KinematicStabilityMonitor
 from hybrid_drake.blocks.null_space import EffortRedistribution
-from hybrid_drake.blocks.kinematics import (AXIS_NAMES as TASK_AXIS_NAMES, forward_kinematics, inverse_kinematics,
-                                            task_axis_indices, task_jacobian)
+from hybrid_drake.blocks.axes import SPATIAL_AXES, task_axis_indices
+from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics, task_jacobian
 from hybrid_drake.models import ROBOTS, Robot, get_robot
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.blocks.selection import task_rotation
@@ -250,7 +250,7 @@ def task_vector(robot: Robot, world_direction, what: str = "") -> np.ndarray:
     v = np.array([world_direction[a - 3] if a >= 3 else 0.0 for a in axes])
     if abs(np.linalg.norm(v) - np.linalg.norm(world_direction)) > 1e-9:
         raise ValueError(f"{what or 'this task'} needs task rows along {np.round(world_direction, 3).tolist()}; "
-                         f"robot {robot.name}'s task rows are {', '.join(TASK_AXIS_NAMES[a] for a in axes)}")
+                         f"robot {robot.name}'s task rows are {', '.join(SPATIAL_AXES[a] for a in axes)}")
     return v
 
 
