@@ -23,13 +23,14 @@ import numpy as np
 from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.tree import BodyIndex, FrameIndex
 
+from hybrid_drake.blocks.axes import SPATIAL_AXES, TRANSLATIONAL_AXES  # noqa: F401  (re-exported)
+
 PACKAGE_NAME = "hybrid_drake"
 TWO_LINK_URL = "package://hybrid_drake/two_link_an_hollerbach.urdf"
 THREE_LINK_URL = "package://hybrid_drake/three_link_planar.urdf"
 PANDA_URL = "package://hybrid_drake/panda_arm.urdf"     # 7 joints, end effector panda_tool
 
 PLANAR_AXES = ("x", "y")
-SPATIAL_AXES = ("rx", "ry", "rz", "x", "y", "z")
 
 
 @dataclass(frozen=True)
@@ -167,9 +168,9 @@ def _user_robot(path: str, end_effector: str, package_paths: tuple = ()) -> Robo
     else:
         from hybrid_drake.blocks.kinematics import task_jacobian
 
-        J = task_jacobian(plant, start, end_effector, ("x", "y", "z"))
+        J = task_jacobian(plant, start, end_effector, TRANSLATIONAL_AXES)
         moves = np.linalg.norm(J, axis=1) > 1e-9 * max(np.linalg.norm(J), 1e-300)
-        axes = tuple(a for a, m in zip(("x", "y", "z"), moves) if m)
+        axes = tuple(a for a, m in zip(TRANSLATIONAL_AXES, moves) if m)
     return Robot(path, path, end_effector, axes, tuple(float(q) for q in start), package_paths)
 
 

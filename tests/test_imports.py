@@ -75,3 +75,17 @@ def test_the_circle_finder_finds_a_circle():
 
 def test_no_import_circle_between_modules():
     assert circles(import_graph()) == []
+
+
+def test_one_spatial_axes():
+    """The task-row names are defined once (blocks/axes.py) and everyone
+    uses that tuple, in Drake's [ω; v] order."""
+    from hybrid_drake.blocks import axes, kinematics
+    from hybrid_drake import models
+
+    assert axes.SPATIAL_AXES == ("rx", "ry", "rz", "x", "y", "z")
+    assert models.SPATIAL_AXES is axes.SPATIAL_AXES and kinematics.SPATIAL_AXES is axes.SPATIAL_AXES
+    definers = [name for name, path in _modules().items()
+                if any(isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "SPATIAL_AXES" for t in node.targets)
+                       for node in ast.walk(ast.parse(path.read_text())))]
+    assert definers == ["hybrid_drake.blocks.axes"]

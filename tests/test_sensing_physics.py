@@ -20,11 +20,12 @@ from pydrake.multibody.tree import FixedOffsetFrame, JacobianWrtVariable, Prisma
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from hybrid_drake.blocks.axes import SPATIAL_AXES
 from hybrid_drake.blocks.sensing import AddForceSensor, SensorOptions
 from hybrid_drake.tasks.scenarios import ContactScenario, Table, ToolTip, parse_contact, surface_contact_force
 
 IIWA = Path(__file__).parent / "data" / "iiwa14" / "iiwa14_no_collision.urdf"
-ALL_ROWS = ("rx", "ry", "rz", "x", "y", "z")
+ALL_ROWS = SPATIAL_AXES
 TOOL_MASS = 0.35                          # kg: heavier than the scenarios' tool, so a missed tare shows
 TOOL_COM = np.array([0.01, -0.02, 0.06])  # m, in the tool's body frame: off the sensor point
 GRAVITIES = [np.array([0.0, 0.0, -9.81]), np.array([3.0, -2.0, -5.0]), np.array([0.0, 9.81, 0.0]),

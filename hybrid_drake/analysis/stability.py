@@ -38,6 +38,7 @@ import numpy as np
 from hybrid_drake.analysis.linearization import (ClosedLoopLinearizer, Eigenanalysis, NoEquilibriumError, analyses_json,
                                                  solve_equilibrium)
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant, check_constraint_frame
+from hybrid_drake.blocks.axes import TRANSLATIONAL_AXES
 from hybrid_drake.blocks.kinematics import UnreachableError, forward_kinematics, inverse_kinematics, task_jacobian
 from hybrid_drake.blocks.mappings import pseudoinverse
 from hybrid_drake.blocks.null_space import posture_matrices
@@ -99,9 +100,9 @@ def one_step_drift(plant, frame: str, task_axes, q, task_velocity, press, time_s
     h J_p v the contact solver uses (module doc); negative: out of the wall."""
     q = np.asarray(q, dtype=float)
     v = pseudoinverse(task_jacobian(plant, q, frame, task_axes)) @ np.asarray(task_velocity, dtype=float)
-    p = forward_kinematics(plant, q, frame, ("x", "y", "z"))
-    p_next = forward_kinematics(plant, q + time_step * v, frame, ("x", "y", "z"))
-    J_p = task_jacobian(plant, q, frame, ("x", "y", "z"))
+    p = forward_kinematics(plant, q, frame, TRANSLATIONAL_AXES)
+    p_next = forward_kinematics(plant, q + time_step * v, frame, TRANSLATIONAL_AXES)
+    J_p = task_jacobian(plant, q, frame, TRANSLATIONAL_AXES)
     return float(np.asarray(press) @ (p_next - p - time_step * J_p @ v))
 
 

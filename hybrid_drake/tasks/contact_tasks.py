@@ -42,7 +42,7 @@ from hybrid_drake.diagrams import (CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGa
                                    check_constraint_frame, check_scheme)
 from hybrid_drake.analysis.monitor import KinematicStabilityMonitor
 from hybrid_drake.blocks.null_space import EffortRedistribution
-from hybrid_drake.blocks.axes import SPATIAL_AXES, task_axis_indices
+from hybrid_drake.blocks.axes import SPATIAL_AXES, TRANSLATIONAL_AXES, task_axis_indices
 from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics, task_jacobian
 from hybrid_drake.models import ROBOTS, Robot, get_robot
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
@@ -204,7 +204,7 @@ class Task:
         start = q if self.standoff == 0 else inverse_kinematics(plant, [origin - self.standoff * self.normal], q,
                                                                 frame, axes)[0]
         wall, *others = self.scenario.surfaces
-        point = forward_kinematics(plant, q, frame, ("x", "y", "z")) + self.scenario.tool.radius * wall.inward_normal
+        point = forward_kinematics(plant, q, frame, TRANSLATIONAL_AXES) + self.scenario.tool.radius * wall.inward_normal
         scenario = dataclasses.replace(self.scenario, surfaces=[dataclasses.replace(wall, point=point), *others])
         return dataclasses.replace(self, scenario=scenario, q0=start, origin=origin)
 
@@ -394,7 +394,7 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
                  friction, sensor, tool, contact, incline_deg, circle_diameter) -> Task:
     """The task ``name`` placed through the tool at q_start (make_task's
     arguments)."""
-    tip = forward_kinematics(plant, q_start, robot.end_effector, ("x", "y", "z"))
+    tip = forward_kinematics(plant, q_start, robot.end_effector, TRANSLATIONAL_AXES)
     origin = forward_kinematics(plant, q_start, robot.end_effector, robot.task_axes)
     a = math.radians(wall_angle_deg)
     press = np.array([math.cos(a), math.sin(a), 0.0])

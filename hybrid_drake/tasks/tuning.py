@@ -73,6 +73,8 @@ from typing import Callable
 
 import numpy as np
 
+from hybrid_drake.blocks.axes import TRANSLATIONAL_AXES
+from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.diagrams import HybridGains, MakeArmPlant
 from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
 from hybrid_drake.tasks.contact_tasks import Task, task_gains
@@ -113,13 +115,11 @@ def sampling_limit(task: Task, time_step: float, fraction: float = SAMPLING_FRAC
 def needed_bandwidth(task: Task, friction_error: float = FRICTION_ERROR) -> float:
     """ω (rad/s) at which the tip's tangential stiffness ω² (J D⁻¹ Jᵀ)⁻¹
     (translational rows along the surface) holds μ f_d to ``friction_error``."""
-    from hybrid_drake.blocks.kinematics import task_jacobian
-
     D, _ = joint_inertias(task)
     plant = MakeArmPlant(task.arm)
     J = task_jacobian(plant, task.q0, task.arm.end_effector, task.arm.task_axes)
     compliance = J @ np.diag(1.0 / D) @ J.T          # per unit ω²: (stiffness)⁻¹ ω²
-    rows = [i for i, a in enumerate(task.arm.task_axes) if a in ("x", "y", "z")]
+    rows = [i for i, a in enumerate(task.arm.task_axes) if a in TRANSLATIONAL_AXES]
     S = task.selection[np.ix_(rows, rows)]
     c = float(np.max(np.linalg.eigvalsh(S @ compliance[np.ix_(rows, rows)] @ S)))
     mu = max(task.scenario.surfaces[0].material.friction, 0.05)
@@ -268,8 +268,6 @@ def static_effort_ratio(task: Task, result) -> float | None:
     limits = np.array([plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()])
     if not limits.size or not np.all(np.isfinite(limits)) or np.any(limits <= 0):
         return None
-    from hybrid_drake.blocks.kinematics import task_jacobian
-
     context = plant.CreateDefaultContext()
     worst = 0.0
     for q in result.configurations:
