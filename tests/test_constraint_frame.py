@@ -178,7 +178,7 @@ def test_moving_frame_wiring():
 
 def test_monitor_reads_the_moving_selection():
     """Conditions I and II of J⁻¹SJ at S_W from the monitor's input, not S_E."""
-    from hybrid_drake.analysis.monitor import KinematicStabilityMonitor, kinematic_margins
+    from hybrid_drake.blocks.stability_monitor import KinematicStabilityMonitor, kinematic_margins
 
     controller = MakeHybridController(MakeArmPlant("two-link"), "zhang-paul", np.diag([0.0, 1.0]),
                                       constraint_frame="end_effector")

@@ -89,3 +89,27 @@ def test_one_spatial_axes():
                 if any(isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "SPATIAL_AXES" for t in node.targets)
                        for node in ast.walk(ast.parse(path.read_text())))]
     assert definers == ["hybrid_drake.blocks.axes"]
+
+
+def test_no_import_circle_through_packages():
+    """Importing a module runs its packages' __init__ first: with those edges
+    too there is no circle (tasks/ does not import upwards into analysis/;
+    the stability monitor is a block)."""
+    assert circles(import_graph(with_packages=True)) == []
+
+
+def test_blocks_import_only_blocks():
+    """blocks/ is a floor of its own: nothing in it imports the figures,
+    the analysis or the tasks."""
+    graph = import_graph()
+    upward = {(name, target) for name, targets in graph.items() if name.startswith("hybrid_drake.blocks")
+              for target in targets if not target.startswith("hybrid_drake.blocks")}
+    assert upward == set()
+
+
+def test_old_monitor_import_still_works():
+    from hybrid_drake.analysis import monitor
+    from hybrid_drake.blocks import stability_monitor
+
+    assert monitor.KinematicStabilityMonitor is stability_monitor.KinematicStabilityMonitor
+    assert monitor.kinematic_margins is stability_monitor.kinematic_margins

@@ -145,7 +145,7 @@ def test_conditions_and_monitor_drop_the_direction_the_controller_drops(rcond, t
     With G = I, Condition I's margins are then min eig sym(P) = 0 and
     min eig sym(I − P) = 1 (P = 0), where a kept direction gives 0, 0."""
     from hybrid_drake.analysis.linearization import kinematic_stability_conditions
-    from hybrid_drake.analysis.monitor import kinematic_margins
+    from hybrid_drake.blocks.stability_monitor import kinematic_margins
     from hybrid_drake.blocks.mappings import JacobianMapping
 
     J = ah.jacobian(0.0, theta2)

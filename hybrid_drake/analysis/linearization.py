@@ -62,9 +62,10 @@ from hybrid_drake.models import collision_geometries, describe_shapes
 from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, joint_metric_factor, null_space_projector,
                                           numerical_rank, pseudoinverse, range_projector, values_of)
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, as_policy, largest_singular_value
+from hybrid_drake.blocks.stability_monitor import (ZERO_TOLERANCE, KinematicStabilityConditions,  # noqa: F401
+                                                  kinematic_stability_conditions)  # (re-exported)
 from hybrid_drake.text import counted
 
-ZERO_TOLERANCE = 1e-9
 SUBSPACE_RCOND = 1e-9
 DEFLATION_TOLERANCE = 1e-6    # largest relative residual of an invariant subspace that is deflated
 INVARIANCE_TOLERANCE = 1e-10  # relative leak of a direction counted as invariant (largest_invariant_part)
@@ -764,84 +765,6 @@ def instability_onset(linearizer: ClosedLoopLinearizer, configuration: Callable[
         middle = 0.5 * (a + b)
         a, b = (a, middle) if growing(middle) else (middle, b)
     return 0.5 * (a + b)
-
-
-@dataclass
-class KinematicStabilityConditions:
-    """The paper's sufficient conditions for a joint mapping θ_es = G θ_e
-    (plus an optional null-space term N z_θ with z_θ = Z θ_e), in the
-    controller's joint metric W = RᵀR (``kinematic_stability_conditions``;
-    W = I: the paper's Euclidean conditions).
-
-    condition_I_range / condition_I_null: the smallest eigenvalue of the
-    symmetric part of R P G' R⁻¹ and R (I − P) G' R⁻¹, with P = (SJ)⁺_W (SJ)
-    (Eq. 45) and G' the full mapping: Eq. 46 holds for every θ_e iff both
-    are ≥ 0 (each is the smallest of θ_eᵀ W P G' θ_e / ‖θ_e‖²_W).
-    condition_II_gain: ‖R G' R⁻¹‖₂, so ‖θ_es‖_W ≤ ‖θ_e‖_W for every θ_e iff
-    it is ≤ 1 (Eq. 39 in the norm of W).
-    """
-
-    condition_I_range: float
-    condition_I_null: float
-    condition_II_gain: float
-
-    @property
-    def condition_I(self) -> bool:
-        return min(self.condition_I_range, self.condition_I_null) >= -ZERO_TOLERANCE
-
-    @property
-    def condition_II(self) -> bool:
-        return self.condition_II_gain <= 1.0 + ZERO_TOLERANCE
-
-    @property
-    def satisfied(self) -> bool:
-        return self.condition_I and self.condition_II
-
-
-def _min_symmetric_eigenvalue(A: np.ndarray) -> float:
-    return float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
-
-
-def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None,
-                                   joint_metric=None) -> KinematicStabilityConditions:
-    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e,
-    in the joint metric W (``joint_metric``: the controller's; None: the
-    paper's Euclidean conditions).
-
-    In a metric the paper's inner product and norm are those of W:
-    Eq. 37 reads (P v₁)ᵀ W (P v₂) ≥ 0 with P = (SJ)⁺_W SJ the W-orthogonal
-    projector (W P = Pᵀ W, so it is v₁ᵀ W P v₂, Eq. 38), and the projectors
-    of Eqs. 45 and 35 are the controller's, (SJ)⁺_W SJ and I − J⁺_W J.  With
-    y = R θ (W = RᵀR) the conditions are the Euclidean ones of R G' R⁻¹ and
-    the orthogonal projector R P R⁻¹ = B⁺B (B = S J R⁻¹): Condition I holds
-    iff sym(R P G' R⁻¹) and sym(R (I − P) G' R⁻¹) are positive semidefinite
-    (Eqs. 46, 48, 54), Condition II iff ‖R G' R⁻¹‖₂ ≤ 1 (Eqs. 39, 52, 56);
-    neither depends on W's scale.  For W = Kp, θ_eᵀ W θ_es = θ_eᵀ Kp θ_es
-    is the work the position torque Kp θ_es does along θ_e: Condition I then
-    says that torque never pushes against the error.
-
-    The projectors take ``policy``'s rank threshold (the controller's;
-    None: ``DEFAULT_POLICY``'s; a number: that rcond) relative to σ_max(J R⁻¹),
-    as the controller's mappings do, without damping (they are the paper's
-    projectors; G carries the controller's damping)."""
-    G = np.asarray(G, dtype=float)
-    J = np.asarray(J, dtype=float)
-    S = np.asarray(S, dtype=float)
-    n = J.shape[1]
-    exact = as_policy(policy).undamped
-    P = range_projector(J, S, exact, joint_metric)
-    full = G.copy()
-    if null_space_gain is not None:
-        N = null_space_projector(J, None, exact, joint_metric_factor(joint_metric))
-        full = full + N @ np.asarray(null_space_gain, dtype=float)
-    factor = joint_metric_factor(joint_metric)
-    R, R_inverse = (np.eye(n), np.eye(n)) if factor is None else factor
-    full_y, P_y = R @ full @ R_inverse, R @ P @ R_inverse
-    return KinematicStabilityConditions(
-        _min_symmetric_eigenvalue(P_y @ full_y),
-        _min_symmetric_eigenvalue((np.eye(n) - P_y) @ full_y),
-        float(np.linalg.norm(full_y, 2)),
-    )
 
 
 def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND, joint_metric=None) -> dict:

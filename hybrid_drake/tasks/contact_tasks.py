@@ -40,7 +40,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from hybrid_drake.engines import check_engine
 from hybrid_drake.diagrams import (CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGains, MakeArmPlant,
                                    check_constraint_frame, check_scheme)
-from hybrid_drake.analysis.monitor import KinematicStabilityMonitor
+from hybrid_drake.blocks.stability_monitor import KinematicStabilityMonitor
 from hybrid_drake.blocks.null_space import EffortRedistribution
 from hybrid_drake.blocks.axes import SPATIAL_AXES, TRANSLATIONAL_AXES, task_axis_indices
 from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics, task_jacobian

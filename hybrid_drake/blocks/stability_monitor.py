@@ -1,0 +1,156 @@
+"""Kinematic stability during a run (a block: it observes the controller's
+``jacobian``, it feeds nothing back): the margins of the paper's Conditions I
+and II (Section 5, Eqs. 44–46 and 39) for the scheme's joint mapping at the
+configuration the arm is in.
+
+With θ_es = G θ_e (G = (SJ)⁺SJ for Figures 3–4, J⁻¹SJ for Figures 1–2) and
+P = (SJ)⁺(SJ), Condition I holds for every θ_e iff the symmetric parts of
+P G and (I − P) G are positive semidefinite, Condition II (Euclidean) iff
+‖G‖₂ ≤ 1.  The monitor outputs [min eig sym(P G), min eig sym((I − P) G),
+1 − ‖G‖₂]: all three ≥ 0 where both conditions hold (they are sufficient,
+not necessary).  In the controller's joint metric W = RᵀR
+(``HybridController.joint_metric``) G and P are the controller's
+(SJ)⁺_W-based ones and the conditions those of the W inner product and norm:
+the same three numbers for R G R⁻¹ and R P R⁻¹
+(``kinematic_stability_conditions``).  Figure 3's null-space term enters when z_θ = Z θ_e (the
+``JointErrorObjective``, Z = αI): G + [I − J⁺J] Z; any other z_θ (a posture
+toward a fixed θ_ref) is not a function of θ_e and is left out.  G is the
+controller's (its damping included); P and I − J⁺J take its rank threshold
+relative to σ_max(J R⁻¹), undamped, as ``kinematic_stability_conditions`` does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from hybrid_drake.blocks.mappings import closed_loop_joint_mapping, joint_metric_factor, null_space_projector, range_projector
+from hybrid_drake.blocks.pseudoinverse import as_policy
+from hybrid_drake.blocks.selection import flat_matrix
+
+ZERO_TOLERANCE = 1e-9      # a condition's margin this close to its bound counts as holding
+
+
+@dataclass
+class KinematicStabilityConditions:
+    """The paper's sufficient conditions for a joint mapping θ_es = G θ_e
+    (plus an optional null-space term N z_θ with z_θ = Z θ_e), in the
+    controller's joint metric W = RᵀR (``kinematic_stability_conditions``;
+    W = I: the paper's Euclidean conditions).
+
+    condition_I_range / condition_I_null: the smallest eigenvalue of the
+    symmetric part of R P G' R⁻¹ and R (I − P) G' R⁻¹, with P = (SJ)⁺_W (SJ)
+    (Eq. 45) and G' the full mapping: Eq. 46 holds for every θ_e iff both
+    are ≥ 0 (each is the smallest of θ_eᵀ W P G' θ_e / ‖θ_e‖²_W).
+    condition_II_gain: ‖R G' R⁻¹‖₂, so ‖θ_es‖_W ≤ ‖θ_e‖_W for every θ_e iff
+    it is ≤ 1 (Eq. 39 in the norm of W).
+    """
+
+    condition_I_range: float
+    condition_I_null: float
+    condition_II_gain: float
+
+    @property
+    def condition_I(self) -> bool:
+        return min(self.condition_I_range, self.condition_I_null) >= -ZERO_TOLERANCE
+
+    @property
+    def condition_II(self) -> bool:
+        return self.condition_II_gain <= 1.0 + ZERO_TOLERANCE
+
+    @property
+    def satisfied(self) -> bool:
+        return self.condition_I and self.condition_II
+
+
+def _min_symmetric_eigenvalue(A: np.ndarray) -> float:
+    return float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
+
+
+def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None,
+                                   joint_metric=None) -> KinematicStabilityConditions:
+    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e,
+    in the joint metric W (``joint_metric``: the controller's; None: the
+    paper's Euclidean conditions).
+
+    In a metric the paper's inner product and norm are those of W:
+    Eq. 37 reads (P v₁)ᵀ W (P v₂) ≥ 0 with P = (SJ)⁺_W SJ the W-orthogonal
+    projector (W P = Pᵀ W, so it is v₁ᵀ W P v₂, Eq. 38), and the projectors
+    of Eqs. 45 and 35 are the controller's, (SJ)⁺_W SJ and I − J⁺_W J.  With
+    y = R θ (W = RᵀR) the conditions are the Euclidean ones of R G' R⁻¹ and
+    the orthogonal projector R P R⁻¹ = B⁺B (B = S J R⁻¹): Condition I holds
+    iff sym(R P G' R⁻¹) and sym(R (I − P) G' R⁻¹) are positive semidefinite
+    (Eqs. 46, 48, 54), Condition II iff ‖R G' R⁻¹‖₂ ≤ 1 (Eqs. 39, 52, 56);
+    neither depends on W's scale.  For W = Kp, θ_eᵀ W θ_es = θ_eᵀ Kp θ_es
+    is the work the position torque Kp θ_es does along θ_e: Condition I then
+    says that torque never pushes against the error.
+
+    The projectors take ``policy``'s rank threshold (the controller's;
+    None: ``DEFAULT_POLICY``'s; a number: that rcond) relative to σ_max(J R⁻¹),
+    as the controller's mappings do, without damping (they are the paper's
+    projectors; G carries the controller's damping)."""
+    G = np.asarray(G, dtype=float)
+    J = np.asarray(J, dtype=float)
+    S = np.asarray(S, dtype=float)
+    n = J.shape[1]
+    exact = as_policy(policy).undamped
+    P = range_projector(J, S, exact, joint_metric)
+    full = G.copy()
+    if null_space_gain is not None:
+        N = null_space_projector(J, None, exact, joint_metric_factor(joint_metric))
+        full = full + N @ np.asarray(null_space_gain, dtype=float)
+    factor = joint_metric_factor(joint_metric)
+    R, R_inverse = (np.eye(n), np.eye(n)) if factor is None else factor
+    full_y, P_y = R @ full @ R_inverse, R @ P @ R_inverse
+    return KinematicStabilityConditions(
+        _min_symmetric_eigenvalue(P_y @ full_y),
+        _min_symmetric_eigenvalue((np.eye(n) - P_y) @ full_y),
+        float(np.linalg.norm(full_y, 2)),
+    )
+
+
+
+def kinematic_margins(mapping: str, J, S, policy, null_space_gain=None, joint_metric=None) -> np.ndarray:
+    """[Condition I on range(P), Condition I on its complement, Condition II]
+    margins for the position ``mapping`` at J, with z_θ = Z θ_e
+    (``null_space_gain`` Z; None: z_θ = 0), in the controller's
+    ``joint_metric`` W (None: Euclidean) (see the module doc)."""
+    G = closed_loop_joint_mapping(mapping, J, S, policy, joint_metric)
+    conditions = kinematic_stability_conditions(G, J, S, null_space_gain, policy, joint_metric)
+    return np.array([conditions.condition_I_range, conditions.condition_I_null, 1.0 - conditions.condition_II_gain])
+
+
+class KinematicStabilityMonitor(LeafSystem):
+    """Observes the controller's ``jacobian`` and outputs the margins of
+    Conditions I and II (see the module doc); it feeds nothing back.  For a
+    controller whose constraint frame moves with the tool it also reads S_W
+    on ``selection`` (the loop's ``selection`` output).
+
+    .. pydrake_system::
+
+        name: KinematicStabilityMonitor
+        input_ports:
+        - jacobian
+        - selection (optional)
+        output_ports:
+        - kinematic_margins
+    """
+
+    def __init__(self, controller, null_space_gain=None):
+        super().__init__()
+        self.mapping, self.selection, self.policy = controller.position_mapping, controller.selection, controller.policy
+        self.joint_metric = controller.joint_metric
+        self.null_space_gain = None if null_space_gain is None else np.asarray(null_space_gain, dtype=float)
+        self.task_size, self.num_joints = controller.task_size, controller.num_joints
+        self._jacobian = self.DeclareVectorInputPort("jacobian", self.task_size * self.num_joints)
+        self._selection = (self.DeclareVectorInputPort("selection", self.task_size ** 2)
+                           if controller.moving_frame else None)
+        self.DeclareVectorOutputPort("kinematic_margins", 3, self._calc)
+
+    def _calc(self, context, output):
+        J = self._jacobian.Eval(context).reshape(self.task_size, self.num_joints)
+        S = self.selection if self._selection is None else flat_matrix(self._selection, context, self.task_size)
+        output.SetFromVector(kinematic_margins(self.mapping, J, S, self.policy, self.null_space_gain,
+                                               self.joint_metric))
