@@ -93,18 +93,19 @@ def test_one_spatial_axes():
 
 def test_no_import_circle_through_packages():
     """Importing a module runs its packages' __init__ first: with those edges
-    too there is no circle (tasks/ does not import upwards into analysis/;
-    the stability monitor is a block)."""
+    too there is no circle."""
     assert circles(import_graph(with_packages=True)) == []
 
 
 def test_blocks_import_only_blocks():
     """blocks/ is a floor of its own: nothing in it imports the figures,
-    the analysis or the tasks."""
+    the analysis or the tasks (the stability monitor is a block, and the
+    tasks' simulation takes it from here, not from analysis/)."""
     graph = import_graph()
     upward = {(name, target) for name, targets in graph.items() if name.startswith("hybrid_drake.blocks")
               for target in targets if not target.startswith("hybrid_drake.blocks")}
     assert upward == set()
+    assert "hybrid_drake.analysis.monitor" not in graph["hybrid_drake.tasks.contact_tasks"]
 
 
 def test_old_monitor_import_still_works():
