@@ -40,11 +40,12 @@ from typing import Sequence
 
 import numpy as np
 
-from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, BuildClosedLoop, HybridGains
+from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, HybridGains
 from hybrid_drake.drake_messages import drake_messages
 from hybrid_drake.progress import Progress
 from hybrid_drake.runs import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises
 from hybrid_drake.analysis.linearization import NoEquilibriumError, damping_summary, deflation_summary
+from hybrid_drake.analysis.reproduce import root_locus_sweep, sweep_configurations, theta2_sweep
 from hybrid_drake.text import counted
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
@@ -398,42 +399,6 @@ def format_contact_loss(lost, regained: bool, touched: bool = True, losses: int 
 
 # root-locus.
 
-def sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection, kp, kv, progress=None,
-          time_step: float = 0.0, policy=None):
-    """Root locus of ``scheme``'s closed loop over θ2 at fixed θ1 (degrees),
-    continuous (``time_step`` 0) or the discrete loop at that period: the
-    two-link arm's ``joint_sweep`` of its second joint."""
-    return joint_sweep(scheme, "two-link", 1, theta2_deg, (theta1_deg, 0.0), selection, kp, kv, progress,
-                       time_step, policy)
-
-
-def sweep_configurations(joint: int, values_deg: Sequence[float], at_deg: Sequence[float]) -> list[list[float]]:
-    """Every joint's angle (degrees) per point: ``at_deg`` with ``joint``
-    (0-based) set to each of ``values_deg``."""
-    rows = []
-    for value in values_deg:
-        row = [float(a) for a in at_deg]
-        row[joint] = float(value)
-        rows.append(row)
-    return rows
-
-
-def joint_sweep(scheme: str, robot, joint: int, values_deg: Sequence[float], at_deg: Sequence[float], selection,
-                kp, kv, progress=None, time_step: float = 0.0, policy=None):
-    """(linearizer, locus): the root locus of ``scheme``'s free-space loop
-    around ``robot`` (a name or ``Robot``; its own task rows) over joint
-    ``joint`` (0-based) at ``values_deg``, every other joint at ``at_deg``
-    (degrees, one per joint; the swept entry is ignored)."""
-    from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, root_locus
-
-    linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv), robot=robot,
-                                                      time_step=time_step, policy=policy))
-    configurations = [[math.radians(a) for a in row] for row in sweep_configurations(joint, values_deg, at_deg)]
-    if progress is not None:
-        progress.start(len(configurations))
-    return linearizer, root_locus(linearizer, configurations, progress, conditions=True)
-
-
 _SCHEME_HELP = f"one of {', '.join(SCHEMES)}; a comma list of them; or all"
 _THETA2_DEFAULT = "90:70:201"
 JOINT_RANGE_POINTS = 181        # --range's default: the joint's limits (or ±180°) in this many points
@@ -712,10 +677,10 @@ def run_root_locus(args) -> int:
     for i, scheme in enumerate(schemes):
         progress = Progress(f"root-locus {scheme}", enabled=len(plan.values) > 50)
         if plan.theta_mode:
-            _, locus = sweep(scheme, plan.at[0], plan.values, selection, kp, kv, progress, time_step, policy)
+            _, locus = theta2_sweep(scheme, plan.at[0], plan.values, selection, kp, kv, progress, time_step, policy)
         else:
-            _, locus = joint_sweep(scheme, plan.robot, plan.joint, plan.values, plan.at, selection, kp, kv,
-                                   progress, time_step, policy)
+            _, locus = root_locus_sweep(scheme, plan.robot, plan.joint, plan.values, plan.at, selection, kp, kv,
+                                        progress, time_step, policy)
         print(_locus_summary(scheme, locus, plan.values, time_step, name))
         _print_notes(damping_summary(locus.analyses, locus.damping_units), deflation_summary(locus.analyses))
         if json_paths:
@@ -738,20 +703,6 @@ def run_root_locus(args) -> int:
 
 # reproduce.
 
-_FIGURE6 = ("figure6", (90.0, 70.0, 201))
-_FIGURE5 = ("figure5", (-90.0, 90.0, 1801))
-_REPRODUCE_RUNS = [  # (scheme, mapping, figure)
-    ("zhang-paul", "J⁻¹SJ", _FIGURE6),
-    ("craig-raibert", "J⁻¹S", _FIGURE6),
-    ("stable", "(SJ)⁺", _FIGURE5),
-    ("generalized", "(SJ)⁺ + N z, z = 0", _FIGURE5),
-]
-_REPRODUCE_PLOTS = {
-    ("zhang-paul", "figure6"): "Figure 6: θ_es = J⁻¹SJ θ_e (An & Hollerbach Case 2), θ2 90°→70°",
-    ("stable", "figure5"): "Figure 5: θ_es = (SJ)⁺ x_e, θ2 −90°→90°",
-}
-
-
 def _add_reproduce(subparsers):
     p = subparsers.add_parser(
         "reproduce", help="the paper's Figures 5 and 6 (An & Hollerbach Case 2)",
@@ -763,50 +714,32 @@ def _add_reproduce(subparsers):
 
 
 def run_reproduce(args) -> int:
-    from hybrid_drake.analysis.linearization import instability_onset
+    from hybrid_drake.analysis.reproduce import REPRODUCE_PLOTS, REPRODUCE_RUNS, iter_reproduce
     from hybrid_drake.plotting import plot_root_locus
 
     out = Path(args.out)
-    names = [f"{figure}_{scheme}.json" for scheme, _, (figure, _) in _REPRODUCE_RUNS]
-    names += [f"{figure}.png" for _, figure in _REPRODUCE_PLOTS] + ["summary.json"]
+    names = [f"{figure}_{scheme}.json" for scheme, _, figure, _ in REPRODUCE_RUNS]
+    names += [f"{figure}.png" for _, figure in REPRODUCE_PLOTS] + ["summary.json"]
     for name in names:
         check_writable(out / name, "--out")
     for name in names:
         reserve_output(out / name, "--out")
-    S = np.diag([0.0, 1.0])
-    rows = []
-    progress = Progress("reproduce")           # one report over the four loci
-    grand_total = sum(span[2] for _, _, (_, span) in _REPRODUCE_RUNS)
-    progress.start(grand_total)
-    done = 0
-    for scheme, mapping, (figure, span) in _REPRODUCE_RUNS:
-        theta2 = np.linspace(*span)
-        linearizer, locus = sweep(scheme, 0.0, theta2, S, CASE2_KP, CASE2_KV, progress.stage(done, grand_total))
-        done += span[2]
-        wrote(write_json(out / f"{figure}_{scheme}.json", locus.to_json(0.0, theta2)))
-        maxima = locus.max_real_parts
-        onset = None
-        unstable = np.flatnonzero(maxima >= 0.0)
-        if unstable.size and unstable[0] > 0:
-            first = unstable[0]
-            onset = instability_onset(linearizer, lambda t: np.radians([0.0, t]), theta2[first - 1], theta2[first])
-        if (scheme, figure) in _REPRODUCE_PLOTS:
-            wrote(plot_root_locus(locus, theta2, out / f"{figure}.png", _REPRODUCE_PLOTS[scheme, figure],
-                                  onset=onset))
-        met = np.mean([c.satisfied for c in locus.conditions])
-        rows.append((scheme, mapping, f"{theta2[0]:g}°→{theta2[-1]:g}°", float(np.max(maxima)),
-                     theta2[int(np.argmax(maxima))], onset, bool(unstable.size), float(met)))
+    results = []
+    for result in iter_reproduce(Progress("reproduce")):        # one report over the four loci, each written when done
+        results.append(result)
+        wrote(write_json(out / f"{result.figure}_{result.scheme}.json", result.locus.to_json(0.0, result.theta2_deg)))
+        if result.plot_title is not None:
+            wrote(plot_root_locus(result.locus, result.theta2_deg, out / f"{result.figure}.png", result.plot_title,
+                                  onset=result.onset))
     print("An & Hollerbach Case 2: S = diag[0, 1], Kp = diag[2500, 400], Kv = diag[300, 30], θ1 = 0°")
     print(f"{'scheme':<14} {'mapping':<20} {'θ2 range':<12} {'max Re λ':>10} {'at θ2':>8}  "
           f"{'unstable from':<14} Conditions I+II met")
-    for scheme, mapping, span, worst, at, onset, any_unstable, met in rows:
-        verdict = f"θ2 ≤ {onset:.3f}°" if onset is not None else ("whole range" if any_unstable else "never")
-        print(f"{scheme:<14} {mapping:<20} {span:<12} {worst:>+10.4f} {at:>7.2f}°  {verdict:<14} "
-              f"{format_percent(met):>6}")
-    summary = [{"scheme": r[0], "mapping": r[1], "theta2_range": r[2], "max_real_part": r[3],
-                "at_theta2_deg": r[4], "unstable_from_theta2_deg": r[5], "conditions_met_fraction": r[7]}
-               for r in rows]
-    wrote(write_json(out / "summary.json", summary))
+    for r in results:
+        verdict = (f"θ2 ≤ {r.onset:.3f}°" if r.onset is not None
+                   else ("whole range" if r.unstable_somewhere else "never"))
+        print(f"{r.scheme:<14} {r.mapping:<20} {r.theta2_range:<12} {r.max_real_part:>+10.4f} {r.at_theta2_deg:>7.2f}°  "
+              f"{verdict:<14} {format_percent(r.conditions_met_fraction):>6}")
+    wrote(write_json(out / "summary.json", [r.summary() for r in results]))
     return 0
 
 

@@ -181,10 +181,13 @@ def no_computation(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("computed before checking the output paths")
 
+    import hybrid_drake.analysis.reproduce
     import hybrid_drake.analysis.stability
     import hybrid_drake.tasks.contact_tasks
 
-    monkeypatch.setattr(cli, "sweep", refuse)
+    monkeypatch.setattr(cli, "theta2_sweep", refuse)
+    monkeypatch.setattr(cli, "root_locus_sweep", refuse)
+    monkeypatch.setattr(hybrid_drake.analysis.reproduce, "root_locus_sweep", refuse)
     monkeypatch.setattr(hybrid_drake.tasks.contact_tasks, "make_task", refuse)
     monkeypatch.setattr(hybrid_drake.analysis.stability, "contact_stability", refuse)
 

@@ -129,7 +129,8 @@ REFUSALS = [
 
 @pytest.mark.parametrize("argv, message", REFUSALS, ids=[m[:40] for _, m in REFUSALS])
 def test_refusals_are_one_line(argv, message, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "joint_sweep", None)        # refused before any sweep
+    monkeypatch.setattr(cli, "root_locus_sweep", None)   # refused before any sweep
+    monkeypatch.setattr(cli, "theta2_sweep", None)
     assert main(["root-locus", *argv]) == 2
     captured = capsys.readouterr()
     assert captured.err == f"hybrid-drake: error: {message}\n" and captured.out == ""

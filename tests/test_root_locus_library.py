@@ -1,0 +1,62 @@
+"""The root-locus drivers as library calls (hybrid_drake.analysis.reproduce):
+the same loci as the CLI, checked against the analytic Eq. 57."""
+
+import json
+
+import numpy as np
+import pytest
+
+from hybrid_drake.analysis import an_hollerbach as ah
+from hybrid_drake.analysis.reproduce import (REPRODUCE_RUNS, ReproducedLocus, reproduce_total, root_locus_sweep,
+                                             sweep_configurations, theta2_sweep)
+from hybrid_drake.cli import main
+from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
+
+THETA2 = np.array([85.0, 78.0, 71.0])
+
+
+@pytest.mark.parametrize("scheme", ["zhang-paul", "stable"])
+def test_theta2_sweep_is_eq57(scheme):
+    _, locus = theta2_sweep(scheme, 0.0, THETA2, CASE2_SELECTION, CASE2_KP, CASE2_KV)
+    assert len(locus.analyses) == len(locus.conditions) == THETA2.size
+    for theta2, analysis in zip(THETA2, locus.analyses):
+        expected = ah.eigenvalues(0.0, np.radians(theta2), CASE2_SELECTION, CASE2_KP, CASE2_KV, scheme == "stable")
+        roots = expected[np.argsort(np.abs(expected))[2:]]       # less Eq. 57's two structural zeros
+        np.testing.assert_allclose(np.sort_complex(analysis.roots), np.sort_complex(roots), rtol=1e-8)
+    # (SJ)⁺SJ meets both conditions everywhere; J⁻¹SJ is unstable here, so a condition fails.
+    satisfied = [c.satisfied for c in locus.conditions]
+    assert all(satisfied) if scheme == "stable" else not any(satisfied)
+
+
+def test_root_locus_sweep_of_any_joint_holds_the_others():
+    assert sweep_configurations(1, [10.0, 20.0], [5.0, 0.0, -3.0]) == [[5.0, 10.0, -3.0], [5.0, 20.0, -3.0]]
+    _, locus = root_locus_sweep("stable", "two-link", 0, [0.0, 40.0], [0.0, 80.0], CASE2_SELECTION,
+                                CASE2_KP, CASE2_KV)
+    np.testing.assert_allclose(locus.configurations, np.radians([[0.0, 80.0], [40.0, 80.0]]))
+    for (theta1, theta2), analysis in zip(locus.configurations, locus.analyses):
+        expected = ah.eigenvalues(theta1, theta2, CASE2_SELECTION, CASE2_KP, CASE2_KV, True)
+        roots = expected[np.argsort(np.abs(expected))[2:]]
+        np.testing.assert_allclose(np.sort_complex(analysis.roots), np.sort_complex(roots), rtol=1e-8)
+
+
+def test_the_cli_writes_the_library_locus(tmp_path):
+    path = tmp_path / "locus.json"
+    assert main(["root-locus", "--scheme", "zhang-paul", "--theta2=85:71:3", "--json", str(path)]) == 0
+    _, locus = theta2_sweep("zhang-paul", 0.0, np.linspace(85, 71, 3), CASE2_SELECTION, CASE2_KP, CASE2_KV)
+    expected = locus.to_json(0.0, np.linspace(85, 71, 3), robot="two-link", joint="joint2",
+                             joint_values_deg=np.linspace(85, 71, 3),
+                             configuration_deg=sweep_configurations(1, np.linspace(85, 71, 3), [0.0, 0.0]))
+    data = json.loads(path.read_text())
+    assert data == json.loads(json.dumps(expected))
+
+
+def test_reproduced_locus_summary():
+    _, locus = theta2_sweep("zhang-paul", 0.0, THETA2, CASE2_SELECTION, CASE2_KP, CASE2_KV)
+    result = ReproducedLocus("zhang-paul", "J⁻¹SJ", "figure6", THETA2, locus, None, None)
+    worst = int(np.argmax(locus.max_real_parts))
+    assert result.summary() == {"scheme": "zhang-paul", "mapping": "J⁻¹SJ", "theta2_range": "85°→71°",
+                                "max_real_part": float(locus.max_real_parts[worst]),
+                                "at_theta2_deg": THETA2[worst], "unstable_from_theta2_deg": None,
+                                "conditions_met_fraction": 0.0}
+    assert result.unstable_somewhere
+    assert reproduce_total() == sum(span[2] for *_, span in REPRODUCE_RUNS) == 2 * 201 + 2 * 1801
