@@ -60,3 +60,23 @@ def test_reproduced_locus_summary():
                                 "conditions_met_fraction": 0.0}
     assert result.unstable_somewhere
     assert reproduce_total() == sum(span[2] for *_, span in REPRODUCE_RUNS) == 2 * 201 + 2 * 1801
+
+
+@pytest.mark.parametrize("scheme", ["zhang-paul", "stable"])
+def test_conditions_along_the_locus_are_those_at_each_point(scheme):
+    """root_locus reuses the G its eigenanalysis took; the Conditions equal
+    those from a fresh G at each point's J (Eq. 57's J for the two-link arm)."""
+    from hybrid_drake.blocks.mappings import closed_loop_joint_mapping
+    from hybrid_drake.blocks.stability_monitor import kinematic_stability_conditions
+
+    linearizer, locus = theta2_sweep(scheme, 0.0, THETA2, CASE2_SELECTION, CASE2_KP, CASE2_KV)
+    controller = linearizer.closed_loop.controller
+    for theta2, analysis, conditions in zip(THETA2, locus.analyses, locus.conditions):
+        J = ah.jacobian(0.0, np.radians(theta2))
+        np.testing.assert_allclose(analysis.jacobian, J, atol=1e-12)
+        G = closed_loop_joint_mapping(controller.position_mapping, J, CASE2_SELECTION, controller.policy)
+        expected = kinematic_stability_conditions(G, J, CASE2_SELECTION, policy=controller.policy)
+        np.testing.assert_allclose([conditions.condition_I_range, conditions.condition_I_null,
+                                    conditions.condition_II_gain],
+                                   [expected.condition_I_range, expected.condition_I_null,
+                                    expected.condition_II_gain], rtol=1e-9, atol=1e-12)

@@ -245,8 +245,9 @@ class Eigenanalysis:
         return verdict
 
     def to_json(self) -> dict:
-        def pairs(values):
-            return [[float(v.real), float(v.imag)] for v in np.asarray(values, dtype=complex)]
+        def pairs(values):      # [[re, im], ...] as plain floats, built by numpy in one go
+            values = np.asarray(values, dtype=complex).reshape(-1)
+            return np.column_stack([values.real, values.imag]).tolist()
 
         data = {"eigenvalues": pairs(self.eigenvalues), "structural_zeros": pairs(self.structural),
                 "max_real_part": self.max_real_part, "deflation": self.deflation,
@@ -349,6 +350,15 @@ class ClosedLoopLinearizer:
         logic = self._layout.get("logic", np.zeros(0, dtype=int))
         self.kept = np.setdiff1d(np.arange(self.num_all_states), logic)
         self.num_states = self.kept.size
+        # Index sets fixed by the layout, found once (every configuration uses them).
+        self._position_indices = np.searchsorted(self.kept, self._layout["q"])
+        self._velocity_indices = np.searchsorted(self.kept, self._layout["v"])
+        self._other_indices = np.setdiff1d(np.arange(self.num_states),
+                                           np.concatenate([self._position_indices, self._velocity_indices]))
+        if "integral" in self._layout:
+            self._undriven = np.searchsorted(self.kept, self._layout["integral"])
+            self._keep_out_of_contact = np.setdiff1d(np.arange(self.num_states), self._undriven)
+        self._last_mapping = None       # (J, S, G) of the last candidate_subspace: root_locus's Conditions reuse G
         kinematics = controller.blocks["forward_kinematics"]
         self._kinematics = kinematics
         self._kinematics_context = kinematics.CreateDefaultContext()
@@ -394,11 +404,11 @@ class ClosedLoopLinearizer:
     @property
     def position_indices(self) -> np.ndarray:
         """Where q sits among the kept (linearized) states."""
-        return np.searchsorted(self.kept, self._layout["q"])
+        return self._position_indices
 
     @property
     def velocity_indices(self) -> np.ndarray:
-        return np.searchsorted(self.kept, self._layout["v"])
+        return self._velocity_indices
 
     def full_state(self, state) -> np.ndarray:
         """A kept-state vector placed into the whole stacked state (logic
@@ -533,7 +543,7 @@ class ClosedLoopLinearizer:
         (``invariant_subspace``)."""
         controller = self.closed_loop.controller
         S = self.world_selection()
-        G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
+        G = self.joint_mapping(J, S)
         law = controller.blocks["force_control_law"]
         contact_rows = (np.eye(S.shape[0]) - S) @ J
         position_rows, velocity_rows = [G], [G]
@@ -554,12 +564,25 @@ class ClosedLoopLinearizer:
         V = np.zeros((N, N_q.shape[1] + N_v.shape[1]))
         V[self.position_indices, :N_q.shape[1]] = N_q
         V[self.velocity_indices, N_q.shape[1]:] = N_v
-        others = np.setdiff1d(np.arange(N), np.concatenate([self.position_indices, self.velocity_indices]))
+        others = self._other_indices
         W = np.zeros((N, N - V.shape[1]))
         W[self.position_indices, :R_q.shape[1]] = R_q
         W[self.velocity_indices, R_q.shape[1]:R_q.shape[1] + R_v.shape[1]] = R_v
         W[others, R_q.shape[1] + R_v.shape[1]:] = np.eye(others.size)
         return V, W
+
+    def joint_mapping(self, J, S) -> np.ndarray:
+        """G of θ_es = G θ_e for the controller's position mapping at J, S
+        (``closed_loop_joint_mapping``, the controller's policy and joint
+        metric); the last one is kept, so the Conditions at the same J and S
+        (``root_locus``) reuse the one the subspace took."""
+        last = self._last_mapping
+        if last is not None and last[0] is J and last[1] is S:
+            return last[2]
+        controller = self.closed_loop.controller
+        G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
+        self._last_mapping = (J, S, G)
+        return G
 
     def invariant_subspace(self, J, in_contact: bool = False, A=None) -> tuple[np.ndarray, np.ndarray | None]:
         """(V, W): the candidate subspace (``candidate_subspace``), or with the
@@ -590,8 +613,7 @@ class ClosedLoopLinearizer:
         V, W = self.candidate_subspace(J, in_contact)
         free = np.zeros(0, dtype=complex)
         if not in_contact and "integral" in self._layout:
-            undriven = np.searchsorted(self.kept, self._layout["integral"])
-            keep = np.setdiff1d(np.arange(A.shape[0]), undriven)
+            undriven, keep = self._undriven, self._keep_out_of_contact
             free = np.diag(A)[undriven].astype(complex)
             A, V = A[np.ix_(keep, keep)], V[keep]
             W = W[np.ix_(keep, np.flatnonzero(~np.any(W[undriven] != 0.0, axis=0)))]    # columns off them
@@ -743,7 +765,7 @@ def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequen
         result.analyses.append(analysis)
         if conditions:
             J, S = analysis.jacobian, linearizer.world_selection()
-            G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
+            G = linearizer.joint_mapping(J, S)          # the one the eigenanalysis' subspace took
             result.conditions.append(kinematic_stability_conditions(G, J, S, policy=controller.policy,
                                                                     joint_metric=controller.joint_metric))
         if progress is not None:

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from hybrid_drake.blocks.mappings import closed_loop_joint_mapping, joint_metric_factor, null_space_projector, range_projector
+from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, joint_metric_factor, null_space_projector,
+                                          selected_pseudoinverse)
 from hybrid_drake.blocks.pseudoinverse import as_policy
 from hybrid_drake.blocks.selection import flat_matrix
 
@@ -96,14 +97,13 @@ def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None,
     S = np.asarray(S, dtype=float)
     n = J.shape[1]
     exact = as_policy(policy).undamped
-    P = range_projector(J, S, exact, joint_metric)
-    full = G.copy()
+    factor = joint_metric_factor(joint_metric)          # (R, R⁻¹) once; None: Euclidean, y = θ
+    P = selected_pseudoinverse(J, S, exact, factor) @ (S @ J)       # range_projector, Eq. 45
+    full = G
     if null_space_gain is not None:
-        N = null_space_projector(J, None, exact, joint_metric_factor(joint_metric))
+        N = null_space_projector(J, None, exact, factor)
         full = full + N @ np.asarray(null_space_gain, dtype=float)
-    factor = joint_metric_factor(joint_metric)
-    R, R_inverse = (np.eye(n), np.eye(n)) if factor is None else factor
-    full_y, P_y = R @ full @ R_inverse, R @ P @ R_inverse
+    full_y, P_y = (full, P) if factor is None else (factor[0] @ full @ factor[1], factor[0] @ P @ factor[1])
     return KinematicStabilityConditions(
         _min_symmetric_eigenvalue(P_y @ full_y),
         _min_symmetric_eigenvalue((np.eye(n) - P_y) @ full_y),
