@@ -281,13 +281,16 @@ def nothing_runs(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("computed before the input was checked")
 
+    import hybrid_drake.analysis.reproduce
     import hybrid_drake.analysis.stability
     import hybrid_drake.tasks.contact_tasks
 
     monkeypatch.setattr(sweeps, "run_point", refuse)
     monkeypatch.setattr(hybrid_drake.tasks.contact_tasks, "build_task_simulation", refuse)
     monkeypatch.setattr(hybrid_drake.analysis.stability, "contact_stability", refuse)
-    monkeypatch.setattr(cli, "sweep", refuse)
+    monkeypatch.setattr(cli, "theta2_sweep", refuse)
+    monkeypatch.setattr(cli, "root_locus_sweep", refuse)
+    monkeypatch.setattr(hybrid_drake.analysis.reproduce, "root_locus_sweep", refuse)
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -83,7 +83,7 @@ def test_a_varied_gain_applies_on_top_of_the_file_gains(arm):
                          gains={"stable": read_gains_file(arm[1], "stable")})[0]
     task, gains, _ = point_setup(point)
     assert gains == dataclasses.replace(FILE_GAINS, kp=(1400.0, 300.0, 620.0), kv=(38.0, 156.0, 16.8))
-    blocks = build_task_simulation(task, "stable", gains).closed_loop.controller.blocks
+    blocks = build_task_simulation(task, "stable", gains, engine="blocks").closed_loop.controller.blocks
     np.testing.assert_array_equal(blocks["position_control_law"].kp, np.diag([1400.0, 300.0, 620.0]))
     np.testing.assert_array_equal(blocks["force_control_law"].ki, [2.0])
 
