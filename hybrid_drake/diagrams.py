@@ -49,6 +49,7 @@ is exactly the step the simulator takes, which is what
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -434,6 +435,8 @@ def MakeArmPlant(robot, time_step: float = 0.0, load=None) -> MultibodyPlant:
     robot): a ``Robot``, a robot's name, or a model URL / file path.
     ``load(plant)``, if given, adds what the arm carries (the tool's mass, as
     a robot's firmware is told its end-effector load) before finalizing."""
+    if load is None and (isinstance(robot, Robot) or robot in ROBOT_NAMES):
+        return _arm_plant(get_robot(robot), float(time_step))
     plant = MultibodyPlant(time_step)
     if isinstance(robot, Robot) or robot in ROBOT_NAMES:
         get_robot(robot).add_to(plant)
@@ -441,6 +444,19 @@ def MakeArmPlant(robot, time_step: float = 0.0, load=None) -> MultibodyPlant:
         load_arm(plant, str(robot))
     if load is not None:
         load(plant)
+    plant.Finalize()
+    return plant
+
+
+@functools.lru_cache(maxsize=8)
+def _arm_plant(robot: Robot, time_step: float) -> MultibodyPlant:
+    """The finalized arm-only plant of ``robot``, parsed once per process
+    and shared: a finalized plant's topology and parameters do not change
+    (each user keeps its own context), so every controller, kinematics pass
+    and analysis of a run reads the same model.  (A ``Robot`` stays a plain,
+    picklable description; the cache is per process.)"""
+    plant = MultibodyPlant(time_step)
+    robot.add_to(plant)
     plant.Finalize()
     return plant
 

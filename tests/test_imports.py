@@ -114,3 +114,21 @@ def test_old_monitor_import_still_works():
 
     assert monitor.KinematicStabilityMonitor is stability_monitor.KinematicStabilityMonitor
     assert monitor.kinematic_margins is stability_monitor.kinematic_margins
+
+
+def test_the_arm_plant_is_parsed_once_per_robot_and_time_step(monkeypatch):
+    """MakeArmPlant parses a named robot once per process (the same
+    finalized plant back), a plant carrying a load each time."""
+    import hybrid_drake.models
+    from hybrid_drake.diagrams import MakeArmPlant, _arm_plant
+
+    _arm_plant.cache_clear()
+    parses = []
+    parse = hybrid_drake.models.load_arm
+    monkeypatch.setattr(hybrid_drake.models, "load_arm", lambda *a, **k: parses.append(a[1]) or parse(*a, **k))
+    first = MakeArmPlant("three-link")
+    assert MakeArmPlant("three-link") is first and first.is_finalized() and len(parses) == 1
+    assert MakeArmPlant("three-link", 1e-3) is not first and len(parses) == 2
+    loaded = MakeArmPlant("three-link", load=lambda plant: None)
+    assert loaded is not first and len(parses) == 3
+    _arm_plant.cache_clear()
