@@ -49,6 +49,7 @@ is exactly the step the simulator takes, which is what
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -286,8 +287,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                                       constraint_frame=constraint_frame)
         fused.set_name(f"{scheme}_controller")
         return HybridController(fused, scheme, S, n, m, {}, policy, "end_effector" if moving else "world",
-                                tuple(task_axes), None if scheme == "operational-space" else gains.metric_matrix(n),
-                                engine="fused")
+                                tuple(task_axes), None if SCHEMES[scheme].operational_space
+                                else gains.metric_matrix(n), engine="fused")
     kp = gain_matrix("kp", gains.kp, n)
     kv = gain_matrix("kv", gains.kv, n)
     joint_metric = gains.metric_matrix(n)
@@ -434,6 +435,8 @@ def MakeArmPlant(robot, time_step: float = 0.0, load=None) -> MultibodyPlant:
     robot): a ``Robot``, a robot's name, or a model URL / file path.
     ``load(plant)``, if given, adds what the arm carries (the tool's mass, as
     a robot's firmware is told its end-effector load) before finalizing."""
+    if load is None and (isinstance(robot, Robot) or robot in ROBOT_NAMES):
+        return _arm_plant(get_robot(robot), float(time_step))
     plant = MultibodyPlant(time_step)
     if isinstance(robot, Robot) or robot in ROBOT_NAMES:
         get_robot(robot).add_to(plant)
@@ -441,6 +444,19 @@ def MakeArmPlant(robot, time_step: float = 0.0, load=None) -> MultibodyPlant:
         load_arm(plant, str(robot))
     if load is not None:
         load(plant)
+    plant.Finalize()
+    return plant
+
+
+@functools.lru_cache(maxsize=8)
+def _arm_plant(robot: Robot, time_step: float) -> MultibodyPlant:
+    """The finalized arm-only plant of ``robot``, parsed once per process
+    and shared: a finalized plant's topology and parameters do not change
+    (each user keeps its own context), so every controller, kinematics pass
+    and analysis of a run reads the same model.  (A ``Robot`` stays a plain,
+    picklable description; the cache is per process.)"""
+    plant = MultibodyPlant(time_step)
+    robot.add_to(plant)
     plant.Finalize()
     return plant
 

@@ -62,9 +62,10 @@ from hybrid_drake.models import collision_geometries, describe_shapes
 from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, joint_metric_factor, null_space_projector,
                                           numerical_rank, pseudoinverse, range_projector, values_of)
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, as_policy, largest_singular_value
+from hybrid_drake.blocks.stability_monitor import (ZERO_TOLERANCE, KinematicStabilityConditions,  # noqa: F401
+                                                  kinematic_stability_conditions)  # (re-exported)
 from hybrid_drake.text import counted
 
-ZERO_TOLERANCE = 1e-9
 SUBSPACE_RCOND = 1e-9
 DEFLATION_TOLERANCE = 1e-6    # largest relative residual of an invariant subspace that is deflated
 INVARIANCE_TOLERANCE = 1e-10  # relative leak of a direction counted as invariant (largest_invariant_part)
@@ -244,8 +245,9 @@ class Eigenanalysis:
         return verdict
 
     def to_json(self) -> dict:
-        def pairs(values):
-            return [[float(v.real), float(v.imag)] for v in np.asarray(values, dtype=complex)]
+        def pairs(values):      # [[re, im], ...] as plain floats, built by numpy in one go
+            values = np.asarray(values, dtype=complex).reshape(-1)
+            return np.column_stack([values.real, values.imag]).tolist()
 
         data = {"eigenvalues": pairs(self.eigenvalues), "structural_zeros": pairs(self.structural),
                 "max_real_part": self.max_real_part, "deflation": self.deflation,
@@ -348,6 +350,15 @@ class ClosedLoopLinearizer:
         logic = self._layout.get("logic", np.zeros(0, dtype=int))
         self.kept = np.setdiff1d(np.arange(self.num_all_states), logic)
         self.num_states = self.kept.size
+        # Index sets fixed by the layout, found once (every configuration uses them).
+        self._position_indices = np.searchsorted(self.kept, self._layout["q"])
+        self._velocity_indices = np.searchsorted(self.kept, self._layout["v"])
+        self._other_indices = np.setdiff1d(np.arange(self.num_states),
+                                           np.concatenate([self._position_indices, self._velocity_indices]))
+        if "integral" in self._layout:
+            self._undriven = np.searchsorted(self.kept, self._layout["integral"])
+            self._keep_out_of_contact = np.setdiff1d(np.arange(self.num_states), self._undriven)
+        self._last_mapping = None       # (J, S, G) of the last candidate_subspace: root_locus's Conditions reuse G
         kinematics = controller.blocks["forward_kinematics"]
         self._kinematics = kinematics
         self._kinematics_context = kinematics.CreateDefaultContext()
@@ -393,11 +404,11 @@ class ClosedLoopLinearizer:
     @property
     def position_indices(self) -> np.ndarray:
         """Where q sits among the kept (linearized) states."""
-        return np.searchsorted(self.kept, self._layout["q"])
+        return self._position_indices
 
     @property
     def velocity_indices(self) -> np.ndarray:
-        return np.searchsorted(self.kept, self._layout["v"])
+        return self._velocity_indices
 
     def full_state(self, state) -> np.ndarray:
         """A kept-state vector placed into the whole stacked state (logic
@@ -532,7 +543,7 @@ class ClosedLoopLinearizer:
         (``invariant_subspace``)."""
         controller = self.closed_loop.controller
         S = self.world_selection()
-        G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
+        G = self.joint_mapping(J, S)
         law = controller.blocks["force_control_law"]
         contact_rows = (np.eye(S.shape[0]) - S) @ J
         position_rows, velocity_rows = [G], [G]
@@ -553,12 +564,25 @@ class ClosedLoopLinearizer:
         V = np.zeros((N, N_q.shape[1] + N_v.shape[1]))
         V[self.position_indices, :N_q.shape[1]] = N_q
         V[self.velocity_indices, N_q.shape[1]:] = N_v
-        others = np.setdiff1d(np.arange(N), np.concatenate([self.position_indices, self.velocity_indices]))
+        others = self._other_indices
         W = np.zeros((N, N - V.shape[1]))
         W[self.position_indices, :R_q.shape[1]] = R_q
         W[self.velocity_indices, R_q.shape[1]:R_q.shape[1] + R_v.shape[1]] = R_v
         W[others, R_q.shape[1] + R_v.shape[1]:] = np.eye(others.size)
         return V, W
+
+    def joint_mapping(self, J, S) -> np.ndarray:
+        """G of θ_es = G θ_e for the controller's position mapping at J, S
+        (``closed_loop_joint_mapping``, the controller's policy and joint
+        metric); the last one is kept, so the Conditions at the same J and S
+        (``root_locus``) reuse the one the subspace took."""
+        last = self._last_mapping
+        if last is not None and last[0] is J and last[1] is S:
+            return last[2]
+        controller = self.closed_loop.controller
+        G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
+        self._last_mapping = (J, S, G)
+        return G
 
     def invariant_subspace(self, J, in_contact: bool = False, A=None) -> tuple[np.ndarray, np.ndarray | None]:
         """(V, W): the candidate subspace (``candidate_subspace``), or with the
@@ -589,8 +613,7 @@ class ClosedLoopLinearizer:
         V, W = self.candidate_subspace(J, in_contact)
         free = np.zeros(0, dtype=complex)
         if not in_contact and "integral" in self._layout:
-            undriven = np.searchsorted(self.kept, self._layout["integral"])
-            keep = np.setdiff1d(np.arange(A.shape[0]), undriven)
+            undriven, keep = self._undriven, self._keep_out_of_contact
             free = np.diag(A)[undriven].astype(complex)
             A, V = A[np.ix_(keep, keep)], V[keep]
             W = W[np.ix_(keep, np.flatnonzero(~np.any(W[undriven] != 0.0, axis=0)))]    # columns off them
@@ -742,7 +765,7 @@ def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequen
         result.analyses.append(analysis)
         if conditions:
             J, S = analysis.jacobian, linearizer.world_selection()
-            G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
+            G = linearizer.joint_mapping(J, S)          # the one the eigenanalysis' subspace took
             result.conditions.append(kinematic_stability_conditions(G, J, S, policy=controller.policy,
                                                                     joint_metric=controller.joint_metric))
         if progress is not None:
@@ -764,84 +787,6 @@ def instability_onset(linearizer: ClosedLoopLinearizer, configuration: Callable[
         middle = 0.5 * (a + b)
         a, b = (a, middle) if growing(middle) else (middle, b)
     return 0.5 * (a + b)
-
-
-@dataclass
-class KinematicStabilityConditions:
-    """The paper's sufficient conditions for a joint mapping θ_es = G θ_e
-    (plus an optional null-space term N z_θ with z_θ = Z θ_e), in the
-    controller's joint metric W = RᵀR (``kinematic_stability_conditions``;
-    W = I: the paper's Euclidean conditions).
-
-    condition_I_range / condition_I_null: the smallest eigenvalue of the
-    symmetric part of R P G' R⁻¹ and R (I − P) G' R⁻¹, with P = (SJ)⁺_W (SJ)
-    (Eq. 45) and G' the full mapping: Eq. 46 holds for every θ_e iff both
-    are ≥ 0 (each is the smallest of θ_eᵀ W P G' θ_e / ‖θ_e‖²_W).
-    condition_II_gain: ‖R G' R⁻¹‖₂, so ‖θ_es‖_W ≤ ‖θ_e‖_W for every θ_e iff
-    it is ≤ 1 (Eq. 39 in the norm of W).
-    """
-
-    condition_I_range: float
-    condition_I_null: float
-    condition_II_gain: float
-
-    @property
-    def condition_I(self) -> bool:
-        return min(self.condition_I_range, self.condition_I_null) >= -ZERO_TOLERANCE
-
-    @property
-    def condition_II(self) -> bool:
-        return self.condition_II_gain <= 1.0 + ZERO_TOLERANCE
-
-    @property
-    def satisfied(self) -> bool:
-        return self.condition_I and self.condition_II
-
-
-def _min_symmetric_eigenvalue(A: np.ndarray) -> float:
-    return float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
-
-
-def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None,
-                                   joint_metric=None) -> KinematicStabilityConditions:
-    """Conditions I and II (Eqs. 44–56) for θ_es = G θ_e + [I − J⁺J] Z θ_e,
-    in the joint metric W (``joint_metric``: the controller's; None: the
-    paper's Euclidean conditions).
-
-    In a metric the paper's inner product and norm are those of W:
-    Eq. 37 reads (P v₁)ᵀ W (P v₂) ≥ 0 with P = (SJ)⁺_W SJ the W-orthogonal
-    projector (W P = Pᵀ W, so it is v₁ᵀ W P v₂, Eq. 38), and the projectors
-    of Eqs. 45 and 35 are the controller's, (SJ)⁺_W SJ and I − J⁺_W J.  With
-    y = R θ (W = RᵀR) the conditions are the Euclidean ones of R G' R⁻¹ and
-    the orthogonal projector R P R⁻¹ = B⁺B (B = S J R⁻¹): Condition I holds
-    iff sym(R P G' R⁻¹) and sym(R (I − P) G' R⁻¹) are positive semidefinite
-    (Eqs. 46, 48, 54), Condition II iff ‖R G' R⁻¹‖₂ ≤ 1 (Eqs. 39, 52, 56);
-    neither depends on W's scale.  For W = Kp, θ_eᵀ W θ_es = θ_eᵀ Kp θ_es
-    is the work the position torque Kp θ_es does along θ_e: Condition I then
-    says that torque never pushes against the error.
-
-    The projectors take ``policy``'s rank threshold (the controller's;
-    None: ``DEFAULT_POLICY``'s; a number: that rcond) relative to σ_max(J R⁻¹),
-    as the controller's mappings do, without damping (they are the paper's
-    projectors; G carries the controller's damping)."""
-    G = np.asarray(G, dtype=float)
-    J = np.asarray(J, dtype=float)
-    S = np.asarray(S, dtype=float)
-    n = J.shape[1]
-    exact = as_policy(policy).undamped
-    P = range_projector(J, S, exact, joint_metric)
-    full = G.copy()
-    if null_space_gain is not None:
-        N = null_space_projector(J, None, exact, joint_metric_factor(joint_metric))
-        full = full + N @ np.asarray(null_space_gain, dtype=float)
-    factor = joint_metric_factor(joint_metric)
-    R, R_inverse = (np.eye(n), np.eye(n)) if factor is None else factor
-    full_y, P_y = R @ full @ R_inverse, R @ P @ R_inverse
-    return KinematicStabilityConditions(
-        _min_symmetric_eigenvalue(P_y @ full_y),
-        _min_symmetric_eigenvalue((np.eye(n) - P_y) @ full_y),
-        float(np.linalg.norm(full_y, 2)),
-    )
 
 
 def theorem_residuals(P, A, rcond: float = DEFAULT_RCOND, joint_metric=None) -> dict:
