@@ -47,7 +47,8 @@ Lexicographic, in this order:
    loop keeps a margin to model errors and effort limits — within the
    sampling limit ω h √λ_max(M⁻¹D) ≤ 0.5 (the fastest inertia-shaped
    mode sampled at h); then stiffer, then softer, until one is certified;
-3. for that ω, the force gains with the fastest slowest decay, whose press
+3. for that ω, the force gains with the fastest slowest decay (within 10 %:
+   the larger integral gain, which settles f_d sooner), whose press
    (a short simulation of the task's first phase, force read from Drake's
    contact results) overshoots f_d by at most ``max_overshoot`` — the
    contact is unilateral: a press that overshoots rebounds and can lift off
@@ -353,9 +354,14 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
                 candidates.append((c.slowest_decay, ki, kd))
             if best_uncertified is None or c.max_abs_z < best_uncertified[0]:
                 best_uncertified = (c.max_abs_z, omega, ki, kd)
-        for decay, ki, kd in sorted(candidates, reverse=True):
+        # Fastest slowest decay first; decays within 10 % of each other (the
+        # slowest mode is often the tip's creep, which the force gains do not
+        # move) go by the larger k_i: the force integral settles f_d sooner.
+        ranked = sorted(candidates, key=lambda c: (round(math.log(max(c[0], 1e-12)) / math.log(1.1)), c[1], c[2]),
+                        reverse=True)
+        for decay, ki, kd in ranked:
             if decay < min_decay:
-                break
+                continue
             gains = designed_gains(task, scheme, omega, 1.0, ki, kd)
             c = certify(task, scheme, gains, time_step, samples=11, z_theta=z_theta)
             trials[-1]["checked"] = True
