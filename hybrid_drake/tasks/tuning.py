@@ -93,7 +93,8 @@ FORCE_GRID = ((5.0, 50.0), (5.0, 100.0), (5.0, 200.0), (10.0, 100.0), (10.0, 200
 MIN_DECAY = 0.05                 # 1/s: the slowest certified mode decays at least this fast (see below)
 MAX_OVERSHOOT = 0.25             # of f_d, in the press
 MAX_EFFORT_RATIO = 0.8           # of each effort limit, static torque along the path
-UNDRIVEN_TOLERANCE = 1e-7        # |1 − |z|| of an undriven root (ln|z|/h within 1e-4 1/s at 1 ms)
+UNDRIVEN_TOLERANCE = 1e-5        # |1 − |z|| of an undriven root: the marginal band (MARGINAL_ABS_Z), so a self-motion
+#   damped only by the joints' own friction (|z| = 1 − h b / M_n) is named, not certified
 MAX_BANDWIDTH = 200.0            # rad/s: no need to go stiffer than this
 
 
