@@ -96,6 +96,8 @@ MAX_EFFORT_RATIO = 0.8           # of each effort limit, static torque along the
 UNDRIVEN_TOLERANCE = 1e-5        # |1 − |z|| of an undriven root: the marginal band (MARGINAL_ABS_Z), so a self-motion
 #   damped only by the joints' own friction (|z| = 1 − h b / M_n) is named, not certified
 MAX_BANDWIDTH = 200.0            # rad/s: no need to go stiffer than this
+SCREEN_SAMPLES = 11              # equilibria per candidate: as many as the certificate's (the continuation along
+#                                  the path converges at once from short steps, where long ones need halving)
 
 
 def joint_inertias(task: Task) -> np.ndarray:
@@ -336,16 +338,19 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
     omega_needed = min(max(needed_bandwidth(task), MIN_BANDWIDTH), omega_max)
     omegas = [w for w in dict.fromkeys(min(omega_max, r * omega_needed) for r in BANDWIDTH_RATIOS)]
     steps = omegas[:2] + omegas[3:5] if quick else omegas
-    grid = FORCE_GRID[3:6] + FORCE_GRID[-2:] if quick else FORCE_GRID
-    trials = []
-    total = len(steps) * len(grid)
+    screen = FORCE_GRID[3:6] + FORCE_GRID[-2:]          # every bandwidth is screened with these force gains;
+    refine = [] if quick else [g for g in FORCE_GRID if g not in screen]    # the full search adds the rest
+    trials = []                                                            # where one of them passes
+    total = len(steps) * len(screen) + len(refine)
     done = 0
     best_uncertified = None
     for omega in steps:
         candidates = []
+        grid = list(screen)
         for ki, kd in grid:
             gains = designed_gains(task, scheme, omega, 1.0, ki, kd)
-            c = certify(task, scheme, gains, time_step, samples=5, z_theta=z_theta, press=False, effort=False)
+            c = certify(task, scheme, gains, time_step, samples=SCREEN_SAMPLES, z_theta=z_theta, press=False,
+                        effort=False)
             trials.append({"omega": omega, "force_ki": ki, "force_kd": kd, "max_abs_z": _finite(c.max_abs_z),
                            "slowest_decay": _finite(c.slowest_decay)})
             done += 1
@@ -353,6 +358,9 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
                 progress(done, total)
             if c.max_abs_z < 1.0:
                 candidates.append((c.slowest_decay, ki, kd))
+                if refine:              # this bandwidth works: try every force gain of the full grid here
+                    grid.extend(refine)
+                    refine = []
             if best_uncertified is None or c.max_abs_z < best_uncertified[0]:
                 best_uncertified = (c.max_abs_z, omega, ki, kd)
         # Fastest slowest decay first; decays within 10 % of each other (the
