@@ -1,0 +1,28 @@
+"""A sliding task is analysed in both friction regimes (sticking at rest,
+sliding = frictionless): the sliding result is the frictionless task's own
+analysis, and the verdict is the worse of the two.  Zhang–Paul on the
+two-link wall-slide shows why: stable at rest against the regularized
+friction's damper, unstable while sliding — as its simulation, which loses
+the wall (tests/test_discrete_loop.py)."""
+
+import numpy as np
+
+from hybrid_drake.analysis.stability import contact_stability, contact_stability_regimes, slides
+from hybrid_drake.tasks.contact_tasks import make_task
+
+
+def test_zhang_paul_is_stable_sticking_and_unstable_sliding():
+    task = make_task("wall-slide", "two-link")
+    assert slides(task) and not slides(make_task("wall-slide", "two-link", friction=0.0))
+    regimes = contact_stability_regimes(task, "zhang-paul", 3)
+    frictionless = contact_stability(make_task("wall-slide", "two-link", friction=0.0), "zhang-paul", 3)
+    np.testing.assert_allclose(regimes.sliding.max_abs_z, frictionless.max_abs_z, rtol=1e-12)
+    assert np.nanmax(regimes.sticking.max_abs_z) < 1.0 < np.nanmax(regimes.sliding.max_abs_z)
+    assert regimes.verdict == "unstable" and regimes.worst is regimes.sliding
+    data = regimes.to_json()
+    assert data["regime"] == "sticking" and data["sliding"]["regime"] == "sliding" and data["verdict"] == "unstable"
+
+
+def test_a_frictionless_task_has_one_regime():
+    regimes = contact_stability_regimes(make_task("wall-slide", "two-link", friction=0.0), "stable", 2)
+    assert regimes.sliding is None and regimes.results == [regimes.sticking]
