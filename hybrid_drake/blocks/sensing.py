@@ -156,6 +156,17 @@ def tool_weight(plant, tool_body) -> np.ndarray:
     return tool_body.default_mass() * np.asarray(field.gravity_vector(), dtype=float).reshape(3)
 
 
+def faulted_sample(sensor, context):
+    """``sensor_sample`` of a sensor block (its ``contact_force`` port's
+    reading, its bias, noise and held inputs, its dropouts at the context's
+    time): what either sensor's ``sample`` port gives the filter."""
+    t = context.get_time()
+    dropped = any(start <= t < end for start, end in sensor.options.dropouts)
+    noise = sensor._noise.Eval(context) if sensor._noise is not None else None
+    held = sensor._held.Eval(context) if sensor._held is not None else None
+    return sensor_sample(sensor._force.Eval(context), sensor._bias, sensor.options.noise_std, noise, held, dropped)
+
+
 def sensor_sample(force, bias, noise_std: float, noise, held, dropped: bool):
     """What the filter receives: the force plus bias and noise, or, during a
     dropout, the filter's own output (so it holds)."""
@@ -239,12 +250,7 @@ def WristForceTorqueSensor_(T):
             output.SetFromVector(self._wrench.Eval(context)[self._rows])
 
         def _calc_sample(self, context, output):
-            force = self._force.Eval(context)
-            t = context.get_time()
-            dropped = any(start <= t < end for start, end in self.options.dropouts)
-            noise = self._noise.Eval(context) if self._noise is not None else None
-            held = self._held.Eval(context) if self._held is not None else None
-            output.SetFromVector(sensor_sample(force, self._bias, self.options.noise_std, noise, held, dropped))
+            output.SetFromVector(faulted_sample(self, context))
 
     return Impl
 
@@ -339,12 +345,7 @@ def JointTorqueForceEstimator_(T):
             output.SetFromVector(self.estimate(context))
 
         def _calc_sample(self, context, output):
-            force = self._force.Eval(context)
-            t = context.get_time()
-            dropped = any(start <= t < end for start, end in self.options.dropouts)
-            noise = self._noise.Eval(context) if self._noise is not None else None
-            held = self._held.Eval(context) if self._held is not None else None
-            output.SetFromVector(sensor_sample(force, self._bias, self.options.noise_std, noise, held, dropped))
+            output.SetFromVector(faulted_sample(self, context))
 
     return Impl
 
