@@ -909,7 +909,8 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
         try:
             gains, certificate, cached = default_tuned_gains(task, scheme, time_step,
                                                              getattr(args, "z_theta", "posture"),
-                                                             progress=Progress(f"tuning gains for {scheme}"))
+                                                             progress=Progress(f"tuning gains for {scheme}"),
+                                                             workers=capped_workers(0)[0])
         except ValueError as error:
             print(f"hybrid-drake: note: no certified gains for {scheme} on this arm ({error}); using the "
                   "uniform joint gains", file=sys.stderr)
@@ -1012,6 +1013,8 @@ def check_placement(task) -> None:
     check.require()
     if task.arm.name not in ROBOTS:
         print(f"hybrid-drake: note: {describe_placement(task, check)}", file=sys.stderr)
+    if task.timeline_note:
+        print(f"hybrid-drake: note: {task.name}: {task.timeline_note}", file=sys.stderr)
 
 
 def check_null_space_options(args, schemes: Sequence[str]) -> list[str]:
@@ -1045,8 +1048,8 @@ def run_simulate(args) -> int:
     policy = _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
     html_paths = _outputs(args.html, "--html", schemes)
-    task = make_task(args.task, args.robot, duration=duration, **surface_keywords(args), **_robot_options(args),
-                     **sensor_keywords(args))
+    task = make_task(args.task, args.robot, duration=None if args.duration is None else duration,
+                     **surface_keywords(args), **_robot_options(args), **sensor_keywords(args))
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
@@ -1251,6 +1254,9 @@ def _add_tune(subparsers):
                    help="largest overshoot of f_d in the press (of f_d), from Drake's contact results")
     p.add_argument("--max-effort", type=float, default=MAX_EFFORT_RATIO, metavar="FRACTION",
                    help="largest static torque along the path, of each effort limit")
+    p.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="processes that screen a bandwidth's candidate gains side by side (0: all cores; the same "
+                        "gains either way)")
     p.add_argument("--out", metavar="PATH", default="gains.json",
                    help=f"the gains file to write (the tangential error budget against friction is "
                         f"{1e3 * FRICTION_ERROR:g} mm)")
@@ -1269,6 +1275,7 @@ def run_tune(args) -> int:
         if not (math.isfinite(value) and bounds[0] <= value <= bounds[1]):
             raise InputError(f"{name} must be between {bounds[0]} and {bounds[1]}, got {value}")
     out = check_writable(args.out, "--out")
+    workers = _workers(args.workers)
     task = make_task(args.task, args.robot, args.force, args.stiffness, contact=args.contact,
                      **_robot_options(args))
     results, failures = {}, []
@@ -1277,7 +1284,7 @@ def run_tune(args) -> int:
         progress.start(1)
         try:
             result = tune(task, scheme, time_step, args.z_theta, args.min_decay, args.max_overshoot,
-                          args.max_effort, progress=progress)
+                          args.max_effort, progress=progress, workers=workers)
         except ValueError as error:
             print(f"{scheme}: {error}")
             failures.append(scheme)

@@ -260,3 +260,97 @@ def test_a_default_start_whose_path_passes_is_kept_when_no_placement_presses_alo
     assert task.placement.rejected == (f"at the start the tool's approach axis (+z) is {angle:.0f}° from the press "
                                        "direction")
     assert task.placement.check.ok
+
+
+# The timeline: a path the arm reaches may still be too fast for its joints.
+
+JACO = str(Path(__file__).parent / "data" / "jaco" / "j2s7s300_arm.urdf")
+JACO_TOOL = "j2s7s300_link_7"
+
+
+def resolved_rate_run(task, metric: str, step: float = 0.01):
+    """A second method for the speed demand: the joint path in time, each
+    sample solved by Newton steps in metric W from the previous one, its
+    speed by central finite differences of θ(t) (not J⁺_W ẋ), divided by the
+    limits: the largest ratio and its joint index."""
+    plant = MakeArmPlant(task.arm)
+    context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(task.arm.end_effector)
+    from hybrid_drake.blocks.kinematics import spatial_jacobian_rows, task_axis_indices, task_error
+    from hybrid_drake.blocks.orientation import rotation_vector
+
+    axes = list(task_axis_indices(task.arm.task_axes))
+    q = task.q0.copy()
+    path = []
+    for t in np.arange(0.0, task.duration_of_timeline, step):
+        target = task.desired_position(t)[0]
+        for _ in range(20):
+            plant.SetPositions(context, q)
+            X = frame.CalcPoseInWorld(context)
+            x = np.concatenate([rotation_vector(X.rotation().matrix()), X.translation()])[axes]
+            error = task_error(target, x, X.rotation().matrix(), axes)
+            if np.linalg.norm(error) < 1e-12:
+                break
+            J = spatial_jacobian_rows(plant, context, frame, axes)
+            M = plant.CalcMassMatrix(context)
+            W = {"Euclidean": np.eye(len(q)), "diag M": np.diag(np.diag(M)), "M": M}[metric]
+            q = q + np.linalg.solve(W, J.T) @ np.linalg.solve(J @ np.linalg.solve(W, J.T), error)
+        path.append(q.copy())
+    speeds = np.abs(np.gradient(np.array(path), step, axis=0)) / plant.GetVelocityUpperLimits()
+    return float(speeds.max()), int(np.unravel_index(np.argmax(speeds), speeds.shape)[1])
+
+
+@pytest.fixture(scope="module")
+def jaco_slide():
+    return make_task("wall-slide", JACO, end_effector=JACO_TOOL)
+
+
+def test_the_path_speed_demand_matches_finite_differences_of_the_resolved_rate_path(jaco_slide):
+    """The JACO2's wall-slide: its timeline was stretched, so the demand at
+    the stretched timeline is exactly PATH_SPEED_FRACTION; the worst metric
+    is the mass matrix (the operational-space scheme's), and a time-domain
+    continuation differentiated numerically finds the same peak and joint."""
+    from hybrid_drake.tasks.placement import PATH_SPEED_FRACTION, path_speed_demand
+
+    demand = path_speed_demand(jaco_slide)
+    assert demand.ratio == pytest.approx(PATH_SPEED_FRACTION, rel=1e-9)
+    assert demand.metric == "M" and demand.joint == "j2s7s300_joint_3"
+    peak, joint = resolved_rate_run(jaco_slide, "M")
+    assert joint == 2 and peak == pytest.approx(demand.ratio, rel=0.03)
+    euclidean, _ = resolved_rate_run(jaco_slide, "Euclidean")
+    assert euclidean < 0.6 * peak            # J⁺'s own path is far slower: the metric matters
+
+
+def test_a_path_too_fast_for_the_joints_stretches_the_timeline_and_says_so(jaco_slide, capsys):
+    from hybrid_drake.tasks.contact_tasks import NOMINAL_DURATION
+
+    nominal = NOMINAL_DURATION["wall-slide"]
+    scale = jaco_slide.speed_demand.scale
+    assert scale > 1.1
+    assert jaco_slide.duration_of_timeline == pytest.approx(scale * nominal)
+    assert jaco_slide.duration == pytest.approx(scale * nominal)             # the default runs all of it
+    # the same path, slower: the reference at t·scale is the nominal one at t
+    def peak_speed(task):
+        T = task.duration_of_timeline
+        return max(abs(task.tangential_path(t)[1]) for t in np.linspace(0, T, 4001))
+
+    assert peak_speed(jaco_slide) == pytest.approx(peak_speed(make_task("wall-slide", "two-link")) / scale, rel=1e-4)
+    assert jaco_slide.tangential_path(0.5 * scale * nominal)[0] == pytest.approx(0.2)
+    check_placement(jaco_slide)
+    notes = [line for line in capsys.readouterr().err.splitlines() if "timeline" in line]
+    assert len(notes) == 1 and "timeline stretched ×" in notes[0] and "j2s7s300_joint_3" in notes[0]
+    shorter = make_task("wall-slide", JACO, end_effector=JACO_TOOL, duration=2.0)     # --duration: that much of it
+    assert shorter.duration == 2.0 and shorter.duration_of_timeline == pytest.approx(scale * nominal)
+
+
+@pytest.mark.parametrize("robot, name", [("panda", "table-circle"), ("panda", "wall-slide"),
+                                         ("two-link", "wall-slide")])
+def test_the_shipped_tasks_keep_their_timeline(robot, name):
+    task = make_task(name, robot)
+    assert task.speed_demand.scale == 1.0 and task.timeline_note == ""
+    assert task.duration_of_timeline == 5.0
+    if robot == "two-link":                   # no velocity limits: nothing to demand
+        assert task.speed_demand.ratio == 0.0
+    else:
+        peak, _ = resolved_rate_run(task, task.speed_demand.metric, step=0.02)
+        assert peak == pytest.approx(task.speed_demand.ratio, rel=0.05)

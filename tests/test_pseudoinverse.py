@@ -209,3 +209,25 @@ def test_null_space_conditions_use_the_controllers_projectors_near_a_singularity
     theta_e, z = rng.normal(size=2), rng.normal(size=2)
     expected = (theta_e @ N @ z, np.linalg.norm((np.eye(2) - P) @ theta_e) - np.linalg.norm(N @ z))
     np.testing.assert_allclose(null_space_conditions(J, S_X, theta_e, z), expected, rtol=1e-12)
+
+
+def test_the_autodiff_product_equals_scalar_autodiff_arithmetic():
+    """``product`` and ``identity_minus`` (value and stacked derivatives in
+    float numpy) against numpy's object-array arithmetic on AutoDiffXd
+    scalars, every combination of float and AutoDiffXd operands, seeded."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+    from hybrid_drake.blocks.pseudoinverse import identity_minus, product, values_of
+
+    rng = np.random.default_rng(7)
+    A = InitializeAutoDiff(rng.standard_normal((3, 4)), rng.standard_normal((12, 5)))
+    B = InitializeAutoDiff(rng.standard_normal((4, 2)), rng.standard_normal((8, 5)))
+    a, b = rng.standard_normal((3, 4)), rng.standard_normal((4, 2))
+    for left, right in ((A, B), (A, b), (a, B)):
+        expected, got = left @ right, product(left, right)
+        np.testing.assert_allclose(values_of(got), values_of(expected), atol=1e-14)
+        np.testing.assert_allclose(ExtractGradient(got), ExtractGradient(expected), atol=1e-13)
+    np.testing.assert_array_equal(product(a, b), a @ b)
+    X = product(A, A.T)
+    np.testing.assert_allclose(ExtractGradient(identity_minus(X)), ExtractGradient(np.eye(3) - X), atol=1e-14)
+    np.testing.assert_allclose(values_of(identity_minus(X)), np.eye(3) - values_of(X), atol=1e-14)

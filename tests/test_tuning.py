@@ -526,7 +526,7 @@ def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, 
     calls = []
     certificate = tuning.Certificate("stable", 1e-3, 2, 0.99, 10.0, [0.99, 0.98], [0.0, 0.1])
 
-    def fake_tune(task, scheme, time_step, z_theta, quick=False, progress=None):
+    def fake_tune(task, scheme, time_step, z_theta, quick=False, progress=None, workers=1):
         calls.append((scheme, time_step, z_theta, quick))
         return tuning.TuneResult(HybridGains(kp=(5.0, 4.0, 3.0)), certificate, {"omega": 1.0}, [], 0.5)
 
@@ -570,3 +570,17 @@ def test_a_refused_search_is_cached_too(monkeypatch, tmp_path):
         with pytest.raises(ValueError, match="no gains certified for zhang-paul"):
             tuning.default_tuned_gains(task, "zhang-paul", 1e-3)
     assert calls == [1]
+
+
+def test_screening_on_two_processes_gives_the_same_search(three_link_task):
+    """The candidates a bandwidth screens are independent: forked workers
+    give the same trials, gains and certificate as one process, in order."""
+    from hybrid_drake.tasks.tuning import tune
+
+    one = tune(three_link_task, "stable", quick=True, workers=1)
+    two = tune(three_link_task, "stable", quick=True, workers=2)
+    assert two.trials == one.trials and two.gains == one.gains
+    assert two.certificate.max_abs_z == one.certificate.max_abs_z
+    import hybrid_drake.tasks.tuning as tuning
+
+    assert tuning._SCREENING is None            # nothing of the search left behind

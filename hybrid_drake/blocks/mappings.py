@@ -54,8 +54,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from hybrid_drake.blocks._template import SCALAR_TYPES
 from hybrid_drake.blocks.pseudoinverse import (DEFAULT_POLICY, DEFAULT_RCOND, SingularityPolicy, as_policy,  # noqa: F401
-                                        inverse, largest_singular_value, numerical_rank, pseudoinverse,
-                                        values_of)
+                                        identity_minus, inverse, largest_singular_value, numerical_rank,
+                                        product, pseudoinverse, values_of)
 from hybrid_drake.blocks.weighted_inverse import metric_factor
 from hybrid_drake.blocks.selection import apply_stacked, flat_matrix, validate_projection
 
@@ -97,12 +97,12 @@ def joint_metric_factor(W) -> tuple[np.ndarray, np.ndarray] | None:
 
 def _in_metric(J, metric):
     """J R⁻¹ (J itself without a metric)."""
-    return J if metric is None else J @ metric[1]
+    return J if metric is None else product(J, metric[1])
 
 
 def _from_metric(X, metric):
     """R⁻¹ X (X itself without a metric)."""
-    return X if metric is None else metric[1] @ X
+    return X if metric is None else product(metric[1], X)
 
 
 def arm_scale(J) -> float:
@@ -136,7 +136,7 @@ def selected_pseudoinverse(J, P, policy=DEFAULT_POLICY, metric=None):
     σ_max(JR⁻¹)."""
     E = _range_basis(P)
     B = _in_metric(J, metric)
-    return _from_metric(pseudoinverse(E.T @ B, policy, arm_scale(B)), metric) @ E.T
+    return product(_from_metric(pseudoinverse(product(E.T, B), policy, arm_scale(B)), metric), E.T)
 
 
 def jacobian_transpose(J, P, policy=DEFAULT_POLICY, metric=None):
@@ -154,9 +154,8 @@ def null_space_projector(J, P=None, policy=DEFAULT_POLICY, metric=None):
     """I − J⁺ J, the projector onto the null space of J (Eqs. 35, 36), with
     the policy's rank threshold and no damping (with a joint ``metric``,
     I − J⁺_W J, W-orthogonal)."""
-    n = J.shape[1]
     B = _in_metric(J, metric)
-    return np.eye(n) - _from_metric(pseudoinverse(B, as_policy(policy).undamped, arm_scale(B)), metric) @ J
+    return identity_minus(product(_from_metric(pseudoinverse(B, as_policy(policy).undamped, arm_scale(B)), metric), J))
 
 
 def mapping_damping(mapping: str, J, P, policy=DEFAULT_POLICY, joint_metric=None) -> float:

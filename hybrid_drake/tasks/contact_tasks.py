@@ -47,7 +47,7 @@ from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematic
 from hybrid_drake.models import ROBOTS, Robot, get_robot
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.blocks.selection import task_rotation
-from hybrid_drake.tasks.placement import Placement, arm_reach, place_task
+from hybrid_drake.tasks.placement import Placement, SpeedDemand, arm_reach, path_speed_demand, place_task
 from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, SurfaceContactForce,
                                     ToolTip, Wall, modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
                                     sphere_penetration)
@@ -169,9 +169,17 @@ class Task:
     path_geometry: Callable | None = None    # s -> (offset, d offset/ds); None: the straight line s·tangent
     checked_length: float | None = None      # how much of the path check_task_path covers (m); None: all of it
     placement: Placement | None = None       # how make_task placed a user's arm's task (module placement)
+    timeline: float | None = None            # T (s): the timeline the path and force run on; None: duration
+    speed_demand: SpeedDemand | None = None  # the path's joint speed demand at T (placement.timeline_scale)
+    timeline_note: str = ""                  # one line when T was stretched for the joints' velocity limits
 
     def __post_init__(self):
         self.arm = get_robot(self.robot) if self.arm is None else self.arm
+
+    @property
+    def duration_of_timeline(self) -> float:
+        """T (s): the whole timeline (``duration`` runs part of it, or beyond)."""
+        return self.duration if self.timeline is None else self.timeline
 
     @property
     def selection(self) -> np.ndarray:
@@ -322,7 +330,9 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
 
     force: f_d (N; default 10, 15 for the circles).  stiffness: contact
     stiffness at f_d (N/m); None keeps the material's modulus.  duration:
-    how long to run (s) of the task's fixed timeline (NOMINAL_DURATION).
+    how long to run (s) of the task's timeline (NOMINAL_DURATION, stretched
+    when the path is too fast for the arm's joints: ``placement.path_speed_demand``,
+    ``Task.timeline_note``; the default runs all of it).
     wall_angle_deg: the wall normal's angle from the world x axis in the
     horizontal plane (the constraint frame's orientation).  The surface is
     placed from the arm's own reach: through the tool at the start
@@ -343,6 +353,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
     robot = get_robot(robot, end_effector, package_paths)
     nominal = NOMINAL_DURATION[name]
+    given_duration = duration
     duration = nominal if duration is None else duration
     force = (15.0 if name.endswith("circle") else 10.0) if force is None else force
     _check_task_arguments(force, stiffness, duration)
@@ -356,8 +367,10 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     q_given = _start(name, robot, start_deg, plant.num_positions())
     check_joint_limits(plant, q_given, "--start" if start_deg is not None else f"robot {robot.name}'s start")
 
-    def build(q_start):
-        return _placed_task(name, robot, plant, q_start, force, stiffness, duration, nominal, wall_angle_deg, slide,
+    def build(q_start, scale=1.0):
+        timeline = scale * nominal
+        return _placed_task(name, robot, plant, q_start, force, stiffness,
+                            timeline if given_duration is None else given_duration, timeline, wall_angle_deg, slide,
                             gap, friction, sensor, tool, contact, incline_deg, circle_diameter)
 
     task = build(q_given)
@@ -373,12 +386,20 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
         if isinstance(cached, ValueError):
             raise ValueError(str(cached))
         task = dataclasses.replace(build(cached[0]), placement=cached[1])
-    return task
+    speed_key = (robot, name, wall_angle_deg, slide, gap, incline_deg, circle_diameter, tuple(task.q0))
+    if speed_key not in _SPEED_DEMANDS:
+        _SPEED_DEMANDS[speed_key] = path_speed_demand(task, plant)
+    demand = _SPEED_DEMANDS[speed_key]
+    if demand.scale > 1:
+        task = dataclasses.replace(build(_touching_start(task), demand.scale),
+                                   placement=task.placement, timeline_note=demand.describe(nominal))
+    return dataclasses.replace(task, speed_demand=demand)
 
 
 # A user's arm's placements (module placement), by robot, task and path: a
 # sweep's or a map's many make_task calls search once.
 _PLACEMENTS: dict = {}
+_SPEED_DEMANDS: dict = {}      # and their paths' joint speed demands, by start
 
 
 def _touching_start(task: Task) -> np.ndarray:
@@ -416,7 +437,7 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
     def pressing(t):
         return force * smooth_step(t / min(0.2, 0.1 * T))[0]
 
-    common = dict(arm=robot)
+    common = dict(arm=robot, timeline=T)
     if name == "wall-slide":
         def path(t):
             out, out_dot = smooth_step((t - 0.1 * T) / (0.4 * T))

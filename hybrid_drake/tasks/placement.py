@@ -56,6 +56,21 @@ none passes, ValueError says why for the nominal placement and for the
 best candidate (a default start whose path passes with the tool pressing
 off its axis is kept then, and said so).  A user's ``--start`` is
 honoured: checked, never replaced.
+
+**The timeline** (``timeline_scale``): a path the arm can reach may still
+be too fast for its joints.  Along the path (``SPEED_POINTS`` points by arc
+length s), the joint rates dθ/ds that follow it are resolved in each metric
+a scheme inverts J in — the Euclidean J⁺ (Craig–Raibert's, the generalized
+scheme's default), the diagonal of the mass matrix (the tuned schemes'
+W = K_p ∝ diag M) and M itself (the operational-space scheme's dynamically
+consistent inverse J̄ = M⁻¹Jᵀ(JM⁻¹Jᵀ)⁻¹, whose rates differ most on a
+redundant arm) — each by its own continuation from the start; times the
+timeline's path speed ṡ(t), the worst |θ̇_i|/θ̇_max,i over the path, the
+joints and the metrics is the path's speed demand.  Above
+``PATH_SPEED_FRACTION`` of the limits (room for the tracking transient
+and the self-motion) the task's timeline is stretched by demand /
+``PATH_SPEED_FRACTION`` (``make_task``, said in one line): same path, same
+force, slower.  Arms without velocity limits are never stretched.
 """
 
 from __future__ import annotations
@@ -85,6 +100,9 @@ CANDIDATE_HEIGHTS = (0.0, 0.2, -0.2)          # of the reach L, above the first 
 CANDIDATE_TURNS_DEG = (0.0, 90.0, -90.0, 180.0)   # about world z: in front first, then the sides and behind
 RANDOM_GUESSES = 4               # IK initial guesses drawn per candidate (besides start and mid-range)
 PLACEMENT_SEED = 0
+SPEED_POINTS = 48                # arc-length points the timeline check resolves the path's joint rates at
+PATH_SPEED_FRACTION = 0.8        # of each joint's velocity limit: the most the path's speed demand may use
+SPEED_METRICS = ("Euclidean", "diag M", "M")     # the joint metrics the schemes invert J in
 
 
 @dataclass
@@ -461,6 +479,92 @@ def _better(check: PathCheck, other: PathCheck) -> bool:
         return check.failed_at > other.failed_at
     return check.min_conditioning > other.min_conditioning
 
+
+
+@dataclass(frozen=True)
+class SpeedDemand:
+    """The path's joint speed demand at the task's timeline (``timeline_scale``):
+    the largest |θ̇_i|/θ̇_max,i, at which joint, in which metric, where on
+    the path (s, m) and the path speed there (m/s)."""
+
+    ratio: float
+    joint: str = ""
+    metric: str = ""
+    arc_length: float = 0.0
+    path_speed: float = 0.0
+
+    @property
+    def scale(self) -> float:
+        """How much the timeline must stretch: demand / PATH_SPEED_FRACTION, at least 1."""
+        return max(1.0, self.ratio / PATH_SPEED_FRACTION)
+
+    def describe(self, nominal: float) -> str:
+        """One line: the timeline stretched, and why."""
+        return (f"timeline stretched ×{self.scale:.2f} ({nominal:g} → {self.scale * nominal:.3g} s): at the "
+                f"nominal timeline the path needs {100 * self.ratio:.0f} % of joint {self.joint}'s velocity limit "
+                f"(resolved in the {self.metric} metric, at s = {self.arc_length:.3f} m, {self.path_speed:.3f} m/s); "
+                f"at most {100 * PATH_SPEED_FRACTION:.0f} % is planned")
+
+
+def _metric(name: str, M: np.ndarray) -> np.ndarray:
+    return np.eye(len(M)) if name == "Euclidean" else np.diag(np.diag(M)) if name == "diag M" else M
+
+
+def path_speed_demand(task, plant=None, points: int = SPEED_POINTS) -> SpeedDemand:
+    """The path's joint speed demand at the task's timeline (module doc):
+    for each metric W of ``SPEED_METRICS``, the continuation θ(s) along the
+    path (Newton steps θ ← θ + J⁺_W e from the start, J⁺_W =
+    W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹) and its rates dθ/ds = J⁺_W dx/ds, then |dθ/ds|(s(t)) |ṡ(t)|
+    over the timeline, divided by the limits.  Zero for an arm without
+    velocity limits, a task that does not move along its path, or one
+    whose path leaves the reachable workspace by design (``checked_length`` 0)."""
+    from hybrid_drake.diagrams import MakeArmPlant
+
+    arm = task.arm
+    length = task.slide if task.checked_length is None else task.checked_length
+    plant = plant or MakeArmPlant(arm)
+    limits = plant.GetVelocityUpperLimits()
+    if not (length > 0 and np.any(np.isfinite(limits))):
+        return SpeedDemand(0.0)
+    times = np.linspace(0.0, task.duration_of_timeline, 50 * points)
+    s_t, speed_t = np.array([task.tangential_path(t) for t in times]).T
+    axes = list(task_axis_indices(arm.task_axes))
+    frame = plant.GetFrameByName(arm.end_effector)
+    context = plant.CreateDefaultContext()
+    s = np.linspace(0.0, length, points)
+    names, _ = joint_table(plant)
+    inverse_limits = np.where(np.isfinite(limits) & (limits > 0), 1.0 / np.where(limits > 0, limits, 1.0), 0.0)
+    worst = SpeedDemand(0.0)
+    for metric in SPEED_METRICS:
+        q = np.asarray(_touching_q(task, plant), dtype=float).copy()
+        rates = []
+        for si in s:
+            offset, slope = task.path_offset(si)
+            target = task.origin + offset
+            for _ in range(4):
+                plant.SetPositions(context, q)
+                R, x, J = _pose(plant, context, frame, axes)
+                W_inv = np.linalg.inv(_metric(metric, plant.CalcMassMatrix(context)))
+                inverse = W_inv @ J.T @ np.linalg.pinv(J @ W_inv @ J.T)
+                error = task_error(target, x, R, axes)
+                if np.linalg.norm(error) < 1e-10:
+                    break
+                q = q + inverse @ error
+            rates.append(np.abs(inverse @ slope) * inverse_limits)
+        rates = np.array(rates)                           # points x joints, per unit ṡ
+        along = np.column_stack([np.interp(np.abs(s_t), s, rates[:, j]) for j in range(rates.shape[1])])
+        ratio = along * np.abs(speed_t)[:, None]
+        k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if ratio[k, j] > worst.ratio:
+            worst = SpeedDemand(float(ratio[k, j]), names[j], metric, float(abs(s_t[k])), float(abs(speed_t[k])))
+    return worst
+
+
+def _touching_q(task, plant):
+    """Where the path starts: q0, or for a task starting off the wall, the IK of its origin."""
+    if task.standoff == 0:
+        return task.q0
+    return inverse_kinematics(plant, [task.origin], task.q0, task.arm.end_effector, task.arm.task_axes)[0]
 
 
 def _vector(v) -> str:

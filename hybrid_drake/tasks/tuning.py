@@ -63,12 +63,14 @@ command line and written with the gains into the gains file.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 import os
 import time as _time
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -323,16 +325,80 @@ class TuneResult:
     seconds: float = 0.0
 
 
+# What a forked screening worker certifies: (task, scheme, time step, z_θ),
+# set before the pool forks (a task holds closures, so it is inherited, not
+# pickled).
+_SCREENING = None
+
+
+def _screen(candidate) -> Certificate:
+    """The screening certificate of one (ω, k_i, k_d) on ``_SCREENING``'s task."""
+    task, scheme, time_step, z_theta = _SCREENING
+    omega, ki, kd = candidate
+    return certify(task, scheme, designed_gains(task, scheme, omega, 1.0, ki, kd), time_step,
+                   samples=SCREEN_SAMPLES, z_theta=z_theta, press=False, effort=False)
+
+
+class _Screener:
+    """Screens candidates in this process, or on ``workers`` forked
+    processes (each candidate's certificate is independent of the others':
+    the same certificates, in the order given, either way)."""
+
+    def __init__(self, task, scheme, time_step, z_theta, workers: int):
+        global _SCREENING
+        _SCREENING = (task, scheme, time_step, z_theta)
+        self.workers, self._stack = workers, None
+
+    def __enter__(self):
+        if self.workers > 1:
+            from hybrid_drake.runs import worker_pool
+
+            self._stack = contextlib.ExitStack()
+            self.pool = self._stack.enter_context(worker_pool(self.workers))
+        return self
+
+    def __exit__(self, *exc):
+        global _SCREENING
+        try:
+            if self._stack is not None:
+                return self._stack.__exit__(*exc)
+        finally:
+            _SCREENING = None
+        return False
+
+    def map(self, candidates, done: Callable[[], None]):
+        """The certificates of ``candidates``, in order; ``done()`` after each."""
+        if self._stack is None or len(candidates) < 2:
+            results = []
+            for candidate in candidates:
+                results.append(_screen(candidate))
+                done()
+            return results
+        futures = [self.pool.submit(_screen, candidate) for candidate in candidates]
+        for future in as_completed(futures):
+            future.result()
+            done()
+        return [future.result() for future in futures]
+
+
 def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "posture",
          min_decay: float = MIN_DECAY, max_overshoot: float = MAX_OVERSHOOT,
          max_effort_ratio: float = MAX_EFFORT_RATIO, progress: Callable | None = None,
-         quick: bool = False) -> TuneResult:
+         quick: bool = False, workers: int = 1) -> TuneResult:
     """Gains for ``scheme`` on ``task`` at ``time_step`` (see the module doc).
     ``quick``: fewer bandwidths and force gains (the default for a user's
-    arm when no gains are given).  Raises ValueError when no candidate is
-    certified."""
+    arm when no gains are given).  ``workers``: processes that screen a
+    bandwidth's candidates side by side (forked; the same result as one).
+    Raises ValueError when no candidate is certified."""
     if time_step <= 0:
         raise ValueError("tune needs the sampled loop: --time-step must be > 0")
+    with _Screener(task, scheme, time_step, z_theta, workers) as screener:
+        return _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
+                     screener)
+
+
+def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
+          screener) -> TuneResult:
     start = _time.perf_counter()
     omega_max = sampling_limit(task, time_step)
     omega_needed = min(max(needed_bandwidth(task), MIN_BANDWIDTH), omega_max)
@@ -344,25 +410,27 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
     total = len(steps) * len(screen) + len(refine)
     done = 0
     best_uncertified = None
+    def step_done():
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
     for omega in steps:
         candidates = []
         grid = list(screen)
-        for ki, kd in grid:
-            gains = designed_gains(task, scheme, omega, 1.0, ki, kd)
-            c = certify(task, scheme, gains, time_step, samples=SCREEN_SAMPLES, z_theta=z_theta, press=False,
-                        effort=False)
-            trials.append({"omega": omega, "force_ki": ki, "force_kd": kd, "max_abs_z": _finite(c.max_abs_z),
-                           "slowest_decay": _finite(c.slowest_decay)})
-            done += 1
-            if progress is not None:
-                progress(done, total)
-            if c.max_abs_z < 1.0:
-                candidates.append((c.slowest_decay, ki, kd))
-                if refine:              # this bandwidth works: try every force gain of the full grid here
-                    grid.extend(refine)
-                    refine = []
-            if best_uncertified is None or c.max_abs_z < best_uncertified[0]:
-                best_uncertified = (c.max_abs_z, omega, ki, kd)
+        while grid:
+            batch, grid = grid, []
+            for (ki, kd), c in zip(batch, screener.map([(omega, ki, kd) for ki, kd in batch], step_done)):
+                trials.append({"omega": omega, "force_ki": ki, "force_kd": kd, "max_abs_z": _finite(c.max_abs_z),
+                               "slowest_decay": _finite(c.slowest_decay)})
+                if c.max_abs_z < 1.0:
+                    candidates.append((c.slowest_decay, ki, kd))
+                    if refine:          # this bandwidth works: try every force gain of the full grid here
+                        grid.extend(refine)
+                        refine = []
+                if best_uncertified is None or c.max_abs_z < best_uncertified[0]:
+                    best_uncertified = (c.max_abs_z, omega, ki, kd)
         # Fastest slowest decay first; decays within 10 % of each other (the
         # slowest mode is often the tip's creep, which the force gains do not
         # move) go by the larger k_i: the force integral settles f_d sooner.
@@ -515,11 +583,12 @@ class _CachedRefusal(Exception):
 
 
 def default_tuned_gains(task: Task, scheme: str, time_step: float, z_theta: str = "posture",
-                        progress=None) -> tuple[HybridGains, Certificate, bool]:
-    """Tuned gains for a user's arm (``tune(quick=True)``), cached on disk by
-    the model's content and every setting of the task; (gains, certificate,
-    whether it came from the cache).  A search that certified nothing is
-    cached too: the same ValueError again, at once."""
+                        progress=None, workers: int = 1) -> tuple[HybridGains, Certificate, bool]:
+    """Tuned gains for a user's arm (``tune(quick=True)``, on ``workers``
+    processes), cached on disk by the model's content and every setting of
+    the task; (gains, certificate, whether it came from the cache).  A
+    search that certified nothing is cached too: the same ValueError again,
+    at once."""
     key = _task_key(task, scheme, time_step, z_theta)
     path = cache_directory() / f"gains-{key}.json"
     if path.is_file():
@@ -534,7 +603,7 @@ def default_tuned_gains(task: Task, scheme: str, time_step: float, z_theta: str 
         except (OSError, ValueError, KeyError, TypeError):
             pass
     try:
-        result = tune(task, scheme, time_step, z_theta, quick=True, progress=progress)
+        result = tune(task, scheme, time_step, z_theta, quick=True, progress=progress, workers=workers)
     except ValueError as error:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
