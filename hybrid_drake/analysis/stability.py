@@ -249,6 +249,7 @@ class ContactLinearizer:
         self.linearizer = ClosedLoopLinearizer(self.loop)
         self.frame, self.axes = task.arm.end_effector, task.arm.task_axes
         self.arm = MakeArmPlant(task.arm)
+        self.step = None            # m: the longest continuation step known to work along the path (None: any)
 
     def touch_at(self, q) -> None:
         """Moves the task's wall so that the tool touches it at joint angles
@@ -287,14 +288,21 @@ class ContactLinearizer:
 
     def _continue(self, previous, s: float, depth: int):
         """Newton at s from the equilibrium ``previous`` = (s₀, state) (see
-        ``analyse``), halving the step where it fails."""
+        ``analyse``), halving the step where it fails; a step longer than
+        one that failed before along this path (``step``) is halved at once
+        (the same equilibria, without the failed Newton runs)."""
         s0, state0 = previous
+        if depth > 0 and self.step is not None and abs(s - s0) > 1.001 * self.step:
+            middle = 0.5 * (s0 + s)
+            state_mid, _ = self._continue(previous, middle, depth - 1)
+            return self._continue((middle, state_mid), s, depth - 1)
         guess = self.continued_guess(s, s0, state0)
         try:
             return solve_equilibrium(self.linearizer, guess, self.references(s), with_matrix=True)
         except NoEquilibriumError:
             if depth == 0:
                 raise
+        self.step = 0.5 * abs(s - s0) if self.step is None else min(self.step, 0.5 * abs(s - s0))
         middle = 0.5 * (s0 + s)
         state_mid, _ = self._continue(previous, middle, depth - 1)
         return self._continue((middle, state_mid), s, depth - 1)
