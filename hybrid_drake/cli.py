@@ -1602,7 +1602,7 @@ SWEEP_TIME_STEP = 1e-3          # s: a sweep's period unless it varies time_step
 def _add_sweep(subparsers):
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS
-    from hybrid_drake.tasks.sweeps import PARAMETERS
+    from hybrid_drake.tasks.run_description import PARAMETERS
 
     width = max(len(name) for name in PARAMETERS)
     p = subparsers.add_parser(
@@ -1677,8 +1677,8 @@ def dask_client(address: str):
 def run_sweep_command(args) -> int:
     from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.contact_tasks import TASKS, make_task
-    from hybrid_drake.tasks.sweeps import (check_parameters, check_records, check_task_parameters,
-                                           parse_parameter_range, point_setup, read_records, run_sweep, summarize,
+    from hybrid_drake.tasks.run_description import check_parameters, check_task_parameters
+    from hybrid_drake.tasks.sweeps import (check_records, parse_parameter_range, read_records, run_sweep, summarize,
                                            sweep_points)
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 

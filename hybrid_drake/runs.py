@@ -1,5 +1,6 @@
-"""Long runs a user can stop: worker pools an interrupt takes down, the
-cores a run may use, and SIGTERM as an exception the commands handle.
+"""Long runs a user can stop: one pool loop (``run_all``) over worker pools
+an interrupt takes down, the cores a run may use, and SIGTERM as an
+exception the commands handle.
 
 Ctrl-C (SIGINT) raises ``KeyboardInterrupt`` in the main process; inside
 ``sigterm_raises`` SIGTERM raises ``Terminated``, a ``KeyboardInterrupt``
@@ -17,7 +18,8 @@ import contextlib
 import os
 import signal
 import threading
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from typing import Callable, Sequence
 
 EXIT_INTERRUPTED = 128 + signal.SIGINT       # 130
 EXIT_TERMINATED = 128 + signal.SIGTERM       # 143
@@ -118,3 +120,45 @@ def signals_deferred():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def one_line_error(error: BaseException) -> str:
+    """``Type: first line of the message``: an error as a record keeps it."""
+    return f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
+
+
+def run_all(work: Callable, items: Sequence, keep: Callable[[int, object], None], *, workers: int = 1,
+            executor: Executor | None = None) -> None:
+    """``work(item)`` for each of ``items`` — on ``executor`` (any
+    ``concurrent.futures.Executor``: a Dask client's, a process pool) if
+    given, else on a pool of ``workers`` processes (``worker_pool``), else
+    (one worker, or one item) here — and ``keep(index, result)`` here as
+    each completes, with SIGINT and SIGTERM deferred (a result is kept
+    whole, once).  ``work`` is a picklable module-level function that keeps
+    its items' errors apart in its results; an error it raises propagates.
+    An interrupt (KeyboardInterrupt, ``Terminated``) keeps the results
+    finished by then, cancels the others, stops an own pool's workers at
+    once and propagates."""
+    if executor is None and (workers <= 1 or len(items) <= 1):
+        for index, item in enumerate(items):
+            result = work(item)
+            with signals_deferred():
+                keep(index, result)
+        return
+    with contextlib.ExitStack() as stack:
+        pool = executor or stack.enter_context(worker_pool(min(workers, len(items))))
+        futures = {pool.submit(work, item): index for index, item in enumerate(items)}
+        kept: set = set()
+        try:
+            for future in as_completed(futures):
+                result = future.result()
+                with signals_deferred():
+                    keep(futures[future], result)
+                    kept.add(future)
+        except KeyboardInterrupt:
+            for future in futures:
+                future.cancel()
+            for future in futures:
+                if future not in kept and future.done() and not future.cancelled() and future.exception() is None:
+                    keep(futures[future], future.result())
+            raise

@@ -18,7 +18,7 @@ import pytest
 from hybrid_drake import cli
 from hybrid_drake.cli import main
 from hybrid_drake.runs import available_cores, capped_workers
-from hybrid_drake.tasks.sweeps import robot_name
+from hybrid_drake.tasks.run_description import robot_name
 from hybrid_drake.tasks import sweeps
 from hybrid_drake.tasks.sweeps import parse_parameter_range, run_sweep, sweep_points
 
@@ -231,6 +231,19 @@ def test_a_record_key_is_every_setting_of_its_run():
                             duration=0.5)]
     for other in changed:
         assert other[2].key() != grid[2].key()
+
+
+def test_records_of_the_earlier_version_keep_their_keys():
+    """A resume finds the runs recorded before the maps' settings (contact,
+    selection, policy) joined a run's description: these keys were written
+    by the version whose sweep points had none of them."""
+    ranges = [parse_parameter_range("friction=0:0.2:3"), parse_parameter_range("kp1=10:20:2")]
+    points = sweep_points("wall-slide", "two-link", ["stable", "zhang-paul"], ranges, seed=3, duration=0.5)
+    assert [points[i].key() for i in (0, 5, 11)] == ["cd1d9d25170a79acd697", "6f877040c68b583c0fd4",
+                                                     "2e95810440588c07e3e1"]
+    torque = sweep_points("approach", "panda", ["stable"], ranges, samples=2, sensor="joint-torque",
+                          gains={"stable": {"kp": [1.0] * 7}})
+    assert [p.key() for p in torque] == ["b99b7cfa32564dd12b36", "0ca9add065a9d18beca0"]
 
 
 # Partial failure: its own exit code; what succeeded is written.

@@ -76,12 +76,12 @@ def test_a_varied_gain_applies_on_top_of_the_file_gains(arm):
     rest of the file (the metric, the force law) is kept, and the built
     controller has those gains."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation
-    from hybrid_drake.tasks.sweeps import point_setup, sweep_points, parse_parameter_range
+    from hybrid_drake.tasks.sweeps import sweep_points, parse_parameter_range
 
     ranges = [parse_parameter_range("kp2=300:300:1"), parse_parameter_range("kv_scale=2:2:1")]
     point = sweep_points("wall-slide", _robot(arm[0]), ["stable"], ranges, duration=0.2,
                          gains={"stable": read_gains_file(arm[1], "stable")})[0]
-    task, gains, _ = point_setup(point)
+    task, gains, _ = point.setup()
     assert gains == dataclasses.replace(FILE_GAINS, kp=(1400.0, 300.0, 620.0), kv=(38.0, 156.0, 16.8))
     blocks = build_task_simulation(task, "stable", gains, engine="blocks").closed_loop.controller.blocks
     np.testing.assert_array_equal(blocks["position_control_law"].kp, np.diag([1400.0, 300.0, 620.0]))

@@ -67,7 +67,7 @@ def test_stability_map_bad_input(argv, message, capsys):
 
 def test_rows_on_a_process_pool_give_the_same_map():
     """Drake diagrams do not pickle: each worker builds its own from the
-    picklable MapSpec; the map does not depend on the spread of rows."""
+    picklable RunDescription; the map does not depend on the spread of rows."""
     from concurrent.futures import ProcessPoolExecutor
 
     grid = np.radians(np.linspace(-150, 150, 4))
@@ -79,24 +79,27 @@ def test_rows_on_a_process_pool_give_the_same_map():
 
 # In contact: the task's wall moved to touch the tool at each grid point.
 
-@pytest.mark.parametrize("robot, task, scheme, q_deg", [
-    ("two-link", "wall-slide", "zhang-paul", (10.0, 60.0)),
-    ("three-link", "approach", "generalized", (-20.0, 60.0, 50.0)),     # a standoff and a posture θ_ref
+@pytest.mark.parametrize("robot, task, scheme, q_deg, contact", [
+    ("two-link", "wall-slide", "zhang-paul", (10.0, 60.0), None),
+    ("three-link", "approach", "generalized", (-20.0, 60.0, 50.0), "point-sap"),     # a standoff and a posture θ_ref
 ])
-def test_contact_map_value_is_contact_stability_of_the_task_started_there(robot, task, scheme, q_deg):
+def test_contact_map_value_is_contact_stability_of_the_task_started_there(robot, task, scheme, q_deg, contact):
     """Independent path: the task built to start at q (its wall through the
     tool there) and analysed by contact_stability at s = 0 — with the wall's
     friction by default on both sides (the material's μ, as simulated), and
-    frictionless when asked."""
+    frictionless when asked; the contact model the map is asked for."""
     from hybrid_drake.analysis.stability import contact_stability
     from hybrid_drake.tasks.contact_tasks import make_task
+    from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
 
     q = np.radians(q_deg)
     for friction in (None, 0.0):
         m = stability_map(scheme, (0, 1), q[:1], q[1:2], q, robot=robot, task=task, time_step=1e-3,
-                          friction=friction)
-        reference = contact_stability(make_task(task, robot, friction=friction, start_deg=q_deg), scheme, samples=1)
+                          friction=friction, contact=contact)
+        reference = contact_stability(make_task(task, robot, friction=friction, start_deg=q_deg,
+                                                contact=contact or DEFAULT_CONTACT), scheme, samples=1)
         assert m.values.shape == (1, 1) and m.metric == "max_abs_z" and m.task == task
+        assert m.contact == (contact or DEFAULT_CONTACT)
         assert m.values[0, 0] == pytest.approx(reference.max_abs_z[0], rel=1e-12, abs=1e-12)
         assert m.surface["friction"] == pytest.approx(0.2 if friction is None else 0.0, abs=1e-12)
 

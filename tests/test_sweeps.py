@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hybrid_drake.cli import main
-from hybrid_drake.tasks import sweeps
+from hybrid_drake.tasks import run_description, sweeps
 from hybrid_drake.tasks.sweeps import (ParameterRange, parse_parameter_range, point_seed, read_records, run_sweep,
                                        succeeded, summarize, sweep_points)
 
@@ -123,9 +123,9 @@ def test_scheduler_that_cannot_be_reached_is_one_line(capsys, tmp_path):
 # Every parameter by name: where the table says it goes, it goes.
 
 def _setup(name, value, robot="two-link", task="wall-slide"):
-    from hybrid_drake.tasks.sweeps import SweepPoint, point_setup
+    from hybrid_drake.tasks.run_description import RunDescription
 
-    return point_setup(SweepPoint(0, task, robot, "stable", ((name, value),), seed=5))
+    return RunDescription(0, task, robot, "stable", ((name, value),), seed=5).setup()
 
 
 def _normal_deg(task):
@@ -164,8 +164,8 @@ EXPECTED = {"stiffness": 3e4, "position_gain_scale": (0.5, 0.5), "kp_scale": (0.
             "kp1": (123.0, 1600.0), "kp2": (123.0, 10000.0), "kv1": (12.0, 60.0), "kv2": (12.0, 600.0)}
 
 
-@pytest.mark.parametrize("name", [n for n in sweeps.PARAMETERS
-                                  if n not in {f"k{g}{j}" for g in "pv" for j in range(3, sweeps.MAX_JOINTS + 1)}])
+@pytest.mark.parametrize("name", [n for n in run_description.PARAMETERS
+                                  if n not in {f"k{g}{j}" for g in "pv" for j in range(3, run_description.MAX_JOINTS + 1)}])
 def test_each_parameter_reaches_what_it_sets(name):
     value, probe = PROBES[name]
     if name == "gap":
@@ -185,7 +185,7 @@ def test_three_link_joint_gains_and_a_joint_the_arm_lacks(capsys, tmp_path):
     _, gains, _ = _setup("kv3", 5.0, robot="three-link")
     assert gains.kv == (80.0, 40.0, 5.0)
     with pytest.raises(ValueError, match="--vary kp3: the two-link arm has 2 joints"):
-        sweeps.check_parameters(["force", "kp3"], "two-link")
+        run_description.check_parameters(["force", "kp3"], "two-link")
     assert main(["sweep", "--out", str(tmp_path), "--vary", "kv3=1:2:2"]) == 2
     assert capsys.readouterr().err == "hybrid-drake: error: --vary kv3: the two-link arm has 2 joints\n"
 
@@ -193,11 +193,11 @@ def test_three_link_joint_gains_and_a_joint_the_arm_lacks(capsys, tmp_path):
 def test_a_varied_gain_reaches_the_built_controller():
     """The gains of a point are those of the diagram it simulates."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation
-    from hybrid_drake.tasks.sweeps import SweepPoint, point_setup
+    from hybrid_drake.tasks.run_description import RunDescription
 
-    point = SweepPoint(0, "wall-slide", "two-link", "stable",
+    point = RunDescription(0, "wall-slide", "two-link", "stable",
                        (("force_ki", 7.0), ("force_kd", 30.0), ("kp2", 500.0), ("kv_scale", 2.0)), seed=1)
-    task, gains, time_step = point_setup(point)
+    task, gains, time_step = point.setup()
     for engine in ("fused", "blocks"):          # the one simulated (fused), and the figure's diagram
         controller = build_task_simulation(task, point.scheme, gains, time_step, engine=engine).closed_loop.controller
         law = controller.force_law
@@ -257,10 +257,10 @@ def test_summary_by_pair_and_its_plot(tmp_path):
 def test_a_joint_gain_of_the_panda_over_its_uniform_gains():
     """The Panda's uniform gains become per-joint entries, one replaced."""
     from hybrid_drake.tasks.contact_tasks import task_gains
-    from hybrid_drake.tasks.sweeps import SweepPoint, point_setup
+    from hybrid_drake.tasks.run_description import RunDescription
 
-    point = SweepPoint(0, "table-circle", "panda", "stable", (("kp5", 50.0), ("kv_scale", 2.0)), seed=1)
-    _, gains, _ = point_setup(point)
+    point = RunDescription(0, "table-circle", "panda", "stable", (("kp5", 50.0), ("kv_scale", 2.0)), seed=1)
+    _, gains, _ = point.setup()
     uniform = task_gains("panda")
     assert gains.kp == (uniform.kp,) * 4 + (50.0,) + (uniform.kp,) * 2
     assert gains.kv == (2 * uniform.kv,) * 7

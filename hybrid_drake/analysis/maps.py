@@ -16,7 +16,10 @@ so that the tool touches it there (the task's normal, pressing f_d:
 brought to equilibrium by Newton's method and linearized as
 ``contact_stability`` does at a path point.  The wall's placement is a
 parameter of the converted diagram's context, so one build and one
-AutoDiffXd conversion per worker serve the whole map.  Where no equilibrium
+AutoDiffXd conversion per worker serve the whole map: a worker builds (and
+caches, by its key) its loop from the map's ``RunDescription``, the one
+picklable description of a run that sweeps use too, and the rows run
+through the same pool loop (``runs.run_all``).  Where no equilibrium
 is found (``NoEquilibriumError``: Newton's method fails, or the pressed tip
 is out of reach) the cell is NaN and counted as ``no_equilibrium``; any
 other error in a cell (a bug, a numerical failure) is not painted as one:
@@ -28,9 +31,8 @@ the controller's singularity policy damped its inverse there
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
-from concurrent.futures import Executor, as_completed
+import functools
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -38,10 +40,15 @@ import numpy as np
 
 from hybrid_drake.analysis.linearization import (ClosedLoopLinearizer, NoEquilibriumError, damping_summary,
                                                  stability_verdict)
+from hybrid_drake.analysis.stability import ContactLinearizer
 from hybrid_drake.text import counted
-from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, damping_units
+from hybrid_drake.diagrams import CASE2_SELECTION, BuildClosedLoop, HybridGains, MakeArmPlant, damping_units
 from hybrid_drake.models import get_robot
-from hybrid_drake.runs import available_cores, worker_pool
+from hybrid_drake.runs import available_cores, one_line_error, run_all
+from hybrid_drake.tasks.contact_tasks import task_gains
+from hybrid_drake.tasks.run_description import RunDescription
+from hybrid_drake.tasks.scenarios import check_contact_time_step
+from hybrid_drake.tasks.tuning import gains_to_json
 
 MAX_GRID = 301
 
@@ -202,100 +209,33 @@ def free_space_gains(gains: HybridGains) -> HybridGains:
     return HybridGains(**{name: getattr(gains, name) for name in position})
 
 
-@dataclass(frozen=True)
-class MapSpec:
-    """A picklable description of one scheme's free-space loop (the robot a
-    name or a ``Robot``, the gains as ``HybridGains``' fields in order), from
-    which a worker process builds (and caches) its own diagram: Drake
-    diagrams do not pickle."""
-
-    scheme: str
-    robot: object
-    selection: tuple
-    gains: tuple
-    time_step: float
-    policy: object = None
-
-    def build(self) -> ClosedLoopLinearizer:
-        return ClosedLoopLinearizer(BuildClosedLoop(self.scheme, np.array(self.selection), HybridGains(*self.gains),
-                                                    robot=self.robot, time_step=self.time_step, policy=self.policy))
-
-    def analysis(self, linearizer: ClosedLoopLinearizer, q):
-        """The eigenanalysis at joint angles q."""
-        return linearizer.eigenanalysis(q)
-
-    def value(self, linearizer: ClosedLoopLinearizer, q) -> float:
-        """The map's value at joint angles q."""
-        return _metric(self.analysis(linearizer, q), self.time_step)
-
-
-@dataclass(frozen=True)
-class ContactMapSpec:
-    """A picklable description of one scheme's loop in contact with a task's
-    wall (``make_task``'s arguments, the robot a name or a ``Robot``, the
-    gains as ``HybridGains``' fields in order), from which a worker builds
-    and caches its own loop with the wall movable."""
-
-    scheme: str
-    task: str
-    robot: object
-    force: float
-    stiffness: float | None
-    friction: float | None          # None: the material's (make_task's default, as simulated)
-    contact: str
-    gains: tuple
-    time_step: float
-    policy: object = None
-
-    def make_task(self):
-        from hybrid_drake.tasks.contact_tasks import make_task
-
-        return make_task(self.task, self.robot, self.force, self.stiffness, friction=self.friction,
-                         contact=self.contact)
-
-    def build(self):
-        from hybrid_drake.analysis.stability import ContactLinearizer
-
-        return ContactLinearizer(self.make_task(), self.scheme, HybridGains(*self.gains), self.time_step,
-                                 self.policy, movable=True)
-
-    def analysis(self, linearizer, q):
-        """The eigenanalysis with the wall touching the tool at q; raises
-        ``NoEquilibriumError`` where no equilibrium is found there."""
-        linearizer.touch_at(q)
-        return linearizer.analyse(0.0, linearizer.task.q0)[1]
-
-    def value(self, linearizer, q) -> float:
-        """The map's value with the wall touching the tool at q; NaN where no
-        equilibrium is found there."""
-        try:
-            return _metric(self.analysis(linearizer, q), self.time_step)
-        except NoEquilibriumError:
-            return float("nan")
-
-
-def _metric(analysis, time_step: float) -> float:
-    return analysis.max_abs_z if time_step > 0 else analysis.max_real_part
-
-
-def gains_fields(gains: HybridGains) -> tuple:
-    """``gains`` as a hashable tuple of its fields (sequences as tuples)."""
-    def hashable(v):
-        if np.ndim(v) == 2:
-            return tuple(map(tuple, np.asarray(v, dtype=float).tolist()))
-        return tuple(np.asarray(v, dtype=float).tolist()) if np.ndim(v) else v
-
-    return tuple(hashable(getattr(gains, f.name)) for f in dataclasses.fields(gains))
+def _metric(analysis) -> float:
+    return analysis.max_abs_z if analysis.time_step > 0 else analysis.max_real_part
 
 
 _LINEARIZERS: dict = {}
 
 
-def _linearizer(spec: MapSpec) -> ClosedLoopLinearizer:
-    """This process's linearizer for ``spec`` (built once per process)."""
-    if spec not in _LINEARIZERS:
-        _LINEARIZERS[spec] = spec.build()
-    return _LINEARIZERS[spec]
+def _linearizer(run: RunDescription):
+    """This process's linearizer for ``run`` (built once per process, kept by
+    the run's key): in free space the loop of ``root-locus``, in contact the
+    task's with its wall movable (``ContactLinearizer.touch_at``)."""
+    key = run.key()
+    if key not in _LINEARIZERS:
+        task, gains, time_step = run.setup()
+        _LINEARIZERS[key] = (ClosedLoopLinearizer(BuildClosedLoop(
+            run.scheme, np.array(run.selection), gains, robot=run.robot, time_step=time_step, policy=run.policy))
+            if task is None else ContactLinearizer(task, run.scheme, gains, time_step, run.policy, movable=True))
+    return _LINEARIZERS[key]
+
+
+def _analysis(linearizer, q):
+    """The eigenanalysis at joint angles q; in contact with the wall touching
+    the tool there, ``NoEquilibriumError`` where no equilibrium is found."""
+    if isinstance(linearizer, ClosedLoopLinearizer):
+        return linearizer.eigenanalysis(q)
+    linearizer.touch_at(q)
+    return linearizer.analyse(0.0, linearizer.task.q0)[1]
 
 
 @dataclass
@@ -309,11 +249,11 @@ class MapRow:
     errors: dict
 
 
-def map_row(spec: MapSpec, joints, at, qa: float, grid_b) -> MapRow:
+def map_row(run: RunDescription, joints, at, grid_b, qa: float) -> MapRow:
     """One row of the map: joint a at ``qa``, joint b over ``grid_b``.  A cell
     without an equilibrium (``NoEquilibriumError``) and a cell whose
     analysis raised any other error are told apart (see the module doc)."""
-    linearizer = _linearizer(spec)
+    linearizer = _linearizer(run)
     a, b = joints
     q = np.asarray(at, dtype=float).copy()
     q[a] = qa
@@ -321,22 +261,17 @@ def map_row(spec: MapSpec, joints, at, qa: float, grid_b) -> MapRow:
     for j, qb in enumerate(grid_b):
         q[b] = qb
         try:
-            analysis = spec.analysis(linearizer, q)
+            analysis = _analysis(linearizer, q)
         except NoEquilibriumError:
             row.status[j] = NO_EQUILIBRIUM
             continue
         except Exception as error:          # noqa: BLE001 — counted and reported, never painted as no equilibrium
             row.status[j] = ERROR
-            row.errors[j] = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
+            row.errors[j] = one_line_error(error)
             continue
-        row.values[j] = _metric(analysis, spec.time_step)
+        row.values[j] = _metric(analysis)
         row.damping[j] = analysis.damping_lambda
     return row
-
-
-def _damping_units(spec) -> str:
-    """The units of the map's λ: those of its controller's damped inverse."""
-    return damping_units(spec.scheme, get_robot(spec.robot).task_axes)
 
 
 def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, robot="two-link",
@@ -361,66 +296,42 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
     (``task_gains``); ``stiffness``, ``friction`` (default None: the
     material's, as simulated) and ``contact`` as for ``make_task``.  The
     map's ``gains`` are those its loop was built with."""
-    from hybrid_drake.diagrams import CASE2_SELECTION, MakeArmPlant
-    from hybrid_drake.tasks.tuning import gains_to_json
-
     robot = get_robot(robot)
-    if task is None:
-        S = CASE2_SELECTION if selection is None else np.asarray(selection, dtype=float)
-        spec = MapSpec(scheme, robot, tuple(map(tuple, S)), gains_fields(free_space_gains(gains or HybridGains())),
-                       float(time_step), policy)
-    else:
-        spec = _contact_spec(scheme, robot, selection, gains, time_step, policy, task, force, stiffness, friction,
-                             contact)
+    if task is not None and selection is not None:
+        raise ValueError("a map in contact takes the task's selection (force along the wall's normal, position "
+                         "along it); give no selection with a task")
+    settings = {"force": force, "stiffness": stiffness, "friction": friction} if task is not None else {}
+    parameters = tuple((name, float(value)) for name, value in {**settings, "time_step": time_step}.items()
+                       if value is not None)
+    S = CASE2_SELECTION if selection is None else np.asarray(selection, dtype=float)
+    run = RunDescription(0, task, robot, scheme, parameters, contact=contact, policy=policy,
+                         gains=gains_to_json(gains or task_gains(robot) if task is not None
+                                             else free_space_gains(gains or HybridGains())),
+                         selection=tuple(map(tuple, S.tolist())) if task is None else None)
+    nominal = run.setup()[0]                    # checks the task, robot, force, stiffness and contact
     names = tuple(_joint_names(MakeArmPlant(robot))[j] for j in joints)
     a, b = (int(j) for j in joints)
     grid_a, grid_b = np.asarray(grid_a, dtype=float), np.asarray(grid_b, dtype=float)
     result = StabilityMap(robot.name, scheme, (a, b), names, grid_a, grid_b, np.asarray(at, dtype=float), time_step,
-                          np.full((grid_a.size, grid_b.size), np.nan), damping_units=_damping_units(spec),
-                          gains=gains_to_json(HybridGains(*spec.gains)))
-    if task is not None:
-        result.task, result.force, result.contact = spec.task, spec.force, spec.contact
-        result.surface = spec.make_task().scenario.describe(spec.force)
-    total, done = grid_a.size * grid_b.size, 0
-    own = executor is None and workers > 1
-    with contextlib.ExitStack() as stack:       # an interrupt stops the own pool's workers at once
-        pool = stack.enter_context(worker_pool(workers)) if own else executor
-        if pool is None:
-            for i, qa in enumerate(grid_a):
-                _store_row(result, i, map_row(spec, (a, b), result.at, qa, grid_b))
-                done += grid_b.size
-                if progress is not None:
-                    progress(done, total)
-        else:
-            futures = {pool.submit(map_row, spec, (a, b), result.at, qa, grid_b): i for i, qa in enumerate(grid_a)}
-            for future in as_completed(futures):
-                _store_row(result, futures[future], future.result())
-                done += grid_b.size
-                if progress is not None:
-                    progress(done, total)
+                          np.full((grid_a.size, grid_b.size), np.nan),
+                          damping_units=damping_units(scheme, robot.task_axes), gains=run.gains)
+    if nominal is not None:
+        check_contact_time_step(nominal.scenario.contact, time_step)
+        result.task, result.force, result.contact = task, nominal.force, nominal.scenario.contact.name
+        result.surface = nominal.scenario.describe(nominal.force)
+    done = 0
+
+    def keep(i: int, row: MapRow) -> None:
+        nonlocal done
+        result.values[i], result.damping[i], result.status[i] = row.values, row.damping, row.status
+        result.error_messages.update({(i, j): message for j, message in row.errors.items()})
+        done += grid_b.size
+        if progress is not None:
+            progress(done, result.values.size)
+
+    run_all(functools.partial(map_row, run, (a, b), result.at, grid_b), list(grid_a), keep, workers=workers,
+            executor=executor)
     return result
-
-
-def _store_row(result: StabilityMap, i: int, row: MapRow) -> None:
-    result.values[i], result.damping[i], result.status[i] = row.values, row.damping, row.status
-    result.error_messages.update({(i, j): message for j, message in row.errors.items()})
-
-
-def _contact_spec(scheme, robot, selection, gains, time_step, policy, task, force, stiffness, friction,
-                  contact) -> ContactMapSpec:
-    """The checked description of an in-contact map (ValueError, one line)."""
-    from hybrid_drake.tasks.contact_tasks import task_gains
-    from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT, check_contact_time_step
-
-    if selection is not None:
-        raise ValueError("a map in contact takes the task's selection (force along the wall's normal, position "
-                         "along it); give no selection with a task")
-    spec = ContactMapSpec(scheme, task, robot, float(force), None if stiffness is None else float(stiffness),
-                          None if friction is None else float(friction), contact or DEFAULT_CONTACT, gains_fields(gains or task_gains(robot)),
-                          float(time_step), policy)
-    nominal = spec.make_task()                 # checks the task, robot, force, stiffness and contact
-    check_contact_time_step(nominal.scenario.contact, spec.time_step)
-    return dataclasses.replace(spec, contact=nominal.scenario.contact.name)
 
 
 def default_workers() -> int:
