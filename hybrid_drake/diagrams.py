@@ -434,9 +434,10 @@ def MakeArmPlant(robot, time_step: float = 0.0, load=None) -> MultibodyPlant:
     """A finalized plant holding only the arm (the controller's model of the
     robot): a ``Robot``, a robot's name, or a model URL / file path.
     ``load(plant)``, if given, adds what the arm carries (the tool's mass, as
-    a robot's firmware is told its end-effector load) before finalizing."""
-    if load is None and (isinstance(robot, Robot) or robot in ROBOT_NAMES):
-        return _arm_plant(get_robot(robot), float(time_step))
+    a robot's firmware is told its end-effector load) before finalizing; a
+    load that hashes (``ToolLoad``) shares the cache of the unloaded plant."""
+    if (isinstance(robot, Robot) or robot in ROBOT_NAMES) and _hashable(load):
+        return _arm_plant(get_robot(robot), float(time_step), load)
     plant = MultibodyPlant(time_step)
     if isinstance(robot, Robot) or robot in ROBOT_NAMES:
         get_robot(robot).add_to(plant)
@@ -448,15 +449,26 @@ def MakeArmPlant(robot, time_step: float = 0.0, load=None) -> MultibodyPlant:
     return plant
 
 
-@functools.lru_cache(maxsize=8)
-def _arm_plant(robot: Robot, time_step: float) -> MultibodyPlant:
-    """The finalized arm-only plant of ``robot``, parsed once per process
-    and shared: a finalized plant's topology and parameters do not change
-    (each user keeps its own context), so every controller, kinematics pass
-    and analysis of a run reads the same model.  (A ``Robot`` stays a plain,
-    picklable description; the cache is per process.)"""
+def _hashable(value) -> bool:
+    try:
+        hash(value)
+    except TypeError:
+        return False
+    return True
+
+
+@functools.lru_cache(maxsize=16)
+def _arm_plant(robot: Robot, time_step: float, load=None) -> MultibodyPlant:
+    """The finalized arm-only plant of ``robot`` (with ``load``, if given),
+    parsed once per process and shared: a finalized plant's topology and
+    parameters do not change (each user keeps its own context), so every
+    controller, kinematics pass and analysis of a run reads the same model.
+    (A ``Robot`` stays a plain, picklable description; the cache is per
+    process.)"""
     plant = MultibodyPlant(time_step)
     robot.add_to(plant)
+    if load is not None:
+        load(plant)
     plant.Finalize()
     return plant
 

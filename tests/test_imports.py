@@ -5,6 +5,8 @@ level or deferred) is an edge, and the graph must be acyclic."""
 import ast
 import pathlib
 
+import pytest
+
 import hybrid_drake
 
 PACKAGE = pathlib.Path(hybrid_drake.__file__).parent
@@ -131,4 +133,12 @@ def test_the_arm_plant_is_parsed_once_per_robot_and_time_step(monkeypatch):
     assert MakeArmPlant("three-link", 1e-3) is not first and len(parses) == 2
     loaded = MakeArmPlant("three-link", load=lambda plant: None)
     assert loaded is not first and len(parses) == 3
+    # The tool's load is a value: the loaded plant is parsed once too, and carries the tool's mass.
+    from hybrid_drake.tasks.scenarios import TOOL_MASS, ToolLoad
+
+    tool = MakeArmPlant("three-link", load=ToolLoad("end_effector", 0.01))
+    assert MakeArmPlant("three-link", load=ToolLoad("end_effector", 0.01)) is tool and len(parses) == 4
+    assert MakeArmPlant("three-link", load=ToolLoad("end_effector", 0.02)) is not tool and len(parses) == 5
+    mass = [plant.CalcTotalMass(plant.CreateDefaultContext()) for plant in (first, tool)]
+    assert mass[1] - mass[0] == pytest.approx(TOOL_MASS, rel=1e-12)
     _arm_plant.cache_clear()

@@ -316,6 +316,23 @@ class SurfaceContactForce(LeafSystem):
 
 
 TOOL_MASS = 0.05        # kg: the spherical tool's own body, beyond the F/T sensor
+
+
+@dataclass(frozen=True)
+class ToolLoad:
+    """``load(plant)`` welds the tool's mass (TOOL_MASS, a solid sphere of
+    ``radius`` m) to ``frame`` of a plant not yet finalized.  A plain value,
+    so the loaded arm plant is parsed once per process and reused
+    (``MakeArmPlant``'s cache)."""
+
+    frame: str
+    radius: float
+
+    def __call__(self, plant) -> None:
+        frame = plant.GetFrameByName(self.frame)
+        body = plant.AddRigidBody("tool_load", frame.body().model_instance(),
+                                  SpatialInertia.SolidSphereWithMass(TOOL_MASS, self.radius))
+        plant.WeldFrames(frame, body.body_frame())
 SURFACE_PATCH = 0.5     # m: the side of the square drawn for a surface (its half-space is unbounded)
 
 
@@ -443,13 +460,12 @@ class ContactScenario:
         return {"surface_ids": surface_ids, "surface_frames": surface_frames, "tool_ids": (tool_id,),
                 "tool_body": body, "tool_weld": weld, "arm_geometry_ids": tuple(arm_geometries)}
 
-    def add_tool_load(self, plant) -> None:
-        """The tool's mass alone (no geometry), welded where ``add_geometry``
-        welds the tool: the load the controller's model of the arm carries."""
-        frame = plant.GetFrameByName(self.tool.frame)
-        body = plant.AddRigidBody("tool_load", frame.body().model_instance(),
-                                  SpatialInertia.SolidSphereWithMass(TOOL_MASS, self.tool.radius))
-        plant.WeldFrames(frame, body.body_frame())
+    @property
+    def add_tool_load(self) -> ToolLoad:
+        """What adds the tool's mass alone (no geometry), welded where
+        ``add_geometry`` welds the tool: the load the controller's model of
+        the arm carries (``MakeArmPlant(robot, load=...)``)."""
+        return ToolLoad(self.tool.frame, self.tool.radius)
 
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
