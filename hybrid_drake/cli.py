@@ -1721,8 +1721,6 @@ def run_sweep_command(args) -> int:
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     for name in names:
         reserve_output(out / name, "--out")
-    from hybrid_drake.analysis.maps import default_workers
-
     client = dask_client(args.scheduler) if args.scheduler else None
     progress = Progress(f"sweep {args.task}")
     progress.start(len(points))

@@ -128,37 +128,42 @@ def one_line_error(error: BaseException) -> str:
 
 
 def run_all(work: Callable, items: Sequence, keep: Callable[[int, object], None], *, workers: int = 1,
-            executor: Executor | None = None) -> None:
+            executor: Executor | None = None, progress: Callable[[int, int], None] | None = None) -> None:
     """``work(item)`` for each of ``items`` — on ``executor`` (any
     ``concurrent.futures.Executor``: a Dask client's, a process pool) if
     given, else on a pool of ``workers`` processes (``worker_pool``), else
     (one worker, or one item) here — and ``keep(index, result)`` here as
     each completes, with SIGINT and SIGTERM deferred (a result is kept
-    whole, once).  ``work`` is a picklable module-level function that keeps
-    its items' errors apart in its results; an error it raises propagates.
+    whole, once), then ``progress(items kept, len(items))``.  ``work`` is
+    a picklable module-level function (or a ``functools.partial`` of one)
+    that keeps its items' errors apart in its results; an error it raises
+    propagates.
     An interrupt (KeyboardInterrupt, ``Terminated``) keeps the results
     finished by then, cancels the others, stops an own pool's workers at
     once and propagates."""
+    kept: set = set()
+
+    def kept_whole(index, result):
+        with signals_deferred():
+            keep(index, result)
+            kept.add(index)
+        if progress is not None:
+            progress(len(kept), len(items))
+
     if executor is None and (workers <= 1 or len(items) <= 1):
         for index, item in enumerate(items):
-            result = work(item)
-            with signals_deferred():
-                keep(index, result)
+            kept_whole(index, work(item))
         return
     with contextlib.ExitStack() as stack:
         pool = executor or stack.enter_context(worker_pool(min(workers, len(items))))
         futures = {pool.submit(work, item): index for index, item in enumerate(items)}
-        kept: set = set()
         try:
             for future in as_completed(futures):
-                result = future.result()
-                with signals_deferred():
-                    keep(futures[future], result)
-                    kept.add(future)
+                kept_whole(futures[future], future.result())
         except KeyboardInterrupt:
             for future in futures:
                 future.cancel()
-            for future in futures:
-                if future not in kept and future.done() and not future.cancelled() and future.exception() is None:
-                    keep(futures[future], future.result())
+            for future, index in futures.items():
+                if index not in kept and future.done() and not future.cancelled() and future.exception() is None:
+                    keep(index, future.result())
             raise

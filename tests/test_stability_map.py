@@ -77,6 +77,21 @@ def test_rows_on_a_process_pool_give_the_same_map():
     np.testing.assert_array_equal(pooled.values, serial.values)
 
 
+def test_progress_counts_cells_as_the_rows_finish():
+    """The pool loop reports rows kept; the map counts them in cells, serial
+    and on a pool alike, ending with every cell."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    grid_a, grid_b = np.radians([-30.0, 0.0, 30.0]), np.radians([20.0, 60.0])
+    for executor in (None, ProcessPoolExecutor(2)):
+        calls = []
+        stability_map("zhang-paul", (0, 1), grid_a, grid_b, np.zeros(2), executor=executor,
+                      progress=lambda done, total: calls.append((done, total)))
+        assert calls == [(2, 6), (4, 6), (6, 6)]
+        if executor is not None:
+            executor.shutdown()
+
+
 # In contact: the task's wall moved to touch the tool at each grid point.
 
 @pytest.mark.parametrize("robot, task, scheme, q_deg, contact", [

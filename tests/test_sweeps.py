@@ -53,8 +53,9 @@ def test_stream_resume_and_a_half_written_line(tmp_path, monkeypatch):
     with open(path, "a") as stream:                    # killed while writing point 3
         stream.write(json.dumps(fake_run_point(points[3]))[:25])
     assert [r["index"] for r in read_records(path)] == [0, 1, 2]        # the broken tail is dropped
-    run = run_sweep(points, path, resume=True)
-    assert (run.ran, run.skipped) == (3, 3)
+    calls = []
+    run = run_sweep(points, path, resume=True, progress=lambda done, total: calls.append((done, total)))
+    assert (run.ran, run.skipped) == (3, 3) and calls == [(1, 3), (2, 3), (3, 3)]     # the runs made now
     assert [r["index"] for r in run.records] == list(range(6))
     assert path.read_text().count("\n") == 6
     fresh = run_sweep(points, path, overwrite=True)    # without resume: from scratch

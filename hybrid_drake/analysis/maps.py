@@ -319,18 +319,16 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
         check_contact_time_step(nominal.scenario.contact, time_step)
         result.task, result.force, result.contact = task, nominal.force, nominal.scenario.contact.name
         result.surface = nominal.scenario.describe(nominal.force)
-    done = 0
 
     def keep(i: int, row: MapRow) -> None:
-        nonlocal done
         result.values[i], result.damping[i], result.status[i] = row.values, row.damping, row.status
         result.error_messages.update({(i, j): message for j, message in row.errors.items()})
-        done += grid_b.size
-        if progress is not None:
-            progress(done, result.values.size)
+
+    def cells(rows: int, total: int) -> None:
+        progress(rows * grid_b.size, total * grid_b.size)
 
     run_all(functools.partial(map_row, run, (a, b), result.at, grid_b), list(grid_a), keep, workers=workers,
-            executor=executor)
+            executor=executor, progress=cells if progress is not None else None)
     return result
 
 

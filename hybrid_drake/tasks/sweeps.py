@@ -276,16 +276,13 @@ def run_sweep(points: Sequence[RunDescription], records_path, *, resume: bool = 
         records_path.write_text("")
     todo = [p for p in points if p.key() not in done]
     run = SweepRun(skipped=len(points) - len(todo))
-    total = len(todo)
     with open(records_path, "a") as stream:
         def keep(index, record):
             stream.write(json.dumps(record) + "\n")
             stream.flush()
             run.ran += 1
-            if progress is not None:
-                progress(run.ran, total)
 
-        run_all(run_point, todo, keep, workers=workers, executor=executor)
+        run_all(run_point, todo, keep, workers=workers, executor=executor, progress=progress)
     run.records = sorted(read_records(records_path), key=lambda r: r["index"])
     return run
 
