@@ -1609,7 +1609,7 @@ SWEEP_TIME_STEP = 1e-3          # s: a sweep's period unless it varies time_step
 def _add_sweep(subparsers):
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS
-    from hybrid_drake.tasks.sweeps import PARAMETERS
+    from hybrid_drake.tasks.run_description import PARAMETERS
 
     width = max(len(name) for name in PARAMETERS)
     p = subparsers.add_parser(
@@ -1684,8 +1684,8 @@ def dask_client(address: str):
 def run_sweep_command(args) -> int:
     from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.contact_tasks import TASKS, make_task
-    from hybrid_drake.tasks.sweeps import (check_parameters, check_records, check_task_parameters,
-                                           parse_parameter_range, point_setup, read_records, run_sweep, summarize,
+    from hybrid_drake.tasks.run_description import check_parameters, check_task_parameters
+    from hybrid_drake.tasks.sweeps import (check_records, parse_parameter_range, read_records, run_sweep, summarize,
                                            sweep_points)
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 
@@ -1728,8 +1728,6 @@ def run_sweep_command(args) -> int:
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     for name in names:
         reserve_output(out / name, "--out")
-    from hybrid_drake.analysis.maps import default_workers
-
     client = dask_client(args.scheduler) if args.scheduler else None
     progress = Progress(f"sweep {args.task}")
     progress.start(len(points))
