@@ -187,3 +187,28 @@ def test_directions_the_loop_reaches_are_not_deflated_and_said_so(linearizers):
     assert note.startswith("at 2 of 3 configurations 3 joint directions that no feedback of the controller reaches "
                            "are still reached by the loop")
     assert deflation_summary([analysis]) is None
+
+@pytest.mark.parametrize("scheme, robot", [("stable", "two-link"), ("zhang-paul", "two-link"),
+                                           ("generalized", "three-link")])
+def test_batched_analysis_equals_the_general_one(scheme, robot):
+    """``analyse_many`` (the batched common case) against ``_analyse_one``
+    (the general algorithm: largest_invariant_part's iteration, deflate's
+    own W) at seeded configurations, the singular θ2 = 0 and damped ones
+    among them: the same roots, structural roots, deflation and damping."""
+    gains = HybridGains() if robot == "two-link" else HybridGains(kp=[900.0, 400.0, 100.0], kv=[60.0, 30.0, 10.0])
+    linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, CASE2_SELECTION, gains, robot=robot))
+    rng = np.random.default_rng(13)
+    n = linearizer.closed_loop.controller.num_joints
+    qs = np.vstack([rng.uniform(-2.5, 2.5, (12, n)), np.zeros((1, n)), np.full((1, n), 0.1)])
+    qs[-2:, 0] = 0.3
+    matrices, jacobians = zip(*(linearizer.free_space_matrix(q) for q in qs))
+    batched = linearizer.analyse_many(matrices, jacobians, False, qs)
+    controller, S = linearizer.closed_loop.controller, linearizer.world_selection()
+    for A, J, q, fast in zip(matrices, jacobians, qs, batched):
+        general = linearizer._analyse_one(A, J, False, q, controller.singularity_damping(J, S, q))
+        np.testing.assert_allclose(np.sort_complex(fast.roots), np.sort_complex(general.roots), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.sort_complex(fast.structural), np.sort_complex(general.structural), atol=1e-12)
+        assert (fast.deflation, fast.coupled_directions, fast.damping_lambda) == \
+            (general.deflation, general.coupled_directions, general.damping_lambda)
+    assert any(a.num_structural for a in batched)
+    assert robot != "two-link" or any(a.damping_lambda > 0 for a in batched)     # θ2 = 0, 0.1: damped

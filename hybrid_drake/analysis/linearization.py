@@ -63,7 +63,8 @@ from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, joint_metri
                                           numerical_rank, pseudoinverse, range_projector, values_of)
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, as_policy, largest_singular_value
 from hybrid_drake.blocks.stability_monitor import (ZERO_TOLERANCE, KinematicStabilityConditions,  # noqa: F401
-                                                  kinematic_stability_conditions)  # (re-exported)
+                                                  kinematic_stability_conditions,  # (re-exported)
+                                                  kinematic_stability_conditions_many)
 from hybrid_drake.text import counted
 
 SUBSPACE_RCOND = 1e-9
@@ -127,6 +128,49 @@ def largest_invariant_part(A: np.ndarray, V: np.ndarray, tolerance: float = INVA
             return V
         V = V @ kept
     return V
+
+
+def _stacked_null_and_row_bases(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``null_and_row_bases`` of each matrix of a stack (count, r, n): the
+    right singular vectors Vᵀ (count, n, n) and each one's rank (the
+    first rank rows of Vᵀ span its row space, the others its null space)."""
+    count, rows, n = M.shape
+    if rows == 0:
+        return np.broadcast_to(np.eye(n), (count, n, n)), np.zeros(count, dtype=int)
+    _, s, Vt = np.linalg.svd(M)
+    scale = np.where(s[:, 0] > 0, s[:, 0], 1.0)
+    return Vt, np.count_nonzero(s > SUBSPACE_RCOND * scale[:, None], axis=1)
+
+
+def _split_bases(Vt: np.ndarray, rank: int) -> tuple[np.ndarray, np.ndarray]:
+    """(null bases, row bases) as columns, from a stack of Vᵀ of one rank."""
+    return Vt[:, rank:].transpose(0, 2, 1), Vt[:, :rank].transpose(0, 2, 1)
+
+
+def _deflate_invariant(A: np.ndarray, V: np.ndarray, W: np.ndarray, discrete: bool) -> list:
+    """For stacks A (count, k, k), V (count, k, c) orthonormal, W its
+    orthonormal complement: (roots, structural, residual) per matrix where
+    all of span(V) is A-invariant (``largest_invariant_part`` keeps it
+    whole) with structural roots (z = 1, or s = 0; ``STRUCTURAL_TOLERANCE``)
+    and a residual within ``DEFLATION_TOLERANCE`` — the roots of ``deflate``
+    — and None where any of that fails (the general case decides)."""
+    count, c = V.shape[0], V.shape[2]
+    if c == 0:
+        return [(roots, np.zeros(0, dtype=complex), 0.0) for roots in np.linalg.eigvals(A)]
+    scale = np.maximum(1.0, np.linalg.norm(A, 2, axis=(1, 2)))
+    Vt = V.transpose(0, 2, 1)
+    AV = A @ V
+    leak = np.linalg.svd(AV - V @ (Vt @ AV), compute_uv=False)
+    VAV = (Vt @ A) @ V
+    structural = np.linalg.eigvals(VAV)
+    distance = np.abs(structural - 1.0) if discrete else np.abs(structural)
+    bound = STRUCTURAL_TOLERANCE if discrete else STRUCTURAL_TOLERANCE * scale[:, None]
+    residual = (np.linalg.norm(AV - V @ VAV, axis=(1, 2))
+                / np.maximum(1.0, np.linalg.norm(A, axis=(1, 2))))
+    ok = (np.all(leak <= INVARIANCE_TOLERANCE * scale[:, None], axis=1) & np.all(distance <= bound, axis=1)
+          & (residual <= DEFLATION_TOLERANCE))
+    roots = np.linalg.eigvals((W.transpose(0, 2, 1) @ A) @ W) if W.shape[2] else np.zeros((count, 0), complex)
+    return [(roots[i], structural[i], float(residual[i])) if ok[i] else None for i in range(count)]
 
 
 MARGINAL_RATE = 1e-6      # 1/s: a largest real part this close to zero is on the boundary
@@ -541,8 +585,16 @@ class ClosedLoopLinearizer:
         These are candidates: what else reaches them (friction at the tool,
         G's variation with θ times a non-zero θ_e in contact) is found from A
         (``invariant_subspace``)."""
+        position_rows, velocity_rows = self._feedback_rows(J, self.world_selection(), in_contact)
+        N_q, R_q = null_and_row_bases(position_rows)
+        N_v, R_v = null_and_row_bases(velocity_rows)
+        V, W = self._place_subspace(N_q[None], R_q[None], N_v[None], R_v[None])
+        return V[0], W[0]
+
+    def _feedback_rows(self, J, S, in_contact: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The stacked position and velocity feedback rows of
+        ``candidate_subspace`` at J, S (their null spaces are the candidates)."""
         controller = self.closed_loop.controller
-        S = self.world_selection()
         G = self.joint_mapping(J, S)
         law = controller.blocks["force_control_law"]
         contact_rows = (np.eye(S.shape[0]) - S) @ J
@@ -558,17 +610,22 @@ class ClosedLoopLinearizer:
             position_rows.append(contact_rows)
         if in_contact or bool(np.any(law.kd > 0)):
             velocity_rows.append(contact_rows)
-        N_q, R_q = null_and_row_bases(np.vstack(position_rows))
-        N_v, R_v = null_and_row_bases(np.vstack(velocity_rows))
-        N = self.num_states
-        V = np.zeros((N, N_q.shape[1] + N_v.shape[1]))
-        V[self.position_indices, :N_q.shape[1]] = N_q
-        V[self.velocity_indices, N_q.shape[1]:] = N_v
+        return np.vstack(position_rows), np.vstack(velocity_rows)
+
+    def _place_subspace(self, N_q, R_q, N_v, R_v) -> tuple[np.ndarray, np.ndarray]:
+        """(V, W) stacked over configurations (leading axis) from the joint
+        null and row bases of the position and velocity rows, placed at the
+        kept states' q and v (W: also every other state)."""
+        count, N = N_q.shape[0], self.num_states
+        nq, rq, nv, rv = N_q.shape[2], R_q.shape[2], N_v.shape[2], R_v.shape[2]
+        V = np.zeros((count, N, nq + nv))
+        V[:, self.position_indices, :nq] = N_q
+        V[:, self.velocity_indices, nq:] = N_v
         others = self._other_indices
-        W = np.zeros((N, N - V.shape[1]))
-        W[self.position_indices, :R_q.shape[1]] = R_q
-        W[self.velocity_indices, R_q.shape[1]:R_q.shape[1] + R_v.shape[1]] = R_v
-        W[others, R_q.shape[1] + R_v.shape[1]:] = np.eye(others.size)
+        W = np.zeros((count, N, N - nq - nv))
+        W[:, self.position_indices, :rq] = R_q
+        W[:, self.velocity_indices, rq:rq + rv] = R_v
+        W[:, others, rq + rv:] = np.eye(others.size)
         return V, W
 
     def joint_mapping(self, J, S) -> np.ndarray:
@@ -606,10 +663,57 @@ class ClosedLoopLinearizer:
         damping there.  Out of contact the force integrator integrates a
         constant (f = f_d = 0 here): its rows are those of a free integrator,
         so its states are deflated too (A is block triangular with them
-        last)."""
+        last).  (``analyse_many`` at one configuration.)"""
+        q = self.current_positions() if q is None else q
+        return self.analyse_many([A], [J], in_contact, [q])[0]
+
+    def analyse_many(self, matrices, jacobians, in_contact: bool = False, configurations=None) -> list[Eigenanalysis]:
+        """``analyse`` at each (A, J, q), the linear algebra batched over the
+        configurations (numpy's stacked SVDs and eigenvalues: the same LAPACK
+        calls per matrix, so the same numbers as one at a time).  The batch
+        takes the common case — every candidate direction invariant, its roots
+        structural, the residual below the guard; for a moving constraint
+        frame (S(θ) per configuration) nothing is batched — and
+        ``_analyse_one`` the rest.  ``configurations``: joint angles (rad),
+        one per A (default: the state last set, for each)."""
         controller = self.closed_loop.controller
-        q = self.current_positions() if q is None else np.asarray(q, dtype=float)
-        damping = controller.singularity_damping(J, self.world_selection(), q)
+        count = len(matrices)
+        if configurations is None:
+            configurations = [self.current_positions()] * count
+        qs = [np.asarray(q, dtype=float) for q in configurations]
+        S = self.world_selection()
+        dampings = [controller.singularity_damping(J, S, q) for J, q in zip(jacobians, qs)]
+        if controller.moving_frame or count == 0:
+            return [self._analyse_one(A, J, in_contact, q, d) for A, J, q, d in zip(matrices, jacobians, qs, dampings)]
+        As = np.asarray(matrices, dtype=float).reshape(count, self.num_states, self.num_states)
+        rows = [self._feedback_rows(J, S, in_contact) for J in jacobians]
+        bases = [_stacked_null_and_row_bases(np.array([r[k] for r in rows])) for k in (0, 1)]
+        free_space = not in_contact and "integral" in self._layout
+        results: list = [None] * count
+        for ranks in sorted(set(zip(bases[0][1].tolist(), bases[1][1].tolist()))):
+            group = np.flatnonzero((bases[0][1] == ranks[0]) & (bases[1][1] == ranks[1]))
+            (Vq, Wq), (Vv, Wv) = (_split_bases(bases[k][0][group], ranks[k]) for k in (0, 1))
+            V, W = self._place_subspace(Vq, Wq, Vv, Wv)
+            A = As[group]
+            free = np.zeros((group.size, 0), dtype=complex)
+            if free_space:
+                undriven, keep = self._undriven, self._keep_out_of_contact
+                free = np.diagonal(A, axis1=1, axis2=2)[:, undriven].astype(complex)
+                off = np.flatnonzero(~np.any(W[:, undriven] != 0.0, axis=(0, 1)))    # W's columns off them
+                A, V, W = A[:, keep][:, :, keep], V[:, keep], W[:, keep][:, :, off]
+            fast = _deflate_invariant(A, V, W, self.discrete)
+            for j, (i, done) in enumerate(zip(group, fast)):
+                if done is None:
+                    results[i] = self._analyse_one(matrices[i], jacobians[i], in_contact, qs[i], dampings[i])
+                    continue
+                roots, structural, residual = done
+                results[i] = Eigenanalysis(roots, np.concatenate([structural, free[j]]), self.time_step,
+                                           jacobians[i], residual, False, dampings[i], 0)
+        return results
+
+    def _analyse_one(self, A: np.ndarray, J, in_contact: bool, q, damping: float) -> Eigenanalysis:
+        """``analyse`` at one configuration, every case (candidate directions
+        the loop reaches, invariant parts that move, the residual guard)."""
         V, W = self.candidate_subspace(J, in_contact)
         free = np.zeros(0, dtype=complex)
         if not in_contact and "integral" in self._layout:
@@ -641,15 +745,21 @@ class ClosedLoopLinearizer:
         return bool(np.all(np.abs(eigenvalues) <= STRUCTURAL_TOLERANCE * max(1.0, float(np.linalg.norm(A, 2)))))
 
     def eigenanalysis(self, q) -> Eigenanalysis:
-        """Closed-loop eigenvalues of the free-space equilibrium at q.
+        """Closed-loop eigenvalues of the free-space equilibrium at q
+        (``free_space_matrix``, then ``analyse``)."""
+        A, J = self.free_space_matrix(q)
+        return self.analyse(A, J, q=q)
+
+    def free_space_matrix(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(A, J): the state matrix of the free-space equilibrium at joint
+        angles q (rad) and the task Jacobian there.
 
         The reference x_d = x(q) and J are read off the converted diagram's
         own kinematics block (its values), whose cached result the linearization
         then reuses: one kinematics pass per configuration."""
         controller = self.closed_loop.controller
         n, m = controller.num_joints, controller.task_size
-        state = self.default_state(q)
-        self._set_state(state)
+        self._set_state(self.default_state(q))
         kinematics = self._kinematics_ad.Eval(self._kinematics_context_ad)
         J = values_of(self._jacobian_ad.Eval(self._kinematics_context_ad)).reshape(m, n)
         if controller.position_reference == "desired_joint_state":
@@ -657,7 +767,7 @@ class ClosedLoopLinearizer:
         else:
             reference = np.concatenate([values_of(kinematics[:m]), np.zeros(m)])
         self._fix_inputs({controller.position_reference: reference, **self._zero_inputs})
-        return self.analyse(self._evaluate()[1], J, q=q)
+        return self._evaluate()[1], J
 
 
 @dataclass
@@ -756,20 +866,34 @@ def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequen
                progress: Callable[[int, int], None] | None = None, conditions: bool = False) -> RootLocus:
     """Eigenanalysis at each configuration (joint angles, rad); with
     ``conditions``, also the paper's Conditions I and II for the scheme's
-    joint mapping there."""
+    joint mapping there.  Each configuration is linearized in turn
+    (``free_space_matrix``); the analyses (``analyse_many``) and the
+    Conditions (``kinematic_stability_conditions_many``) of the whole sweep
+    then run batched — except for a moving constraint frame, whose S(θ)
+    each configuration's own state gives: analysed as it is linearized."""
     configurations = np.atleast_2d(np.asarray(list(configurations), dtype=float))
     controller = linearizer.closed_loop.controller
     result = RootLocus(controller.scheme, configurations, damping_units=controller.damping_units)
+    matrices, jacobians, selections = [], [], []
     for i, q in enumerate(configurations):
-        analysis = linearizer.eigenanalysis(q)
-        result.analyses.append(analysis)
-        if conditions:
-            J, S = analysis.jacobian, linearizer.world_selection()
-            G = linearizer.joint_mapping(J, S)          # the one the eigenanalysis' subspace took
-            result.conditions.append(kinematic_stability_conditions(G, J, S, policy=controller.policy,
-                                                                    joint_metric=controller.joint_metric))
+        A, J = linearizer.free_space_matrix(q)
+        matrices.append(A)
+        jacobians.append(J)
+        selections.append(linearizer.world_selection())
+        if controller.moving_frame:
+            result.analyses.append(linearizer.analyse(A, J, q=q))
         if progress is not None:
             progress(i + 1, len(configurations))
+    if not controller.moving_frame:
+        result.analyses = linearizer.analyse_many(matrices, jacobians, False, configurations)
+    if conditions:
+        groups = ([[i] for i in range(len(selections))] if controller.moving_frame    # S(θ) per configuration
+                  else [list(range(len(selections)))])
+        for at in groups:
+            S = selections[at[0]]
+            result.conditions.extend(kinematic_stability_conditions_many(
+                [linearizer.joint_mapping(jacobians[i], S) for i in at], [jacobians[i] for i in at], S,
+                policy=controller.policy, joint_metric=controller.joint_metric))
     return result
 
 

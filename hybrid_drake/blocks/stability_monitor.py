@@ -66,8 +66,9 @@ class KinematicStabilityConditions:
         return self.condition_I and self.condition_II
 
 
-def _min_symmetric_eigenvalue(A: np.ndarray) -> float:
-    return float(np.min(np.linalg.eigvalsh(0.5 * (A + A.T))))
+def _min_symmetric_eigenvalues(A: np.ndarray) -> np.ndarray:
+    """The smallest eigenvalue of sym(A) for each matrix of a stack."""
+    return np.linalg.eigvalsh(0.5 * (A + A.transpose(0, 2, 1)))[:, 0]
 
 
 def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None,
@@ -91,25 +92,37 @@ def kinematic_stability_conditions(G, J, S, null_space_gain=None, policy=None,
     The projectors take ``policy``'s rank threshold (the controller's;
     None: ``DEFAULT_POLICY``'s; a number: that rcond) relative to σ_max(J R⁻¹),
     as the controller's mappings do, without damping (they are the paper's
-    projectors; G carries the controller's damping)."""
-    G = np.asarray(G, dtype=float)
-    J = np.asarray(J, dtype=float)
+    projectors; G carries the controller's damping).
+    (``kinematic_stability_conditions_many`` at one configuration.)"""
+    return kinematic_stability_conditions_many([G], [J], S, null_space_gain, policy, joint_metric)[0]
+
+
+def kinematic_stability_conditions_many(mappings, jacobians, S, null_space_gain=None, policy=None,
+                                        joint_metric=None) -> list[KinematicStabilityConditions]:
+    """``kinematic_stability_conditions`` at each (G, J) of a sweep with
+    one S: the projectors one at a time, the eigenvalues and norms of all
+    of them in one stacked call each."""
     S = np.asarray(S, dtype=float)
-    n = J.shape[1]
     exact = as_policy(policy).undamped
     factor = joint_metric_factor(joint_metric)          # (R, R⁻¹) once; None: Euclidean, y = θ
-    P = selected_pseudoinverse(J, S, exact, factor) @ (S @ J)       # range_projector, Eq. 45
-    full = G
-    if null_space_gain is not None:
-        N = null_space_projector(J, None, exact, factor)
-        full = full + N @ np.asarray(null_space_gain, dtype=float)
-    full_y, P_y = (full, P) if factor is None else (factor[0] @ full @ factor[1], factor[0] @ P @ factor[1])
-    return KinematicStabilityConditions(
-        _min_symmetric_eigenvalue(P_y @ full_y),
-        _min_symmetric_eigenvalue((np.eye(n) - P_y) @ full_y),
-        float(np.linalg.norm(full_y, 2)),
-    )
-
+    products, complements, gains = [], [], []
+    for G, J in zip(mappings, jacobians):
+        G = np.asarray(G, dtype=float)
+        J = np.asarray(J, dtype=float)
+        P = selected_pseudoinverse(J, S, exact, factor) @ (S @ J)       # range_projector, Eq. 45
+        full = G
+        if null_space_gain is not None:
+            N = null_space_projector(J, None, exact, factor)
+            full = full + N @ np.asarray(null_space_gain, dtype=float)
+        full_y, P_y = (full, P) if factor is None else (factor[0] @ full @ factor[1], factor[0] @ P @ factor[1])
+        products.append(P_y @ full_y)
+        complements.append((np.eye(J.shape[1]) - P_y) @ full_y)
+        gains.append(full_y)
+    if not gains:
+        return []
+    ranges, nulls = _min_symmetric_eigenvalues(np.array(products)), _min_symmetric_eigenvalues(np.array(complements))
+    norms = np.linalg.norm(np.array(gains), 2, axis=(1, 2))
+    return [KinematicStabilityConditions(float(a), float(b), float(c)) for a, b, c in zip(ranges, nulls, norms)]
 
 
 def kinematic_margins(mapping: str, J, S, policy, null_space_gain=None, joint_metric=None) -> np.ndarray:
