@@ -347,10 +347,22 @@ def _outputs(path, option: str, schemes: Sequence[str] | None = None) -> list[Pa
     return [reserve_output(candidate, option) for candidate in paths]
 
 
+def json_text(data) -> str:
+    """``data`` as JSON text, one line per top-level key (or item), each
+    value written by json's C encoder (``indent`` would take its pure-Python
+    one: most of a long root locus's write)."""
+    if isinstance(data, dict) and data:
+        items = (json.dumps({key: value})[1:-1] for key, value in data.items())     # "key": value
+        return "{\n " + ",\n ".join(items) + "\n}"
+    if isinstance(data, list) and data:
+        return "[\n " + ",\n ".join(json.dumps(value) for value in data) + "\n]"
+    return json.dumps(data)
+
+
 def write_json(path, data) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1))
+    path.write_text(json_text(data))
     return path
 
 

@@ -80,3 +80,23 @@ def test_conditions_along_the_locus_are_those_at_each_point(scheme):
                                     conditions.condition_II_gain],
                                    [expected.condition_I_range, expected.condition_I_null,
                                     expected.condition_II_gain], rtol=1e-9, atol=1e-12)
+
+
+def test_locus_json_columns_equal_each_analysis_json():
+    """``analyses_json`` builds its lists column by column: each entry equals
+    that analysis' own ``to_json`` (continuous and discrete), and the file
+    the CLI writes parses back to the same data."""
+    import json
+
+    from hybrid_drake.analysis.linearization import analyses_json
+    from hybrid_drake.analysis.reproduce import theta2_sweep
+    from hybrid_drake.cli import json_text
+    from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
+
+    for time_step in (0.0, 1e-3):
+        _, locus = theta2_sweep("stable", 0.0, [-30.0, 0.0, 5.0, 60.0], CASE2_SELECTION, CASE2_KP, CASE2_KV,
+                                time_step=time_step)
+        data = analyses_json(locus.analyses, locus.damping_units)
+        for i, analysis in enumerate(locus.analyses):
+            assert {key: data[key][i] for key in analysis.to_json()} == analysis.to_json()
+        assert json.loads(json_text(data)) == json.loads(json.dumps(data))

@@ -46,6 +46,7 @@ numerical checks.
 
 from __future__ import annotations
 
+import functools
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -207,7 +208,8 @@ class Eigenanalysis:
     applied at this configuration (0: none; units of the controller's
     ``damping_units``).  ``coupled_directions``: how many candidate
     undriven directions the loop does reach (``deflation_coupled`` in the
-    JSON; their roots are among ``roots``).
+    JSON; their roots are among ``roots``).  (An analysis is a record: its
+    ``max_real_part`` and ``verdict`` are computed once.)
     """
 
     roots: np.ndarray
@@ -257,7 +259,7 @@ class Eigenanalysis:
     def s_plane_roots(self) -> np.ndarray:
         return self.to_s_plane(self.roots)
 
-    @property
+    @functools.cached_property
     def max_real_part(self) -> float:
         roots = self.s_plane_roots
         return float(np.max(roots.real)) if roots.size else float("nan")
@@ -275,7 +277,7 @@ class Eigenanalysis:
             return self.max_abs_z < 1.0
         return self.max_real_part < 0.0
 
-    @property
+    @functools.cached_property
     def verdict(self) -> str:
         """``stable``, ``unstable``, or ``marginal`` when the worst root is on
         the boundary to round-off: the largest real part within
@@ -289,17 +291,13 @@ class Eigenanalysis:
         return verdict
 
     def to_json(self) -> dict:
-        def pairs(values):      # [[re, im], ...] as plain floats, built by numpy in one go
-            values = np.asarray(values, dtype=complex).reshape(-1)
-            return np.column_stack([values.real, values.imag]).tolist()
-
-        data = {"eigenvalues": pairs(self.eigenvalues), "structural_zeros": pairs(self.structural),
+        data = {"eigenvalues": _pairs(self.eigenvalues), "structural_zeros": _pairs(self.structural),
                 "max_real_part": self.max_real_part, "deflation": self.deflation,
                 "deflation_residual": self.invariant_residual, "deflation_coupled": self.coupled_directions,
                 "damping_active": self.damping_active,
                 "damping_lambda": self.damping_lambda}
         if self.discrete:
-            data["s_plane_eigenvalues"] = pairs(self.to_s_plane(self.eigenvalues))
+            data["s_plane_eigenvalues"] = _pairs(self.to_s_plane(self.eigenvalues))
             data["max_abs_z"] = self.max_abs_z
         return data
 
@@ -812,15 +810,42 @@ class RootLocus:
         }
 
 
+def _pairs(values) -> list:
+    """[[re, im], ...] of complex values as plain floats (one list per
+    analysis for a list of equally long arrays), built by numpy in one go."""
+    values = np.asarray(values, dtype=complex)
+    return np.stack([values.real, values.imag], axis=-1).tolist()
+
+
+def _pairs_each(arrays) -> list:
+    """``_pairs`` of each array: one stacked conversion when they are all
+    the same length."""
+    if len({a.size for a in arrays}) <= 1:
+        return _pairs(np.array(arrays, dtype=complex))
+    return [_pairs(a) for a in arrays]
+
+
 def analyses_json(analyses, damping_units: str | None = None) -> dict:
     """Per-configuration lists of each ``Eigenanalysis.to_json`` key and of
     the verdicts (``verdicts``: ``Eigenanalysis.verdict``), plus
     ``time_step``, the units of ``damping_lambda`` (if given) and the notes
     of ``damping_summary`` and ``deflation_summary`` (null when there is
-    nothing to say)."""
-    records = [a.to_json() for a in analyses]
-    keys = records[0].keys() if records else ("eigenvalues", "structural_zeros", "max_real_part")
-    data = {key: [r[key] for r in records] for key in keys}
+    nothing to say).  Built column by column (the same values as
+    ``to_json`` per analysis)."""
+    if not analyses:
+        data = {"eigenvalues": [], "structural_zeros": [], "max_real_part": []}
+    else:
+        eigenvalues = [a.eigenvalues for a in analyses]
+        data = {"eigenvalues": _pairs_each(eigenvalues), "structural_zeros": _pairs_each([a.structural for a in analyses]),
+                "max_real_part": [a.max_real_part for a in analyses],
+                "deflation": [a.deflation for a in analyses],
+                "deflation_residual": [a.invariant_residual for a in analyses],
+                "deflation_coupled": [a.coupled_directions for a in analyses],
+                "damping_active": [a.damping_active for a in analyses],
+                "damping_lambda": [a.damping_lambda for a in analyses]}
+        if analyses[0].discrete:
+            data["s_plane_eigenvalues"] = _pairs_each([a.to_s_plane(e) for a, e in zip(analyses, eigenvalues)])
+            data["max_abs_z"] = [a.max_abs_z for a in analyses]
     data["verdicts"] = [a.verdict for a in analyses]      # stable, marginal or unstable per configuration
     data["time_step"] = analyses[0].time_step if analyses else 0.0
     if damping_units is not None:
