@@ -392,6 +392,8 @@ class ClosedLoopLinearizer:
         logic = self._layout.get("logic", np.zeros(0, dtype=int))
         self.kept = np.setdiff1d(np.arange(self.num_all_states), logic)
         self.num_states = self.kept.size
+        self._seed_gradient = np.zeros((self.num_all_states, self.num_states))    # ∂(stacked state)/∂(kept states)
+        self._seed_gradient[self.kept, np.arange(self.num_states)] = 1.0
         # Index sets fixed by the layout, found once (every configuration uses them).
         self._position_indices = np.searchsorted(self.kept, self._layout["q"])
         self._velocity_indices = np.searchsorted(self.kept, self._layout["v"])
@@ -498,19 +500,22 @@ class ClosedLoopLinearizer:
 
     # Linearization.
     def _fix_inputs(self, inputs: dict) -> None:
+        """Fixes each input port named to its value (no gradient), where it
+        differs from the value fixed last (compared by bytes: an unchanged
+        input leaves its dependents' caches valid)."""
         for name, value in inputs.items():
             value = np.asarray(value, dtype=float)
-            last = self._fixed.get(name)
-            if last is None or not np.array_equal(last, value):
+            key = value.tobytes()
+            if self._fixed.get(name) != key:
                 port = self.diagram_ad.GetInputPort(name)
-                port.FixValue(self.context_ad, np.array([AutoDiffXd(v) for v in value], dtype=object))
-                self._fixed[name] = value.copy()
+                port.FixValue(self.context_ad, np.array([AutoDiffXd(v) for v in value.reshape(-1)], dtype=object))
+                self._fixed[name] = key
 
     def _set_state(self, state) -> None:
+        """Seeds the AutoDiffXd context's state at ``state`` (kept states)
+        with the identity gradient over the kept states."""
         full = self.full_state(np.asarray(state, dtype=float))
-        gradient = np.zeros((self.num_all_states, self.num_states))
-        gradient[self.kept, np.arange(self.num_states)] = 1.0
-        seeded = InitializeAutoDiff(full.reshape(-1, 1), gradient).reshape(-1)
+        seeded = InitializeAutoDiff(full.reshape(-1, 1), self._seed_gradient).reshape(-1)
         if not self.discrete:
             self.context_ad.SetContinuousState(seeded)
             return
