@@ -801,10 +801,10 @@ class RootLocus:
         if robot is not None:
             configuration_deg = np.degrees(self.configurations) if configuration_deg is None else configuration_deg
             general = {"robot": str(robot), "joint": str(joint),
-                       "joint_values_deg": [float(t) for t in joint_values_deg],
-                       "configuration_deg": [[float(a) for a in row] for row in configuration_deg]}
+                       "joint_values_deg": np.asarray(joint_values_deg, dtype=float).reshape(-1).tolist(),
+                       "configuration_deg": np.asarray(configuration_deg, dtype=float).tolist()}
         theta = {} if theta1_deg is None else {"theta1_deg": float(theta1_deg),
-                                               "theta2_deg": [float(t) for t in theta2_deg]}
+                                               "theta2_deg": np.asarray(theta2_deg, dtype=float).reshape(-1).tolist()}
         return {
             "scheme": self.scheme,
             **general,
