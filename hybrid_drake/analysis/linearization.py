@@ -402,7 +402,7 @@ class ClosedLoopLinearizer:
         if "integral" in self._layout:
             self._undriven = np.searchsorted(self.kept, self._layout["integral"])
             self._keep_out_of_contact = np.setdiff1d(np.arange(self.num_states), self._undriven)
-        self._last_mapping = None       # (J, S, G) of the last candidate_subspace: root_locus's Conditions reuse G
+        self._mappings: dict = {}       # {(id J, id S): (J, S, G)} of the last analyses: root_locus's Conditions reuse G
         kinematics = controller.blocks["forward_kinematics"]
         self._kinematics = kinematics
         self._kinematics_context = kinematics.CreateDefaultContext()
@@ -634,14 +634,15 @@ class ClosedLoopLinearizer:
     def joint_mapping(self, J, S) -> np.ndarray:
         """G of θ_es = G θ_e for the controller's position mapping at J, S
         (``closed_loop_joint_mapping``, the controller's policy and joint
-        metric); the last one is kept, so the Conditions at the same J and S
-        (``root_locus``) reuse the one the subspace took."""
-        last = self._last_mapping
-        if last is not None and last[0] is J and last[1] is S:
-            return last[2]
+        metric); those of the last ``analyse_many`` are kept (by the identity
+        of J and S), so the Conditions at the same J and S (``root_locus``)
+        reuse the ones the subspaces took."""
+        known = self._mappings.get((id(J), id(S)))
+        if known is not None and known[0] is J and known[1] is S:
+            return known[2]
         controller = self.closed_loop.controller
         G = closed_loop_joint_mapping(controller.position_mapping, J, S, controller.policy, controller.joint_metric)
-        self._last_mapping = (J, S, G)
+        self._mappings[(id(J), id(S))] = (J, S, G)
         return G
 
     def invariant_subspace(self, J, in_contact: bool = False, A=None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -684,6 +685,7 @@ class ClosedLoopLinearizer:
         if configurations is None:
             configurations = [self.current_positions()] * count
         qs = [np.asarray(q, dtype=float) for q in configurations]
+        self._mappings = {}             # G per (J, S) of these analyses only
         S = self.world_selection()
         dampings = [controller.singularity_damping(J, S, q) for J, q in zip(jacobians, qs)]
         if controller.moving_frame or count == 0:
