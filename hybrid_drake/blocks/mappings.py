@@ -147,7 +147,7 @@ def jacobian_transpose(J, P, policy=DEFAULT_POLICY, metric=None):
 def force_mapping(J, P, policy=DEFAULT_POLICY, metric=None):
     """(S⊥ J)ᵀ = Jᵀ S⊥, applied to the Cartesian force signals (Eq. 34); here
     P is S⊥."""
-    return (P @ J).T
+    return product(P, J).T
 
 
 def null_space_projector(J, P=None, policy=DEFAULT_POLICY, metric=None):
@@ -204,7 +204,7 @@ def closed_loop_joint_mapping(mapping: str, J, S, policy=DEFAULT_POLICY, joint_m
 def apply_mapping(G, signal, num_stacked: int):
     """[G u_1; ...; G u_k] for the stacked signal [u_1; ...; u_k]."""
     if num_stacked == 1:
-        return G @ signal
+        return np.asarray(product(G, np.reshape(signal, (-1, 1)))).reshape(-1)
     return apply_stacked(G, signal, num_stacked)
 
 

@@ -28,6 +28,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from hybrid_drake.blocks._template import SCALAR_TYPES
 from hybrid_drake.blocks.axes import task_axis_indices
 from hybrid_drake.blocks.linear_blocks import LinearBlock
+from hybrid_drake.blocks.pseudoinverse import product
 
 PROJECTION_TOLERANCE = 1e-9
 
@@ -165,7 +166,7 @@ def SelectionProjection(projection, num_stacked: int = 1, name: str = "selection
 
 def apply_stacked(P, signal, num_stacked: int):
     """[P u_1; ...; P u_k] for the stacked signal [u_1; ...; u_k]."""
-    return (np.reshape(signal, (int(num_stacked), -1)) @ P.T).reshape(-1)
+    return np.asarray(product(np.reshape(signal, (int(num_stacked), -1)), np.asarray(P).T)).reshape(-1)
 
 
 def flat_matrix(port, context, size: int) -> np.ndarray:
