@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_drake.runs import capped_workers
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 from hybrid_drake.tasks.tuning import tune
 
@@ -34,6 +35,7 @@ def main() -> None:
     parser.add_argument("--tasks", default="table-circle,wall-slide")
     parser.add_argument("--schemes", default="stable,generalized,operational-space")
     parser.add_argument("--json", default=None, help="write the rows as JSON")
+    parser.add_argument("--workers", type=int, default=0, help="tune's screening processes (0: all cores, as the CLI)")
     args = parser.parse_args()
     rows = []
     for arm in args.arms.split(","):
@@ -47,7 +49,7 @@ def main() -> None:
             for scheme in args.schemes.split(","):
                 start = time.perf_counter()
                 try:
-                    result = tune(task, scheme)
+                    result = tune(task, scheme, workers=capped_workers(args.workers)[0])
                 except ValueError as error:
                     print(f"{arm:7} {task_name:13} {scheme:17} not certified: {error}")
                     rows.append({"arm": arm, "task": task_name, "scheme": scheme, "error": str(error)})

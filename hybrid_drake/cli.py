@@ -44,7 +44,8 @@ from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, HybridGains
 from hybrid_drake.drake_messages import drake_messages
 from hybrid_drake.progress import Progress
 from hybrid_drake.runs import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises
-from hybrid_drake.analysis.linearization import NoEquilibriumError, damping_summary, deflation_summary
+from hybrid_drake.analysis.linearization import (PARALLEL_LOCUS_MIN, NoEquilibriumError, damping_summary,
+                                              deflation_summary)
 from hybrid_drake.analysis.reproduce import root_locus_sweep, sweep_configurations, theta2_sweep
 from hybrid_drake.text import counted
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
@@ -471,6 +472,9 @@ def _add_root_locus(subparsers):
     _add_policy_arguments(p)
     p.add_argument("--json", metavar="PATH", help="write the eigenvalues and Conditions I/II as JSON")
     p.add_argument("--plot", metavar="PATH", help="write the root locus as an image (PNG, PDF or SVG)")
+    p.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="processes for the linearizations (0: all cores; a sweep uses them only from "
+                        f"{PARALLEL_LOCUS_MIN} configurations per process)")
     p.set_defaults(run=run_root_locus)
 
 
@@ -682,6 +686,7 @@ def run_root_locus(args) -> int:
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json", schemes), _outputs(args.plot, "--plot", schemes)
     configurations = sweep_configurations(plan.joint, plan.values, plan.at)
+    workers = _workers(args.workers)
     if plan.note:
         print(plan.note, file=sys.stderr)
     theta = {"theta1_deg": plan.at[0], "theta2_deg": plan.values} if plan.theta_sweep else {}
@@ -689,10 +694,11 @@ def run_root_locus(args) -> int:
     for i, scheme in enumerate(schemes):
         progress = Progress(f"root-locus {scheme}", enabled=len(plan.values) > 50)
         if plan.theta_mode:
-            _, locus = theta2_sweep(scheme, plan.at[0], plan.values, selection, kp, kv, progress, time_step, policy)
+            _, locus = theta2_sweep(scheme, plan.at[0], plan.values, selection, kp, kv, progress, time_step, policy,
+                                    workers)
         else:
             _, locus = root_locus_sweep(scheme, plan.robot, plan.joint, plan.values, plan.at, selection, kp, kv,
-                                        progress, time_step, policy)
+                                        progress, time_step, policy, workers)
         print(_locus_summary(scheme, locus, plan.values, time_step, name))
         _print_notes(damping_summary(locus.analyses, locus.damping_units), deflation_summary(locus.analyses))
         if json_paths:

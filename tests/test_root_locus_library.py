@@ -100,3 +100,20 @@ def test_locus_json_columns_equal_each_analysis_json():
         for i, analysis in enumerate(locus.analyses):
             assert {key: data[key][i] for key in analysis.to_json()} == analysis.to_json()
         assert json.loads(json_text(data)) == json.loads(json.dumps(data))
+
+
+def test_a_long_sweep_on_two_processes_is_the_same_locus(monkeypatch):
+    """The linearizations of a long sweep on forked workers: the same roots
+    (Eq. 57's, checked above for one process), in the same order, and the
+    same Conditions, as in one process."""
+    import hybrid_drake.analysis.linearization as linearization
+
+    monkeypatch.setattr(linearization, "PARALLEL_LOCUS_MIN", 5)
+    theta2 = np.linspace(60.0, 89.0, 12)
+    _, one = theta2_sweep("zhang-paul", 0.0, theta2, CASE2_SELECTION, CASE2_KP, CASE2_KV)
+    _, two = theta2_sweep("zhang-paul", 0.0, theta2, CASE2_SELECTION, CASE2_KP, CASE2_KV, workers=2)
+    assert len(two.analyses) == theta2.size
+    for a, b in zip(one.analyses, two.analyses):
+        np.testing.assert_array_equal(a.roots, b.roots)
+    assert [c.satisfied for c in one.conditions] == [c.satisfied for c in two.conditions]
+    assert linearization._LOCUS_LINEARIZER is None

@@ -894,28 +894,78 @@ def deflation_summary(analyses) -> str | None:
     return "; ".join(notes) or None
 
 
+PARALLEL_LOCUS_MIN = 400        # configurations per worker below which forking costs more than it saves
+
+# The linearizer a forked root-locus worker inherits (set before the pool forks).
+_LOCUS_LINEARIZER = None
+
+
+def _linearize_chunk(configurations) -> list:
+    """[(A, J, S)] of ``_LOCUS_LINEARIZER`` at each configuration (a worker's share)."""
+    linearizer = _LOCUS_LINEARIZER
+    out = []
+    for q in configurations:
+        A, J = linearizer.free_space_matrix(q)
+        out.append((A, J, linearizer.world_selection()))
+    return out
+
+
+def _linearize_on_workers(linearizer, configurations, workers: int, progress) -> list:
+    """``_linearize_chunk`` of the whole sweep, in ``workers`` contiguous
+    chunks on forked processes (each with its own copy of the converted
+    diagram and context), in order."""
+    global _LOCUS_LINEARIZER
+    from concurrent.futures import as_completed
+
+    from hybrid_drake.runs import worker_pool
+
+    chunks = [c for c in np.array_split(configurations, 4 * workers) if len(c)]
+    _LOCUS_LINEARIZER = linearizer
+    try:
+        with worker_pool(workers) as pool:
+            futures = [pool.submit(_linearize_chunk, chunk) for chunk in chunks]
+            done = 0
+            for future in as_completed(futures):
+                done += len(future.result())
+                if progress is not None:
+                    progress(done, len(configurations))
+            return [item for future in futures for item in future.result()]
+    finally:
+        _LOCUS_LINEARIZER = None
+
+
 def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],
-               progress: Callable[[int, int], None] | None = None, conditions: bool = False) -> RootLocus:
+               progress: Callable[[int, int], None] | None = None, conditions: bool = False,
+               workers: int = 1) -> RootLocus:
     """Eigenanalysis at each configuration (joint angles, rad); with
     ``conditions``, also the paper's Conditions I and II for the scheme's
     joint mapping there.  Each configuration is linearized in turn
     (``free_space_matrix``); the analyses (``analyse_many``) and the
     Conditions (``kinematic_stability_conditions_many``) of the whole sweep
     then run batched — except for a moving constraint frame, whose S(θ)
-    each configuration's own state gives: analysed as it is linearized."""
+    each configuration's own state gives: analysed as it is linearized.
+    ``workers`` > 1: the linearizations of a sweep of at least
+    ``PARALLEL_LOCUS_MIN`` configurations per worker run on forked
+    processes (the same matrices; a moving frame's sweep stays in this one)."""
     configurations = np.atleast_2d(np.asarray(list(configurations), dtype=float))
     controller = linearizer.closed_loop.controller
     result = RootLocus(controller.scheme, configurations, damping_units=controller.damping_units)
     matrices, jacobians, selections = [], [], []
-    for i, q in enumerate(configurations):
-        A, J = linearizer.free_space_matrix(q)
-        matrices.append(A)
-        jacobians.append(J)
-        selections.append(linearizer.world_selection())
-        if controller.moving_frame:
-            result.analyses.append(linearizer.analyse(A, J, q=q))
-        if progress is not None:
-            progress(i + 1, len(configurations))
+    if workers > 1 and not controller.moving_frame and len(configurations) >= PARALLEL_LOCUS_MIN * workers:
+        for A, J, S in _linearize_on_workers(linearizer, configurations, workers, progress):
+            matrices.append(A)
+            jacobians.append(J)
+            selections.append(S)
+    else:
+        for i, q in enumerate(configurations):
+            A, J = linearizer.free_space_matrix(q)
+            matrices.append(A)
+            jacobians.append(J)
+            selections.append(linearizer.world_selection())
+            if controller.moving_frame:
+                result.analyses.append(linearizer.analyse(A, J, q=q))
+            if progress is not None:
+                progress(i + 1, len(configurations))
     if not controller.moving_frame:
         result.analyses = linearizer.analyse_many(matrices, jacobians, False, configurations)
     if conditions:

@@ -35,7 +35,7 @@ def sweep_configurations(joint: int, values_deg: Sequence[float], at_deg: Sequen
 
 def root_locus_sweep(scheme: str, robot, joint: int, values_deg: Sequence[float], at_deg: Sequence[float],
                      selection, kp, kv, progress=None, time_step: float = 0.0,
-                     policy=None) -> tuple[ClosedLoopLinearizer, RootLocus]:
+                     policy=None, workers: int = 1) -> tuple[ClosedLoopLinearizer, RootLocus]:
     """(linearizer, locus): the root locus of ``scheme``'s free-space loop
     around ``robot`` (a name or ``Robot``; its own task rows) over joint
     ``joint`` (0-based) at ``values_deg``, every other joint at ``at_deg``
@@ -44,22 +44,23 @@ def root_locus_sweep(scheme: str, robot, joint: int, values_deg: Sequence[float]
     ``kp``, ``kv``: joint gains (N·m/rad, N·m·s/rad); ``time_step`` 0: the
     continuous loop, H > 0: the discrete loop at period H s; ``progress``: an
     object with ``start(total)`` and ``(done, total)`` calls
-    (``hybrid_drake.progress.Progress``), or None."""
+    (``hybrid_drake.progress.Progress``), or None; ``workers``: processes
+    for a long sweep's linearizations (``root_locus``)."""
     linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv), robot=robot,
                                                       time_step=time_step, policy=policy))
     configurations = [[math.radians(a) for a in row] for row in sweep_configurations(joint, values_deg, at_deg)]
     if progress is not None:
         progress.start(len(configurations))
-    return linearizer, root_locus(linearizer, configurations, progress, conditions=True)
+    return linearizer, root_locus(linearizer, configurations, progress, conditions=True, workers=workers)
 
 
 def theta2_sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection, kp, kv, progress=None,
-                 time_step: float = 0.0, policy=None) -> tuple[ClosedLoopLinearizer, RootLocus]:
+                 time_step: float = 0.0, policy=None, workers: int = 1) -> tuple[ClosedLoopLinearizer, RootLocus]:
     """Root locus of ``scheme``'s closed loop over θ2 at fixed θ1 (degrees),
     continuous (``time_step`` 0) or the discrete loop at that period: the
     two-link arm's ``root_locus_sweep`` of its second joint."""
     return root_locus_sweep(scheme, "two-link", 1, theta2_deg, (theta1_deg, 0.0), selection, kp, kv, progress,
-                            time_step, policy)
+                            time_step, policy, workers)
 
 
 FIGURE6_SPAN = (90.0, 70.0, 201)          # θ2 from, to (degrees), points: Figure 6
