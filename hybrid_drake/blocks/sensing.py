@@ -129,22 +129,26 @@ def SensorFilter(size: int, time_constant: float, period: float = 0.0):
     return system
 
 
-def tool_wrench(F_CJc_Jc, R_WJc, weight_W, p_JcScm_W) -> np.ndarray:
+def tool_wrench(F_CJc_Jc, R_WJc, weight_W, p_JcScm_Jc) -> np.ndarray:
     """[moment; force] (N·m, N) that the tool exerts on the environment, at
     Jc's origin, world axes, the tool's weight tared (module doc):
-    [R_WJc τ + p_JcScm_W × W; R_WJc f + W].
+    [R_WJc τ + p_JcScm_W × W; R_WJc f + W], p_JcScm_W = R_WJc p_JcScm_Jc.
 
     F_CJc_Jc: Drake's weld reaction on the child (tool) body at Jc, in Jc;
     R_WJc: Jc's orientation in the world; weight_W: the tool's weight m g
-    (N, world); p_JcScm_W: its centre of mass from Jc's origin (m, world)."""
-    in_world = (R_WJc @ F_CJc_Jc.get_coeffs().reshape(2, 3).T).T.reshape(-1)     # [R τ; R f]
-    (px, py, pz), (wx, wy, wz) = p_JcScm_W, weight_W
-    # p × W in scalar arithmetic (np.cross costs ~10 µs a call, in the 1 kHz loop).
-    in_world[0] += py * wz - pz * wy
-    in_world[1] += pz * wx - px * wz
-    in_world[2] += px * wy - py * wx
-    in_world[3:] += weight_W
-    return in_world
+    (N, world; three floats); p_JcScm_Jc: its centre of mass from Jc's
+    origin (m, in Jc's axes)."""
+    # One product R [τ f p] (p in Jc's axes when p_JcScm_W is None: the
+    # sensor's own, constant), then p × W and + W in float arithmetic (each
+    # numpy call costs ~1 µs in the 1 kHz loop, np.cross ~10).
+    coeffs = F_CJc_Jc.get_coeffs()
+    columns = np.empty((3, 3), dtype=coeffs.dtype)          # float, or AutoDiffXd objects
+    columns[:, :2] = coeffs.reshape(2, 3).T
+    columns[:, 2] = p_JcScm_Jc
+    (tx, fx, px), (ty, fy, py), (tz, fz, pz) = (R_WJc @ columns).tolist()
+    wx, wy, wz = weight_W
+    return np.array([tx + py * wz - pz * wy, ty + pz * wx - px * wz, tz + px * wy - py * wx,
+                     fx + wx, fy + wy, fz + wz])
 
 
 def tool_weight(plant, tool_body) -> np.ndarray:
@@ -217,7 +221,8 @@ def WristForceTorqueSensor_(T):
             self.p_CScm_C = np.asarray(p_CScm_C, dtype=float).reshape(3).copy()
             self.R_CJc = np.eye(3) if R_CJc is None else np.asarray(R_CJc, dtype=float).reshape(3, 3).copy()
             self.p_CJc_C = np.asarray(p_CJc_C, dtype=float).reshape(3).copy()
-            self._p_JcScm_C = self.p_CScm_C - self.p_CJc_C
+            self._p_JcScm_Jc = self.R_CJc.T @ (self.p_CScm_C - self.p_CJc_C)
+            self._weight = tuple(float(w) for w in self.weight_W)
             self.task_axes = task_axis_indices(task_axes)
             self.options = options or SensorOptions()
             m = len(self.task_axes)
@@ -241,13 +246,14 @@ def WristForceTorqueSensor_(T):
         def wrench(self, context):
             F = self._reaction.Eval(context)[self.weld_index]
             R_WC = self._poses.Eval(context)[self.tool_body_index].rotation().matrix()
-            return tool_wrench(F, R_WC @ self.R_CJc, self.weight_W, R_WC @ self._p_JcScm_C)
+            return tool_wrench(F, R_WC @ self.R_CJc, self._weight, self._p_JcScm_Jc)
 
         def _calc_wrench(self, context, output):
             output.SetFromVector(self.wrench(context))
 
         def _calc_force(self, context, output):
-            output.SetFromVector(self._wrench.Eval(context)[self._rows])
+            # From the inputs, not through the wrench port: one Python calculation per tick.
+            output.SetFromVector(self.wrench(context)[self._rows])
 
         def _calc_sample(self, context, output):
             output.SetFromVector(faulted_sample(self, context))
