@@ -279,12 +279,12 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     S_perp = complement(S)
     moving = check_constraint_frame(constraint_frame) == "end_effector"
     if check_engine(engine) == "fused":
-        from hybrid_drake.engines.fused import FusedHybridController
+        from hybrid_drake.engines.fused import FusedController
 
-        fused = FusedHybridController(plant, scheme, S, gains, end_effector_frame=end_effector_frame,
-                                      task_axes=task_axes, time_step=time_step, policy=policy,
-                                      gravity_compensation=gravity_compensation, posture=posture,
-                                      constraint_frame=constraint_frame)
+        fused = FusedController(plant, scheme, S, gains, end_effector_frame=end_effector_frame,
+                                task_axes=task_axes, time_step=time_step, policy=policy,
+                                gravity_compensation=gravity_compensation, posture=posture,
+                                constraint_frame=constraint_frame)
         fused.set_name(f"{scheme}_controller")
         return HybridController(fused, scheme, S, n, m, {}, policy, "end_effector" if moving else "world",
                                 tuple(task_axes), None if SCHEMES[scheme].operational_space

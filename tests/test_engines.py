@@ -109,9 +109,11 @@ def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int
             for name, value in inputs.items():
                 loop.diagram.GetInputPort(name).FixValue(context, value)
             controller = loop.controller_system.GetMyMutableContextFromRoot(context)
-            groups = [controller.get_discrete_state(i) for i in range(controller.num_discrete_state_groups())]
-            groups[0].SetFromVector(law_state[:groups[0].size()])      # ξ, one per force-controlled direction
-            groups[-1].SetFromVector(law_state[-2:])                    # [mode, time without contact]
+            # Through SetDiscreteState (which invalidates what depends on it: the
+            # fused engine's zero-order holds cache their output).
+            last = controller.num_discrete_state_groups() - 1
+            controller.SetDiscreteState(0, law_state[:controller.get_discrete_state(0).size()])   # ξ, per direction
+            controller.SetDiscreteState(last, law_state[-2:])                    # [mode, time without contact]
             outputs.append([loop.diagram.GetOutputPort(name).Eval(context)
                             for name in ("actuation", "task_state", "jacobian")]
                            + [discrete_state(loop.diagram.EvalUniquePeriodicDiscreteUpdate(context))])
@@ -311,3 +313,34 @@ def test_a_sweep_point_gives_the_same_record_with_either_engine():
     assert numbers["blocks"] and numbers["blocks"].keys() == numbers["fused"].keys()
     for name, value in numbers["blocks"].items():
         assert numbers["fused"][name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
+
+
+def test_runs_through_contact_loss_and_reapproach_are_equal():
+    """The force law's modes and ξ, held by the fused engine's zero-order
+    holds (from their initial value zero, the discrete state's default),
+    follow the block's discrete update through every mode: the approach,
+    contact, the loss when the wall steps back 40 mm, the re-approach and
+    contact again."""
+    import dataclasses
+
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    def step_back(simulation):
+        scenario, plant = simulation.task.scenario, simulation.closed_loop.plant
+        wall = scenario.surfaces[0]
+        moved = dataclasses.replace(wall, point=wall.point + 0.04 * wall.inward_normal)
+        scenario.place_surface(plant, plant.GetMyMutableContextFromRoot(simulation.simulator.get_mutable_context()),
+                               moved)
+
+    results, modes = {}, {}
+    for engine in ("blocks", "fused"):
+        task = make_task("wall-slide", duration=1.6)
+        task.scenario = dataclasses.replace(task.scenario, movable_surfaces=True)
+        task.events = [(0.6, "wall steps back 40 mm", step_back)]
+        simulation = build_task_simulation(task, "stable", engine=engine)
+        results[engine] = run_task(simulation)
+    blocks, fused = results["blocks"], results["fused"]
+    assert len(blocks.contact_episodes) == 1 and blocks.contact_episodes[0][1] is not None    # lost and regained
+    assert fused.contact_episodes == blocks.contact_episodes
+    assert np.max(np.abs(blocks.joint_angles - fused.joint_angles)) < 1e-9                    # rad
+    assert np.max(np.abs(blocks.normal_force - fused.normal_force)) < 1e-9 * blocks.force     # N

@@ -7,7 +7,9 @@ boxes, only the law: ``FusedHybridController`` evaluates the same row with
 the blocks' own functions (``hybrid_drake.blocks``: the error junctions,
 the pseudoinverse's gains g(σ), the force law's matrices and step, Khatib's
 torque) in one Python system (float only), so each 1 ms step pays one
-output calculation and one discrete update instead of one per block.
+output calculation instead of one per block (``FusedController``: the
+force law's next state comes out of the same calculation as τ and C++
+zero-order holds keep it, so no Python discrete update runs).
 
 Per tick:
 
@@ -39,7 +41,8 @@ from typing import Sequence
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import MultibodyForces
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import Demultiplexer, ZeroOrderHold
 
 from hybrid_drake.engines import kernel
 from hybrid_drake.blocks.control_laws import (CONTACT, LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
@@ -137,11 +140,14 @@ class FusedHybridController(LeafSystem):
         - measured_force
         - z_theta (generalized)
         - z_tau (generalized)
+        - force_law_integral (held_law_state, with an integral)
+        - force_law_mode (held_law_state, with contact modes)
         output_ports:
         - actuation
         - task_state
         - jacobian
         - selection (tool-fixed constraint frame)
+        - actuation_and_law_state (held_law_state)
 
     The arguments are ``MakeHybridController``'s (``gains`` a
     ``hybrid_drake.diagrams.HybridGains``), and ``compiled``: run
@@ -149,14 +155,18 @@ class FusedHybridController(LeafSystem):
     (None: where numba is installed, ``kernel.COMPILED``; True without numba:
     the kernel as plain Python, slow, for tests; False: numpy's SVD,
     ``JacobianFactorization``).  The operational-space law always runs on
-    numpy (``operational_space_torque``).
+    numpy (``operational_space_torque``).  ``held_law_state``: a discrete
+    force law's state (ξ; mode and time without contact) is read from the
+    inputs ``force_law_integral`` / ``force_law_mode`` instead of this
+    system's discrete state, and ``actuation_and_law_state`` gives
+    [τ; its next value] from one evaluation (``FusedController`` holds it).
     """
 
     def __init__(self, plant, scheme: str, selection, gains, *, end_effector_frame: str = "end_effector",
                  task_axes: Sequence = ("x", "y"), time_step: float = 0.0,
                  policy: SingularityPolicy | None = None, gravity_compensation: bool | None = None,
                  posture: Sequence[float] | None = None, constraint_frame: str = "world",
-                 compiled: bool | None = None):
+                 compiled: bool | None = None, held_law_state: bool = False):
         super().__init__()
         self.row = SCHEMES[check_scheme(scheme)]
         self.policy = as_policy(policy)
@@ -228,22 +238,39 @@ class FusedHybridController(LeafSystem):
 
         law = self.force_law
         self._integral_group = self._mode_group = None
+        self._held_integral = self._held_mode = None
         r = law.num_directions
         self.discrete = law.discrete
+        # With held_law_state the force law's state comes in through inputs
+        # (``FusedController``'s zero-order holds) and its next value goes out
+        # beside τ, so a tick is one Python calculation instead of an output
+        # calculation and a discrete update.
+        self.held_law_state = bool(held_law_state) and law.discrete and (law.has_integral or law.has_modes)
         if law.has_integral and not law.discrete:
             self.DeclareContinuousState(r)
-        if law.discrete and law.has_integral:
-            self._integral_group = self.DeclareDiscreteState(r)
-        if law.has_modes:
-            self._mode_group = self.DeclareDiscreteState(2)
-        if law.discrete and (law.has_integral or law.has_modes):
-            self.DeclarePeriodicDiscreteUpdateEvent(law.time_step, 0.0, self._update)
+        if self.held_law_state:
+            if law.has_integral:
+                self._held_integral = self.DeclareVectorInputPort("force_law_integral", r)
+            if law.has_modes:
+                self._held_mode = self.DeclareVectorInputPort("force_law_mode", 2)
+        else:
+            if law.discrete and law.has_integral:
+                self._integral_group = self.DeclareDiscreteState(r)
+            if law.has_modes:
+                self._mode_group = self.DeclareDiscreteState(2)
+            if law.discrete and (law.has_integral or law.has_modes):
+                self.DeclarePeriodicDiscreteUpdateEvent(law.time_step, 0.0, self._update)
 
         self._kinematics = self.DeclareCacheEntry(
             "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics(plant.CreateDefaultContext())),
                                         calc=self._calc_kinematics),
             {self._state.ticket()})
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
+        if self.held_law_state:
+            self.law_state_sizes = [size for size, held in ((r, self._held_integral), (2, self._held_mode))
+                                    if held is not None]
+            self.DeclareVectorOutputPort("actuation_and_law_state", n + sum(self.law_state_sizes),
+                                         self._calc_actuation_and_law_state)
         self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state, {self._kinematics.ticket()})
         self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian, {self._kinematics.ticket()})
         if self.moving:
@@ -295,14 +322,22 @@ class FusedHybridController(LeafSystem):
         law = self.force_law
         if not law.has_integral:
             return np.zeros(law.num_directions)
+        if self._held_integral is not None:
+            return self._held_integral.Eval(context)
         if law.discrete:
             return context.get_discrete_state(self._integral_group).CopyToVector()
         return context.get_continuous_state_vector().CopyToVector()
 
+    def _mode_state(self, context):
+        """[mode, time without contact (s)] of the force law."""
+        if self._held_mode is not None:
+            return self._held_mode.Eval(context)
+        return context.get_discrete_state(self._mode_group).CopyToVector()
+
     def mode(self, context) -> int:
         if not self.force_law.has_modes:
             return CONTACT
-        return _mode_of(context.get_discrete_state(self._mode_group).GetAtIndex(0))
+        return _mode_of(self._mode_state(context)[0])
 
     def _force_command(self, context, k, u):
         mode = self.mode(context)
@@ -312,26 +347,34 @@ class FusedHybridController(LeafSystem):
             w = force_command(self._law_matrices, u, self.integral(context), mode == LOST)
         return w if k.rotation is None else k.rotation @ w
 
-    def _update(self, context, discrete_state):
+    def next_law_state(self, context, u=None):
+        """(ξ, mode, time without contact) one period on: the force law's
+        zero-order-hold step (``force_law_step``) from ``context``; u: the
+        law's input if already computed (the compiled tick returns it)."""
         law = self.force_law
-        k = self._kinematics.Eval(context)
         if law.has_modes:
-            mode, without = context.get_discrete_state(self._mode_group).CopyToVector()
+            mode, without = self._mode_state(context)
             mode, fraction = _mode_of(mode), law.contact_fraction
         else:
             mode, without, fraction = CONTACT, 0.0, 0.0
         if self.compiled:
-            S_perp, rotation = (self._kernel_constants[1], self._no_rotation[1]) if k.rotation is None \
-                else (k.S_perp, k.rotation)
-            u = kernel.law_input(k.task_state, self._desired_force.Eval(context), self._measured_force.Eval(context),
-                                 S_perp, rotation, k.rotation is not None, self.row.force_path != LAW_THEN_MAPPING)
-            integral, mode, without = kernel.force_law_step(u, self.integral(context), mode, without,
-                                                            *self._step_constants, fraction,
-                                                            law.contact_loss_time, law.reapproach_time)
-        else:
-            integral, mode, without = force_law_step(self._law_matrices, law._bound, law.time_step, fraction,
-                                                     law.contact_loss_time, self._law_input(context, k),
-                                                     self.integral(context), mode, without, law.reapproach_time)
+            if u is None:
+                k = self._kinematics.Eval(context)
+                S_perp, rotation = (self._kernel_constants[1], self._no_rotation[1]) if k.rotation is None \
+                    else (k.S_perp, k.rotation)
+                u = kernel.law_input(k.task_state, self._desired_force.Eval(context),
+                                     self._measured_force.Eval(context), S_perp, rotation, k.rotation is not None,
+                                     self.row.force_path != LAW_THEN_MAPPING)
+            return kernel.force_law_step(u, self.integral(context), mode, without, *self._step_constants, fraction,
+                                         law.contact_loss_time, law.reapproach_time)
+        if u is None:
+            u = self._law_input(context, self._kinematics.Eval(context))
+        return force_law_step(self._law_matrices, law._bound, law.time_step, fraction, law.contact_loss_time, u,
+                              self.integral(context), mode, without, law.reapproach_time)
+
+    def _update(self, context, discrete_state):
+        law = self.force_law
+        integral, mode, without = self.next_law_state(context)
         if law.has_integral:
             discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
         if law.has_modes:
@@ -353,6 +396,11 @@ class FusedHybridController(LeafSystem):
 
     def torque(self, context) -> np.ndarray:
         """τ: the scheme's law at ``context`` (N·m; the ``actuation`` output)."""
+        return self.torque_and_law_input(context)[0]
+
+    def torque_and_law_input(self, context):
+        """(τ, u): the scheme's law at ``context`` and the force law's input
+        u (``_law_input``), which its discrete step reads."""
         if self.compiled:
             return self._compiled_torque(context)
         k = self._kinematics.Eval(context)
@@ -360,7 +408,8 @@ class FusedHybridController(LeafSystem):
         error = self._position_error(context, k)
         if row.select_before_mapping:
             error = apply_stacked(k.S, error, 2)
-        w = self._force_command(context, k, self._law_input(context, k))
+        u = self._law_input(context, k)
+        w = self._force_command(context, k, u)
         if self.osc:
             law = self.operational_space_law
             state = self._state.Eval(context)
@@ -392,10 +441,11 @@ class FusedHybridController(LeafSystem):
                 tau = tau + N @ self._z_tau.Eval(context)
         if k.gravity is not None:
             tau = tau + k.gravity
-        return tau
+        return tau, u
 
     def _compiled_torque(self, context) -> np.ndarray:
-        """``torque`` through the kernel's ``joint_tick`` (one call per tick)."""
+        """``torque_and_law_input`` through the kernel's ``joint_tick`` (one
+        call per tick)."""
         k = self._kinematics.Eval(context)
         (S, S_perp, axes, rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law,
          kd, C_desired, C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond,
@@ -406,7 +456,7 @@ class FusedHybridController(LeafSystem):
             R_WE = k.R_WE
         if k.rotation is not None:
             rotation, S, S_perp = k.rotation, k.S, k.S_perp
-        a, rest, _ = kernel.joint_tick(
+        a, rest, u = kernel.joint_tick(
             np.ascontiguousarray(k.J), k.task_state, R_WE, self._reference.Eval(context), self._state.Eval(context),
             self._desired_force.Eval(context), self._measured_force.Eval(context),
             self._z_theta.Eval(context) if self._null_theta else zeros, self._null_theta,
@@ -416,7 +466,7 @@ class FusedHybridController(LeafSystem):
             C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping,
             threshold)
         tau = self._inverse_dynamics(k, a) + rest
-        return tau if k.gravity is None else tau + k.gravity
+        return (tau if k.gravity is None else tau + k.gravity), u
 
     def _inverse_dynamics(self, k, a):
         """τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) (Drake's ``InverseDynamics``) with
@@ -429,3 +479,79 @@ class FusedHybridController(LeafSystem):
 
     def _calc_actuation(self, context, output):
         output.SetFromVector(self.torque(context))
+
+    def _calc_actuation_and_law_state(self, context, output):
+        """[τ; ξ⁺; mode⁺, time without contact⁺]: τ at ``context`` and the
+        force law's state one period on (``next_law_state``), from one
+        evaluation of the law."""
+        tau, u = self.torque_and_law_input(context)
+        integral, mode, without = self.next_law_state(context, u)
+        parts = [tau]
+        if self._held_integral is not None:
+            parts.append(integral)
+        if self._held_mode is not None:
+            parts.append((float(mode), float(without)))
+        output.SetFromVector(np.concatenate(parts))
+
+
+class FusedController(Diagram):
+    """``FusedHybridController`` with its force-law state held by C++
+    zero-order holds: the controller's diagram for the fused engine.  Its
+    ports are ``FusedHybridController``'s, less the law-state ones
+    (``force_law_integral``, ``force_law_mode``, ``actuation_and_law_state``).
+
+    With a discrete force law that has state (ξ, contact modes), the
+    controller's ``actuation_and_law_state`` [τ; ξ⁺; mode⁺, t⁺] is split by a
+    ``Demultiplexer``: τ is ``actuation``, the law's next state feeds a
+    ``ZeroOrderHold`` per state group (period h, initial value zero, the
+    discrete state's default), whose output is the controller's
+    ``force_law_integral`` / ``force_law_mode`` input.  A zero-order hold
+    latches at t_n what its input is at t_n, and Drake updates every discrete
+    state of a step from the same context, so this is the system's own
+    periodic discrete update, computed in the same Python call as τ (one
+    call per tick instead of two; ``tests/test_engines.py`` checks the runs
+    equal the blocks').  Without such state the controller is wrapped as it
+    is.  Attributes not found here are the controller's (``force_law``,
+    ``kp``, ``integral`` ...).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__()
+        builder = DiagramBuilder()
+        controller = builder.AddSystem(FusedHybridController(*args, held_law_state=True, **kwargs))
+        controller.set_name("fused_controller")
+        self._controller = controller
+        self._holds = []
+        if controller.held_law_state:
+            n = controller.num_joints
+            split = builder.AddSystem(Demultiplexer([n, *controller.law_state_sizes]))
+            split.set_name("law_state_split")
+            builder.Connect(controller.GetOutputPort("actuation_and_law_state"), split.get_input_port())
+            held = [port for port in (controller._held_integral, controller._held_mode) if port is not None]
+            for i, port in enumerate(held):
+                hold = builder.AddSystem(ZeroOrderHold(controller.force_law.time_step, port.size()))
+                hold.set_name(f"{port.get_name()}_hold")
+                builder.Connect(split.get_output_port(i + 1), hold.get_input_port())
+                builder.Connect(hold.get_output_port(), port)
+                self._holds.append(hold)
+            builder.ExportOutput(split.get_output_port(0), "actuation")
+        else:
+            builder.ExportOutput(controller.GetOutputPort("actuation"), "actuation")
+        for i in range(controller.num_input_ports()):
+            port = controller.get_input_port(i)
+            if port.get_name() not in ("force_law_integral", "force_law_mode"):
+                builder.ExportInput(port, port.get_name())
+        for name in ("task_state", "jacobian", "selection"):
+            if controller.HasOutputPort(name):
+                builder.ExportOutput(controller.GetOutputPort(name), name)
+        builder.BuildInto(self)
+
+    @property
+    def controller(self) -> FusedHybridController:
+        """The fused law itself."""
+        return self._controller
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._controller, name)
