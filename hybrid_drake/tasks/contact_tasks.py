@@ -34,7 +34,7 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from hybrid_drake.engines import check_engine
@@ -43,7 +43,8 @@ from hybrid_drake.diagrams import (CASE2_KP, CASE2_KV, BuildClosedLoop, HybridGa
 from hybrid_drake.blocks.stability_monitor import KinematicStabilityMonitor
 from hybrid_drake.blocks.null_space import EffortRedistribution
 from hybrid_drake.blocks.axes import SPATIAL_AXES, TRANSLATIONAL_AXES, task_axis_indices
-from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics, task_jacobian
+from hybrid_drake.blocks.kinematics import (forward_kinematics, inverse_kinematics, task_jacobian, task_kinematics,
+                                            task_rows)
 from hybrid_drake.models import ROBOTS, Robot, get_robot
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 from hybrid_drake.blocks.selection import task_rotation
@@ -553,6 +554,75 @@ def tool_frame_selection(task: Task) -> np.ndarray:
     return R.T @ task.selection @ R
 
 
+LOGGED = ("state", "measured_force", "contact_force", "actuation", "applied_actuation")
+
+
+def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: Robot) -> dict:
+    """One ``VectorLogSink`` every ``period`` s (every step: the overshoot
+    and the contact episodes are read from 1 ms samples) of a C++
+    ``Multiplexer`` of the loop's ``LOGGED`` outputs and the true force;
+    returns each signal's log by name (``LogRows``), with ``task_state``
+    computed from the logged state after the run (``TaskStateLog``: the same
+    kinematics as the controller's output, without a Python output
+    calculation per step)."""
+    ports = [(name, loop.diagram.GetOutputPort(name)) for name in LOGGED if loop.diagram.HasOutputPort(name)]
+    ports.append(("true_force", truth.get_output_port()))
+    signals = builder.AddSystem(Multiplexer([port.size() for _, port in ports]))
+    signals.set_name("logged_signals")
+    for i, (_, port) in enumerate(ports):
+        builder.Connect(port, signals.get_input_port(i))
+    logger = LogVectorOutput(signals.get_output_port(), builder, period)
+    offsets = np.cumsum([0] + [port.size() for _, port in ports])
+    loggers = {name: LogRows(logger, slice(start, end)) for (name, _), start, end in zip(ports, offsets, offsets[1:])}
+    loggers["task_state"] = TaskStateLog(loggers["state"], loop.controller.task_axes, arm)
+    return loggers
+
+
+class LogRows:
+    """Rows of a ``VectorLogSink``'s log, read as a logger of their own:
+    ``FindLog(context)`` gives ``sample_times()`` and ``data()`` (rows x
+    samples)."""
+
+    def __init__(self, logger, rows: slice):
+        self.logger, self.rows = logger, rows
+
+    def FindLog(self, context) -> "_Log":
+        log = self.logger.FindLog(context)
+        return _Log(log.sample_times(), log.data()[self.rows])
+
+
+class TaskStateLog:
+    """[x; ẋ] (the controller's ``task_state``: ``task_kinematics`` of the
+    arm's end effector) at each sample of a logged state, computed when
+    read."""
+
+    def __init__(self, state_log: LogRows, task_axes, robot: Robot):
+        self.state_log, self.robot = state_log, robot
+        self.rows, self.task_size = task_rows(task_axis_indices(task_axes)), len(task_axes)
+
+    def FindLog(self, context) -> "_Log":
+        log = self.state_log.FindLog(context)
+        plant = MakeArmPlant(self.robot)
+        plant_context, frame = plant.CreateDefaultContext(), plant.GetFrameByName(self.robot.end_effector)
+        n = plant.num_velocities()
+        data = np.zeros((2 * self.task_size, log.sample_times().size))
+        for i, state in enumerate(log.data().T):
+            data[:, i] = task_kinematics(plant, plant_context, frame, self.rows, state, n)[0]
+        return _Log(log.sample_times(), data)
+
+
+@dataclass
+class _Log:
+    times: np.ndarray
+    values: np.ndarray
+
+    def sample_times(self) -> np.ndarray:
+        return self.times
+
+    def data(self) -> np.ndarray:
+        return self.values
+
+
 def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = None, time_step: float = 1e-3,
                           meshcat=None, policy: SingularityPolicy | None = None,
                           z_theta: str = "posture", z_tau: str = "none",
@@ -603,16 +673,13 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
         if loop.diagram.HasInputPort(name) and not (name == "z_tau" and z_tau == "effort"):
             port = loop.diagram.GetInputPort(name)
             builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
-    loggers = {name: LogVectorOutput(loop.diagram.GetOutputPort(name), builder, time_step)
-               for name in ("state", "task_state", "measured_force", "contact_force", "actuation",
-                            "applied_actuation")}
     # The truth for the figures of merit: the force on the surfaces from
     # Drake's contact results, beside (never instead of) what the controller
-    # measured; logged every period (overshoot, contact loss).
+    # measured.
     truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
     truth.set_name("true_contact_force")
     builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
-    loggers["true_force"] = LogVectorOutput(truth.get_output_port(), builder, time_step)
+    loggers = _add_loop_logger(builder, loop, truth, time_step, task.arm)
     # Conditions I and II along the run (observed every MONITOR_PERIOD s).
     gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
     monitor = builder.AddSystem(KinematicStabilityMonitor(
