@@ -347,16 +347,20 @@ class FusedHybridController(LeafSystem):
             w = force_command(self._law_matrices, u, self.integral(context), mode == LOST)
         return w if k.rotation is None else k.rotation @ w
 
+    def _step_mode(self, context):
+        """(mode, time without contact, contact fraction) the law's step
+        starts from (CONTACT, 0, 0 without contact modes)."""
+        if not self.force_law.has_modes:
+            return CONTACT, 0.0, 0.0
+        mode, without = self._mode_state(context)
+        return _mode_of(mode), without, self.force_law.contact_fraction
+
     def next_law_state(self, context, u=None):
         """(ξ, mode, time without contact) one period on: the force law's
         zero-order-hold step (``force_law_step``) from ``context``; u: the
         law's input if already computed (the compiled tick returns it)."""
         law = self.force_law
-        if law.has_modes:
-            mode, without = self._mode_state(context)
-            mode, fraction = _mode_of(mode), law.contact_fraction
-        else:
-            mode, without, fraction = CONTACT, 0.0, 0.0
+        mode, without, fraction = self._step_mode(context)
         if self.compiled:
             if u is None:
                 k = self._kinematics.Eval(context)
@@ -443,9 +447,11 @@ class FusedHybridController(LeafSystem):
             tau = tau + k.gravity
         return tau, u
 
-    def _compiled_torque(self, context) -> np.ndarray:
+    def _compiled_torque(self, context, step=None):
         """``torque_and_law_input`` through the kernel's ``joint_tick`` (one
-        call per tick)."""
+        call per tick); with ``step`` (the force law's [mode, time without
+        contact] and its ``_step_constants``), (τ, ξ⁺, mode⁺, time⁺) through
+        ``joint_tick_step``, the law's step in the same call."""
         k = self._kinematics.Eval(context)
         (S, S_perp, axes, rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law,
          kd, C_desired, C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond,
@@ -456,17 +462,22 @@ class FusedHybridController(LeafSystem):
             R_WE = k.R_WE
         if k.rotation is not None:
             rotation, S, S_perp = k.rotation, k.S, k.S_perp
-        a, rest, u = kernel.joint_tick(
+        arguments = (
             np.ascontiguousarray(k.J), k.task_state, R_WE, self._reference.Eval(context), self._state.Eval(context),
             self._desired_force.Eval(context), self._measured_force.Eval(context),
             self._z_theta.Eval(context) if self._null_theta else zeros, self._null_theta,
             self._z_tau.Eval(context) if self._null_tau else zeros[:n], self._null_tau,
-            self.integral(context), self.mode(context), rotation, k.rotation is not None, S, S_perp, k.E, axes,
-            rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired,
-            C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping,
-            threshold)
+            self.integral(context), self.mode(context) if step is None else step[0], rotation, k.rotation is not None,
+            S, S_perp, k.E, axes, rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost,
+            E_law, kd, C_desired, C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code,
+            rcond, damping, threshold)
+        if step is None:
+            a, rest, u = kernel.joint_tick(*arguments)
+        else:
+            a, rest, *law_state = kernel.joint_tick_step(*arguments, *step[1:])
         tau = self._inverse_dynamics(k, a) + rest
-        return (tau if k.gravity is None else tau + k.gravity), u
+        tau = tau if k.gravity is None else tau + k.gravity
+        return (tau, u) if step is None else (tau, *law_state)
 
     def _inverse_dynamics(self, k, a):
         """τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) (Drake's ``InverseDynamics``) with
@@ -484,8 +495,15 @@ class FusedHybridController(LeafSystem):
         """[τ; ξ⁺; mode⁺, time without contact⁺]: τ at ``context`` and the
         force law's state one period on (``next_law_state``), from one
         evaluation of the law."""
-        tau, u = self.torque_and_law_input(context)
-        integral, mode, without = self.next_law_state(context, u)
+        if self.compiled:           # one kernel call: τ and the law's step
+            law = self.force_law
+            mode, without, fraction = self._step_mode(context)
+            tau, integral, mode, without = self._compiled_torque(
+                context, (mode, without, *self._step_constants, fraction, law.contact_loss_time,
+                          law.reapproach_time))
+        else:
+            tau, u = self.torque_and_law_input(context)
+            integral, mode, without = self.next_law_state(context, u)
         parts = [tau]
         if self._held_integral is not None:
             parts.append(integral)

@@ -381,6 +381,24 @@ def joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_the
 
 
 
+def joint_tick_step(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, use_z_tau,
+                    integral, mode, rotation, moving, S, S_perp, E, axes, rotational, joint_reference,
+                    select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed,
+                    metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping, threshold,
+                    without, C_contact, C_error, bound, h, fraction, loss_time, reapproach_time):
+    """(a, τ_rest, ξ⁺, mode⁺, time without contact⁺): ``joint_tick`` and
+    the force law's ``force_law_step`` from its u, in one call (the fused
+    engine's tick with its law state held outside)."""
+    a, rest, u = joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, use_z_tau,
+                            integral, mode, rotation, moving, S, S_perp, E, axes, rotational, joint_reference,
+                            select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity,
+                            speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping,
+                            threshold)
+    xi, mode_next, without_next = force_law_step(u, integral, mode, without, C_contact, C_error, bound, h, fraction,
+                                                 loss_time, reapproach_time)
+    return a, rest, xi, mode_next, without_next
+
+
 if COMPILED:
     _jit = numba.njit(cache=True)
     _jacobi_tall = _jit(_jacobi_tall)
@@ -397,3 +415,4 @@ if COMPILED:
     law_input = _jit(law_input)
     force_law_step = _jit(force_law_step)
     joint_tick = _jit(joint_tick)
+    joint_tick_step = _jit(joint_tick_step)
