@@ -271,21 +271,25 @@ def surface_contact_force(contact_results, tool_ids, surface_ids) -> np.ndarray:
     surface's side.  Point pairs report f_Bc_W on the body of geometry B;
     hydroelastic surfaces F_Ac_W on the body of geometry M (Drake's
     ``PointPairContactInfo``, ``HydroelasticContactInfo``)."""
-    tools, surfaces = set(tool_ids), set(surface_ids)
+    tools = tool_ids if isinstance(tool_ids, frozenset) else frozenset(tool_ids)
+    surfaces = surface_ids if isinstance(surface_ids, frozenset) else frozenset(surface_ids)
     total = np.zeros(3)
+    # Each accessor copies its object into Python (~1 µs, in the 1 kHz loop): read each once.
     for i in range(contact_results.num_point_pair_contacts()):
         info = contact_results.point_pair_contact_info(i)
         pair = info.point_pair()
-        if pair.id_A in tools and pair.id_B in surfaces:
+        id_A, id_B = pair.id_A, pair.id_B
+        if id_A in tools and id_B in surfaces:
             total += info.contact_force()                # on B, the surface
-        elif pair.id_B in tools and pair.id_A in surfaces:
+        elif id_B in tools and id_A in surfaces:
             total -= info.contact_force()                # on B, the tool
     for i in range(contact_results.num_hydroelastic_contacts()):
         info = contact_results.hydroelastic_contact_info(i)
         surface = info.contact_surface()
-        if surface.id_M() in surfaces and surface.id_N() in tools:
+        id_M, id_N = surface.id_M(), surface.id_N()
+        if id_M in surfaces and id_N in tools:
             total += info.F_Ac_W().translational()       # on M's body, the surface
-        elif surface.id_M() in tools and surface.id_N() in surfaces:
+        elif id_M in tools and id_N in surfaces:
             total -= info.F_Ac_W().translational()       # on M's body, the tool
     return total
 
@@ -308,11 +312,12 @@ class SurfaceContactForce(LeafSystem):
     def __init__(self, tool_ids, surface_ids):
         super().__init__()
         self.tool_ids, self.surface_ids = tuple(tool_ids), tuple(surface_ids)
+        self._tools, self._surfaces = frozenset(self.tool_ids), frozenset(self.surface_ids)
         self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self.DeclareVectorOutputPort("surface_force", 3, self._calc)
 
     def _calc(self, context, output):
-        output.SetFromVector(surface_contact_force(self._results.Eval(context), self.tool_ids, self.surface_ids))
+        output.SetFromVector(surface_contact_force(self._results.Eval(context), self._tools, self._surfaces))
 
 
 TOOL_MASS = 0.05        # kg: the spherical tool's own body, beyond the F/T sensor
