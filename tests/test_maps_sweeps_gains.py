@@ -112,7 +112,7 @@ def test_a_robot_file_without_gains_is_tuned_once_in_the_parent(arm, tmp_path, c
 
     calls = []
 
-    def tuned(task, scheme, time_step, z_theta="posture", progress=None):
+    def tuned(task, scheme, time_step, z_theta="posture", progress=None, workers=1):
         calls.append((scheme, time_step))
         return dataclasses.replace(FILE_GAINS, force_ki=len(calls)), None, False      # each scheme its own
 
