@@ -1,0 +1,247 @@
+"""A contact task's closed loop as simulated: the loop, its reference
+sources, the one logger and the true force (``build_task_simulation``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from hybrid_drake.engines import check_engine
+from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant, check_constraint_frame, check_scheme
+from hybrid_drake.blocks.stability_monitor import KinematicStabilityMonitor
+from hybrid_drake.blocks.null_space import EffortRedistribution
+from hybrid_drake.blocks.axes import task_axis_indices
+from hybrid_drake.blocks.kinematics import inverse_kinematics, task_jacobian, task_kinematics, task_rows
+from hybrid_drake.models import Robot
+from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
+from hybrid_drake.blocks.selection import task_rotation
+from hybrid_drake.tasks.scenarios import SurfaceContactForce
+from hybrid_drake.blocks.sensing import seed_sensor_noise
+from hybrid_drake.tasks.definitions import Task
+from hybrid_drake.tasks.gains import task_gains
+
+# Divergence bounds: beyond these a run counts as diverged.
+MAX_JOINT_SPEED = 50.0          # rad/s
+MONITOR_PERIOD = 0.02           # s: how often the kinematic stability margins are logged
+MAX_FORCE_FACTOR = 20.0         # times f_d (or 200 N, whichever is larger)
+
+
+@dataclass
+class TaskSimulation:
+    """Handles to a task's simulation diagram (``build_task_simulation``)."""
+
+    task: Task
+    scheme: str
+    diagram: object
+    closed_loop: object
+    simulator: Simulator
+    loggers: dict
+    meshcat: object = None
+    true_force: object = None       # the SurfaceContactForce system (N, world, on the surfaces)
+
+    @property
+    def loop_context(self):
+        return self.closed_loop.diagram.GetMyMutableContextFromRoot(self.simulator.get_mutable_context())
+
+    def true_contact_force(self) -> np.ndarray:
+        """The force (N, world) the tool exerts on the surfaces now, from
+        Drake's contact results."""
+        context = self.true_force.GetMyContextFromRoot(self.simulator.get_context())
+        return self.true_force.get_output_port().Eval(context)
+
+
+def _reference_trajectories(task: Task, joint_reference: bool, step: float = 0.005):
+    """(x_d, θ_d or None, f_d) trajectories.  θ_d (Zhang–Paul's reference,
+    the joint-error z_θ's) is inverse kinematics of x_d, θ̇_d = J⁺ẋ_d."""
+    times = np.arange(0.0, task.duration + 2 * step, step)
+    x = np.array([task.desired_position(t)[0] for t in times])
+    xdot = np.array([task.desired_position(t)[1] for t in times])
+    f = np.array([task.desired_force(t) for t in times])
+    force = PiecewisePolynomial.FirstOrderHold(times, f.T)
+    position = PiecewisePolynomial.CubicHermite(times, x.T, xdot.T)
+    if not joint_reference:
+        return position, None, force
+    from hybrid_drake.blocks.mappings import pseudoinverse
+
+    arm, plant = task.arm, MakeArmPlant(task.arm)
+    q = inverse_kinematics(plant, x, task.q0, arm.end_effector, arm.task_axes, strict=False)   # beyond reach: nearest
+    qdot = [pseudoinverse(task_jacobian(plant, qi, arm.end_effector, arm.task_axes)) @ vi for qi, vi in zip(q, xdot)]
+    return position, PiecewisePolynomial.CubicHermite(times, q.T, np.array(qdot).T), force
+
+
+Z_THETA_SOURCES = ("posture", "joint-error", "damping", "none")
+Z_TAU_SOURCES = ("none", "effort")
+
+
+def loop_options(task: Task, z_theta: str = "posture") -> dict:
+    """BuildClosedLoop's null-space options for a task: the posture toward
+    the start (``posture``), Section 5.3.1's z_θ = θ_e (``joint-error``,
+    α = 1), the self-motion damped only (``damping``), or z_θ = 0
+    (``none``); only the generalized scheme uses them."""
+    if z_theta not in Z_THETA_SOURCES:
+        raise ValueError(f"unknown z_theta source {z_theta!r}; choose one of {', '.join(Z_THETA_SOURCES)}")
+    return {"posture": task.q0 if z_theta == "posture" else None,
+            "joint_error_gain": 1.0 if z_theta == "joint-error" else None,
+            "self_motion_damping": z_theta == "damping"}
+
+
+def tool_frame_selection(task: Task) -> np.ndarray:
+    """S_E = Rᵀ S R: the task's selection in the tool frame's axes at the
+    start (R = ``task_rotation`` of R_WE(q0)), for a constraint frame that
+    moves with the tool from there (``constraint_frame="end_effector"``)."""
+    plant = MakeArmPlant(task.arm)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, task.q0)
+    R_WE = plant.GetFrameByName(task.arm.end_effector).CalcPoseInWorld(context).rotation().matrix()
+    R = task_rotation(task.arm.task_axes, R_WE)
+    return R.T @ task.selection @ R
+
+
+LOGGED = ("state", "measured_force", "contact_force", "actuation", "applied_actuation")
+
+
+def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: Robot) -> dict:
+    """One ``VectorLogSink`` every ``period`` s (every step: the overshoot
+    and the contact episodes are read from 1 ms samples) of a C++
+    ``Multiplexer`` of the loop's ``LOGGED`` outputs and the true force;
+    returns each signal's log by name (``LogRows``), with ``task_state``
+    computed from the logged state after the run (``TaskStateLog``: the same
+    kinematics as the controller's output, without a Python output
+    calculation per step)."""
+    ports = [(name, loop.diagram.GetOutputPort(name)) for name in LOGGED if loop.diagram.HasOutputPort(name)]
+    ports.append(("true_force", truth.get_output_port()))
+    signals = builder.AddSystem(Multiplexer([port.size() for _, port in ports]))
+    signals.set_name("logged_signals")
+    for i, (_, port) in enumerate(ports):
+        builder.Connect(port, signals.get_input_port(i))
+    logger = LogVectorOutput(signals.get_output_port(), builder, period)
+    offsets = np.cumsum([0] + [port.size() for _, port in ports])
+    loggers = {name: LogRows(logger, slice(start, end)) for (name, _), start, end in zip(ports, offsets, offsets[1:])}
+    loggers["task_state"] = TaskStateLog(loggers["state"], loop.controller.task_axes, arm)
+    return loggers
+
+
+class LogRows:
+    """Rows of a ``VectorLogSink``'s log, read as a logger of their own:
+    ``FindLog(context)`` gives ``sample_times()`` and ``data()`` (rows x
+    samples)."""
+
+    def __init__(self, logger, rows: slice):
+        self.logger, self.rows = logger, rows
+
+    def FindLog(self, context) -> "_Log":
+        log = self.logger.FindLog(context)
+        return _Log(log.sample_times(), log.data()[self.rows])
+
+
+class TaskStateLog:
+    """[x; ẋ] (the controller's ``task_state``: ``task_kinematics`` of the
+    arm's end effector) at each sample of a logged state, computed when
+    read."""
+
+    def __init__(self, state_log: LogRows, task_axes, robot: Robot):
+        self.state_log, self.robot = state_log, robot
+        self.rows, self.task_size = task_rows(task_axis_indices(task_axes)), len(task_axes)
+
+    def FindLog(self, context) -> "_Log":
+        log = self.state_log.FindLog(context)
+        plant = MakeArmPlant(self.robot)
+        plant_context, frame = plant.CreateDefaultContext(), plant.GetFrameByName(self.robot.end_effector)
+        n = plant.num_velocities()
+        data = np.zeros((2 * self.task_size, log.sample_times().size))
+        for i, state in enumerate(log.data().T):
+            data[:, i] = task_kinematics(plant, plant_context, frame, self.rows, state, n)[0]
+        return _Log(log.sample_times(), data)
+
+
+@dataclass
+class _Log:
+    times: np.ndarray
+    values: np.ndarray
+
+    def sample_times(self) -> np.ndarray:
+        return self.times
+
+    def data(self) -> np.ndarray:
+        return self.values
+
+
+def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = None, time_step: float = 1e-3,
+                          meshcat=None, policy: SingularityPolicy | None = None,
+                          z_theta: str = "posture", z_tau: str = "none",
+                          constraint_frame: str = "world", engine: str = "fused") -> TaskSimulation:
+    """The task's closed loop (discrete plant, controller and sensor at
+    1/time_step Hz, one discrete update per period: the loop that
+    ``stability --time-step`` linearizes) with its reference sources and
+    loggers.  z_theta: the generalized scheme's null-space objective
+    (``loop_options``); z_tau: its null-space torque, none or ``effort``
+    (``EffortRedistribution``: the task's torques redistributed by the
+    joints' effort limits).  constraint_frame: ``world`` (the task's S) or
+    ``end_effector`` (``tool_frame_selection``: S turns with the tool).
+    engine: the controller's engine, ``fused`` (one system per tick: the
+    same law as the block diagram, tested equal in tests/test_engines.py)
+    or ``blocks`` (the figure's diagram, the one the analyses linearize)."""
+    check_scheme(scheme)
+    check_engine(engine)
+    if z_tau not in Z_TAU_SOURCES:
+        raise ValueError(f"unknown z_tau source {z_tau!r}; choose one of {', '.join(Z_TAU_SOURCES)}")
+    if not (math.isfinite(time_step) and time_step > 0):
+        raise ValueError(f"time step must be > 0 s, got {time_step}")
+    options = loop_options(task, z_theta)
+    gains = gains or task_gains(task.arm)
+    moving = check_constraint_frame(constraint_frame) == "end_effector"
+    loop = BuildClosedLoop(scheme, tool_frame_selection(task) if moving else task.selection, gains, robot=task.arm,
+                           time_step=time_step, environment=task.scenario, meshcat=meshcat, policy=policy,
+                           constraint_frame=constraint_frame, engine=engine, **options)
+    builder = DiagramBuilder()
+    builder.AddSystem(loop.diagram)
+    joint_input = loop.diagram.HasInputPort("desired_joint_state")
+    position, joints, force = _reference_trajectories(task, joint_input)
+    for name, trajectory in (("desired_task_state", position), ("desired_joint_state", joints)):
+        if loop.diagram.HasInputPort(name):
+            reference = builder.AddSystem(TrajectorySource(trajectory, output_derivative_order=1))
+            reference.set_name("reference" if name == loop.controller.position_reference else "joint_reference")
+            builder.Connect(reference.get_output_port(), loop.diagram.GetInputPort(name))
+    desired_force = builder.AddSystem(TrajectorySource(force))
+    desired_force.set_name("desired_force")
+    builder.Connect(desired_force.get_output_port(), loop.diagram.GetInputPort("desired_force"))
+    if z_tau == "effort" and loop.diagram.HasInputPort("z_tau"):
+        arm = task.arm
+        source = builder.AddSystem(EffortRedistribution(MakeArmPlant(arm), arm.end_effector, arm.task_axes, gains.kv))
+        source.set_name("effort_redistribution")
+        builder.Connect(loop.diagram.GetOutputPort("state"), source.GetInputPort("estimated_state"))
+        builder.Connect(desired_force.get_output_port(), source.GetInputPort("desired_force"))
+        builder.Connect(source.get_output_port(), loop.diagram.GetInputPort("z_tau"))
+    for name in loop.controller.null_space_inputs:          # z_θ from the loop's objective (or 0); z_τ = 0
+        if loop.diagram.HasInputPort(name) and not (name == "z_tau" and z_tau == "effort"):
+            port = loop.diagram.GetInputPort(name)
+            builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
+    # The truth for the figures of merit: the force on the surfaces from
+    # Drake's contact results, beside (never instead of) what the controller
+    # measured.
+    truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
+    truth.set_name("true_contact_force")
+    builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
+    loggers = _add_loop_logger(builder, loop, truth, time_step, task.arm)
+    # Conditions I and II along the run (observed every MONITOR_PERIOD s).
+    gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
+    monitor = builder.AddSystem(KinematicStabilityMonitor(
+        loop.controller, None if gain is None else gain * np.eye(loop.controller.num_joints)))
+    monitor.set_name("kinematic_stability_monitor")
+    builder.Connect(loop.diagram.GetOutputPort("jacobian"), monitor.GetInputPort("jacobian"))
+    if monitor.HasInputPort("selection"):                   # a tool-fixed constraint frame's S_W
+        builder.Connect(loop.diagram.GetOutputPort("selection"), monitor.GetInputPort("selection"))
+    loggers["kinematic_margins"] = LogVectorOutput(monitor.get_output_port(), builder, max(MONITOR_PERIOD, time_step))
+    diagram = builder.Build()
+    diagram.set_name(f"{task.name}_{scheme}")
+    simulator = Simulator(diagram)
+    seed_sensor_noise(diagram, simulator.get_mutable_context(), task.scenario.sensor.seed)
+    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat, truth)
+    loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
+    return simulation
