@@ -26,3 +26,23 @@ def test_zhang_paul_is_stable_sticking_and_unstable_sliding():
 def test_a_frictionless_task_has_one_regime():
     regimes = contact_stability_regimes(make_task("wall-slide", "two-link", friction=0.0), "stable", 2)
     assert regimes.sliding is None and regimes.results == [regimes.sticking]
+
+
+def test_a_walk_stopped_along_the_path_keeps_the_equilibria_up_to_there():
+    """``stop`` ends the walk at the equilibrium it says so: the analyses up
+    to there are those of the whole walk (the same continuation), the
+    result is marked stopped, and a stopped sticking walk skips sliding."""
+    task = make_task("wall-slide", "two-link")
+    whole = contact_stability(task, "stable", 5)
+    seen = []
+
+    def third(analysis):
+        seen.append(analysis)
+        return len(seen) == 3
+
+    stopped = contact_stability_regimes(task, "stable", 5, stop=third)
+    assert stopped.sticking.stopped and stopped.sliding is None
+    assert len(stopped.sticking.analyses) == 3 and len(stopped.sticking.path_positions) == 3
+    for a, b in zip(stopped.sticking.analyses, whole.analyses[:3]):
+        np.testing.assert_allclose(np.sort_complex(a.eigenvalues), np.sort_complex(b.eigenvalues), rtol=1e-9)
+    assert not whole.stopped

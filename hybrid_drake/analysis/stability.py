@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -147,6 +148,7 @@ class ContactStability:
     damping_units: str | None = None       # of each analysis' damping_lambda
     resolution: ContactResolution | None = None
     time_step: float = 0.0
+    stopped: bool = False                  # the walk along the path ended early (``contact_stability``'s stop)
 
     @property
     def verdict(self) -> str:
@@ -380,10 +382,11 @@ def contact_stability_regimes(task: Task, scheme: str, samples: int = 11, gains:
     the path, which this analysis leaves out — the frictionless loop.  A task
     that slides on a surface with friction is analysed both ways: sticking
     (the task's friction) and sliding (frictionless), and passes only if both
-    do.  ``options``: ``contact_stability``'s."""
+    do.  ``options``: ``contact_stability``'s (with ``stop``, a sticking
+    analysis that stopped skips the sliding one)."""
     sticking = contact_stability(task, scheme, samples, gains, **options)
     sliding = None
-    if slides(task):
+    if slides(task) and not sticking.stopped:
         options = {k: v for k, v in options.items() if k != "progress"}
         sliding = contact_stability(sliding_counterpart(task), scheme, samples, gains, **options)
     return RegimeStability(sticking, sliding)
@@ -392,12 +395,14 @@ def contact_stability_regimes(task: Task, scheme: str, samples: int = 11, gains:
 def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
                       slide: float | None = None, progress=None, time_step: float = 1e-3,
                       policy: SingularityPolicy | None = None, z_theta: str = "posture",
-                      constraint_frame: str = "world") -> ContactStability:
+                      constraint_frame: str = "world", stop: Callable | None = None) -> ContactStability:
     """Eigenvalues at ``samples`` equilibria spread over ``slide`` metres of
     the wall (default: the task's own path; a task that holds one point, as
     approach does, has one equilibrium), of the loop at ``time_step``, with
     the task's constraint frame fixed in the world or moving with the tool
-    (``constraint_frame``, as ``build_task_simulation``)."""
+    (``constraint_frame``, as ``build_task_simulation``).  ``stop(analysis)``
+    True ends the walk along the path at that equilibrium (``stopped``: a
+    search that only needs to know the path fails somewhere)."""
     if samples < 1:
         raise ValueError(f"--samples must be at least 1, got {samples}")
     analysis = ContactLinearizer(task, scheme, gains, time_step, policy, z_theta=z_theta, constraint_frame=constraint_frame)
@@ -415,5 +420,9 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
         result.analyses.append(eigen)
         if progress is not None:
             progress(i + 1, samples)
+        if stop is not None and i + 1 < samples and stop(eigen):
+            result.stopped = True
+            result.path_positions = positions = positions[:i + 1]
+            break
     result.resolution = contact_resolution(task, positions, result.configurations, time_step, analysis.arm)
     return result

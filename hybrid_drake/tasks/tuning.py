@@ -242,7 +242,10 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
         if first >= 1.0:
             return Certificate(scheme, time_step, 1, first, -math.log(first) / time_step, [first], [0.0],
                                undriven, reason, seconds=_time.perf_counter() - start)
-        regimes = contact_stability_regimes(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta)
+        # Along the path, a candidate is refused at the first equilibrium where it is not stable
+        # (its certificate then holds the equilibria up to there).
+        regimes = contact_stability_regimes(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta,
+                                            stop=lambda a: _certified_abs_z(a, undriven, time_step) >= 1.0)
     except (ValueError, RuntimeError):
         return Certificate(scheme, time_step, samples, float("inf"), float("-inf"), [], [], undriven, reason,
                            seconds=_time.perf_counter() - start)
