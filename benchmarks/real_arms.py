@@ -26,6 +26,7 @@ ARMS = {"iiwa14": (DATA / "iiwa14" / "iiwa14_no_collision.urdf", "iiwa_link_7"),
         "ur3e": (DATA / "ur3e" / "ur3e_cylinders_collision.urdf", "ur_tool0"),
         "jaco": (DATA / "jaco" / "j2s7s300_arm.urdf", "j2s7s300_link_7"),
         "iiwa7": (DATA / "iiwa7" / "iiwa7_with_box_collision.sdf", "iiwa_link_7"),
+        "jaco6": (DATA / "jaco6" / "j2n6s300_arm.urdf", "j2n6s300_end_effector"),
         "panda": ("panda", None)}
 
 

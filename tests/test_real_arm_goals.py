@@ -21,6 +21,10 @@ CASES = [
     (DATA / "ur3e" / "ur3e_cylinders_collision.urdf", "ur_tool0", "wall-slide", "stable"),
     (DATA / "jaco" / "j2s7s300_arm.urdf", "j2s7s300_link_7", "table-circle", "operational-space"),
     (DATA / "jaco" / "j2s7s300_arm.urdf", "j2s7s300_link_7", "wall-slide", "generalized"),
+    (DATA / "iiwa7" / "iiwa7_with_box_collision.sdf", "iiwa_link_7", "wall-slide", "generalized"),
+    # a light 6-joint arm whose inertia-shaped gains the sampling caps short of the path's need:
+    # the inertia-matched family (Kp = ω² M(θ₀)) is searched first
+    (DATA / "jaco6" / "j2n6s300_arm.urdf", "j2n6s300_end_effector", "table-circle", "stable"),
 ]
 
 

@@ -322,7 +322,7 @@ def test_gains_round_trip_through_json_with_matrices_options_and_infinities():
     with pytest.raises(ValueError, match=r"unknown gain field\(s\) a, b"):
         gains_from_json({"b": 1, "a": 2})
     line = gains_summary(gains, "stable", "from f.json")
-    assert line == ("gains of stable (from f.json): kp 2x2 matrix N·m/rad, kv 2/1 N·m·s/rad, joint metric given; "
+    assert line == ("gains of stable (from f.json): kp 2x2 matrix, diagonal 4/3 N·m/rad, kv 2/1 N·m·s/rad, joint metric given; "
                     "force k_f 0, k_i 3/4 1/s, k_d 0 N·s/m")
     assert gains_summary(HybridGains(joint_metric="stiffness"), "stable", "s").endswith(
         "joint metric stiffness; force k_f 0, k_i 0 1/s, k_d 0 N·s/m")
@@ -584,3 +584,49 @@ def test_screening_on_two_processes_gives_the_same_search(three_link_task):
     import hybrid_drake.tasks.tuning as tuning
 
     assert tuning._SCREENING is None            # nothing of the search left behind
+
+
+JACO6 = str(Path(__file__).parent / "data" / "jaco6" / "j2n6s300_arm.urdf")
+
+
+@pytest.fixture(scope="module")
+def jaco6_task():
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    return make_task("table-circle", robot=JACO6, end_effector="j2n6s300_end_effector")
+
+
+def test_matched_gains_put_every_joint_mode_at_the_bandwidth(jaco6_task):
+    """Kp = ω² M(θ₀), Kv = 2ζω M(θ₀) with M from Drake's inverse dynamics:
+    M⁻¹Kp = ω² I (every mode of the arm at θ₀ at ω, so the sampling limit is
+    ω h ≤ the fraction, where the shaped family's is √λ_max(M⁻¹D) times
+    lower), M⁻¹Kv = 2ζω I, and Kp G_W (W = Kp) symmetric positive
+    semidefinite: the paper's energy argument for (SJ)⁺ with these gains."""
+    from hybrid_drake.blocks.kinematics import task_jacobian
+    from hybrid_drake.blocks.mappings import range_projector
+    from hybrid_drake.diagrams import MakeArmPlant
+    from hybrid_drake.tasks.tuning import (MAX_BANDWIDTH, SAMPLING_FRACTION, designed_gains, family_order,
+                                           sampling_limit)
+
+    M = _mass_matrix_by_inverse_dynamics(jaco6_task)
+    gains = designed_gains(jaco6_task, "stable", 150.0, 0.7, 10.0, 200.0, family="matched")
+    Kp, Kv = np.asarray(gains.kp), np.asarray(gains.kv)
+    np.testing.assert_allclose(np.linalg.solve(M, Kp), 150.0 ** 2 * np.eye(6), atol=1e-6 * 150.0 ** 2)
+    np.testing.assert_allclose(np.linalg.solve(M, Kv), 2 * 0.7 * 150.0 * np.eye(6), atol=1e-6 * 210.0)
+    h = 1e-3
+    assert sampling_limit(jaco6_task, h, family="matched") == pytest.approx(min(MAX_BANDWIDTH, SAMPLING_FRACTION / h))
+    assert sampling_limit(jaco6_task, h) < 0.8 * sampling_limit(jaco6_task, h, family="matched")
+    assert family_order(jaco6_task, "stable", h) == ["matched", "shaped"]
+    assert family_order(jaco6_task, "operational-space", h) == ["shaped"]
+    plant = MakeArmPlant(jaco6_task.arm)
+    J = task_jacobian(plant, jaco6_task.q0, jaco6_task.arm.end_effector, jaco6_task.arm.task_axes)
+    G = range_projector(J, jaco6_task.selection, joint_metric=Kp)
+    KG = Kp @ G
+    np.testing.assert_allclose(KG, KG.T, atol=1e-9 * np.abs(KG).max())
+    assert np.linalg.eigvalsh(0.5 * (KG + KG.T)).min() > -1e-9 * np.abs(KG).max()
+
+
+def test_an_arm_that_reaches_its_bandwidth_keeps_the_shaped_family(iiwa_task):
+    from hybrid_drake.tasks.tuning import family_order
+
+    assert family_order(iiwa_task, "stable", 1e-3) == ["shaped", "matched"]

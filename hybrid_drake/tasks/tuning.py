@@ -27,6 +27,18 @@ inverse are unstable (+31 1/s at ω = 80 rad/s), in the metric W = Kp they
 are stable and track to 0.3–0.5 mm.  The operational-space scheme gets its
 task-space stiffness ω² (1/s², inertially decoupled) and ratio ζ.
 
+A second joint family, *inertia-matched*, shapes the gains by the whole
+mass matrix at the start, Kp = ω² M(θ₀), Kv = 2ζω M(θ₀) (W = Kp again, so
+the energy argument holds: Kp G_W is symmetric PSD for any SPD Kp): every
+mode of the arm at θ₀ is at ω, so the sampling limit is ω h ≤ 0.5 where the
+shaped family's is √λ_max(M⁻¹D) times lower — on a light arm whose wrist
+inertias are far from the diagonal (the 6-joint JACO2 of tests/data:
+λ_max(M⁻¹D) = 12.6) the shaped family cannot reach the bandwidth the path
+needs (its certified candidates track to 2.6 mm) and the matched one can
+(0.39 mm).  ``family_order``: the shaped family first unless it falls short
+of the need and the matched one samples ``MATCHED_ADVANTAGE`` times
+faster; the other family after, if the first certifies nothing.
+
 The force law (feedforward k_f = 1, integral k_i, active damping k_d) is
 chosen with the position gains.
 
@@ -111,21 +123,37 @@ def joint_inertias(task: Task) -> np.ndarray:
     return np.diag(plant.CalcMassMatrix(context)).copy(), plant.CalcMassMatrix(context)
 
 
-def sampling_limit(task: Task, time_step: float, fraction: float = SAMPLING_FRACTION) -> float:
-    """The largest ω (rad/s) with ω h √λ_max(M⁻¹D) ≤ ``fraction``: the fastest
-    mode of Kp = ω² D on the arm's inertia M, sampled at h."""
+FAMILIES = ("shaped", "matched")   # the joint gains' shape: D = diag M(θ₀), or M(θ₀) itself
+SEARCH_VERSION = 2                 # of the search (the cache of default gains keys on it): 2 = two gain families
+MATCHED_ADVANTAGE = 1.1            # the matched family goes first where it samples this much faster, and is needed
+
+
+def family_inertia(task: Task, family: str = "shaped") -> np.ndarray:
+    """The matrix the joint gains are shaped by: diag M(θ₀) (``shaped``) or
+    M(θ₀) (``matched``)."""
+    if family not in FAMILIES:
+        raise ValueError(f"unknown gain family {family!r}; choose one of {', '.join(FAMILIES)}")
     D, M = joint_inertias(task)
-    lam = float(np.max(np.linalg.eigvals(np.linalg.solve(M, np.diag(D))).real))
+    return np.diag(D) if family == "shaped" else M
+
+
+def sampling_limit(task: Task, time_step: float, fraction: float = SAMPLING_FRACTION, family: str = "shaped") -> float:
+    """The largest ω (rad/s) with ω h √λ_max(M⁻¹K) ≤ ``fraction``: the fastest
+    mode of Kp = ω² K on the arm's inertia M, sampled at h (K =
+    ``family_inertia``: λ_max(M⁻¹D) ≥ 1 for D = diag M, exactly 1 for K = M)."""
+    _, M = joint_inertias(task)
+    lam = float(np.max(np.linalg.eigvals(np.linalg.solve(M, family_inertia(task, family))).real))
     return min(MAX_BANDWIDTH, fraction / (time_step * math.sqrt(lam)))
 
 
-def needed_bandwidth(task: Task, friction_error: float = FRICTION_ERROR) -> float:
-    """ω (rad/s) at which the tip's tangential stiffness ω² (J D⁻¹ Jᵀ)⁻¹
-    (translational rows along the surface) holds μ f_d to ``friction_error``."""
-    D, _ = joint_inertias(task)
+def needed_bandwidth(task: Task, friction_error: float = FRICTION_ERROR, family: str = "shaped") -> float:
+    """ω (rad/s) at which the tip's tangential stiffness ω² (J K⁻¹ Jᵀ)⁻¹
+    (translational rows along the surface; K = ``family_inertia``) holds
+    μ f_d to ``friction_error``."""
+    K = family_inertia(task, family)
     plant = MakeArmPlant(task.arm)
     J = task_jacobian(plant, task.q0, task.arm.end_effector, task.arm.task_axes)
-    compliance = J @ np.diag(1.0 / D) @ J.T          # per unit ω²: (stiffness)⁻¹ ω²
+    compliance = J @ np.linalg.solve(K, J.T)          # per unit ω²: (stiffness)⁻¹ ω²
     rows = [i for i, a in enumerate(task.arm.task_axes) if a in TRANSLATIONAL_AXES]
     S = task.selection[np.ix_(rows, rows)]
     c = float(np.max(np.linalg.eigvalsh(S @ compliance[np.ix_(rows, rows)] @ S)))
@@ -134,18 +162,25 @@ def needed_bandwidth(task: Task, friction_error: float = FRICTION_ERROR) -> floa
 
 
 def designed_gains(task: Task, scheme: str, omega: float, zeta: float = 1.0, force_ki: float = 10.0,
-                   force_kd: float = 200.0) -> HybridGains:
+                   force_kd: float = 200.0, family: str = "shaped") -> HybridGains:
     """The gain family (see the module doc) at bandwidth ``omega`` (rad/s),
-    damping ratio ``zeta`` and force gains k_i (1/s), k_d (N·s/m)."""
+    damping ratio ``zeta`` and force gains k_i (1/s), k_d (N·s/m); joint
+    gains Kp = ω² K, Kv = 2ζω K with K = ``family_inertia`` (a vector for
+    ``shaped``, a matrix for ``matched``), every inverse in W = Kp."""
     base = task_gains(task.arm)
     force = dict(force_kf=1.0, force_ki=float(force_ki), force_kd=float(force_kd))
     if scheme == "operational-space":
         options = dataclasses.replace(base.operational_space or OperationalSpaceOptions(),
                                       stiffness=float(omega) ** 2, damping_ratio=float(zeta), damping=None)
         return dataclasses.replace(base, operational_space=options, **force)
-    D, _ = joint_inertias(task)
-    return dataclasses.replace(base, kp=tuple(float(v) for v in omega ** 2 * D),
-                               kv=tuple(float(v) for v in 2 * zeta * omega * D), joint_metric="stiffness", **force)
+    if family == "shaped":
+        D, _ = joint_inertias(task)
+        return dataclasses.replace(base, kp=tuple(float(v) for v in omega ** 2 * D),
+                                   kv=tuple(float(v) for v in 2 * zeta * omega * D), joint_metric="stiffness",
+                                   **force)
+    K = family_inertia(task, family)
+    K = 0.5 * (K + K.T)
+    return dataclasses.replace(base, kp=omega ** 2 * K, kv=2 * zeta * omega * K, joint_metric="stiffness", **force)
 
 
 @dataclass
@@ -335,10 +370,10 @@ _SCREENING = None
 
 
 def _screen(candidate) -> Certificate:
-    """The screening certificate of one (ω, k_i, k_d) on ``_SCREENING``'s task."""
+    """The screening certificate of one (ω, k_i, k_d, family) on ``_SCREENING``'s task."""
     task, scheme, time_step, z_theta = _SCREENING
-    omega, ki, kd = candidate
-    return certify(task, scheme, designed_gains(task, scheme, omega, 1.0, ki, kd), time_step,
+    omega, ki, kd, family = candidate
+    return certify(task, scheme, designed_gains(task, scheme, omega, 1.0, ki, kd, family), time_step,
                    samples=SCREEN_SAMPLES, z_theta=z_theta, press=False, effort=False)
 
 
@@ -400,66 +435,85 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
                      screener)
 
 
+def family_order(task: Task, scheme: str, time_step: float) -> list[str]:
+    """The joint gain families in the order ``tune`` searches them: the
+    shaped family (D = diag M) first, unless its sampling limit falls short
+    of the bandwidth the path needs and the matched family (K = M:
+    λ_max(M⁻¹K) = 1, so it samples √λ_max(M⁻¹D) times faster) reaches at
+    least ``MATCHED_ADVANTAGE`` times further; the other one after, if the
+    first certifies nothing.  The operational-space scheme has one family
+    (its task stiffness)."""
+    if scheme == "operational-space":
+        return ["shaped"]
+    limit = sampling_limit(task, time_step)
+    matched_first = (needed_bandwidth(task) > limit and
+                     sampling_limit(task, time_step, family="matched") > MATCHED_ADVANTAGE * limit)
+    return list(reversed(FAMILIES)) if matched_first else list(FAMILIES)
+
+
 def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
           screener) -> TuneResult:
     start = _time.perf_counter()
-    omega_max = sampling_limit(task, time_step)
-    omega_needed = min(max(needed_bandwidth(task), MIN_BANDWIDTH), omega_max)
-    omegas = [w for w in dict.fromkeys(min(omega_max, r * omega_needed) for r in BANDWIDTH_RATIOS)]
-    steps = omegas[:2] + omegas[3:5] if quick else omegas
     screen = FORCE_GRID[3:6] + FORCE_GRID[-2:]          # every bandwidth is screened with these force gains;
-    refine = [] if quick else [g for g in FORCE_GRID if g not in screen]    # the full search adds the rest
-    trials = []                                                            # where one of them passes
-    total = len(steps) * len(screen) + len(refine)
-    done = 0
-    best_uncertified = None
-    def step_done():
-        nonlocal done
-        done += 1
-        if progress is not None:
-            progress(done, total)
+    trials = []                                         # the full search adds the rest where one of them passes
+    state = {"done": 0, "total": 0, "best": None}
 
-    for omega in steps:
-        candidates = []
-        grid = list(screen)
-        while grid:
-            batch, grid = grid, []
-            for (ki, kd), c in zip(batch, screener.map([(omega, ki, kd) for ki, kd in batch], step_done)):
-                trials.append({"omega": omega, "force_ki": ki, "force_kd": kd, "max_abs_z": _finite(c.max_abs_z),
-                               "slowest_decay": _finite(c.slowest_decay)})
-                if c.max_abs_z < 1.0:
-                    candidates.append((c.slowest_decay, ki, kd))
-                    if refine:          # this bandwidth works: try every force gain of the full grid here
-                        grid.extend(refine)
-                        refine = []
-                if best_uncertified is None or c.max_abs_z < best_uncertified[0]:
-                    best_uncertified = (c.max_abs_z, omega, ki, kd)
-        # Fastest slowest decay first; decays within 10 % of each other (the
-        # slowest mode is often the tip's creep, which the force gains do not
-        # move) go by the larger k_i: the force integral settles f_d sooner.
-        ranked = sorted(candidates, key=lambda c: (round(math.log(max(c[0], 1e-12)) / math.log(1.1)), c[1], c[2]),
-                        reverse=True)
-        for decay, ki, kd in ranked:
-            if decay < min_decay:
-                continue
-            gains = designed_gains(task, scheme, omega, 1.0, ki, kd)
-            c = certify(task, scheme, gains, time_step, samples=11, z_theta=z_theta)
-            trials[-1]["checked"] = True
-            if c.max_abs_z >= 1.0 or c.slowest_decay < min_decay:
-                continue
-            if c.press_overshoot is not None and c.press_overshoot > max_overshoot:
-                continue
-            if c.press_limit_ratio is not None and c.press_limit_ratio > 1.0:
-                continue                # the press asks a joint for more torque or speed than it has
-            if c.effort_ratio is not None and c.effort_ratio > max_effort_ratio:
-                raise ValueError(f"the task needs {100 * c.effort_ratio:.0f}% of an effort limit at rest "
-                                 f"(> {100 * max_effort_ratio:.0f}%): lower --force or move the task")
-            design = {"family": "operational-space" if scheme == "operational-space" else "inertia-shaped",
-                      "omega": omega, "omega_sampling_limit": omega_max, "omega_needed": omega_needed, "zeta": 1.0,
-                      "force_ki": ki, "force_kd": kd, "min_decay": min_decay, "max_overshoot": max_overshoot,
-                      "max_effort_ratio": max_effort_ratio}
-            return TuneResult(gains, c, design, trials, _time.perf_counter() - start)
-    z, omega, ki, kd = best_uncertified
+    def step_done():
+        state["done"] += 1
+        if progress is not None:
+            progress(state["done"], state["total"])
+
+    for family in family_order(task, scheme, time_step):
+        omega_max = sampling_limit(task, time_step, family=family)
+        omega_needed = min(max(needed_bandwidth(task, family=family), MIN_BANDWIDTH), omega_max)
+        omegas = [w for w in dict.fromkeys(min(omega_max, r * omega_needed) for r in BANDWIDTH_RATIOS)]
+        steps = omegas[:2] + omegas[3:5] if quick else omegas
+        refine = [] if quick else [g for g in FORCE_GRID if g not in screen]
+        state["total"] += len(steps) * len(screen) + len(refine)
+        for omega in steps:
+            candidates = []
+            grid = list(screen)
+            while grid:
+                batch, grid = grid, []
+                certificates = screener.map([(omega, ki, kd, family) for ki, kd in batch], step_done)
+                for (ki, kd), c in zip(batch, certificates):
+                    trials.append({"family": family, "omega": omega, "force_ki": ki, "force_kd": kd,
+                                   "max_abs_z": _finite(c.max_abs_z), "slowest_decay": _finite(c.slowest_decay)})
+                    if c.max_abs_z < 1.0:
+                        candidates.append((c.slowest_decay, ki, kd))
+                        if refine:      # this bandwidth works: try every force gain of the full grid here
+                            grid.extend(refine)
+                            refine = []
+                    if state["best"] is None or c.max_abs_z < state["best"][0]:
+                        state["best"] = (c.max_abs_z, omega, ki, kd, family)
+            # Fastest slowest decay first; decays within 10 % of each other (the
+            # slowest mode is often the tip's creep, which the force gains do not
+            # move) go by the larger k_i: the force integral settles f_d sooner.
+            ranked = sorted(candidates, key=lambda c: (round(math.log(max(c[0], 1e-12)) / math.log(1.1)), c[1],
+                                                       c[2]), reverse=True)
+            for decay, ki, kd in ranked:
+                if decay < min_decay:
+                    continue
+                gains = designed_gains(task, scheme, omega, 1.0, ki, kd, family)
+                c = certify(task, scheme, gains, time_step, samples=11, z_theta=z_theta)
+                trials[-1]["checked"] = True
+                if c.max_abs_z >= 1.0 or c.slowest_decay < min_decay:
+                    continue
+                if c.press_overshoot is not None and c.press_overshoot > max_overshoot:
+                    continue
+                if c.press_limit_ratio is not None and c.press_limit_ratio > 1.0:
+                    continue            # the press asks a joint for more torque or speed than it has
+                if c.effort_ratio is not None and c.effort_ratio > max_effort_ratio:
+                    raise ValueError(f"the task needs {100 * c.effort_ratio:.0f}% of an effort limit at rest "
+                                     f"(> {100 * max_effort_ratio:.0f}%): lower --force or move the task")
+                name = ("operational-space" if scheme == "operational-space" else
+                        "inertia-shaped" if family == "shaped" else "inertia-matched")
+                design = {"family": name, "omega": omega, "omega_sampling_limit": omega_max,
+                          "omega_needed": omega_needed, "zeta": 1.0, "force_ki": ki, "force_kd": kd,
+                          "min_decay": min_decay, "max_overshoot": max_overshoot,
+                          "max_effort_ratio": max_effort_ratio}
+                return TuneResult(gains, c, design, trials, _time.perf_counter() - start)
+    z, omega, ki, kd, family = state["best"]
     raise ValueError(f"no gains certified for {scheme} on this task: best largest |z| {z:.6f} "
                      f"(ω = {omega:.1f} rad/s, k_i = {ki:g}, k_d = {kd:g}); try a smaller --time-step")
 
@@ -509,7 +563,7 @@ def gains_summary(gains: HybridGains, scheme: str, source: str) -> str:
     def fmt(v):
         a = np.atleast_1d(np.asarray(v, dtype=float))
         if a.ndim > 1:
-            return f"{a.shape[0]}x{a.shape[1]} matrix"
+            return f"{a.shape[0]}x{a.shape[1]} matrix, diagonal " + "/".join(f"{x:.4g}" for x in np.diag(a))
         return "/".join(f"{x:.4g}" for x in a)
 
     force = f"force k_f {fmt(gains.force_kf)}, k_i {fmt(gains.force_ki)} 1/s, k_d {fmt(gains.force_kd)} N·s/m"
@@ -577,7 +631,7 @@ def _task_key(task: Task, scheme: str, time_step: float, z_theta: str) -> str:
         "q0": np.round(task.q0, 9).tolist(), "normal": np.round(task.normal, 9).tolist(),
         "slide": task.slide, "friction": surface.material.friction,
         "modulus": surface.material.hydroelastic_modulus, "contact": task.scenario.contact.name,
-        "version": 1}, sort_keys=True)
+        "timeline": task.duration_of_timeline, "version": SEARCH_VERSION}, sort_keys=True)
     return hashlib.sha256(description.encode()).hexdigest()[:20]
 
 
