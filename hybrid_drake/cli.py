@@ -1244,8 +1244,10 @@ def _add_tune(subparsers):
     p = subparsers.add_parser(
         "tune", help="gains for an arm and a task, certified by the discrete linearization of the loop",
         description="Chooses a scheme's position and force gains from the arm's model, the sample period and the "
-                    "surface (inertia-shaped joint gains Kp = ω² diag M, Kv = 2ζω diag M with every inverse in the "
-                    "metric W = Kp; the operational-space scheme's task stiffness ω²), then certifies them by the "
+                    "surface (inertia-shaped joint gains Kp = ω² diag M, Kv = 2ζω diag M, or inertia-matched "
+                    "Kp = ω² M, Kv = 2ζω M where the sampling caps the shaped ones short of the path's need, with "
+                    "every inverse in the metric W = Kp; the operational-space scheme's task stiffness ω²), then "
+                    "certifies them by the "
                     "discrete linearization of the very loop simulate runs, at equilibria along the whole task "
                     "path (largest |z|, slowest decay, the press's overshoot from Drake's contact results, the "
                     "static effort).  Prints the certificate and writes gains and certificate into --out, which "
