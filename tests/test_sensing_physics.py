@@ -165,6 +165,11 @@ def test_in_a_static_press_the_sensor_reads_the_force_on_the_surface(gravity, co
     weight = (CARRIAGE_MASS + extras["tool_body"].default_mass()) * -gravity[2]
     np.testing.assert_allclose(on_table, [0.0, 0.0, -(PUSH + weight)], atol=2e-3 * (PUSH + weight))
     np.testing.assert_allclose(wrench[3:], on_table, atol=1e-6 * (PUSH + weight))
+    # Third law, and both orders of a contact pair: the force the table exerts
+    # on the tool (the roles swapped, so the other branch of each pair) is
+    # the opposite of the force the tool exerts on the table.
+    on_tool = surface_contact_force(results, extras["surface_ids"].values(), extras["tool_ids"])
+    np.testing.assert_allclose(on_tool, -on_table, atol=1e-12 * (PUSH + weight))
 
 
 def test_on_the_panda_s_table_the_arm_presses_what_the_sensor_says():
