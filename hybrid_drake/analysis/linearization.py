@@ -915,23 +915,25 @@ def _linearize_on_workers(linearizer, configurations, workers: int, progress) ->
     chunks on forked processes (each with its own copy of the converted
     diagram and context), in order."""
     global _LOCUS_LINEARIZER
-    from concurrent.futures import as_completed
-
-    from hybrid_drake.runs import worker_pool
+    from hybrid_drake.runs import run_all
 
     chunks = [c for c in np.array_split(configurations, 4 * workers) if len(c)]
+    results = [None] * len(chunks)
+    done = 0
+
+    def keep(index, linearized):
+        nonlocal done
+        results[index] = linearized
+        done += len(linearized)
+        if progress is not None:
+            progress(done, len(configurations))
+
     _LOCUS_LINEARIZER = linearizer
     try:
-        with worker_pool(workers) as pool:
-            futures = [pool.submit(_linearize_chunk, chunk) for chunk in chunks]
-            done = 0
-            for future in as_completed(futures):
-                done += len(future.result())
-                if progress is not None:
-                    progress(done, len(configurations))
-            return [item for future in futures for item in future.result()]
+        run_all(_linearize_chunk, chunks, keep, workers=workers)
     finally:
         _LOCUS_LINEARIZER = None
+    return [item for chunk in results for item in chunk]
 
 
 def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],

@@ -312,7 +312,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
         task = dataclasses.replace(build(cached[0]), placement=cached[1])
     speed_key = (robot, name, wall_angle_deg, slide, gap, incline_deg, circle_diameter, tuple(task.q0))
     if speed_key not in _SPEED_DEMANDS:
-        _SPEED_DEMANDS[speed_key] = path_speed_demand(task, plant)
+        _SPEED_DEMANDS[speed_key] = path_speed_demand(task, plant, start=_touching_start(task))
     demand = _SPEED_DEMANDS[speed_key]
     if demand.scale > 1:
         task = dataclasses.replace(build(_touching_start(task), demand.scale),

@@ -510,14 +510,16 @@ def _metric(name: str, M: np.ndarray) -> np.ndarray:
     return np.eye(len(M)) if name == "Euclidean" else np.diag(np.diag(M)) if name == "diag M" else M
 
 
-def path_speed_demand(task, plant=None, points: int = SPEED_POINTS) -> SpeedDemand:
+def path_speed_demand(task, plant=None, points: int = SPEED_POINTS, start=None) -> SpeedDemand:
     """The path's joint speed demand at the task's timeline (module doc):
     for each metric W of ``SPEED_METRICS``, the continuation θ(s) along the
     path (Newton steps θ ← θ + J⁺_W e from the start, J⁺_W =
     W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹) and its rates dθ/ds = J⁺_W dx/ds, then |dθ/ds|(s(t)) |ṡ(t)|
     over the timeline, divided by the limits.  Zero for an arm without
     velocity limits, a task that does not move along its path, or one
-    whose path leaves the reachable workspace by design (``checked_length`` 0)."""
+    whose path leaves the reachable workspace by design (``checked_length`` 0).
+    ``start``: where the path starts (the touching configuration; default
+    q0, which it is for a task that starts on its surface)."""
     from hybrid_drake.diagrams import MakeArmPlant
 
     arm = task.arm
@@ -536,7 +538,7 @@ def path_speed_demand(task, plant=None, points: int = SPEED_POINTS) -> SpeedDema
     inverse_limits = np.where(np.isfinite(limits) & (limits > 0), 1.0 / np.where(limits > 0, limits, 1.0), 0.0)
     worst = SpeedDemand(0.0)
     for metric in SPEED_METRICS:
-        q = np.asarray(_touching_q(task, plant), dtype=float).copy()
+        q = np.array(task.q0 if start is None else start, dtype=float)
         rates = []
         for si in s:
             offset, slope = task.path_offset(si)
@@ -558,13 +560,6 @@ def path_speed_demand(task, plant=None, points: int = SPEED_POINTS) -> SpeedDema
         if ratio[k, j] > worst.ratio:
             worst = SpeedDemand(float(ratio[k, j]), names[j], metric, float(abs(s_t[k])), float(abs(speed_t[k])))
     return worst
-
-
-def _touching_q(task, plant):
-    """Where the path starts: q0, or for a task starting off the wall, the IK of its origin."""
-    if task.standoff == 0:
-        return task.q0
-    return inverse_kinematics(plant, [task.origin], task.q0, task.arm.end_effector, task.arm.task_axes)[0]
 
 
 def _vector(v) -> str:

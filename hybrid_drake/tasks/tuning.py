@@ -75,14 +75,12 @@ command line and written with the gains into the gains file.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 import os
 import time as _time
-from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -377,46 +375,20 @@ def _screen(candidate) -> Certificate:
                    samples=SCREEN_SAMPLES, z_theta=z_theta, press=False, effort=False)
 
 
-class _Screener:
-    """Screens candidates in this process, or on ``workers`` forked
-    processes (each candidate's certificate is independent of the others':
-    the same certificates, in the order given, either way)."""
+def _screen_all(candidates, workers: int, done: Callable[[], None]) -> list:
+    """The screening certificates of ``candidates``, in order, on ``workers``
+    forked processes (``runs.run_all``; each certificate is independent of
+    the others': the same ones either way); ``done()`` after each."""
+    from hybrid_drake.runs import run_all
 
-    def __init__(self, task, scheme, time_step, z_theta, workers: int):
-        global _SCREENING
-        _SCREENING = (task, scheme, time_step, z_theta)
-        self.workers, self._stack = workers, None
+    certificates = [None] * len(candidates)
 
-    def __enter__(self):
-        if self.workers > 1:
-            from hybrid_drake.runs import worker_pool
+    def keep(index, certificate):
+        certificates[index] = certificate
+        done()
 
-            self._stack = contextlib.ExitStack()
-            self.pool = self._stack.enter_context(worker_pool(self.workers))
-        return self
-
-    def __exit__(self, *exc):
-        global _SCREENING
-        try:
-            if self._stack is not None:
-                return self._stack.__exit__(*exc)
-        finally:
-            _SCREENING = None
-        return False
-
-    def map(self, candidates, done: Callable[[], None]):
-        """The certificates of ``candidates``, in order; ``done()`` after each."""
-        if self._stack is None or len(candidates) < 2:
-            results = []
-            for candidate in candidates:
-                results.append(_screen(candidate))
-                done()
-            return results
-        futures = [self.pool.submit(_screen, candidate) for candidate in candidates]
-        for future in as_completed(futures):
-            future.result()
-            done()
-        return [future.result() for future in futures]
+    run_all(_screen, candidates, keep, workers=workers)
+    return certificates
 
 
 def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "posture",
@@ -430,9 +402,13 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
     Raises ValueError when no candidate is certified."""
     if time_step <= 0:
         raise ValueError("tune needs the sampled loop: --time-step must be > 0")
-    with _Screener(task, scheme, time_step, z_theta, workers) as screener:
+    global _SCREENING
+    _SCREENING = (task, scheme, time_step, z_theta)
+    try:
         return _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
-                     screener)
+                     workers)
+    finally:
+        _SCREENING = None
 
 
 def family_order(task: Task, scheme: str, time_step: float) -> list[str]:
@@ -452,7 +428,7 @@ def family_order(task: Task, scheme: str, time_step: float) -> list[str]:
 
 
 def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
-          screener) -> TuneResult:
+          workers) -> TuneResult:
     start = _time.perf_counter()
     screen = FORCE_GRID[3:6] + FORCE_GRID[-2:]          # every bandwidth is screened with these force gains;
     trials = []                                         # the full search adds the rest where one of them passes
@@ -475,7 +451,7 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
             grid = list(screen)
             while grid:
                 batch, grid = grid, []
-                certificates = screener.map([(omega, ki, kd, family) for ki, kd in batch], step_done)
+                certificates = _screen_all([(omega, ki, kd, family) for ki, kd in batch], workers, step_done)
                 for (ki, kd), c in zip(batch, certificates):
                     trials.append({"family": family, "omega": omega, "force_ki": ki, "force_kd": kd,
                                    "max_abs_z": _finite(c.max_abs_z), "slowest_decay": _finite(c.slowest_decay)})
