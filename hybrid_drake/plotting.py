@@ -355,13 +355,12 @@ def task_figure(results, title: str):
         ax.tick_params(labelbottom=False)
     force_ax, position_ax, joint_axes = axes[0], axes[1], axes[2:2 + joint_rows]
     path_ax = figure.add_subplot(grid[0:2, 1]) if planar else None
-    # The legends' column: beside the force panel (below the path, for a planar one).
-    legend_ax = figure.add_subplot(grid[2 if planar else 0, 1])
-    joint_legend_ax = figure.add_subplot(grid[2 + int(planar), 1]) if per_scheme and joint_rows > int(planar) else None
-    margin_legend_ax = figure.add_subplot(grid[rows - 1, 1]) if margins and rows - 1 > 2 + int(planar) else None
-    for ax in (legend_ax, joint_legend_ax, margin_legend_ax):
-        if ax is not None:
-            ax.axis("off")
+    # The legends' column: the right-hand cells below the path (a planar one)
+    # or all of them, one axis holding the schemes' legend at its top, the
+    # joints' in its middle and the Conditions' at its bottom, so that they
+    # never overlap however few rows there are.
+    legend_ax = figure.add_subplot(grid[2 if planar else 0:rows, 1])
+    legend_ax.axis("off")
     for r in results:
         style = scheme_style(r.scheme)
         label = r.scheme + (" (diverged)" if r.diverged else "")
@@ -378,9 +377,9 @@ def task_figure(results, title: str):
                 path_ax.plot(1e3 * actual[:, 0], 1e3 * actual[:, 1], **style)
         else:
             position_ax.plot(r.time, 1e3 * r.tangential_position, **style)
-    _draw_joints(joint_axes, results, per_scheme, joint_legend_ax or legend_ax)
+    _draw_joints(joint_axes, results, per_scheme, legend_ax)
     if margins:
-        _plot_margins(axes[-1], results, margin_legend_ax or legend_ax)
+        _plot_margins(axes[-1], results, legend_ax)
     if results:
         r = results[0]
         force_ax.axhline(r.force, color="k", ls="--", lw=0.8, label="f_d")
@@ -448,7 +447,7 @@ def _draw_joints(joint_axes, results, per_scheme: bool, legend_ax) -> None:
         ax.set_ylabel("joint − start\n(deg)")
     if joint_axes and legend_ax is not None:
         handles, labels = joint_axes[0].get_legend_handles_labels()
-        legend = legend_ax.legend(handles, [f"{label} − start" for label in labels], fontsize=7, loc="lower left",
+        legend = legend_ax.legend(handles, [f"{label} − start" for label in labels], fontsize=7, loc="center left",
                                   borderaxespad=0.0, frameon=False, title="joint panels, one per scheme",
                                   title_fontsize=7)
         legend_ax.add_artist(legend)

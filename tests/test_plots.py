@@ -106,6 +106,31 @@ def test_a_seven_joint_arm_gets_one_joint_panel_per_scheme(figures):
     assert not any("θ_i" in ax.get_ylabel() for ax in figure.axes)
 
 
+@pytest.mark.parametrize("schemes", [["stable"], ["stable", "generalized"], ["stable", "zhang-paul", "generalized"]])
+def test_the_legends_never_overlap_each_other(figures, schemes):
+    """A 7-joint arm's circle with one scheme or several: the schemes', the
+    joints' and the Conditions' legends, drawn, have disjoint boxes (one
+    scheme once put all three in the same small cell)."""
+    results = [_circle_result(s, joints=7, seed=k, margin=0.1) for k, s in enumerate(schemes)]
+    for r in results:
+        r.kinematic_margins = np.full((5, 3), 0.1)
+        r.margin_time = np.linspace(0.0, 5.0, 5)
+    plotting.plot_task_results(results, "unused.png", "t")
+    (figure,) = figures
+    figure.canvas.draw()
+    renderer = figure.canvas.get_renderer()
+    legends = [a for ax in figure.axes for a in ([ax.get_legend()] + list(ax.artists))
+               if a is not None and hasattr(a, "get_texts") and not ax.axison]
+    legends = list({id(a): a for a in legends}.values())
+    titles = {a.get_title().get_text() for a in legends}
+    assert {"joint panels, one per scheme", "Conditions I and II"} <= titles
+    boxes = [a.get_window_extent(renderer) for a in legends]
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            assert not boxes[i].overlaps(boxes[j]), (legends[i].get_title().get_text(),
+                                                     legends[j].get_title().get_text())
+
+
 def test_a_passing_scheme_sits_clear_of_the_failure_shading(figures):
     results = [_circle_result("stable", margin=0.0), _circle_result("zhang-paul", margin=-1.2)]
     plotting.plot_task_results(results, "unused.png", "t")
