@@ -344,3 +344,114 @@ def test_runs_through_contact_loss_and_reapproach_are_equal():
     assert fused.contact_episodes == blocks.contact_episodes
     assert np.max(np.abs(blocks.joint_angles - fused.joint_angles)) < 1e-9                    # rad
     assert np.max(np.abs(blocks.normal_force - fused.normal_force)) < 1e-9 * blocks.force     # N
+
+
+# The kernel's own kinematics (hybrid_drake.engines.chain): against Drake's.
+PRISMATIC_ARM = """<?xml version="1.0"?>
+<robot name="slider">
+  <link name="base"><inertial><mass value="2.0"/><origin xyz="0.01 0 0.02"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="carriage"><inertial><mass value="1.3"/><origin xyz="0.03 -0.02 0.05" rpy="0.1 0.2 0.3"/>
+    <inertia ixx="0.02" iyy="0.03" izz="0.02" ixy="0.001" ixz="0" iyz="0"/></inertial></link>
+  <link name="arm"><inertial><mass value="0.9"/><origin xyz="0.2 0.01 0"/>
+    <inertia ixx="0.01" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="fore"><inertial><mass value="0.6"/><origin xyz="0.15 0 0.01"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="camera"><inertial><mass value="0.4"/><origin xyz="0 0.05 0"/>
+    <inertia ixx="0.001" iyy="0.001" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="rail" type="prismatic"><parent link="base"/><child link="carriage"/>
+    <origin xyz="0.1 0.2 0.3" rpy="0.3 -0.2 0.5"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-0.5" upper="0.5" effort="100" velocity="1"/></joint>
+  <joint name="shoulder" type="revolute"><parent link="carriage"/><child link="arm"/>
+    <origin xyz="0 0.05 0.1" rpy="-0.4 0.1 0.2"/><axis xyz="0 0.6 0.8"/>
+    <limit lower="-2" upper="2" effort="50" velocity="2"/></joint>
+  <joint name="elbow" type="revolute"><parent link="arm"/><child link="fore"/>
+    <origin xyz="0.4 0 0" rpy="0 0.3 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="50" velocity="2"/></joint>
+  <joint name="mount" type="fixed"><parent link="arm"/><child link="camera"/>
+    <origin xyz="0.1 0.1 0" rpy="0.5 0 0"/></joint>
+</robot>
+"""
+
+
+def kinematics_error(plant, frame, rng, samples: int = 20) -> float:
+    """The largest difference, over seeded configurations, between the
+    kernel's (R_WE, p_WE, J, τ_g) and Drake's (``CalcPoseInWorld``,
+    ``CalcJacobianSpatialVelocity``, ``CalcGravityGeneralizedForces``),
+    τ_g relative to its size."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from hybrid_drake.engines.chain import chain_model
+
+    model = chain_model(plant, frame)
+    assert model is not None
+    context, n = plant.CreateDefaultContext(), plant.num_positions()
+    world, worst = plant.world_frame(), 0.0
+    for _ in range(samples):
+        q = rng.uniform(-2.0, 2.0, n)
+        plant.SetPositions(context, q)
+        R, p, J, tau = model.kinematics(q, n)
+        X = frame.CalcPoseInWorld(context)
+        J_drake = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)
+        tau_drake = plant.CalcGravityGeneralizedForces(context)
+        worst = max(worst, np.abs(R - X.rotation().matrix()).max(), np.abs(p - X.translation()).max(),
+                    np.abs(J - J_drake).max(), np.abs(tau - tau_drake).max() / max(1.0, np.abs(tau_drake).max()))
+    return worst
+
+
+@pytest.mark.parametrize("arm_name", ARMS + ("jaco6", "ur3e"))
+def test_the_kernels_kinematics_are_drakes(arm_name):
+    """Pose, Jacobian and gravity torque of the end effector, with the
+    tool's load, at random configurations: round-off apart."""
+    from hybrid_drake.tasks.scenarios import ToolLoad
+
+    data = Path(__file__).parent / "data"
+    files = {"jaco6": (data / "jaco6" / "j2n6s300_arm.urdf", "j2n6s300_end_effector"),
+             "ur3e": (data / "ur3e" / "ur3e_cylinders_collision.urdf", "ur_tool0")}
+    robot = get_robot(str(files[arm_name][0]), files[arm_name][1]) if arm_name in files else arm(arm_name)
+    plant = MakeArmPlant(robot, load=ToolLoad(robot.end_effector, 0.02))
+    assert kinematics_error(plant, plant.GetFrameByName(robot.end_effector), np.random.default_rng(11)) < 1e-12
+
+
+def test_the_kernels_kinematics_with_a_prismatic_joint_offsets_and_a_side_branch(tmp_path):
+    """A rail (prismatic, oblique axis), two revolute joints with rotated
+    frames, a welded side branch carrying mass and an offset end-effector
+    frame: every kind of body the kernel walks."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import FixedOffsetFrame
+
+    path = tmp_path / "slider.urdf"
+    path.write_text(PRISMATIC_ARM)
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(path))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"), RigidTransform([0.0, 0.0, 0.5]))
+    tip = plant.AddFrame(FixedOffsetFrame("tip", plant.GetFrameByName("fore"),
+                                          RigidTransform(RollPitchYaw(0.2, -0.1, 0.4), [0.3, 0.02, -0.01])))
+    plant.Finalize()
+    assert kinematics_error(plant, tip, np.random.default_rng(5)) < 1e-12
+
+
+def test_an_arm_the_kernel_does_not_model_falls_back_to_drakes_kinematics(monkeypatch):
+    """Without a tree (``chain_model`` None) the packed tick takes Drake's
+    kinematics from the cache entry, and still equals the block diagram."""
+    import hybrid_drake.engines.fused as fused
+
+    monkeypatch.setattr(kernel, "COMPILED", True)
+    monkeypatch.setattr(fused, "chain_model", lambda plant, frame: None)
+    assert compare_loops(ROBOTS["panda"], "generalized", "end_effector", "stiffness", 41) < 1.0
+    assert compare_loops(ROBOTS["two-link"], "stable", "world", None, 42) < 1.0
+
+
+def test_the_fused_tick_is_one_packed_kernel_call():
+    """The default fused controller (compiled) ticks through the packed
+    kernel with its own kinematics: one input vector, no Drake call."""
+    if not kernel.COMPILED:
+        pytest.skip("numba is not installed: the fused engine runs on numpy")
+    loop = BuildClosedLoop("stable", selection(6), gains(ROBOTS["panda"]), robot=ROBOTS["panda"], time_step=1e-3,
+                           engine="fused")
+    controller = loop.controller_system.controller
+    assert controller._pack is not None and controller.chain is not None
+    assert [name for name, _ in controller.input_layout][:4] == ["estimated_state", "desired_task_state",
+                                                                 "desired_force", "measured_force"]

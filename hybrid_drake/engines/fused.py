@@ -42,9 +42,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
-from pydrake.systems.primitives import Demultiplexer, ZeroOrderHold
+from pydrake.systems.primitives import Demultiplexer, Multiplexer, ZeroOrderHold
 
 from hybrid_drake.engines import kernel
+from hybrid_drake.engines.chain import chain_model
 from hybrid_drake.blocks.control_laws import (CONTACT, LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
                                               gain_matrix, reapproach_command, _mode_of)
 from hybrid_drake.blocks.junctions import pose_error
@@ -58,6 +59,31 @@ from hybrid_drake.blocks.selection import apply_stacked, complement, orthonormal
     validate_projection
 from hybrid_drake.models import gravity_acts_on
 from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_constraint_frame, check_scheme
+
+
+class _InputSlice:
+    """One named input of ``FusedHybridController``: rows [start, start +
+    size) of its ``inputs`` port, read as a port (``Eval``, ``size``,
+    ``get_name``).  Inside one of the system's calculations the port is
+    read once (``FusedHybridController._reading``), however many inputs the
+    law reads."""
+
+    __slots__ = ("system", "name", "start", "stop")
+
+    def __init__(self, system, name: str, start: int, size: int):
+        self.system, self.name, self.start, self.stop = system, name, start, start + size
+
+    def Eval(self, context) -> np.ndarray:
+        reading = self.system._reading
+        values = reading[1] if reading is not None and reading[0] is context else \
+            self.system._inputs.Eval(context)
+        return values[self.start:self.stop]
+
+    def size(self) -> int:
+        return self.stop - self.start
+
+    def get_name(self) -> str:
+        return self.name
 
 
 class _Kinematics:
@@ -228,17 +254,8 @@ class FusedHybridController(LeafSystem):
                                     np.ascontiguousarray(matrices["C_error"]),
                                     np.ascontiguousarray(law._bound, dtype=float), law.time_step)
 
-        self._state = self.DeclareVectorInputPort("estimated_state", 2 * n)
-        reference_size = 2 * n if self.row.reference == "joint" else 2 * m
-        self._reference = self.DeclareVectorInputPort(self.row.position_reference, reference_size)
-        self._desired_force = self.DeclareVectorInputPort("desired_force", m)
-        self._measured_force = self.DeclareVectorInputPort("measured_force", m)
-        self._z_theta = self.DeclareVectorInputPort("z_theta", 2 * n) if self._null_theta else None
-        self._z_tau = self.DeclareVectorInputPort("z_tau", n) if self._null_tau else None
-
         law = self.force_law
         self._integral_group = self._mode_group = None
-        self._held_integral = self._held_mode = None
         r = law.num_directions
         self.discrete = law.discrete
         # With held_law_state the force law's state comes in through inputs
@@ -248,23 +265,47 @@ class FusedHybridController(LeafSystem):
         self.held_law_state = bool(held_law_state) and law.discrete and (law.has_integral or law.has_modes)
         if law.has_integral and not law.discrete:
             self.DeclareContinuousState(r)
-        if self.held_law_state:
-            if law.has_integral:
-                self._held_integral = self.DeclareVectorInputPort("force_law_integral", r)
-            if law.has_modes:
-                self._held_mode = self.DeclareVectorInputPort("force_law_mode", 2)
-        else:
+        if not self.held_law_state:
             if law.discrete and law.has_integral:
                 self._integral_group = self.DeclareDiscreteState(r)
             if law.has_modes:
                 self._mode_group = self.DeclareDiscreteState(2)
             if law.discrete and (law.has_integral or law.has_modes):
                 self.DeclarePeriodicDiscreteUpdateEvent(law.time_step, 0.0, self._update)
+        # Every input is a slice of one vector port, ``inputs`` (FusedController
+        # multiplexes the named ports into it in C++): one evaluation per tick.
+        reference_size = 2 * n if self.row.reference == "joint" else 2 * m
+        held = self.held_law_state
+        layout = [("estimated_state", 2 * n), (self.row.position_reference, reference_size), ("desired_force", m),
+                  ("measured_force", m), ("z_theta", 2 * n if self._null_theta else 0),
+                  ("z_tau", n if self._null_tau else 0), ("force_law_integral", r if held and law.has_integral else 0),
+                  ("force_law_mode", 2 if held and law.has_modes else 0)]
+        self.input_layout = [(name, size) for name, size in layout if size]
+        self._inputs = self.DeclareVectorInputPort("inputs", sum(size for _, size in self.input_layout))
+        self._reading = None            # (context, the inputs' values) during one calculation
+        slices, start = {}, 0
+        for name, size in self.input_layout:
+            slices[name] = _InputSlice(self, name, start, size)
+            start += size
+        # The state also on its own port: the kinematics (task_state, jacobian)
+        # depend on it alone, as the block diagram's do.
+        self._state_port = self.DeclareVectorInputPort("estimated_state", 2 * n)
+        self._state, self._reference = self._state_port, slices[self.row.position_reference]
+        self._desired_force, self._measured_force = slices["desired_force"], slices["measured_force"]
+        self._z_theta, self._z_tau = slices.get("z_theta"), slices.get("z_tau")
+        self._held_integral, self._held_mode = slices.get("force_law_integral"), slices.get("force_law_mode")
+        # The arm's tree for the kernel's kinematics (None: Drake's, per tick).
+        self.chain = chain_model(plant, self._frame_E) if self.compiled else None
+        # The packed tick (``kernel.packed_tick``): where the law's state, if
+        # any, is held outside, and without Drake's inverse dynamics.
+        stateless = not (law.has_integral or law.has_modes)
+        self._pack = (self._tick_pack() if self.compiled and not self.inverse_dynamics
+                      and (self.held_law_state or stateless) else None)
 
         self._kinematics = self.DeclareCacheEntry(
             "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics(plant.CreateDefaultContext())),
                                         calc=self._calc_kinematics),
-            {self._state.ticket()})
+            {self._state_port.ticket()})
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
         if self.held_law_state:
             self.law_state_sizes = [size for size, held in ((r, self._held_integral), (2, self._held_mode))
@@ -276,18 +317,63 @@ class FusedHybridController(LeafSystem):
         if self.moving:
             self.DeclareVectorOutputPort("selection", m * m, self._calc_selection, {self._kinematics.ticket()})
 
+    def _tick_pack(self):
+        """(F, I): the packed tick's constants (``kernel.packed_tick``): the
+        kernel's arguments, the arm's tree (``chain``) and the input layout."""
+        n, m, law = self.num_joints, self.task_size, self.force_law
+        matrices, r = self._law_matrices, law.num_directions
+        chain = self.chain
+        floats = {
+            "S": self.selection, "S_perp": self._kernel_constants[1], "E": self._E, "W_u": matrices["W_u"],
+            "W_xi": matrices["W_xi"], "W_lost": matrices["W_lost"], "E_law": matrices["E"],
+            "kd": np.broadcast_to(np.asarray(matrices["kd"], dtype=float), (r,)),
+            "C_desired": matrices["C_contact"][r:], "C_velocity": matrices["C_velocity"],
+            "metric_inverse": np.eye(n) if self._metric is None else self._metric[1], "kp": self.kp, "kv": self.kv,
+            "C_contact": matrices["C_contact"], "C_error": matrices["C_error"],
+            "bound": np.broadcast_to(np.asarray(law._bound, dtype=float), (r,)), "S_E": self.selection,
+            "E_E": self._E,
+            "real": [law.approach_speed, self.policy.rcond, self.policy.damping, self.policy.damping_threshold,
+                     law.time_step, law.contact_fraction if law.has_modes else 0.0, law.contact_loss_time,
+                     law.reapproach_time]}
+        if chain is not None:
+            count = len(chain.parent)
+            floats.update({"R_PF": chain.R_PF.reshape(count, 9), "p_PF": chain.p_PF,
+                           "R_MB": chain.R_MB.reshape(count, 9), "p_MB": chain.p_MB, "axis": chain.axis,
+                           "mass": chain.mass, "com": chain.com, "R_BE": chain.R_BE, "p_BE": chain.p_BE,
+                           "gravity": chain.gravity})
+        arrays = {"axes": self.task_axes}
+        if chain is not None:
+            arrays.update(parent=chain.parent, joint_type=chain.joint_type, coordinate=chain.coordinate)
+        sizes = dict(self.input_layout)
+        settings = {
+            "n": n, "m": m, "reference_size": sizes[self.row.position_reference], "use_z_theta": self._null_theta,
+            "use_z_tau": self._null_tau, "held_integral": "force_law_integral" in sizes,
+            "held_mode": "force_law_mode" in sizes, "rotational": self._pose_rows,
+            "joint_reference": self.row.reference == "joint", "select_first": self.row.select_before_mapping,
+            "force_select_first": self.row.force_path != LAW_THEN_MAPPING, "has_metric": self._metric is not None,
+            "position_code": kernel.POSITION_CODES[self.row.position_mapping],
+            "force_code": kernel.FORCE_CODES[self.row.force_mapping], "moving": self.moving,
+            "gravity_compensation": self.gravity_compensation, "end_body": 0 if chain is None else chain.end_body,
+            "has_chain": chain is not None, "has_modes": law.has_modes}
+        return kernel.pack(floats, arrays, settings)
+
     # One kinematics pass per context and state.
     def _calc_kinematics(self, context, value):
         k = value.get_mutable_value()
         state = self._state.Eval(context)
-        k.task_state, k.J, R_WE = task_kinematics(self._plant, k.plant_context, self._frame_E, self._rows, state,
-                                                  self.num_joints)
-        if R_WE is None and self.moving:
-            R_WE = self._plant.CalcRelativeRotationMatrix(k.plant_context, self._plant.world_frame(),
-                                                          self._frame_E).matrix().reshape(-1)
-        k.R_WE = R_WE
-        k.gravity = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
-                     else None)
+        if self._pack is not None and self.chain is not None:      # the kernel's kinematics (one call)
+            k.task_state, k.J, R_WE, gravity = kernel.packed_kinematics(state, *self._pack)
+            k.R_WE = R_WE if (self._pose_rows or self.moving) else None
+            k.gravity = gravity if self.gravity_compensation else None
+        else:
+            k.task_state, k.J, R_WE = task_kinematics(self._plant, k.plant_context, self._frame_E, self._rows,
+                                                      state, self.num_joints)
+            if R_WE is None and self.moving:
+                R_WE = self._plant.CalcRelativeRotationMatrix(k.plant_context, self._plant.world_frame(),
+                                                              self._frame_E).matrix().reshape(-1)
+            k.R_WE = R_WE
+            k.gravity = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
+                         else None)
         if self.moving:                      # ToolFrameSelection's S_W = R S_E Rᵀ, E_W = R E_E
             R = task_rotation(self.task_axes, R_WE)
             if np.max(np.abs(R.T @ R - self._identity)) > 1e-6:
@@ -488,13 +574,45 @@ class FusedHybridController(LeafSystem):
         self._plant.CalcForceElementsContribution(k.plant_context, forces)
         return self._plant.CalcInverseDynamics(k.plant_context, a, forces)
 
+    def _packed_tick(self, context) -> np.ndarray:
+        """[τ; the law's next state, where held]: ``kernel.packed_tick`` of
+        the packed inputs, the kinematics the kernel's own (``chain``) or
+        else Drake's, from the cache entry."""
+        if self.chain is None:
+            k = self._kinematics.Eval(context)
+            kinematics = np.concatenate([k.task_state, k.J.reshape(-1),
+                                         self._no_rotation[0] if k.R_WE is None else k.R_WE,
+                                         self._zeros[:self.num_joints] if k.gravity is None else k.gravity])
+        else:
+            kinematics = self._zeros[:0]
+        return kernel.packed_tick(self._inputs.Eval(context), kinematics, *self._pack)
+
     def _calc_actuation(self, context, output):
-        output.SetFromVector(self.torque(context))
+        if self._pack is not None and not self.held_law_state:
+            output.SetFromVector(self._packed_tick(context))
+            return
+        self._reading = (context, self._inputs.Eval(context))
+        try:
+            output.SetFromVector(self.torque(context))
+        finally:
+            self._reading = None
 
     def _calc_actuation_and_law_state(self, context, output):
         """[τ; ξ⁺; mode⁺, time without contact⁺]: τ at ``context`` and the
         force law's state one period on (``next_law_state``), from one
         evaluation of the law."""
+        if self._pack is not None:  # one kernel call from the packed inputs: τ and the law's next state
+            output.SetFromVector(self._packed_tick(context))
+            return
+        self._reading = (context, self._inputs.Eval(context))
+        try:
+            self._calc_law_outputs(context, output)
+        finally:
+            self._reading = None
+
+    def _calc_law_outputs(self, context, output):
+        """``actuation_and_law_state`` through numpy (or the kernel with
+        Drake's inverse dynamics), the inputs read once."""
         if self.compiled:           # one kernel call: τ and the law's step
             law = self.force_law
             mode, without, fraction = self._step_mode(context)
@@ -540,25 +658,29 @@ class FusedController(Diagram):
         controller.set_name("fused_controller")
         self._controller = controller
         self._holds = []
+        inputs = builder.AddSystem(Multiplexer([size for _, size in controller.input_layout]))
+        inputs.set_name("inputs")
+        builder.Connect(inputs.get_output_port(), controller.GetInputPort("inputs"))
+        port_of = {name: inputs.get_input_port(i) for i, (name, _) in enumerate(controller.input_layout)}
         if controller.held_law_state:
             n = controller.num_joints
             split = builder.AddSystem(Demultiplexer([n, *controller.law_state_sizes]))
             split.set_name("law_state_split")
             builder.Connect(controller.GetOutputPort("actuation_and_law_state"), split.get_input_port())
-            held = [port for port in (controller._held_integral, controller._held_mode) if port is not None]
-            for i, port in enumerate(held):
-                hold = builder.AddSystem(ZeroOrderHold(controller.force_law.time_step, port.size()))
-                hold.set_name(f"{port.get_name()}_hold")
+            held = [name for name in ("force_law_integral", "force_law_mode") if name in port_of]
+            for i, name in enumerate(held):
+                hold = builder.AddSystem(ZeroOrderHold(controller.force_law.time_step, port_of[name].size()))
+                hold.set_name(f"{name}_hold")
                 builder.Connect(split.get_output_port(i + 1), hold.get_input_port())
-                builder.Connect(hold.get_output_port(), port)
+                builder.Connect(hold.get_output_port(), port_of[name])
                 self._holds.append(hold)
             builder.ExportOutput(split.get_output_port(0), "actuation")
         else:
             builder.ExportOutput(controller.GetOutputPort("actuation"), "actuation")
-        for i in range(controller.num_input_ports()):
-            port = controller.get_input_port(i)
-            if port.get_name() not in ("force_law_integral", "force_law_mode"):
-                builder.ExportInput(port, port.get_name())
+        for name, port in port_of.items():
+            if name not in ("force_law_integral", "force_law_mode"):
+                builder.ExportInput(port, name)
+        builder.ConnectInput("estimated_state", controller.GetInputPort("estimated_state"))
         for name in ("task_state", "jacobian", "selection"):
             if controller.HasOutputPort(name):
                 builder.ExportOutput(controller.GetOutputPort(name), name)

@@ -399,6 +399,309 @@ def joint_tick_step(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_
     return a, rest, xi, mode_next, without_next
 
 
+
+# The arm's kinematic tree for ``chain_kinematics`` (``hybrid_drake.engines.chain``
+# builds it from a MultibodyPlant): per body, in topological order.
+WELD, REVOLUTE, PRISMATIC = 0, 1, 2
+
+
+def _axis_rotation(a, angle, R):
+    """R ← R(â, angle) = I cos + sin [â]× + (1 − cos) â âᵀ (â unit)."""
+    c, s = math.cos(angle), math.sin(angle)
+    t = 1.0 - c
+    x, y, z = a[0], a[1], a[2]
+    R[0, 0], R[0, 1], R[0, 2] = c + t * x * x, t * x * y - s * z, t * x * z + s * y
+    R[1, 0], R[1, 1], R[1, 2] = t * x * y + s * z, c + t * y * y, t * y * z - s * x
+    R[2, 0], R[2, 1], R[2, 2] = t * x * z - s * y, t * y * z + s * x, c + t * z * z
+
+
+def _compose(R_A, p_A, R_B, p_B, R_out, p_out):
+    """X_out ← X_A X_B (R_out = R_A R_B, p_out = p_A + R_A p_B), in place,
+    no temporary arrays (the tick's kinematics run per body, per tick)."""
+    for i in range(3):
+        p_out[i] = p_A[i] + R_A[i, 0] * p_B[0] + R_A[i, 1] * p_B[1] + R_A[i, 2] * p_B[2]
+        for j in range(3):
+            R_out[i, j] = R_A[i, 0] * R_B[0, j] + R_A[i, 1] * R_B[1, j] + R_A[i, 2] * R_B[2, j]
+
+
+def chain_kinematics(q, parent, joint_type, coordinate, R_PF, p_PF, R_MB, p_MB, axis, mass, com, end_body, R_BE,
+                     p_BE, gravity, num_joints):
+    """(R_WE, p_WE, J, τ_g) of a tree of rigid bodies joined by welds,
+    revolute and prismatic joints (``hybrid_drake.engines.chain``: body b's
+    joint from its parent's frame F (X_PF) to its own frame M (X_BM = X_MB⁻¹),
+    X_FM(q) a rotation about or a translation along F's axis â):
+
+    * X_WB = X_WP X_PF X_FM(q) X_MB, body by body in topological order;
+    * J (6 x n, [ω; v], world axes) of E's origin (X_BE on ``end_body``):
+      a revolute joint's column is [â_W; â_W × (p_WE − p_WF)], a prismatic
+      one's [0; â_W], for the joints between E and the world;
+    * τ_g (n): the generalized force of gravity (Drake's
+      ``CalcGravityGeneralizedForces``), â_W · ((c − m p_WF) × g) for a
+      revolute joint and m â_W · g for a prismatic one, with m and c = Σ m p_WScm
+      summed over the joint's subtree.
+
+    tests/test_engines.py checks it against Drake's own kinematics."""
+    count = parent.shape[0]
+    R_W = np.empty((count, 3, 3))
+    p_W = np.empty((count, 3))
+    joint_axis = np.zeros((count, 3))
+    joint_origin = np.empty((count, 3))
+    R_WF = np.empty((3, 3))
+    R_FM = np.empty((3, 3))
+    R_WM = np.empty((3, 3))
+    p_WM = np.empty(3)
+    identity = np.eye(3)
+    origin = np.zeros(3)
+    for b in range(count):
+        P = parent[b]
+        if P < 0:
+            _compose(identity, origin, R_PF[b], p_PF[b], R_WF, joint_origin[b])
+        else:
+            _compose(R_W[P], p_W[P], R_PF[b], p_PF[b], R_WF, joint_origin[b])
+        for i in range(3):
+            joint_axis[b, i] = R_WF[i, 0] * axis[b, 0] + R_WF[i, 1] * axis[b, 1] + R_WF[i, 2] * axis[b, 2]
+        if joint_type[b] == REVOLUTE:
+            _axis_rotation(axis[b], q[coordinate[b]], R_FM)
+            _compose(R_WF, joint_origin[b], R_FM, origin, R_WM, p_WM)
+        else:
+            shift = q[coordinate[b]] if joint_type[b] == PRISMATIC else 0.0
+            for i in range(3):
+                p_WM[i] = joint_origin[b, i] + joint_axis[b, i] * shift
+                for j in range(3):
+                    R_WM[i, j] = R_WF[i, j]
+        _compose(R_WM, p_WM, R_MB[b], p_MB[b], R_W[b], p_W[b])
+    R_WE = np.empty((3, 3))
+    p_WE = np.empty(3)
+    _compose(R_W[end_body], p_W[end_body], R_BE, p_BE, R_WE, p_WE)
+    J = np.zeros((6, num_joints))
+    b = end_body
+    while b >= 0:
+        a = joint_axis[b]
+        j = coordinate[b]
+        if joint_type[b] == REVOLUTE:
+            r0, r1, r2 = p_WE[0] - joint_origin[b, 0], p_WE[1] - joint_origin[b, 1], p_WE[2] - joint_origin[b, 2]
+            J[0, j], J[1, j], J[2, j] = a[0], a[1], a[2]
+            J[3, j], J[4, j], J[5, j] = a[1] * r2 - a[2] * r1, a[2] * r0 - a[0] * r2, a[0] * r1 - a[1] * r0
+        elif joint_type[b] == PRISMATIC:
+            J[3, j], J[4, j], J[5, j] = a[0], a[1], a[2]
+        b = parent[b]
+    subtree_mass = mass.copy()
+    moment = np.empty((count, 3))            # Σ m p_WScm over each body's subtree
+    for b in range(count):
+        for i in range(3):
+            moment[b, i] = mass[b] * (p_W[b, i] + R_W[b, i, 0] * com[b, 0] + R_W[b, i, 1] * com[b, 1]
+                                      + R_W[b, i, 2] * com[b, 2])
+    tau = np.zeros(num_joints)
+    g0, g1, g2 = gravity[0], gravity[1], gravity[2]
+    for b in range(count - 1, -1, -1):
+        a = joint_axis[b]
+        if joint_type[b] == REVOLUTE:
+            c0 = moment[b, 0] - subtree_mass[b] * joint_origin[b, 0]
+            c1 = moment[b, 1] - subtree_mass[b] * joint_origin[b, 1]
+            c2 = moment[b, 2] - subtree_mass[b] * joint_origin[b, 2]
+            tau[coordinate[b]] = a[0] * (c1 * g2 - c2 * g1) + a[1] * (c2 * g0 - c0 * g2) + a[2] * (c0 * g1 - c1 * g0)
+        elif joint_type[b] == PRISMATIC:
+            tau[coordinate[b]] = subtree_mass[b] * (a[0] * g0 + a[1] * g1 + a[2] * g2)
+        P = parent[b]
+        if P >= 0:
+            subtree_mass[P] += subtree_mass[b]
+            for i in range(3):
+                moment[P, i] += moment[b, i]
+    return R_WE, p_WE, J, tau
+
+
+def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
+    """([x; ẋ], J): the task rows ``axes`` (spatial indices: 0–2 rotation,
+    3–5 translation) of [r_WE; p_WE] (r the rotation vector, where a row is
+    rotational) and of J, ẋ = J θ̇ (``hybrid_drake.blocks.kinematics.task_kinematics``)."""
+    m = axes.shape[0]
+    n = J6.shape[1]
+    x6 = np.zeros(6)
+    if rotational:
+        x6[:3] = rotation_vector(R_WE)
+    x6[3:] = p_WE
+    J = np.empty((m, n))
+    task_state = np.empty(2 * m)
+    for i in range(m):
+        J[i] = J6[axes[i]]
+        task_state[i] = x6[axes[i]]
+    task_state[m:] = _mv(J, v)
+    return task_state, J
+
+
+# The packed tick: the fused engine's whole tick from one input vector and two
+# constant arrays (``hybrid_drake.engines.fused.TickPack`` lays them out), so a
+# tick is one call with three arguments instead of forty-odd (numba checks the
+# type of every argument of every call: ~60 ns each).  F holds the float
+# constants, each field a matrix at F[o:o + rows·cols]; I holds each field's
+# (o, rows, cols), then the integer arrays' (o, size) and the integer
+# settings, at the indices below.
+F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desired", "C_velocity",
+            "metric_inverse", "kp", "kv", "C_contact", "C_error", "bound", "R_PF", "p_PF", "R_MB", "p_MB",
+            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "S_E", "E_E", "real")
+I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
+I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "held_integral", "held_mode", "rotational",
+              "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
+              "force_code", "moving", "gravity_compensation", "end_body", "has_chain", "has_modes")
+_F = {name: i for i, name in enumerate(F_FIELDS)}
+_A = {name: 3 * len(F_FIELDS) + 2 * i for i, name in enumerate(I_ARRAYS)}
+_S = {name: 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i, name in enumerate(I_SETTINGS)}
+I_HEADER = 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + len(I_SETTINGS)
+# The real settings, in F's ``real`` field.
+REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time", "reapproach_time")
+(_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME) = range(len(REALS))
+(_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
+ _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
+ _FGRAVITY, _FS_E, _FE_E, _FREAL) = range(len(F_FIELDS))
+_IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
+(_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL, _JOINT_REFERENCE,
+ _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
+ _END_BODY, _HAS_CHAIN, _HAS_MODES) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i in range(len(I_SETTINGS)))
+
+
+def pack(floats: dict, arrays: dict, settings: dict):
+    """(F, I) of ``packed_tick``: each of ``F_FIELDS`` from ``floats`` (a
+    vector is one row; absent fields are empty), each of ``I_ARRAYS`` from
+    ``arrays``, each of ``I_SETTINGS`` (ints or bools) from ``settings``."""
+    unknown = (set(floats) - set(F_FIELDS)) | (set(arrays) - set(I_ARRAYS)) | (set(settings) ^ set(I_SETTINGS))
+    if unknown:
+        raise ValueError(f"packed tick: unknown or missing fields {sorted(unknown)}")
+    parts, header = [], np.zeros(I_HEADER, dtype=np.int64)
+    offset = 0
+    for k, name in enumerate(F_FIELDS):
+        value = np.asarray(floats.get(name, np.zeros((0, 0))), dtype=float)
+        value = value.reshape(1, -1) if value.ndim < 2 else value
+        header[3 * k:3 * k + 3] = offset, value.shape[0], value.shape[1]
+        parts.append(value.reshape(-1))
+        offset += value.size
+    tail, position = [], I_HEADER
+    for name in I_ARRAYS:
+        value = np.asarray(arrays.get(name, ()), dtype=np.int64).reshape(-1)
+        header[_A[name]:_A[name] + 2] = position, value.size
+        tail.append(value)
+        position += value.size
+    for name in I_SETTINGS:
+        header[_S[name]] = int(settings[name])
+    return np.concatenate(parts) if parts else np.zeros(0), np.concatenate([header, *tail])
+
+
+def _field(F, I, k):
+    """F's field k as a (rows x cols) matrix view."""
+    o = I[3 * k]
+    return F[o:o + I[3 * k + 1] * I[3 * k + 2]].reshape((I[3 * k + 1], I[3 * k + 2]))
+
+
+def _stack(F, I, k, rows, cols):
+    """F's field k as a (count x rows x cols) stack (count = its rows)."""
+    o = I[3 * k]
+    return F[o:o + I[3 * k + 1] * I[3 * k + 2]].reshape((I[3 * k + 1], rows, cols))
+
+
+def _ints(I, k):
+    o = I[k]
+    return I[o:o + I[k + 1]]
+
+
+def packed_kinematics(state, F, I):
+    """(task_state, J, R_WE (9), gravity compensation −τ_g (n)) at
+    ``state`` from the packed tree (``chain_kinematics``, ``task_state_of``)."""
+    n = I[_N]
+    q = state[:n]
+    R_WE, p_WE, J6, tau_g = chain_kinematics(
+        q, _ints(I, _IPARENT), _ints(I, _ITYPE), _ints(I, _ICOORDINATE), _stack(F, I, _FR_PF, 3, 3),
+        _field(F, I, _FP_PF), _stack(F, I, _FR_MB, 3, 3), _field(F, I, _FP_MB), _field(F, I, _FAXIS),
+        _field(F, I, _FMASS)[0], _field(F, I, _FCOM), I[_END_BODY], _field(F, I, _FR_BE),
+        _field(F, I, _FP_BE)[0], _field(F, I, _FGRAVITY)[0], n)
+    task_state, J = task_state_of(R_WE, p_WE, J6, state[n:], _ints(I, _IAXES), I[_ROTATIONAL] == 1)
+    return task_state, J, R_WE.copy().reshape(9), -tau_g
+
+
+def packed_tick(inputs, kinematics, F, I):
+    """One tick of a joint-PD scheme from the packed inputs [θ; θ̇, the
+    reference, f_d, f_m, (z_θ), (z_τ), (ξ), (mode, time without contact)]:
+    [τ; (ξ⁺); (mode⁺, time without contact⁺)], the fused engine's
+    ``actuation_and_law_state``.  The kinematics come from the packed tree
+    (``packed_kinematics``) or, without one, from ``kinematics`` =
+    [task_state; J; R_WE; gravity compensation] (Drake's, computed by the
+    caller).  A moving constraint frame's S_W = R S_E Rᵀ, E_W = R E_E with R
+    the task rows' block of blockdiag(R_WE, R_WE) (``task_rotation``)."""
+    n, m = I[_N], I[_M]
+    state = inputs[:2 * n]
+    if I[_HAS_CHAIN] == 1:
+        task_state, J, R_WE, gravity = packed_kinematics(state, F, I)
+    else:
+        task_state = kinematics[:2 * m].copy()
+        J = kinematics[2 * m:2 * m + m * n].copy().reshape((m, n))
+        R_WE = kinematics[2 * m + m * n:2 * m + m * n + 9].copy()
+        gravity = kinematics[2 * m + m * n + 9:].copy()
+    o = 2 * n
+    reference = inputs[o:o + I[_REFERENCE_SIZE]]
+    o += I[_REFERENCE_SIZE]
+    f_d = inputs[o:o + m]
+    f = inputs[o + m:o + 2 * m]
+    o += 2 * m
+    z_theta = np.zeros(2 * n)
+    if I[_USE_Z_THETA] == 1:
+        z_theta = inputs[o:o + 2 * n]
+        o += 2 * n
+    z_tau = np.zeros(n)
+    if I[_USE_Z_TAU] == 1:
+        z_tau = inputs[o:o + n]
+        o += n
+    r = I[3 * _FC_ERROR + 1]
+    integral = np.zeros(r)
+    if I[_HELD_INTEGRAL] == 1:
+        integral = inputs[o:o + r].copy()
+        o += r
+    mode, without = 1, 0.0
+    if I[_HELD_MODE] == 1:
+        mode, without = int(inputs[o] + 0.5), inputs[o + 1]
+    real = _field(F, I, _FREAL)[0]
+    fraction = real[_FRACTION] if I[_HAS_MODES] == 1 else 0.0
+    S, S_perp, E = _field(F, I, _FS), _field(F, I, _FS_PERP), _field(F, I, _FE)
+    rotation = np.eye(m)
+    moving = I[_MOVING] == 1
+    axes = _ints(I, _IAXES)
+    if moving:
+        R = R_WE.reshape((3, 3))
+        for i in range(m):
+            for j in range(m):
+                same = (axes[i] < 3) == (axes[j] < 3)
+                rotation[i, j] = R[axes[i] % 3, axes[j] % 3] if same else 0.0
+        worst = 0.0
+        RtR = _mm(rotation.T, rotation)
+        for i in range(m):
+            for j in range(m):
+                worst = max(worst, abs(RtR[i, j] - (1.0 if i == j else 0.0)))
+        if worst > 1e-6:
+            raise RuntimeError("the tool frame turns the task rows out of themselves; a tool-fixed constraint "
+                               "frame needs rows it maps onto themselves")
+        S = _mm(_mm(rotation, _field(F, I, _FS_E)), rotation.T)
+        S_perp = np.eye(m) - S
+        E = _mm(rotation, _field(F, I, _FE_E))
+    a, rest, xi, mode_next, without_next = joint_tick_step(
+        J, task_state, R_WE, reference, state, f_d, f, z_theta, I[_USE_Z_THETA] == 1, z_tau, I[_USE_Z_TAU] == 1,
+        integral, mode, rotation, moving, S, S_perp, E, axes, I[_ROTATIONAL] == 1, I[_JOINT_REFERENCE] == 1,
+        I[_SELECT_FIRST] == 1, I[_FORCE_SELECT_FIRST] == 1, _field(F, I, _FW_U), _field(F, I, _FW_XI),
+        _field(F, I, _FW_LOST), _field(F, I, _FE_LAW), _field(F, I, _FKD)[0], _field(F, I, _FC_DESIRED),
+        _field(F, I, _FC_VELOCITY), real[_SPEED], _field(F, I, _FMETRIC), I[_HAS_METRIC] == 1,
+        _field(F, I, _FKP), _field(F, I, _FKV), I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING],
+        real[_THRESHOLD], without, _field(F, I, _FC_CONTACT), _field(F, I, _FC_ERROR), _field(F, I, _FBOUND)[0],
+        real[_H], fraction, real[_LOSS_TIME], real[_REAPPROACH_TIME])
+    size = n + (r if I[_HELD_INTEGRAL] == 1 else 0) + (2 if I[_HELD_MODE] == 1 else 0)
+    out = np.empty(size)
+    out[:n] = a + rest
+    if I[_GRAVITY_COMPENSATION] == 1:
+        out[:n] += gravity
+    o = n
+    if I[_HELD_INTEGRAL] == 1:
+        out[o:o + r] = xi
+        o += r
+    if I[_HELD_MODE] == 1:
+        out[o] = float(mode_next)
+        out[o + 1] = without_next
+    return out
+
 if COMPILED:
     _jit = numba.njit(cache=True)
     _jacobi_tall = _jit(_jacobi_tall)
@@ -416,3 +719,12 @@ if COMPILED:
     force_law_step = _jit(force_law_step)
     joint_tick = _jit(joint_tick)
     joint_tick_step = _jit(joint_tick_step)
+    _axis_rotation = _jit(_axis_rotation)
+    _compose = _jit(_compose)
+    chain_kinematics = _jit(chain_kinematics)
+    task_state_of = _jit(task_state_of)
+    _field = _jit(_field)
+    _stack = _jit(_stack)
+    _ints = _jit(_ints)
+    packed_kinematics = _jit(packed_kinematics)
+    packed_tick = _jit(packed_tick)
