@@ -81,6 +81,9 @@ def test_a_hanging_tool_reads_zero_in_any_pose_and_gravity(gravity):
         assert np.linalg.norm(raw.rotational()) > 0.1 * TOOL_MASS * np.linalg.norm(gravity) * 0.02
         wrench = sensor.GetOutputPort("wrench").Eval(sensor.GetMyContextFromRoot(context))
         np.testing.assert_allclose(wrench, 0.0, atol=1e-9)
+        # The loop's port (its float form, all six rows here) too.
+        np.testing.assert_allclose(sensor.GetOutputPort("contact_force").Eval(sensor.GetMyContextFromRoot(context)),
+                                   0.0, atol=1e-9)
 
 
 def test_a_tool_without_gravity_reads_zero_and_gravity_disabled_is_not_tared():
@@ -117,6 +120,8 @@ def test_the_sensor_reads_a_push_on_the_tool_as_its_reaction():
     p_WScm = tool.body_frame().CalcPoseInWorld(plant_context) @ TOOL_COM
     expected_moment = -(tau_env + np.cross(p_WScm - p_WJ, f_env))      # −F_env moved from Scm to Jc
     np.testing.assert_allclose(wrench, np.concatenate([expected_moment, -f_env]), atol=1e-9)
+    np.testing.assert_allclose(sensor.GetOutputPort("contact_force").Eval(sensor.GetMyContextFromRoot(context)),
+                               np.concatenate([expected_moment, -f_env]), atol=1e-9)
 
 
 CARRIAGE_MASS = 1.0       # kg

@@ -151,6 +151,19 @@ def tool_wrench(F_CJc_Jc, R_WJc, weight_W, p_JcScm_Jc) -> np.ndarray:
                      fx + wx, fy + wy, fz + wz])
 
 
+def tool_wrench_floats(F, R, weight_W, p_JcScm_Jc) -> list:
+    """``tool_wrench`` in float arithmetic on lists (the 1 kHz loop's form:
+    no numpy call): F = [τ; f] of F_CJc_Jc, R = R_WJc as three rows."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    t0, t1, t2, f0, f1, f2 = F
+    p0, p1, p2 = p_JcScm_Jc
+    wx, wy, wz = weight_W
+    px, py, pz = r00 * p0 + r01 * p1 + r02 * p2, r10 * p0 + r11 * p1 + r12 * p2, r20 * p0 + r21 * p1 + r22 * p2
+    return [r00 * t0 + r01 * t1 + r02 * t2 + py * wz - pz * wy, r10 * t0 + r11 * t1 + r12 * t2 + pz * wx - px * wz,
+            r20 * t0 + r21 * t1 + r22 * t2 + px * wy - py * wx, r00 * f0 + r01 * f1 + r02 * f2 + wx,
+            r10 * f0 + r11 * f1 + r12 * f2 + wy, r20 * f0 + r21 * f1 + r22 * f2 + wz]
+
+
 def tool_weight(plant, tool_body) -> np.ndarray:
     """m g (N, world): the tool's weight in ``plant``'s gravity field, zero
     where gravity is disabled for the tool's model instance."""
@@ -222,6 +235,9 @@ def WristForceTorqueSensor_(T):
             self.R_CJc = np.eye(3) if R_CJc is None else np.asarray(R_CJc, dtype=float).reshape(3, 3).copy()
             self.p_CJc_C = np.asarray(p_CJc_C, dtype=float).reshape(3).copy()
             self._p_JcScm_Jc = self.R_CJc.T @ (self.p_CScm_C - self.p_CJc_C)
+            self._p_JcScm_list = tuple(float(p) for p in self._p_JcScm_Jc)
+            self._Jc_is_C = bool(np.array_equal(self.R_CJc, np.eye(3)))
+            self._float = T is float
             self._weight = tuple(float(w) for w in self.weight_W)
             self.task_axes = task_axis_indices(task_axes)
             self.options = options or SensorOptions()
@@ -246,13 +262,20 @@ def WristForceTorqueSensor_(T):
         def wrench(self, context):
             F = self._reaction.Eval(context)[self.weld_index]
             R_WC = self._poses.Eval(context)[self.tool_body_index].rotation().matrix()
-            return tool_wrench(F, R_WC @ self.R_CJc, self._weight, self._p_JcScm_Jc)
+            return tool_wrench(F, R_WC if self._Jc_is_C else R_WC @ self.R_CJc, self._weight, self._p_JcScm_Jc)
 
         def _calc_wrench(self, context, output):
             output.SetFromVector(self.wrench(context))
 
         def _calc_force(self, context, output):
             # From the inputs, not through the wrench port: one Python calculation per tick.
+            if self._float:
+                F = self._reaction.Eval(context)[self.weld_index]
+                R_WC = self._poses.Eval(context)[self.tool_body_index].rotation().matrix()
+                wrench = tool_wrench_floats(F.get_coeffs().tolist(), (R_WC if self._Jc_is_C else R_WC @ self.R_CJc)
+                                            .tolist(), self._weight, self._p_JcScm_list)
+                output.SetFromVector([wrench[i] for i in self._rows])
+                return
             output.SetFromVector(self.wrench(context)[self._rows])
 
         def _calc_sample(self, context, output):
