@@ -6,12 +6,18 @@ Prints {"robot", "task", "scheme", "engine", "sensor", "numba", "duration", "rtf
 "update_us", "idc_tick_us", ...}, all measured in the same run, interleaved where they are compared:
 
 * ``rtf``: simulated seconds per wall second of the task's simulation
-  (``build_task_simulation``: plant, contact, sensor, controller, loggers,
-  monitor), timing only ``AdvanceTo``;
+  (``build_task_simulation``: plant, contact, sensor, controller, true
+  force, logger), timing only ``AdvanceTo``; ``rtf_with_margins`` adds the
+  time to read the run's Conditions I and II (``MarginLog``: the monitor's
+  margins, computed from the logged state when read);
 * ``plant_rtf``: the same plant, tool and contact alone, holding the task's
   contact (``plant_alone``: the start's gravity torque plus Jᵀ f_d and a C++
   joint damping), the same duration; ``plant_contact_fraction`` checks it
   holds (the share of samples pressing above f_d / 2, an untimed run);
+* ``readout_rtf`` (wrist sensor): that plant with the loop's wrist
+  sensor, filter, true force and 1 ms logger (``plant_alone(readouts=True)``):
+  the loop's speed with a controller that cost nothing, the bound the
+  rest of the loop leaves;
 * ``tick_us``: the controller's ``actuation`` output evaluated once (median,
   µs), the estimated state switched between two nearby states every tick so
   no cached value survives; ``update_us``: its periodic discrete update (the
@@ -47,23 +53,31 @@ from hybrid_drake.tasks.contact_tasks import TASKS, _touching_start, build_task_
 TIME_STEP = 1e-3
 
 
-def loop_seconds(task, scheme: str, engine: str, duration: float) -> float:
-    """Wall seconds of ``AdvanceTo(duration)`` for the task's simulation."""
+def loop_seconds(task, scheme: str, engine: str, duration: float) -> tuple[float, float]:
+    """(wall seconds of ``AdvanceTo(duration)`` for the task's simulation,
+    wall seconds of reading its margins log afterwards: the monitor's
+    Conditions, computed from the logged state when read)."""
     simulation = build_task_simulation(task, scheme, time_step=TIME_STEP, engine=engine)
     simulation.simulator.Initialize()
     start = time.perf_counter()
     simulation.simulator.AdvanceTo(duration)
-    return time.perf_counter() - start
+    middle = time.perf_counter()
+    simulation.loggers["kinematic_margins"].FindLog(simulation.simulator.get_context())
+    return middle - start, time.perf_counter() - middle
 
 
-def plant_alone(task, log_contact: bool = False):
+def plant_alone(task, log_contact: bool = False, readouts: bool = False):
     """The task's plant, tool and contact alone, holding the task's contact:
     from the start (where the tool touches), the gravity torque plus Jᵀ f_d
     pressing, and C++ joint damping −D θ̇ (D = 2 N·m·s/rad) so the press
-    settles instead of bouncing off.  Returns (simulator, true-force logger
-    or None)."""
-    from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain
+    settles instead of bouncing off.  ``readouts``: with the loop's
+    wrist sensor and its filter, the true force and the 1 ms logger of
+    [state; measured force; sensor's force; true force] — what the loop
+    reads besides the controller (a controller that costs nothing).
+    Returns (simulator, true-force logger or None)."""
+    from pydrake.systems.primitives import Adder, LogVectorOutput, MatrixGain, Multiplexer
 
+    from hybrid_drake.blocks.sensing import AddForceSensor
     from hybrid_drake.tasks.scenarios import SurfaceContactForce
 
     builder = DiagramBuilder()
@@ -85,18 +99,27 @@ def plant_alone(task, log_contact: bool = False):
     builder.Connect(builder.AddSystem(ConstantVectorSource(torque)).get_output_port(), total.get_input_port(1))
     builder.Connect(total.get_output_port(), plant.get_actuation_input_port())
     logger = None
-    if log_contact:
+    if log_contact or readouts:
         truth = builder.AddSystem(SurfaceContactForce(extras["tool_ids"], extras["surface_ids"].values()))
         builder.Connect(plant.get_contact_results_output_port(), truth.get_input_port())
-        logger = LogVectorOutput(truth.get_output_port(), builder, TIME_STEP)
+        logger = LogVectorOutput(truth.get_output_port(), builder, TIME_STEP) if log_contact else None
+    if readouts:
+        sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"],
+                                               task.arm.task_axes, task.scenario.sensor, TIME_STEP)
+        ports = [plant.get_state_output_port(), sensor_filter.get_output_port(),
+                 sensor.GetOutputPort("contact_force"), truth.get_output_port()]
+        signals = builder.AddSystem(Multiplexer([port.size() for port in ports]))
+        for i, port in enumerate(ports):
+            builder.Connect(port, signals.get_input_port(i))
+        LogVectorOutput(signals.get_output_port(), builder, TIME_STEP)
     simulator = Simulator(builder.Build())
     plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q_start)
     return simulator, logger
 
 
-def plant_seconds(task, duration: float) -> float:
+def plant_seconds(task, duration: float, readouts: bool = False) -> float:
     """Wall seconds of ``AdvanceTo(duration)`` for ``plant_alone``."""
-    simulator, _ = plant_alone(task)
+    simulator, _ = plant_alone(task, readouts=readouts)
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
@@ -209,17 +232,22 @@ def main(argv=None) -> None:
     idc = drake_ticker(task, states)
     for ticker in (tick, update, idc):
         ticker.run(100)                                     # warm up
-    loop, plant, ticks, updates, drakes = [], [], [], [], []
+    loop, plant, readout, ticks, updates, drakes = [], [], [], [], [], []
     for _ in range(args.repeats):                           # interleaved: each sees the same machine load
         loop.append(loop_seconds(task, args.scheme, args.engine, args.duration))
         plant.append(plant_seconds(task, args.duration))
+        if args.sensor == "wrist":
+            readout.append(plant_seconds(task, args.duration, readouts=True))
         ticks.append(tick.run(args.ticks))
         updates.append(update.run(args.ticks))
         drakes.append(idc.run(args.ticks))
     print(json.dumps({
         "robot": args.robot, "task": args.task, "scheme": args.scheme, "engine": args.engine, "sensor": args.sensor,
         "numba": numba_available(), "duration": args.duration,
-        "rtf": round(args.duration / min(loop), 3), "plant_rtf": round(args.duration / min(plant), 3),
+        "rtf": round(args.duration / min(run for run, _ in loop), 3),
+        "rtf_with_margins": round(args.duration / min(run + read for run, read in loop), 3),
+        "plant_rtf": round(args.duration / min(plant), 3),
+        "readout_rtf": round(args.duration / min(readout), 3) if readout else None,
         "tick_us": round(1e6 * float(np.median(np.concatenate(ticks))), 2),
         "update_us": round(1e6 * float(np.median(np.concatenate(updates))), 2),
         "idc_tick_us": round(1e6 * float(np.median(np.concatenate(drakes))), 2),

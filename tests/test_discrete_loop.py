@@ -85,6 +85,37 @@ def test_the_stable_scheme_keeps_the_wall_and_is_stable_all_along():
     assert stable.contact_lost is None and not stable.diverged
 
 
+@pytest.mark.parametrize("robot, task_name, scheme, options", [
+    ("three-link", "wall-slide", "generalized", {"z_theta": "joint-error"}),
+    ("panda", "table-circle", "generalized", {"constraint_frame": "end_effector"}),
+    ("panda", "table-circle", "stable", {"engine": "blocks"})])
+def test_the_margins_log_is_the_monitor_blocks_output_in_the_loop(robot, task_name, scheme, options):
+    """The run's margins (computed when read, from the logged state) are
+    what the KinematicStabilityMonitor block outputs when wired to the
+    loop's own jacobian (and selection) at those states; with a null-space
+    gain (z_θ = θ_e) and with a tool-fixed constraint frame."""
+    from hybrid_drake.blocks.stability_monitor import KinematicStabilityMonitor
+    from hybrid_drake.tasks.simulation import MONITOR_PERIOD
+
+    task = make_task(task_name, robot, duration=0.1)
+    simulation = build_task_simulation(task, scheme, **options)
+    simulation.simulator.AdvanceTo(0.1)
+    log = simulation.loggers["kinematic_margins"].FindLog(simulation.simulator.get_context())
+    np.testing.assert_allclose(log.sample_times(), np.arange(6) * MONITOR_PERIOD, atol=1e-12)
+    states = simulation.loggers["state"].FindLog(simulation.simulator.get_context())
+    loop = simulation.closed_loop
+    gain = 1.0 * np.eye(loop.controller.num_joints) if options.get("z_theta") == "joint-error" else None
+    monitor = KinematicStabilityMonitor(loop.controller, gain)
+    monitor_context, loop_context = monitor.CreateDefaultContext(), loop.diagram.CreateDefaultContext()
+    for t, margins in zip(log.sample_times(), log.data().T):
+        state = states.data()[:, int(np.argmin(np.abs(states.sample_times() - t)))]
+        loop.plant.SetPositionsAndVelocities(loop.diagram.GetMutableSubsystemContext(loop.plant, loop_context), state)
+        for name in ("jacobian", "selection"):
+            if monitor.HasInputPort(name):
+                monitor.GetInputPort(name).FixValue(monitor_context, loop.diagram.GetOutputPort(name).Eval(loop_context))
+        np.testing.assert_array_equal(margins, monitor.get_output_port().Eval(monitor_context))
+
+
 def test_kinematic_stability_monitor_along_the_run():
     """The monitor's margins at the logged configurations equal Conditions I
     and II computed here from Eq. 58's Jacobian; (SJ)⁺ meets both all along

@@ -165,5 +165,21 @@ class KinematicStabilityMonitor(LeafSystem):
     def _calc(self, context, output):
         J = self._jacobian.Eval(context).reshape(self.task_size, self.num_joints)
         S = self.selection if self._selection is None else flat_matrix(self._selection, context, self.task_size)
-        output.SetFromVector(kinematic_margins(self.mapping, J, S, self.policy, self.null_space_gain,
-                                               self.joint_metric))
+        output.SetFromVector(self.margins([J], [S])[0])
+
+    def margins(self, jacobians, selections) -> np.ndarray:
+        """The output at each (J, S_W) of a sequence (rows: samples):
+        ``kinematic_margins``, with the eigenvalues and norms of samples
+        that share one S computed in one stacked call."""
+        out = np.zeros((len(jacobians), 3))
+        groups: dict = {}
+        for k, S in enumerate(selections):
+            groups.setdefault(np.asarray(S, dtype=float).tobytes(), (np.asarray(S, dtype=float), []))[1].append(k)
+        for S, samples in groups.values():
+            Js = [np.asarray(jacobians[k], dtype=float) for k in samples]
+            Gs = [closed_loop_joint_mapping(self.mapping, J, S, self.policy, self.joint_metric) for J in Js]
+            conditions = kinematic_stability_conditions_many(Gs, Js, S, self.null_space_gain, self.policy,
+                                                             self.joint_metric)
+            for k, c in zip(samples, conditions):
+                out[k] = (c.condition_I_range, c.condition_I_null, 1.0 - c.condition_II_gain)
+        return out

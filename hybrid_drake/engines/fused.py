@@ -13,6 +13,12 @@ zero-order holds keep it, so no Python discrete update runs).
 
 Per tick:
 
+* with numba, one call (``kernel.packed_tick``): the inputs arrive as one
+  vector (``FusedController`` multiplexes the named ports in C++), the
+  constants sit in two arrays, and the kinematics (x, ẋ, J, R_WE, the
+  gravity torque) come from the kernel's walk of the arm's tree
+  (``hybrid_drake.engines.chain``, tested against Drake's); without a tree
+  the kernel model supports, or without numba:
 * one kinematics pass on the controller's own arm model (x, ẋ, J, R_WE and
   the gravity torque from one ``SetPositionsAndVelocities``), cached per
   context — the plant context lives in that cache entry, so every context
@@ -25,7 +31,9 @@ Per tick:
 * the force law (``ForceControlLaw``'s matrices, modes and zero-order-hold
   step) with the same discrete state groups.
 
-Ports are the controller diagram's: ``estimated_state``,
+Ports are the controller diagram's (``FusedController``; the system
+itself reads them as slices of its one ``inputs`` port, plus
+``estimated_state`` for its kinematics outputs): ``estimated_state``,
 ``desired_task_state`` or ``desired_joint_state``, ``desired_force``,
 ``measured_force``, the row's null-space inputs; ``actuation``,
 ``task_state``, ``jacobian`` (and ``selection`` for a tool-fixed frame).
@@ -160,20 +168,22 @@ class FusedHybridController(LeafSystem):
 
         name: FusedHybridController
         input_ports:
+        - inputs
         - estimated_state
-        - desired_task_state (or desired_joint_state)
-        - desired_force
-        - measured_force
-        - z_theta (generalized)
-        - z_tau (generalized)
-        - force_law_integral (held_law_state, with an integral)
-        - force_law_mode (held_law_state, with contact modes)
         output_ports:
         - actuation
         - task_state
         - jacobian
         - selection (tool-fixed constraint frame)
         - actuation_and_law_state (held_law_state)
+
+    ``inputs`` is [estimated_state; desired_task_state (or
+    desired_joint_state); desired_force; measured_force; z_theta, z_tau
+    (generalized); force_law_integral, force_law_mode (held_law_state, with
+    an integral / contact modes)] (``input_layout``: names and sizes;
+    ``FusedController`` multiplexes the named ports into it);
+    ``estimated_state`` again on its own port, which alone the kinematics
+    outputs depend on.
 
     The arguments are ``MakeHybridController``'s (``gains`` a
     ``hybrid_drake.diagrams.HybridGains``), and ``compiled``: run

@@ -160,6 +160,39 @@ class TaskStateLog:
         return _Log(log.sample_times(), data)
 
 
+class MarginLog:
+    """The ``KinematicStabilityMonitor``'s output — the margins of
+    Conditions I and II — every ``period`` s of a logged state, computed
+    when read: J (and a tool-fixed frame's S_W) from the controller's own
+    ``jacobian`` (``selection``) outputs at each sampled state, in a context
+    of the controller alone, then the monitor's ``margins`` (the numbers
+    the monitor block outputs at those states, without a Python calculation
+    in the 1 kHz loop)."""
+
+    def __init__(self, state_log: LogRows, monitor, controller_system, period: float):
+        self.state_log, self.monitor, self.controller, self.period = state_log, monitor, controller_system, period
+
+    def FindLog(self, context) -> "_Log":
+        log = self.state_log.FindLog(context)
+        times = log.sample_times()
+        k = np.round(times / self.period)
+        on_grid = np.flatnonzero(np.abs(times - k * self.period) <= 1e-9)
+        keep = on_grid[np.unique(k[on_grid], return_index=True)[1]]      # the first sample at each multiple
+        system = self.controller
+        own = system.CreateDefaultContext()
+        state_port = system.GetInputPort("estimated_state")
+        moving = system.HasOutputPort("selection")
+        m, n = self.monitor.task_size, self.monitor.num_joints
+        jacobians, selections = [], []
+        for state in log.data()[:, keep].T:
+            state_port.FixValue(own, state)
+            jacobians.append(system.GetOutputPort("jacobian").Eval(own).reshape(m, n))
+            selections.append(system.GetOutputPort("selection").Eval(own).reshape(m, m) if moving
+                              else self.monitor.selection)
+        margins = self.monitor.margins(jacobians, selections) if keep.size else np.zeros((0, 3))
+        return _Log(times[keep], margins.T)
+
+
 @dataclass
 class _Log:
     times: np.ndarray
@@ -229,15 +262,13 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     truth.set_name("true_contact_force")
     builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
     loggers = _add_loop_logger(builder, loop, truth, time_step, task.arm)
-    # Conditions I and II along the run (observed every MONITOR_PERIOD s).
+    # Conditions I and II along the run, every MONITOR_PERIOD s: the monitor
+    # block's output at the logged state, computed when read.
     gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
-    monitor = builder.AddSystem(KinematicStabilityMonitor(
-        loop.controller, None if gain is None else gain * np.eye(loop.controller.num_joints)))
-    monitor.set_name("kinematic_stability_monitor")
-    builder.Connect(loop.diagram.GetOutputPort("jacobian"), monitor.GetInputPort("jacobian"))
-    if monitor.HasInputPort("selection"):                   # a tool-fixed constraint frame's S_W
-        builder.Connect(loop.diagram.GetOutputPort("selection"), monitor.GetInputPort("selection"))
-    loggers["kinematic_margins"] = LogVectorOutput(monitor.get_output_port(), builder, max(MONITOR_PERIOD, time_step))
+    monitor = KinematicStabilityMonitor(loop.controller,
+                                        None if gain is None else gain * np.eye(loop.controller.num_joints))
+    loggers["kinematic_margins"] = MarginLog(loggers["state"], monitor, loop.controller_system,
+                                             max(MONITOR_PERIOD, time_step))
     diagram = builder.Build()
     diagram.set_name(f"{task.name}_{scheme}")
     simulator = Simulator(diagram)
