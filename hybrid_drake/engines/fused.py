@@ -244,25 +244,8 @@ class FusedHybridController(LeafSystem):
         self._null_tau = "z_tau" in self.row.null_space_inputs
         self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
         if self.compiled:
-            matrices, law_directions = self._law_matrices, self.force_law.num_directions
-            self._kernel_constants = (
-                np.ascontiguousarray(self.selection), np.ascontiguousarray(S_perp),
-                np.array(self.task_axes, dtype=np.int64), self._pose_rows, self.row.reference == "joint",
-                self.row.select_before_mapping, self.row.force_path != LAW_THEN_MAPPING,
-                *(np.ascontiguousarray(matrices[name]) for name in ("W_u", "W_xi", "W_lost", "E")),
-                np.ascontiguousarray(matrices["kd"], dtype=float),
-                np.ascontiguousarray(matrices["C_contact"][law_directions:]),
-                np.ascontiguousarray(matrices["C_velocity"]), float(self.force_law.approach_speed),
-                np.eye(n) if self._metric is None else np.ascontiguousarray(self._metric[1]),
-                self._metric is not None, np.ascontiguousarray(self.kp), np.ascontiguousarray(self.kv),
-                kernel.POSITION_CODES[self.row.position_mapping], kernel.FORCE_CODES[self.row.force_mapping],
-                self.policy.rcond, self.policy.damping, self.policy.damping_threshold)
             self._zeros = np.zeros(2 * n)
-            self._no_rotation = (np.zeros(9), np.eye(m))
-            law = self.force_law
-            self._step_constants = (np.ascontiguousarray(matrices["C_contact"]),
-                                    np.ascontiguousarray(matrices["C_error"]),
-                                    np.ascontiguousarray(law._bound, dtype=float), law.time_step)
+            self._no_rotation = np.zeros(9)
 
         law = self.force_law
         self._integral_group = self._mode_group = None
@@ -306,11 +289,8 @@ class FusedHybridController(LeafSystem):
         self._held_integral, self._held_mode = slices.get("force_law_integral"), slices.get("force_law_mode")
         # The arm's tree for the kernel's kinematics (None: Drake's, per tick).
         self.chain = chain_model(plant, self._frame_E) if self.compiled else None
-        # The packed tick (``kernel.packed_tick``): where the law's state, if
-        # any, is held outside, and without Drake's inverse dynamics.
-        stateless = not (law.has_integral or law.has_modes)
-        self._pack = (self._tick_pack() if self.compiled and not self.inverse_dynamics
-                      and (self.held_law_state or stateless) else None)
+        # The compiled tick's constants (``kernel.packed_tick``).
+        self._pack = self._tick_pack() if self.compiled else None
 
         self._kinematics = self.DeclareCacheEntry(
             "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics(plant.CreateDefaultContext())),
@@ -334,7 +314,7 @@ class FusedHybridController(LeafSystem):
         matrices, r = self._law_matrices, law.num_directions
         chain = self.chain
         floats = {
-            "S": self.selection, "S_perp": self._kernel_constants[1], "E": self._E, "W_u": matrices["W_u"],
+            "S": self.selection, "S_perp": law.force_projection, "E": self._E, "W_u": matrices["W_u"],
             "W_xi": matrices["W_xi"], "W_lost": matrices["W_lost"], "E_law": matrices["E"],
             "kd": np.broadcast_to(np.asarray(matrices["kd"], dtype=float), (r,)),
             "C_desired": matrices["C_contact"][r:], "C_velocity": matrices["C_velocity"],
@@ -364,17 +344,20 @@ class FusedHybridController(LeafSystem):
             "position_code": kernel.POSITION_CODES[self.row.position_mapping],
             "force_code": kernel.FORCE_CODES[self.row.force_mapping], "moving": self.moving,
             "gravity_compensation": self.gravity_compensation, "end_body": 0 if chain is None else chain.end_body,
-            "has_chain": chain is not None, "has_modes": law.has_modes}
+            "has_chain": chain is not None, "has_modes": law.has_modes, "has_integral": law.has_integral,
+            "split": self.inverse_dynamics}
         return kernel.pack(floats, arrays, settings)
 
     # One kinematics pass per context and state.
     def _calc_kinematics(self, context, value):
         k = value.get_mutable_value()
         state = self._state.Eval(context)
-        if self._pack is not None and self.chain is not None:      # the kernel's kinematics (one call)
+        if self.chain is not None:                                 # the kernel's kinematics (one call)
             k.task_state, k.J, R_WE, gravity = kernel.packed_kinematics(state, *self._pack)
             k.R_WE = R_WE if (self._pose_rows or self.moving) else None
             k.gravity = gravity if self.gravity_compensation else None
+            if self.inverse_dynamics:                              # Drake's inverse dynamics reads the context
+                self._plant.SetPositionsAndVelocities(k.plant_context, state)
         else:
             k.task_state, k.J, R_WE = task_kinematics(self._plant, k.plant_context, self._frame_E, self._rows,
                                                       state, self.num_joints)
@@ -454,19 +437,12 @@ class FusedHybridController(LeafSystem):
     def next_law_state(self, context, u=None):
         """(ξ, mode, time without contact) one period on: the force law's
         zero-order-hold step (``force_law_step``) from ``context``; u: the
-        law's input if already computed (the compiled tick returns it)."""
+        law's input if already computed (the compiled tick computes it
+        itself)."""
         law = self.force_law
-        mode, without, fraction = self._step_mode(context)
         if self.compiled:
-            if u is None:
-                k = self._kinematics.Eval(context)
-                S_perp, rotation = (self._kernel_constants[1], self._no_rotation[1]) if k.rotation is None \
-                    else (k.S_perp, k.rotation)
-                u = kernel.law_input(k.task_state, self._desired_force.Eval(context),
-                                     self._measured_force.Eval(context), S_perp, rotation, k.rotation is not None,
-                                     self.row.force_path != LAW_THEN_MAPPING)
-            return kernel.force_law_step(u, self.integral(context), mode, without, *self._step_constants, fraction,
-                                         law.contact_loss_time, law.reapproach_time)
+            return self._compiled(context)[1:]
+        mode, without, fraction = self._step_mode(context)
         if u is None:
             u = self._law_input(context, self._kinematics.Eval(context))
         return force_law_step(self._law_matrices, law._bound, law.time_step, fraction, law.contact_loss_time, u,
@@ -502,7 +478,7 @@ class FusedHybridController(LeafSystem):
         """(τ, u): the scheme's law at ``context`` and the force law's input
         u (``_law_input``), which its discrete step reads."""
         if self.compiled:
-            return self._compiled_torque(context)
+            return self._compiled(context)[0], None
         k = self._kinematics.Eval(context)
         n, J, row = self.num_joints, k.J, self.row
         error = self._position_error(context, k)
@@ -543,37 +519,19 @@ class FusedHybridController(LeafSystem):
             tau = tau + k.gravity
         return tau, u
 
-    def _compiled_torque(self, context, step=None):
-        """``torque_and_law_input`` through the kernel's ``joint_tick`` (one
-        call per tick); with ``step`` (the force law's [mode, time without
-        contact] and its ``_step_constants``), (τ, ξ⁺, mode⁺, time⁺) through
-        ``joint_tick_step``, the law's step in the same call."""
-        k = self._kinematics.Eval(context)
-        (S, S_perp, axes, rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law,
-         kd, C_desired, C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond,
-         damping, threshold) = self._kernel_constants
-        zeros, n = self._zeros, self.num_joints
-        R_WE, rotation = self._no_rotation
-        if k.R_WE is not None:
-            R_WE = k.R_WE
-        if k.rotation is not None:
-            rotation, S, S_perp = k.rotation, k.S, k.S_perp
-        arguments = (
-            np.ascontiguousarray(k.J), k.task_state, R_WE, self._reference.Eval(context), self._state.Eval(context),
-            self._desired_force.Eval(context), self._measured_force.Eval(context),
-            self._z_theta.Eval(context) if self._null_theta else zeros, self._null_theta,
-            self._z_tau.Eval(context) if self._null_tau else zeros[:n], self._null_tau,
-            self.integral(context), self.mode(context) if step is None else step[0], rotation, k.rotation is not None,
-            S, S_perp, k.E, axes, rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost,
-            E_law, kd, C_desired, C_velocity, speed, metric_inverse, has_metric, kp, kv, position_code, force_code,
-            rcond, damping, threshold)
-        if step is None:
-            a, rest, u = kernel.joint_tick(*arguments)
+    def _compiled(self, context):
+        """(τ, ξ⁺, mode⁺, time without contact⁺) through ``_packed_tick``
+        (Drake's inverse dynamics applied to its a where the gains ask for
+        it); ξ⁺ zeros without an integral, the mode CONTACT without modes."""
+        out, n, law = self._packed_tick(context), self.num_joints, self.force_law
+        if self.inverse_dynamics:
+            tau, out = self._inverse_dynamics(self._kinematics.Eval(context), out[:n]) + out[n:2 * n], out[2 * n:]
         else:
-            a, rest, *law_state = kernel.joint_tick_step(*arguments, *step[1:])
-        tau = self._inverse_dynamics(k, a) + rest
-        tau = tau if k.gravity is None else tau + k.gravity
-        return (tau, u) if step is None else (tau, *law_state)
+            tau, out = out[:n], out[n:]
+        r = law.num_directions if law.has_integral else 0
+        integral = out[:r] if law.has_integral else np.zeros(law.num_directions)
+        mode, without = (_mode_of(out[r]), float(out[r + 1])) if law.has_modes else (CONTACT, 0.0)
+        return tau, integral, mode, without
 
     def _inverse_dynamics(self, k, a):
         """τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) (Drake's ``InverseDynamics``) with
@@ -585,21 +543,28 @@ class FusedHybridController(LeafSystem):
         return self._plant.CalcInverseDynamics(k.plant_context, a, forces)
 
     def _packed_tick(self, context) -> np.ndarray:
-        """[τ; the law's next state, where held]: ``kernel.packed_tick`` of
-        the packed inputs, the kinematics the kernel's own (``chain``) or
-        else Drake's, from the cache entry."""
+        """``kernel.packed_tick`` at ``context``: [τ (or a, τ_rest); the law's
+        next state]; the kinematics the kernel's own (``chain``) or else
+        Drake's, from the cache entry; the law's state from the held inputs
+        or else from this system's own state."""
         if self.chain is None:
             k = self._kinematics.Eval(context)
             kinematics = np.concatenate([k.task_state, k.J.reshape(-1),
-                                         self._no_rotation[0] if k.R_WE is None else k.R_WE,
+                                         self._no_rotation if k.R_WE is None else k.R_WE,
                                          self._zeros[:self.num_joints] if k.gravity is None else k.gravity])
         else:
             kinematics = self._zeros[:0]
-        return kernel.packed_tick(self._inputs.Eval(context), kinematics, *self._pack)
+        law = self.force_law
+        if self.held_law_state or not (law.has_integral or law.has_modes):
+            law_state = self._zeros[:0]
+        else:
+            law_state = np.concatenate([self.integral(context),
+                                        self._mode_state(context) if law.has_modes else (0.0, 0.0)])
+        return kernel.packed_tick(self._inputs.Eval(context), kinematics, law_state, *self._pack)
 
     def _calc_actuation(self, context, output):
-        if self._pack is not None and not self.held_law_state:
-            output.SetFromVector(self._packed_tick(context))
+        if self.compiled:
+            output.SetFromVector(self._compiled(context)[0])
             return
         self._reading = (context, self._inputs.Eval(context))
         try:
@@ -611,7 +576,7 @@ class FusedHybridController(LeafSystem):
         """[τ; ξ⁺; mode⁺, time without contact⁺]: τ at ``context`` and the
         force law's state one period on (``next_law_state``), from one
         evaluation of the law."""
-        if self._pack is not None:  # one kernel call from the packed inputs: τ and the law's next state
+        if self.compiled and not self.inverse_dynamics:   # one kernel call: τ and the law's next state
             output.SetFromVector(self._packed_tick(context))
             return
         self._reading = (context, self._inputs.Eval(context))
@@ -623,12 +588,8 @@ class FusedHybridController(LeafSystem):
     def _calc_law_outputs(self, context, output):
         """``actuation_and_law_state`` through numpy (or the kernel with
         Drake's inverse dynamics), the inputs read once."""
-        if self.compiled:           # one kernel call: τ and the law's step
-            law = self.force_law
-            mode, without, fraction = self._step_mode(context)
-            tau, integral, mode, without = self._compiled_torque(
-                context, (mode, without, *self._step_constants, fraction, law.contact_loss_time,
-                          law.reapproach_time))
+        if self.compiled:           # one kernel call, then Drake's inverse dynamics
+            tau, integral, mode, without = self._compiled(context)
         else:
             tau, u = self.torque_and_law_input(context)
             integral, mode, without = self.next_law_state(context, u)

@@ -542,7 +542,8 @@ F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desir
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
 I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
-              "force_code", "moving", "gravity_compensation", "end_body", "has_chain", "has_modes")
+              "force_code", "moving", "gravity_compensation", "end_body", "has_chain", "has_modes", "has_integral",
+              "split")
 _F = {name: i for i, name in enumerate(F_FIELDS)}
 _A = {name: 3 * len(F_FIELDS) + 2 * i for i, name in enumerate(I_ARRAYS)}
 _S = {name: 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i, name in enumerate(I_SETTINGS)}
@@ -556,7 +557,8 @@ REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time",
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
 (_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL, _JOINT_REFERENCE,
  _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
- _END_BODY, _HAS_CHAIN, _HAS_MODES) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i in range(len(I_SETTINGS)))
+ _END_BODY, _HAS_CHAIN, _HAS_MODES, _HAS_INTEGRAL, _SPLIT) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
+                                                             for i in range(len(I_SETTINGS)))
 
 
 def pack(floats: dict, arrays: dict, settings: dict):
@@ -616,15 +618,19 @@ def packed_kinematics(state, F, I):
     return task_state, J, R_WE.copy().reshape(9), -tau_g
 
 
-def packed_tick(inputs, kinematics, F, I):
+def packed_tick(inputs, kinematics, law_state, F, I):
     """One tick of a joint-PD scheme from the packed inputs [θ; θ̇, the
     reference, f_d, f_m, (z_θ), (z_τ), (ξ), (mode, time without contact)]:
-    [τ; (ξ⁺); (mode⁺, time without contact⁺)], the fused engine's
-    ``actuation_and_law_state``.  The kinematics come from the packed tree
-    (``packed_kinematics``) or, without one, from ``kinematics`` =
-    [task_state; J; R_WE; gravity compensation] (Drake's, computed by the
-    caller).  A moving constraint frame's S_W = R S_E Rᵀ, E_W = R E_E with R
-    the task rows' block of blockdiag(R_WE, R_WE) (``task_rotation``)."""
+    [τ; (ξ⁺); (mode⁺, time without contact⁺)] (ξ⁺ where the law has an
+    integral, the mode where it has contact modes), the fused engine's
+    ``actuation_and_law_state``; with ``split`` (Drake's inverse dynamics
+    to follow) [a; τ_rest; ...] instead of τ.  The kinematics come from the
+    packed tree (``packed_kinematics``) or, without one, from ``kinematics``
+    = [task_state; J; R_WE; gravity compensation] (Drake's, computed by the
+    caller).  The law's state comes from the inputs where they hold it,
+    else from ``law_state`` = [ξ; mode; time without contact] (the system's
+    own state).  A moving constraint frame's S_W = R S_E Rᵀ, E_W = R E_E
+    with R the task rows' block of blockdiag(R_WE, R_WE) (``task_rotation``)."""
     n, m = I[_N], I[_M]
     state = inputs[:2 * n]
     if I[_HAS_CHAIN] == 1:
@@ -650,12 +656,16 @@ def packed_tick(inputs, kinematics, F, I):
         o += n
     r = I[3 * _FC_ERROR + 1]
     integral = np.zeros(r)
+    mode, without = 1, 0.0
     if I[_HELD_INTEGRAL] == 1:
         integral = inputs[o:o + r].copy()
         o += r
-    mode, without = 1, 0.0
+    elif I[_HAS_INTEGRAL] == 1:
+        integral = law_state[:r].copy()
     if I[_HELD_MODE] == 1:
         mode, without = int(inputs[o] + 0.5), inputs[o + 1]
+    elif I[_HAS_MODES] == 1:
+        mode, without = int(law_state[r] + 0.5), law_state[r + 1]
     real = _field(F, I, _FREAL)[0]
     fraction = real[_FRACTION] if I[_HAS_MODES] == 1 else 0.0
     S, S_perp, E = _field(F, I, _FS), _field(F, I, _FS_PERP), _field(F, I, _FE)
@@ -688,16 +698,20 @@ def packed_tick(inputs, kinematics, F, I):
         _field(F, I, _FKP), _field(F, I, _FKV), I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING],
         real[_THRESHOLD], without, _field(F, I, _FC_CONTACT), _field(F, I, _FC_ERROR), _field(F, I, _FBOUND)[0],
         real[_H], fraction, real[_LOSS_TIME], real[_REAPPROACH_TIME])
-    size = n + (r if I[_HELD_INTEGRAL] == 1 else 0) + (2 if I[_HELD_MODE] == 1 else 0)
-    out = np.empty(size)
-    out[:n] = a + rest
-    if I[_GRAVITY_COMPENSATION] == 1:
+    split = I[_SPLIT] == 1
+    o = 2 * n if split else n
+    out = np.empty(o + (r if I[_HAS_INTEGRAL] == 1 else 0) + (2 if I[_HAS_MODES] == 1 else 0))
+    if split:
+        out[:n] = a
+        out[n:2 * n] = rest
+    else:
+        out[:n] = a + rest
+    if I[_GRAVITY_COMPENSATION] == 1 and not split:     # (inverse dynamics holds gravity itself)
         out[:n] += gravity
-    o = n
-    if I[_HELD_INTEGRAL] == 1:
+    if I[_HAS_INTEGRAL] == 1:
         out[o:o + r] = xi
         o += r
-    if I[_HELD_MODE] == 1:
+    if I[_HAS_MODES] == 1:
         out[o] = float(mode_next)
         out[o + 1] = without_next
     return out
