@@ -47,6 +47,7 @@ from hybrid_drake.runs import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, cap
 from hybrid_drake.analysis.linearization import (PARALLEL_LOCUS_MIN, NoEquilibriumError, damping_summary,
                                               deflation_summary)
 from hybrid_drake.analysis.reproduce import root_locus_sweep, sweep_configurations, theta2_sweep
+from hybrid_drake.models import robot_label
 from hybrid_drake.text import counted
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
@@ -814,14 +815,6 @@ def surface_header(task, time_step: float) -> str:
             f"k = {wall['stiffness_at_force']:.3g} N/m at f_d, {wall['contact']} contact, {loop}")
 
 
-def robot_label(robot) -> str:
-    """A robot's name for a title or a table: a named robot's name, a robot
-    file's file name."""
-    from hybrid_drake.models import ROBOTS
-
-    return robot.name if robot.name in ROBOTS else Path(robot.name).name
-
-
 def _add_package_path_argument(p) -> None:
     """--package-path DIR (repeatable): where a robot file's package:// URIs resolve."""
     p.add_argument("--package-path", metavar="DIR", action="append", default=None,
@@ -1510,7 +1503,7 @@ def run_stability_map(args) -> int:
     from hybrid_drake.analysis.maps import (MAX_GRID, _joint_names, default_workers, free_space_gains,
                                             stability_map)
     from hybrid_drake.diagrams import MakeArmPlant
-    from hybrid_drake.models import ROBOTS, get_robot
+    from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.tuning import gains_summary
 
     schemes = _schemes(args.scheme)

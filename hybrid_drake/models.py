@@ -80,6 +80,13 @@ ROBOT_REQUIREMENTS = (
 MAX_LISTED = 12         # names a message lists before it says "and N more"
 
 
+def robot_label(robot) -> str:
+    """A robot in a message, a title or a table: a named robot's name (a
+    ``Robot`` or its name), a robot file's file name."""
+    name = robot if isinstance(robot, str) else robot.name
+    return name if name in ROBOTS else Path(name).name
+
+
 def name_list(names, limit: int = MAX_LISTED) -> str:
     """``a, b, c`` (``..., and N more`` beyond ``limit`` names)."""
     names = list(names)

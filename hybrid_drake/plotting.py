@@ -18,7 +18,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
 
 MISSING_COLOUR = "0.3"          # heat-map cells without a value (no equilibrium in contact)
 ERROR_COLOUR = "#00a651"        # heat-map cells whose analysis failed with an error (not "no equilibrium")

@@ -87,6 +87,7 @@ from pydrake.solvers import Solve
 from hybrid_drake.blocks.kinematics import (inverse_kinematics, spatial_jacobian_rows, task_axis_indices,
                                             task_error)
 from hybrid_drake.blocks.orientation import rotation_vector
+from hybrid_drake.models import robot_label
 
 PATH_POINTS = 24                 # points along the path the check solves
 IK_RESIDUAL = 1e-6               # m or rad: a point counts as reached below this task error
@@ -292,7 +293,7 @@ def world_translation(v, axes) -> np.ndarray:
 
 def _first_failure(task, check, solutions, lower, upper, limited, names, units) -> tuple[int, str]:
     """(index, reason) of the first point that fails, (count, "") if none."""
-    where = f"task {task.name} for robot {_robot_label(task.arm)}"
+    where = f"task {task.name} for robot {robot_label(task.arm)}"
     count = len(check.arc_length)
     for k in range(count):
         point = ("the start off the wall" if check.arc_length[k] < 0 else
@@ -314,12 +315,6 @@ def _first_failure(task, check, solutions, lower, upper, limited, names, units) 
             return k, (f"{where}: at {point} the arm is near a singularity (σ_min/σ_max = "
                        f"{check.conditioning[k]:.3f} < {MIN_CONDITIONING:g}, translational rows per reach)")
     return count, ""
-
-
-def _robot_label(robot) -> str:
-    from pathlib import Path
-
-    return Path(robot.name).name if robot.name == robot.model else robot.name
 
 
 # --- Placement -------------------------------------------------------------------------------------------
@@ -438,7 +433,7 @@ def place_task(nominal, build: Callable, plant) -> tuple[object, Placement]:
     oriented = min(axes) < 3
     if first.ok and (not oriented or first.approach_angle <= APPROACH_TOLERANCE):
         return nominal, Placement("the robot's start", first)
-    why = first.reason or (f"task {nominal.name} for robot {_robot_label(arm)}: at the start the tool's approach "
+    why = first.reason or (f"task {nominal.name} for robot {robot_label(arm)}: at the start the tool's approach "
                            f"axis (+z) is {math.degrees(first.approach_angle):.0f}° from the press direction")
     press = world_translation(nominal.normal, axes)
     _, targets = path_points(nominal)
@@ -593,5 +588,5 @@ def describe_placement(task, check: PathCheck) -> str:
            f"{placement.candidates} starts checked)")
     tool = "" if math.isnan(check.approach_angle) else \
         f", tool axis +z {math.degrees(check.approach_angle):.0f}° from the press direction"
-    return (f"{_robot_label(task.arm)}: {task.name} placed {how}: {where}, {path} (world, m){tool}; "
+    return (f"{robot_label(task.arm)}: {task.name} placed {how}: {where}, {path} (world, m){tool}; "
             f"path checked at {len(check.arc_length)} points by inverse kinematics: {check.summary()}")

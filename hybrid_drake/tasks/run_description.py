@@ -18,13 +18,12 @@ import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from hybrid_drake.blocks.sensing import SensorOptions
 from hybrid_drake.diagrams import HybridGains, MakeArmPlant
-from hybrid_drake.models import ROBOTS
+from hybrid_drake.models import robot_label
 from hybrid_drake.tasks.contact_tasks import make_task, task_gains
 from hybrid_drake.tasks.scenarios import ToolTip
 from hybrid_drake.tasks.tuning import gains_from_json
@@ -202,12 +201,6 @@ def _per_joint(gain, joints: int):
 def robot_name(robot) -> str:
     """A robot's name (a robot file's: its path), as records give it."""
     return robot if isinstance(robot, str) else robot.name
-
-
-def robot_label(robot) -> str:
-    """A robot in a message: its name, or a robot file's file name."""
-    name = robot_name(robot)
-    return name if name in ROBOTS else Path(name).name
 
 
 def check_parameters(names, robot) -> None:
