@@ -37,9 +37,9 @@ def gains(robot, metric=None, **options) -> HybridGains:
     """Gains that exercise every term: per-joint Kp, Kv, the force law's
     feedforward, PI and damping with its contact modes (a discrete state)."""
     n = MakeArmPlant(robot).num_velocities()
-    return HybridGains(kp=np.linspace(400.0, 150.0, n), kv=np.linspace(40.0, 15.0, n), force_kf=0.4,
-                       force_ki=3.0, force_kd=5.0, force_integral_limit=20.0, force_integral_contact_fraction=0.2,
-                       joint_metric=metric, **options)
+    values = dict(kp=np.linspace(400.0, 150.0, n), kv=np.linspace(40.0, 15.0, n), force_kf=0.4, force_ki=3.0,
+                  force_kd=5.0, force_integral_limit=20.0, force_integral_contact_fraction=0.2, joint_metric=metric)
+    return HybridGains(**{**values, **options})
 
 
 def selection(m: int) -> np.ndarray:
@@ -110,10 +110,12 @@ def compare_loops(robot, scheme: str, frame: str, metric, seed: int, states: int
                 loop.diagram.GetInputPort(name).FixValue(context, value)
             controller = loop.controller_system.GetMyMutableContextFromRoot(context)
             # Through SetDiscreteState (which invalidates what depends on it: the
-            # fused engine's zero-order holds cache their output).
+            # fused engine's zero-order holds cache their output); a stateless
+            # law has none.
             last = controller.num_discrete_state_groups() - 1
-            controller.SetDiscreteState(0, law_state[:controller.get_discrete_state(0).size()])   # ξ, per direction
-            controller.SetDiscreteState(last, law_state[-2:])                    # [mode, time without contact]
+            if last >= 0:
+                controller.SetDiscreteState(0, law_state[:controller.get_discrete_state(0).size()])   # ξ
+                controller.SetDiscreteState(last, law_state[-2:])            # [mode, time without contact]
             outputs.append([loop.diagram.GetOutputPort(name).Eval(context)
                             for name in ("actuation", "task_state", "jacobian")]
                            + [discrete_state(loop.diagram.EvalUniquePeriodicDiscreteUpdate(context))])
@@ -171,6 +173,16 @@ def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_n
 def test_fused_tick_equals_the_block_diagram_with_inverse_dynamics(arm_name, scheme, core):
     """Computed torque: τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ), a the PD law's output."""
     assert compare_loops(arm(arm_name), scheme, "world", None, 99, gain_options={"inverse_dynamics": True}) < 1.0
+
+
+@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("arm_name, scheme", [("panda", "stable"), ("two-link", "generalized"),
+                                              ("three-link", "craig-raibert")])
+def test_fused_tick_equals_the_block_diagram_with_a_stateless_force_law(arm_name, scheme, core):
+    """A force law without integral or contact modes (no law state to hold:
+    the controller's actuation straight from the call)."""
+    stateless = {"force_ki": 0.0, "force_integral_contact_fraction": 0.0}
+    assert compare_loops(arm(arm_name), scheme, "world", None, 5, gain_options=stateless) < 1.0
 
 
 @pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)

@@ -289,8 +289,13 @@ class FusedHybridController(LeafSystem):
         self._held_integral, self._held_mode = slices.get("force_law_integral"), slices.get("force_law_mode")
         # The arm's tree for the kernel's kinematics (None: Drake's, per tick).
         self.chain = chain_model(plant, self._frame_E) if self.compiled else None
-        # The compiled tick's constants (``kernel.packed_tick``).
+        # The compiled tick's constants (``kernel.packed_tick``); the common
+        # case — the kernel's own kinematics, the law's state held outside,
+        # no inverse dynamics — reads nothing else.
         self._pack = self._tick_pack() if self.compiled else None
+        self._kernel_only = (self.compiled and self.chain is not None and not self.inverse_dynamics
+                             and (self.held_law_state or not (law.has_integral or law.has_modes)))
+        self._empty = np.zeros(0)
 
         self._kinematics = self.DeclareCacheEntry(
             "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics(plant.CreateDefaultContext())),
@@ -563,6 +568,10 @@ class FusedHybridController(LeafSystem):
         return kernel.packed_tick(self._inputs.Eval(context), kinematics, law_state, *self._pack)
 
     def _calc_actuation(self, context, output):
+        if self._kernel_only and not self.held_law_state:          # a stateless law: the call gives τ alone
+            output.SetFromVector(kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty,
+                                                    *self._pack))
+            return
         if self.compiled:
             output.SetFromVector(self._compiled(context)[0])
             return
@@ -576,7 +585,11 @@ class FusedHybridController(LeafSystem):
         """[τ; ξ⁺; mode⁺, time without contact⁺]: τ at ``context`` and the
         force law's state one period on (``next_law_state``), from one
         evaluation of the law."""
-        if self.compiled and not self.inverse_dynamics:   # one kernel call: τ and the law's next state
+        if self._kernel_only:       # one kernel call: τ and the law's next state
+            output.SetFromVector(kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty,
+                                                    *self._pack))
+            return
+        if self.compiled and not self.inverse_dynamics:
             output.SetFromVector(self._packed_tick(context))
             return
         self._reading = (context, self._inputs.Eval(context))
