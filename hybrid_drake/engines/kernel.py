@@ -1,12 +1,16 @@
 """The fused engine's numeric core, compiled by numba when it is installed.
 
-``pip install .[fast]`` adds numba; then ``joint_law`` — the position
-mapping, the null-space projector, the PD law and the force mapping of the
-joint-PD schemes, from one factorisation of J — is compiled on first use
-(``cache=True``: later processes load it from numba's cache).  Without
+``pip install .[fast]`` adds numba; then the whole tick of a joint-PD
+scheme, ``packed_tick`` — the arm's kinematics from its tree
+(``chain_kinematics``), the pose error, the force law and its step, and
+``joint_law``: the position mapping, the null-space projector, the PD law
+and the force mapping, from one factorisation of J — is compiled on first
+use (``cache=True``: later processes load it from numba's cache), one call
+per tick from one input vector and two constant arrays (``pack``).  Without
 numba the same functions run as plain Python (slow: the engine then uses
-numpy's SVD instead, ``hybrid_drake.engines.fused.JacobianFactorization``);
-both give the block diagram's law (tests/test_engines.py).
+numpy's SVD and Drake's kinematics instead,
+``hybrid_drake.engines.fused.JacobianFactorization``); both give the block
+diagram's law (tests/test_engines.py).
 
 The SVD is a one-sided (Hestenes) Jacobi SVD written for the kernel: for the
 small matrices of a Jacobian (m ≤ 6 rows) it costs a few µs compiled,
