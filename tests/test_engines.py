@@ -456,14 +456,29 @@ def test_an_arm_the_kernel_does_not_model_falls_back_to_drakes_kinematics(monkey
     assert compare_loops(ROBOTS["two-link"], "stable", "world", None, 42) < 1.0
 
 
-def test_the_fused_tick_is_one_packed_kernel_call():
-    """The default fused controller (compiled) ticks through the packed
-    kernel with its own kinematics: one input vector, no Drake call."""
-    if not kernel.COMPILED:
-        pytest.skip("numba is not installed: the fused engine runs on numpy")
-    loop = BuildClosedLoop("stable", selection(6), gains(ROBOTS["panda"]), robot=ROBOTS["panda"], time_step=1e-3,
-                           engine="fused")
+def test_the_fused_tick_is_one_packed_kernel_call(monkeypatch):
+    """The compiled fused controller ticks through the packed kernel with
+    its own kinematics: one input vector, no call into Drake's kinematics
+    (numba or not: without it the kernel runs as plain Python)."""
+    import hybrid_drake.engines.fused as fused
+
+    monkeypatch.setattr(kernel, "COMPILED", True)
+    robot = ROBOTS["panda"]
+    loop = BuildClosedLoop("stable", selection(6), gains(robot), robot=robot, time_step=1e-3, engine="fused")
     controller = loop.controller_system.controller
-    assert controller._pack is not None and controller.chain is not None
+    assert controller._kernel_only and controller.chain is not None
     assert [name for name, _ in controller.input_layout][:4] == ["estimated_state", "desired_task_state",
                                                                  "desired_force", "measured_force"]
+
+    def refused(*args, **kwargs):
+        raise AssertionError("the packed tick called Drake's kinematics")
+
+    monkeypatch.setattr(fused, "task_kinematics", refused)
+    context = loop.diagram.CreateDefaultContext()
+    loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(context), robot.start)
+    for i in range(loop.diagram.num_input_ports()):
+        port = loop.diagram.get_input_port(i)
+        port.FixValue(context, np.zeros(port.size()))
+    tau = loop.controller_system.GetOutputPort("actuation").Eval(
+        loop.controller_system.GetMyContextFromRoot(context))
+    assert tau.shape == (7,) and np.all(np.isfinite(tau)) and np.linalg.norm(tau) > 0
