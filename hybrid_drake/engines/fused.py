@@ -325,8 +325,7 @@ class FusedHybridController(LeafSystem):
             "C_desired": matrices["C_contact"][r:], "C_velocity": matrices["C_velocity"],
             "metric_inverse": np.eye(n) if self._metric is None else self._metric[1], "kp": self.kp, "kv": self.kv,
             "C_contact": matrices["C_contact"], "C_error": matrices["C_error"],
-            "bound": np.broadcast_to(np.asarray(law._bound, dtype=float), (r,)), "S_E": self.selection,
-            "E_E": self._E,
+            "bound": np.broadcast_to(np.asarray(law._bound, dtype=float), (r,)),
             "real": [law.approach_speed, self.policy.rcond, self.policy.damping, self.policy.damping_threshold,
                      law.time_step, law.contact_fraction if law.has_modes else 0.0, law.contact_loss_time,
                      law.reapproach_time]}
@@ -552,16 +551,18 @@ class FusedHybridController(LeafSystem):
         next state]; the kinematics the kernel's own (``chain``) or else
         Drake's, from the cache entry; the law's state from the held inputs
         or else from this system's own state."""
+        if self._kernel_only:
+            return kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty, *self._pack)
         if self.chain is None:
             k = self._kinematics.Eval(context)
             kinematics = np.concatenate([k.task_state, k.J.reshape(-1),
                                          self._no_rotation if k.R_WE is None else k.R_WE,
                                          self._zeros[:self.num_joints] if k.gravity is None else k.gravity])
         else:
-            kinematics = self._zeros[:0]
+            kinematics = self._empty
         law = self.force_law
         if self.held_law_state or not (law.has_integral or law.has_modes):
-            law_state = self._zeros[:0]
+            law_state = self._empty
         else:
             law_state = np.concatenate([self.integral(context),
                                         self._mode_state(context) if law.has_modes else (0.0, 0.0)])
@@ -569,8 +570,7 @@ class FusedHybridController(LeafSystem):
 
     def _calc_actuation(self, context, output):
         if self._kernel_only and not self.held_law_state:          # a stateless law: the call gives τ alone
-            output.SetFromVector(kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty,
-                                                    *self._pack))
+            output.SetFromVector(self._packed_tick(context))
             return
         if self.compiled:
             output.SetFromVector(self._compiled(context)[0])
@@ -585,11 +585,7 @@ class FusedHybridController(LeafSystem):
         """[τ; ξ⁺; mode⁺, time without contact⁺]: τ at ``context`` and the
         force law's state one period on (``next_law_state``), from one
         evaluation of the law."""
-        if self._kernel_only:       # one kernel call: τ and the law's next state
-            output.SetFromVector(kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty,
-                                                    *self._pack))
-            return
-        if self.compiled and not self.inverse_dynamics:
+        if self.compiled and not self.inverse_dynamics:   # one kernel call: τ and the law's next state
             output.SetFromVector(self._packed_tick(context))
             return
         self._reading = (context, self._inputs.Eval(context))

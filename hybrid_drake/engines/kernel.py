@@ -542,7 +542,7 @@ def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
 # settings, at the indices below.
 F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desired", "C_velocity",
             "metric_inverse", "kp", "kv", "C_contact", "C_error", "bound", "R_PF", "p_PF", "R_MB", "p_MB",
-            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "S_E", "E_E", "real")
+            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "real")
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
 I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
@@ -557,7 +557,7 @@ REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time",
 (_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME) = range(len(REALS))
 (_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
  _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
- _FGRAVITY, _FS_E, _FE_E, _FREAL) = range(len(F_FIELDS))
+ _FGRAVITY, _FREAL) = range(len(F_FIELDS))
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
 (_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL, _JOINT_REFERENCE,
  _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
@@ -690,9 +690,9 @@ def packed_tick(inputs, kinematics, law_state, F, I):
         if worst > 1e-6:
             raise RuntimeError("the tool frame turns the task rows out of themselves; a tool-fixed constraint "
                                "frame needs rows it maps onto themselves")
-        S = _mm(_mm(rotation, _field(F, I, _FS_E)), rotation.T)
+        S = _mm(_mm(rotation, S), rotation.T)        # S and E are then the tool frame's S_E, E_E
         S_perp = np.eye(m) - S
-        E = _mm(rotation, _field(F, I, _FE_E))
+        E = _mm(rotation, E)
     a, rest, xi, mode_next, without_next = joint_tick_step(
         J, task_state, R_WE, reference, state, f_d, f, z_theta, I[_USE_Z_THETA] == 1, z_tau, I[_USE_Z_TAU] == 1,
         integral, mode, rotation, moving, S, S_perp, E, axes, I[_ROTATIONAL] == 1, I[_JOINT_REFERENCE] == 1,
