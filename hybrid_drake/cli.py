@@ -624,7 +624,7 @@ def _locus_plan(args) -> LocusPlan:
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
 
-    robot = get_robot(args.robot, args.end_effector, args.package_path)
+    robot = get_robot(args.robot, args.end_effector, args.package_path, args.lock)
     theta_given = args.theta1 is not None or args.theta2 is not None
     joint_given = args.joint_range is not None or args.at is not None
     two_link = robot.name == "two-link"
@@ -820,6 +820,10 @@ def _add_package_path_argument(p) -> None:
     p.add_argument("--package-path", metavar="DIR", action="append", default=None,
                    help="a folder holding the ROS packages a robot file's package:// URIs name (or one package's "
                         "folder, with its package.xml); repeatable, searched before ROS_PACKAGE_PATH")
+    p.add_argument("--lock", metavar="JOINT=VALUE", action="append", default=None,
+                   help="weld a robot file's joint at a position (rad or m); repeatable. Movable joints off the "
+                        "chain to the end effector (a gripper's, a head's) are locked anyway, at their default "
+                        "positions unless this says otherwise")
 
 
 def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
@@ -1011,7 +1015,8 @@ def _robot_options(args) -> dict:
     """make_task's end_effector, start_deg and package_paths from
     --end-effector, --start and --package-path."""
     start = parse_numbers(args.start, "--start") if args.start else None
-    return {"end_effector": args.end_effector, "start_deg": start, "package_paths": args.package_path}
+    return {"end_effector": args.end_effector, "start_deg": start, "package_paths": args.package_path,
+            "locks": args.lock}
 
 
 def check_placement(task) -> None:
@@ -1507,7 +1512,7 @@ def run_stability_map(args) -> int:
     from hybrid_drake.tasks.tuning import gains_summary
 
     schemes = _schemes(args.scheme)
-    robot = get_robot(args.robot, args.end_effector, args.package_path)
+    robot = get_robot(args.robot, args.end_effector, args.package_path, args.lock)
     if not 2 <= args.grid <= MAX_GRID:
         raise InputError(f"--grid must be between 2 and {MAX_GRID}, got {args.grid}")
     plant = MakeArmPlant(robot)
@@ -1703,7 +1708,7 @@ def run_sweep_command(args) -> int:
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 
     schemes = _schemes(args.scheme)
-    robot = get_robot(args.robot, args.end_effector, args.package_path)
+    robot = get_robot(args.robot, args.end_effector, args.package_path, args.lock)
     if args.task not in TASKS:
         raise InputError(f"unknown task {args.task!r}; choose one of {', '.join(TASKS)}")
     if not args.vary:

@@ -43,8 +43,11 @@ class Robot:
     start: the default start configuration (rad) of tasks that do not set
     their own; package_paths: the folders its ``package://`` URIs are
     resolved from (``make_parser``: ``--package-path`` and then
-    ``ROS_PACKAGE_PATH`` as they were when it was loaded).  Picklable (a
-    sweep's workers rebuild their diagrams from it).
+    ``ROS_PACKAGE_PATH`` as they were when it was loaded); locked: the
+    movable joints the file has off the chain (a gripper's, a head's), as
+    (joint name, position) pairs, each welded at its position in every
+    plant of the arm (``load_arm``), the simulation's and the controller's
+    alike.  Picklable (a sweep's workers rebuild their diagrams from it).
     """
 
     name: str
@@ -53,10 +56,12 @@ class Robot:
     task_axes: tuple = PLANAR_AXES
     start: tuple | None = None
     package_paths: tuple = ()
+    locked: tuple = ()
 
     def add_to(self, plant) -> list:
-        """Parses the arm into ``plant`` (not finalized) as ``load_arm`` does."""
-        return load_arm(plant, self.model, package_paths=self.package_paths)
+        """Parses the arm into ``plant`` (not finalized) as ``load_arm`` does,
+        its ``locked`` joints welded."""
+        return load_arm(plant, self.model, package_paths=self.package_paths, locked=self.locked)
 
     @property
     def is_planar(self) -> bool:
@@ -100,7 +105,7 @@ def ros_package_path() -> tuple:
     return tuple(p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p)
 
 
-def get_robot(robot, end_effector: str | None = None, package_paths=()) -> Robot:
+def get_robot(robot, end_effector: str | None = None, package_paths=(), locks=()) -> Robot:
     """A ``Robot`` by name (``ROBOTS``), or a user's arm from a URDF/SDFormat
     file path with its ``end_effector`` frame (required then).
 
@@ -115,9 +120,19 @@ def get_robot(robot, end_effector: str | None = None, package_paths=()) -> Robot
     bent pose for the usual arms; a half-range is at most π (a joint that
     turns more than once — a ``continuous`` joint, limited or not — counts
     one turn centred on 0).
+
+    Movable joints off the chain (a gripper's fingers, a head, a torso lift
+    beside the arm) are locked: welded at the position ``locks`` gives
+    (``JOINT=VALUE`` strings or (name, value) pairs, rad or m), else at
+    their default position (inside their limits), said in one line on
+    stderr; their links' mass stays on the arm.  A lock may also name a
+    joint on the chain, which then is no degree of freedom of the arm.
     """
+    locks = parse_locks(locks)
     if isinstance(robot, Robot):
         return robot
+    if locks and robot in ROBOTS:
+        raise ValueError(f"--lock: robot {robot} has no joints off its chain; --lock is for a robot file's")
     if robot in ROBOTS:
         return ROBOTS[robot] if end_effector in (None, ROBOTS[robot].end_effector) else \
             dataclasses.replace(ROBOTS[robot], end_effector=end_effector)
@@ -133,23 +148,52 @@ def get_robot(robot, end_effector: str | None = None, package_paths=()) -> Robot
         if not Path(folder).is_dir():
             raise ValueError(f"--package-path {folder}: no such folder")
         folders.append(str(Path(folder).resolve()))
-    return _user_robot(str(path.resolve()), end_effector, tuple(folders) + ros_package_path())
+    return _user_robot(str(path.resolve()), end_effector, tuple(folders) + ros_package_path(), locks)
 
 
-@functools.lru_cache(maxsize=16)
-def _user_robot(path: str, end_effector: str, package_paths: tuple = ()) -> Robot:
+def parse_locks(locks) -> tuple:
+    """(name, value) pairs from ``JOINT=VALUE`` strings (``--lock``) or
+    pairs; ValueError (one line) for a malformed one or a joint named twice."""
+    pairs = []
+    for lock in locks or ():
+        if isinstance(lock, str):
+            name, equals, value = lock.partition("=")
+            try:
+                value = float(value) if equals and name.strip() else None
+            except ValueError:
+                value = None
+            if value is None or not math.isfinite(value):
+                raise ValueError(f"--lock {lock}: give JOINT=VALUE (a joint's name and its position, rad or m)")
+            lock = (name.strip(), value)
+        name, value = str(lock[0]), float(lock[1])
+        if name in (p[0] for p in pairs):
+            raise ValueError(f"--lock: joint {name!r} is locked twice")
+        pairs.append((name, value))
+    return tuple(pairs)
+
+
+def _load_checked(path: str, package_paths: tuple, locked: tuple = (), announce: bool = False):
+    """A finalized plant (with a SceneGraph, so that the geometry — a mesh
+    file that does not exist, say — is checked here, once, as every loop
+    will parse it) of the file at ``path``; Drake's failures as one line."""
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    # With a SceneGraph, so that the geometry (a mesh file that does not
-    # exist, say) is checked here, once, as every loop will parse it.
     plant, _ = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
-    name = Path(path).name
     try:
-        load_arm(plant, path, announce=True, package_paths=package_paths)
+        load_arm(plant, path, announce=announce, package_paths=package_paths, locked=locked)
         plant.Finalize()
     except RuntimeError as error:
-        raise ValueError(f"robot file {name}: Drake cannot load it: {str(error).splitlines()[0]}") from None
+        raise ValueError(f"robot file {Path(path).name}: Drake cannot load it: "
+                         f"{str(error).splitlines()[0]}") from None
+    return plant
+
+
+@functools.lru_cache(maxsize=16)
+def _user_robot(path: str, end_effector: str, package_paths: tuple = (), locks: tuple = ()) -> Robot:
+    name = Path(path).name
+    check_inertias(path)
+    plant = _load_checked(path, package_paths, announce=True)
     if not plant.HasFrameNamed(end_effector):
         # The frames a user can name: the links' and the file's own frames, not
         # the world's nor the frames Drake makes for each joint.
@@ -161,7 +205,22 @@ def _user_robot(path: str, end_effector: str, package_paths: tuple = ()) -> Robo
                   and f.body().index() != plant.world_body().index() and not f.name().startswith("__")]
         frames = list(dict.fromkeys(frames))
         raise ValueError(f"robot file {name}: no frame named {end_effector!r}; frames: {name_list(frames)}")
-    check_serial_chain(plant, end_effector, name)
+    off_chain = check_serial_chain(plant, end_effector, name)
+    locked = resolve_locks(plant, locks, off_chain, name)
+    if locked:
+        plant = _load_checked(path, package_paths, locked)
+        check_serial_chain(plant, end_effector, name)
+        defaulted = [(j, v) for j, v in locked if j not in dict(locks)]
+        told = [(j, v) for j, v in locked if j in dict(locks)]
+        parts = []
+        if defaulted:
+            parts.append(f"{'the joint' if len(defaulted) == 1 else 'the joints'} off the chain to "
+                         f"{end_effector!r} locked at their default positions: "
+                         + name_list(f"{j} = {v:g}" for j, v in defaulted))
+        if told:
+            parts.append("locked as --lock says: " + name_list(f"{j} = {v:g}" for j, v in told))
+        print(f"hybrid-drake: note: {name}: {'; '.join(parts)} (welded in the simulation and the analysis alike; "
+              "their links' mass stays on the arm; --lock JOINT=VALUE sets a position)", file=sys.stderr)
     n = plant.num_positions()
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     finite = np.isfinite(lower) & np.isfinite(upper)
@@ -178,7 +237,84 @@ def _user_robot(path: str, end_effector: str, package_paths: tuple = ()) -> Robo
         J = task_jacobian(plant, start, end_effector, TRANSLATIONAL_AXES)
         moves = np.linalg.norm(J, axis=1) > 1e-9 * max(np.linalg.norm(J), 1e-300)
         axes = tuple(a for a, m in zip(TRANSLATIONAL_AXES, moves) if m)
-    return Robot(path, path, end_effector, axes, tuple(float(q) for q in start), package_paths)
+    return Robot(path, path, end_effector, axes, tuple(float(q) for q in start), package_paths, locked)
+
+
+def resolve_locks(plant, locks: tuple, off_chain: list, name: str) -> tuple:
+    """The (joint, position) pairs to weld: every joint of ``off_chain`` (its
+    position from ``locks``, else its default clamped to its limits) and any
+    other joint ``locks`` names.  ValueError (one line) for a joint the file
+    does not have, a joint that is not one-DOF, or a position outside the
+    joint's limits."""
+    given = dict(locks)
+    for joint_name in given:
+        if not plant.HasJointNamed(joint_name):
+            movable = [plant.get_joint(j).name() for j in plant.GetJointIndices()
+                       if plant.get_joint(j).num_velocities() == 1]
+            raise ValueError(f"--lock {joint_name}: robot file {name} has no joint named {joint_name!r}; "
+                             f"its movable joints: {name_list(movable)}")
+        if plant.GetJointByName(joint_name).num_velocities() != 1:
+            raise ValueError(f"--lock {joint_name}: not a one-DOF joint of robot file {name}")
+    locked = []
+    for joint_name in list(off_chain) + [j for j in given if j not in off_chain]:
+        joint = plant.GetJointByName(joint_name)
+        low, high = float(joint.position_lower_limits()[0]), float(joint.position_upper_limits()[0])
+        if joint_name in given:
+            value = given[joint_name]
+            if not low - 1e-12 <= value <= high + 1e-12:
+                raise ValueError(f"--lock {joint_name}={value:g}: outside the joint's limits [{low:g}, {high:g}]")
+        else:
+            value = min(max(float(joint.default_positions()[0]), low), high)
+        locked.append((joint_name, value))
+    return tuple(locked)
+
+
+def check_inertias(model: str) -> None:
+    """ValueError (one line, naming the link) for a link of the URDF or
+    SDFormat file ``model`` whose mass is negative or not finite, or whose
+    inertia about its centre of mass is not physically valid: a negative
+    principal moment, or one larger than the sum of the other two (the
+    triangle inequality).  Read from the file, since Drake's parser replaces
+    such an inertia with a valid one and only warns."""
+    try:
+        root = ElementTree.parse(model).getroot()
+    except (ElementTree.ParseError, OSError):
+        return                                    # Drake's parser says what is wrong
+    name = Path(model).name
+
+    def number(element, key):
+        if element is None:
+            return None
+        text = element.get(key)
+        if text is None:
+            child = element.find(key)
+            text = child.text if child is not None else None
+        try:
+            return float(text) if text is not None else None
+        except ValueError:
+            return None
+
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        mass_element = inertial.find("mass")
+        mass = number(mass_element, "value") if mass_element is not None and mass_element.get("value") is not None \
+            else (float(mass_element.text) if mass_element is not None and mass_element.text else None)
+        if mass is not None and not (math.isfinite(mass) and mass >= 0):
+            raise ValueError(f"robot file {name}: link {link.get('name')!r} has mass {mass:g} kg; a mass must be "
+                             "finite and not negative")
+        inertia = inertial.find("inertia")
+        values = [number(inertia, k) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")]
+        if inertia is None or any(v is None for v in values) or not mass:
+            continue
+        ixx, ixy, ixz, iyy, iyz, izz = values
+        moments = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+        tolerance = 1e-9 * max(float(np.max(np.abs(moments))), 1e-300)
+        if moments[0] < -tolerance or moments[2] > moments[0] + moments[1] + tolerance:
+            raise ValueError(f"robot file {name}: link {link.get('name')!r} has an inertia that is not physically "
+                             f"valid (principal moments {', '.join(f'{m:.3g}' for m in moments)} kg·m² about its "
+                             "centre of mass: each must be ≥ 0 and none larger than the sum of the other two)")
 
 
 _PACKAGE_URI = re.compile(r"package://([^/\s\"'<>]+)(/[^\s\"'<>]*)?")
@@ -221,13 +357,15 @@ def file_effort_limits(model: str) -> dict:
     return limits
 
 
-def load_arm(plant, model: str, announce: bool = False, package_paths=()) -> list:
+def load_arm(plant, model: str, announce: bool = False, package_paths=(), locked=()) -> list:
     """Parses ``model`` (a ``package://`` URL or a file) into ``plant``: a root
     body the file leaves free is welded to the world (said on stderr when
     ``announce``), and every joint without an actuator gets one, with the
     effort limit of the file's ``<limit effort>`` (``file_effort_limits``;
     none: unlimited).  ``package_paths``: see ``make_parser``; a package the
-    file names that is not found is a ValueError (``check_packages``)."""
+    file names that is not found is a ValueError (``check_packages``).
+    ``locked``: (joint name, position) pairs, each joint replaced by a weld
+    of its two frames at that position (``weld_joint``)."""
     from pydrake.multibody.tree import JointActuatorIndex
 
     parser = make_parser(plant, package_paths)
@@ -252,15 +390,43 @@ def load_arm(plant, model: str, announce: bool = False, package_paths=()) -> lis
             joint = plant.get_joint(j)
             if joint.num_velocities() == 1 and int(j) not in actuated:
                 plant.AddJointActuator(f"{joint.name()}_actuator", joint, efforts.get(joint.name(), math.inf))
+    for joint_name, position in locked:
+        weld_joint(plant, plant.GetJointByName(joint_name), position)
     return instances
 
 
-def check_serial_chain(plant, end_effector: str, name: str) -> None:
-    """Raises ValueError unless every degree of freedom of the finalized
-    ``plant`` is a one-DOF joint on the path from the world to
-    ``end_effector`` (``ROBOT_REQUIREMENTS``); the error names the joints off
-    that path.  Welded side branches have no degree of freedom: they pass,
-    and their mass is the chain link's they hang on."""
+def weld_joint(plant, joint, position: float):
+    """Replaces the one-DOF ``joint`` of the unfinalized ``plant`` (and its
+    actuators) by a weld of its frames at ``position`` (rad or m): X_FM is
+    the revolute joint's rotation about its axis, the prismatic joint's
+    translation along it, so the child sits where the joint at that
+    position puts it.  Returns the weld."""
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint
+
+    if isinstance(joint, RevoluteJoint):
+        X_FM = RigidTransform(RotationMatrix(AngleAxis(position, joint.revolute_axis())), np.zeros(3))
+    elif isinstance(joint, PrismaticJoint):
+        X_FM = RigidTransform(position * np.asarray(joint.translation_axis()))
+    else:
+        raise ValueError(f"joint {joint.name()!r} is a {joint.type_name()} joint; only revolute and prismatic "
+                         "joints can be locked")
+    for index in [a for a in plant.GetJointActuatorIndices()
+                  if plant.get_joint_actuator(a).joint().index() == joint.index()]:
+        plant.RemoveJointActuator(plant.get_joint_actuator(index))
+    parent, child = joint.frame_on_parent(), joint.frame_on_child()
+    plant.RemoveJoint(joint)
+    return plant.WeldFrames(parent, child, X_FM)
+
+
+def check_serial_chain(plant, end_effector: str, name: str) -> list:
+    """Raises ValueError unless every joint of the finalized ``plant`` is a
+    revolute, prismatic or weld joint and ``end_effector`` hangs from the
+    world on a chain of them (``ROBOT_REQUIREMENTS``).  Returns the names of
+    the movable joints off that chain (``get_robot`` locks them).  Welded
+    side branches have no degree of freedom, and their mass is the chain
+    link's they hang on."""
     from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, WeldJoint
 
     parent_joint = {int(plant.get_joint(j).child_body().index()): plant.get_joint(j)
@@ -280,12 +446,10 @@ def check_serial_chain(plant, end_effector: str, name: str) -> None:
         body = joint.parent_body()
     off = [plant.get_joint(j).name() for j in plant.GetJointIndices()
            if plant.get_joint(j).num_velocities() > 0 and int(j) not in chain]
-    if off:
-        joints = f"joint {off[0]!r} is" if len(off) == 1 else f"joints {name_list(repr(o) for o in off)} are"
-        raise ValueError(f"robot {name}: {joints} not on the chain to {end_effector!r}; "
-                         f"it must be {ROBOT_REQUIREMENTS}")
-    if plant.num_velocities() == 0:
-        raise ValueError(f"robot {name}: no joints; it must be {ROBOT_REQUIREMENTS}")
+    if plant.num_velocities() - sum(plant.get_joint(j).num_velocities() for j in plant.GetJointIndices()
+                                    if plant.get_joint(j).name() in off) == 0:
+        raise ValueError(f"robot {name}: no joints on the chain to {end_effector!r}; it must be {ROBOT_REQUIREMENTS}")
+    return off
 
 
 def collision_geometries(plant, exclude=()) -> list:

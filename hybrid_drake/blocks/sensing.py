@@ -222,8 +222,8 @@ def WristForceTorqueSensor_(T):
         def _construct(self, weld_index: int, tool_body_index: int, weight_W=(0.0, 0.0, 0.0),
                        p_CScm_C=(0.0, 0.0, 0.0), R_CJc=None, p_CJc_C=(0.0, 0.0, 0.0), task_axes=("x", "y"),
                        options: SensorOptions | None = None, converter=None):
-            """weld_index: the weld's ``JointIndex`` (its entry in the
-            reaction port); tool_body_index: the tool body C's
+            """weld_index: the weld's entry in the reaction port (its
+            ordinal among the plant's joints); tool_body_index: the tool body C's
             ``BodyIndex`` (its entry in ``body_poses``); weight_W: the
             tool's weight m g (N, world, ``tool_weight``); p_CScm_C: its
             centre of mass in C (m); R_CJc, p_CJc_C: the weld's child frame
@@ -300,8 +300,12 @@ def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, o
         raise ValueError(f"the force sensor's weld {weld.name()!r} must have the tool {tool_body.name()!r} "
                          f"as its child body")
     X_CJc = weld.frame_on_child().GetFixedPoseInBodyFrame()
+    # The reaction port lists the plant's joints in index order; a joint
+    # removed before finalizing (a locked one, hybrid_drake.models.weld_joint)
+    # leaves a gap in the indices, not in the list.
+    ordinal = sorted(int(j) for j in plant.GetJointIndices()).index(int(weld.index()))
     sensor = builder.AddSystem(WristForceTorqueSensor(
-        int(weld.index()), int(tool_body.index()), tool_weight(plant, tool_body),
+        ordinal, int(tool_body.index()), tool_weight(plant, tool_body),
         tool_body.default_com(), X_CJc.rotation().matrix(), X_CJc.translation(), task_axes, options))
     sensor.set_name("force_sensor")
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.multibody.tree import BodyIndex, JointIndex
+from pydrake.multibody.tree import BodyIndex
 
 from hybrid_drake.engines import kernel
 
@@ -64,8 +64,8 @@ def chain_model(plant, frame_E) -> ChainModel | None:
     if plant.num_positions() != plant.num_velocities():
         return None
     joints = {}
-    for i in range(plant.num_joints()):
-        joint = plant.get_joint(JointIndex(i))
+    for index in plant.GetJointIndices():       # (a removed joint leaves a gap in the indices)
+        joint = plant.get_joint(index)
         kind = _KINDS.get(joint.type_name())
         if kind is None:
             return None

@@ -248,7 +248,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
               slide: float = 0.2, gap: float = 0.03, friction: float | None = None,
               sensor: SensorOptions | None = None, tool: ToolTip | None = None, start_deg=None,
               contact: str | ContactSettings = DEFAULT_CONTACT, end_effector: str | None = None,
-              incline_deg: float = 30.0, circle_diameter: float = 0.10, package_paths=()) -> Task:
+              incline_deg: float = 30.0, circle_diameter: float = 0.10, package_paths=(), locks=()) -> Task:
     """Builds task ``name`` (``TASKS``) for ``robot`` (a name, a ``Robot`` or
     a URDF/SDFormat path with ``end_effector``; ``hybrid_drake.models.get_robot``).
 
@@ -268,6 +268,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     placement passes.  A given start is kept; ``placement.check_task_path``
     checks it.  contact: the contact model by name (``parse_contact``).
     package_paths: where a robot file's ``package://`` URIs resolve
+    (``get_robot``); locks: a robot file's joints welded at positions
     (``get_robot``).  friction: the wall's Coulomb coefficient; None keeps
     the material's (``models/contact_environment.sdf``: 0.2), what
     ``simulate`` and ``stability`` use unless told otherwise (the pair's μ
@@ -275,7 +276,7 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {', '.join(TASKS)}")
-    robot = get_robot(robot, end_effector, package_paths)
+    robot = get_robot(robot, end_effector, package_paths, locks)
     nominal = NOMINAL_DURATION[name]
     given_duration = duration
     duration = nominal if duration is None else duration

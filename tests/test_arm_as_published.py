@@ -1,0 +1,105 @@
+"""An arm as its file is published: movable joints off the chain (a head,
+a gripper) locked as welds, their mass kept; physically invalid inertias
+refused; the file's joint damping compensated by the law."""
+
+import numpy as np
+import pytest
+
+from hybrid_drake.cli import main
+from hybrid_drake.diagrams import MakeArmPlant
+from hybrid_drake.models import get_robot
+from test_user_robot import JOINT, LINK, spatial_arm
+
+
+def with_side_joints(head_kind: str = "revolute", head_angle: float | None = None) -> str:
+    """spatial_arm plus a heavy head on a joint off the chain (hung on l2,
+    its centre of mass off the axis) and a two-finger gripper on the tip.
+    head_kind ``fixed`` with ``head_angle``: the same head welded at that
+    angle, an independent description of the locked arm."""
+    text = spatial_arm()
+    head_link = LINK.format(name="head", c=0.0, m=3.0, i=0.02, j=0.01).replace(
+        '<origin xyz="0 0 0.0"/>', '<origin xyz="0 0.2 0"/>')
+    if head_kind == "fixed":
+        head_joint = (f'  <joint name="head_pan" type="fixed"><parent link="l2"/><child link="head"/>'
+                      f'<origin xyz="0 0.1 0.15" rpy="{head_angle} 0 0"/></joint>\n')
+    else:
+        head_joint = JOINT.format(name="head_pan", kind="revolute", parent="l2", child="head", z=0.15,
+                                  axis="1 0 0").replace('<origin xyz="0 0 0.15"/>', '<origin xyz="0 0.1 0.15"/>')
+    fingers = "".join(LINK.format(name=f, c=0.02, m=0.1, i=1e-5, j=1e-5) for f in ("finger_l", "finger_r"))
+    fingers += "".join(
+        f'  <joint name="{f}_joint" type="prismatic"><parent link="tip"/><child link="{f}"/>'
+        f'<axis xyz="0 {s} 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>\n'
+        for f, s in (("finger_l", 1), ("finger_r", -1)))
+    return text.replace("</robot>", head_link + head_joint + fingers + "</robot>")
+
+
+@pytest.fixture
+def side_file(tmp_path):
+    path = tmp_path / "arm_with_head.urdf"
+    path.write_text(with_side_joints())
+    return path
+
+
+def gravity_torque(robot, q):
+    plant = MakeArmPlant(robot)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    return plant.CalcGravityGeneralizedForces(context)
+
+
+def test_joints_off_the_chain_are_welded_and_their_mass_kept(side_file, tmp_path, capsys):
+    robot = get_robot(str(side_file), "tip", locks=["head_pan=0.7"])
+    err = capsys.readouterr().err
+    assert "locked at their default positions: finger_l_joint = 0, finger_r_joint = 0" in err
+    assert "locked as --lock says: head_pan = 0.7" in err
+    plant = MakeArmPlant(robot)
+    assert (plant.num_positions(), plant.num_actuators()) == (3, 3)
+    # The same arm with the head welded at 0.7 rad by its own file: the
+    # same gravity torques (the head's mass, off its axis, kept where the
+    # lock puts it); a head at another angle gives others.
+    fixed = tmp_path / "fixed.urdf"
+    fixed.write_text(with_side_joints("fixed", 0.7).replace(
+        '<joint name="finger_l_joint" type="prismatic">', '<joint name="finger_l_joint" type="fixed">').replace(
+        '<joint name="finger_r_joint" type="prismatic">', '<joint name="finger_r_joint" type="fixed">'))
+    reference = get_robot(str(fixed), "tip")
+    for q in ([0.3, -0.4, 0.9], [1.2, 0.5, -0.7]):
+        np.testing.assert_allclose(gravity_torque(robot, q), gravity_torque(reference, q), rtol=0, atol=1e-12)
+    other = get_robot(str(side_file), "tip", locks=["head_pan=-0.7"])
+    assert np.max(np.abs(gravity_torque(other, [0.3, -0.4, 0.9]) - gravity_torque(robot, [0.3, -0.4, 0.9]))) > 1e-3
+
+
+@pytest.mark.parametrize("lock, message", [
+    ("head_pan", "give JOINT=VALUE"),
+    ("head_pan=abc", "give JOINT=VALUE"),
+    ("neck=0", "has no joint named 'neck'; its movable joints: yaw, pitch1, pitch2, head_pan"),
+    ("head_pan=3", "outside the joint's limits [-2.5, 2.5]"),
+])
+def test_a_bad_lock_is_one_line(side_file, lock, message):
+    with pytest.raises(ValueError) as error:
+        get_robot(str(side_file), "tip", locks=[lock])
+    assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_cli_simulates_an_arm_with_a_head_and_a_gripper(side_file, capsys):
+    code = main(["simulate", "--robot", str(side_file), "--end-effector", "tip", "--task", "wall-slide",
+                 "--duration", "1.0", "--force", "5", "--lock", "head_pan=0.3"])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "head_pan = 0.3" in out.err
+
+
+@pytest.mark.parametrize("inertial, message", [
+    ('<mass value="-1.5"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.005"/>',
+     "link 'l1' has mass -1.5 kg"),
+    ('<mass value="1.5"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.05"/>',
+     "link 'l1' has an inertia that is not physically valid"),
+])
+def test_a_physically_invalid_link_is_refused_naming_it(tmp_path, inertial, message):
+    text = spatial_arm().replace(
+        '<mass value="1.5"/>\n      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.005"/>', inertial)
+    assert inertial in text
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    with pytest.raises(ValueError) as error:
+        get_robot(str(path), "tip")
+    assert message in str(error.value) and "\n" not in str(error.value)
