@@ -64,7 +64,8 @@ from hybrid_drake.blocks.control_laws import (APPROACH_SPEED, REAPPROACH_DISTANC
 from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction, PoseErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics, rotational_rows
 from hybrid_drake.blocks.mappings import JacobianMapping, mapping_damping
-from hybrid_drake.models import ROBOTS as ROBOT_NAMES, Robot, get_robot, gravity_acts_on, load_arm  # noqa: F401
+from hybrid_drake.models import (ROBOTS as ROBOT_NAMES, Robot, get_robot, gravity_acts_on, load_arm,  # noqa: F401
+                                 note_arm_collisions)
 from hybrid_drake.blocks.null_space import JointErrorObjective, PostureObjective, SelfMotionDamping
 from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, inertia_damping
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
@@ -554,6 +555,8 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
         plant.SetUseSampledOutputPorts(False)     # one discrete update = one period
     robot.add_to(plant)
     extras = environment.add_geometry(plant, scene_graph) if environment is not None else {}
+    if extras.get("arm_geometry_ids"):
+        note_arm_collisions(robot.name, scene_graph, extras["arm_geometry_ids"])
     plant.Finalize()
     # The controller's model carries the tool's mass (gravity compensation,
     # the operational-space inertia), as the robot's firmware is told its load.

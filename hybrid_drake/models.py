@@ -530,3 +530,19 @@ def gravity_acts_on(plant, samples: int = 5) -> bool:
         if np.max(np.abs(plant.CalcGravityGeneralizedForces(context))) > 1e-9:
             return True
     return False
+
+
+_ANNOUNCED_FILTERS: set = set()
+
+
+def note_arm_collisions(robot_name: str, scene_graph, geometries) -> None:
+    """Says once per process and robot, on stderr, that the arm's own
+    collision ``geometries`` touch nothing (the contact scenario filters
+    them: ``hybrid_drake.tasks.scenarios.ContactScenario.add_geometry``)."""
+    key = (robot_name, len(geometries))
+    if not geometries or key in _ANNOUNCED_FILTERS:
+        return
+    _ANNOUNCED_FILTERS.add(key)
+    print(f"hybrid-drake: note: {Path(robot_name).name}: its {len(geometries)} collision geometries "
+          f"({describe_shapes(scene_graph.model_inspector(), geometries)}) touch neither each other nor the "
+          "surfaces, in the simulation and the analysis alike: only the tool touches", file=sys.stderr)

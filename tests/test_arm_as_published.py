@@ -103,3 +103,32 @@ def test_a_physically_invalid_link_is_refused_naming_it(tmp_path, inertial, mess
     with pytest.raises(ValueError) as error:
         get_robot(str(path), "tip")
     assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_links_that_overlap_at_rest_never_touch_in_the_simulation(tmp_path):
+    """A head hung on l2 whose sphere sits inside l3's sphere at the start
+    (as the Sawyer's head and right_l1_2 do): Drake's contact results hold
+    the tool alone, and every joint moves."""
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    text = with_side_joints()
+    sphere = '<collision><origin xyz="0 0 {z}"/><geometry><sphere radius="{r}"/></geometry></collision>'
+    text = text.replace('<link name="head">', '<link name="head">' + sphere.format(z=0.0, r=0.2))
+    text = text.replace('<link name="l3">', '<link name="l3">' + sphere.format(z=0.0, r=0.2))
+    text = text.replace('<link name="l1">', '<link name="l1">' + sphere.format(z=0.1, r=0.15))
+    path = tmp_path / "overlapping.urdf"
+    path.write_text(text)
+    task = make_task("wall-slide", str(path), end_effector="tip", force=5.0, duration=0.6)
+    simulation = build_task_simulation(task, "stable")
+    loop = simulation.closed_loop
+    inspector = loop.scene_graph.model_inspector()
+    arm = loop.extras["arm_geometry_ids"]
+    assert len(arm) == 3
+    assert all(inspector.CollisionFiltered(a, b) for a in arm for b in arm if a != b)
+    result = run_task(simulation, chunks=3)
+    contact = loop.plant.get_contact_results_output_port().Eval(
+        loop.plant.GetMyContextFromRoot(simulation.simulator.get_context()))
+    tool = loop.extras["tool_body"].index()
+    pairs = [contact.point_pair_contact_info(i) for i in range(contact.num_point_pair_contacts())]
+    assert pairs and all(tool in (p.bodyA_index(), p.bodyB_index()) for p in pairs)
+    assert not result.diverged

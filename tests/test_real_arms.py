@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid_drake.analysis import linearization
+from hybrid_drake import models
 from hybrid_drake.cli import main
 from hybrid_drake.diagrams import MakeArmPlant
 from hybrid_drake.models import ROBOT_REQUIREMENTS, get_robot
@@ -61,20 +61,21 @@ def test_continuous_joints_of_the_jaco_start_within_a_turn():
     np.testing.assert_allclose(np.array(robot.start)[[0, 2, 4, 6]], np.pi / 4)
 
 
-UR3E_NOTE = ("ur3e_cylinders_collision.urdf: the analysis leaves out 13 collision geometries of the arm "
-             "(10 cylinders, 3 spheres): only the tool touches the surface there")
+UR3E_NOTE = ("ur3e_cylinders_collision.urdf: its 13 collision geometries (10 cylinders, 3 spheres) touch neither "
+             "each other nor the surfaces, in the simulation and the analysis alike: only the tool touches")
 
 
 @pytest.mark.parametrize("path, frame, note, loop", [
     (UR3E, "ur_tool0", UR3E_NOTE, []),
     (UR3E, "ur_tool0", UR3E_NOTE, ["--time-step", "0", "--contact", "hydroelastic-sap-5mm"]),     # continuous
-    (IIWA7, "iiwa_link_7", "iiwa7_with_box_collision.sdf: the analysis leaves out 8 collision geometries of the "
-                           "arm (8 boxes): only the tool touches the surface there", []),
+    (IIWA7, "iiwa_link_7", "iiwa7_with_box_collision.sdf: its 8 collision geometries (8 boxes) touch neither "
+                           "each other nor the surfaces, in the simulation and the analysis alike: only the tool "
+                           "touches", []),
 ])
 def test_stability_of_an_arm_with_collision_geometry_ends_without_a_traceback(path, frame, note, loop, capsys,
                                                                               monkeypatch):
     # Drake's AutoDiffXd point contact has no cylinder-cylinder or box-box query.
-    monkeypatch.setattr(linearization, "_ANNOUNCED", set())
+    monkeypatch.setattr(models, "_ANNOUNCED_FILTERS", set())
     code = main(["stability", "--robot", str(path), "--end-effector", frame, "--task", "table-circle",
                  "--scheme", "stable", "--samples", "1", *loop])
     out = capsys.readouterr()

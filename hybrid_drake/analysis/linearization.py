@@ -59,7 +59,7 @@ from pydrake.systems.primitives import Linearize
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 
 from hybrid_drake.diagrams import ClosedLoop
-from hybrid_drake.models import collision_geometries, describe_shapes
+from hybrid_drake.models import collision_geometries
 from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, joint_metric_factor, null_space_projector,
                                           numerical_rank, pseudoinverse, range_projector, values_of)
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND, as_policy, largest_singular_value
@@ -321,16 +321,15 @@ def stacked_state(context, discrete: bool) -> np.ndarray:
     return np.concatenate([state.get_vector(i).CopyToVector() for i in range(state.num_groups())])
 
 
-_ANNOUNCED: set = set()
-
-
 def _leave_out_arm_collisions(closed_loop: ClosedLoop, context, diagram_ad) -> int:
     """Filters every contact pair with one of the arm's own collision
     geometries out of the AutoDiffXd diagram's SceneGraph model (before any
     of its contexts exists) and out of ``context`` (the double diagram's:
     a discrete loop's AutoDiffXd context takes its parameters, SceneGraph's
-    geometry state among them, from it), and says so once per robot on
-    stderr.  The double diagram's model is left as it is.
+    geometry state among them, from it): the scenario's filter
+    (``ContactScenario.add_geometry``, said once by
+    ``models.note_arm_collisions``), declared again on the converted
+    model so that no pair the AutoDiffXd queries cannot take survives.
 
     Drake's point-pair penetration in AutoDiffXd supports only a few shape
     pairs (not cylinder–cylinder, box–box, ...); the analysis keeps the pairs
@@ -351,12 +350,6 @@ def _leave_out_arm_collisions(closed_loop: ClosedLoop, context, diagram_ad) -> i
         declaration.ExcludeBetween(GeometrySet(arm), GeometrySet(scenario))
     scene_graph_ad.collision_filter_manager().Apply(declaration)
     scene_graph.collision_filter_manager(scene_graph.GetMyMutableContextFromRoot(context)).Apply(declaration)
-    key = (closed_loop.robot, len(arm))
-    if key not in _ANNOUNCED:
-        _ANNOUNCED.add(key)
-        shapes = describe_shapes(scene_graph.model_inspector(), arm)
-        print(f"hybrid-drake: note: {Path(closed_loop.robot).name}: the analysis leaves out {len(arm)} collision "
-              f"geometries of the arm ({shapes}): only the tool touches the surface there", file=sys.stderr)
     return len(arm)
 
 

@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -404,9 +406,11 @@ class ContactScenario:
         the arm already parsed into it).  Only the tool touches the
         surfaces: the arm's own collision geometries are filtered against
         the surfaces (half-spaces, unbounded: the arm's base and lower links
-        would sit inside any table or wall placed at the tool) and against
-        the tool; among themselves they keep Drake's filtering (bodies
-        joined by a joint or welded together do not collide).  Returns the
+        would sit inside any table or wall placed at the tool), against the
+        tool and among themselves (a published arm's links, and the links
+        welded beside them — a head, a gripper — often overlap at rest, and
+        a contact task's arm touches nothing but through its tool).  The
+        analysis converts this very plant, so the filter is one.  Returns the
         ids and handles ``add_systems`` and the analysis use, among them
         ``arm_geometry_ids``."""
         point = self.contact.model == "point"
@@ -459,8 +463,9 @@ class ContactScenario:
         tool_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip", tool)
         plant.RegisterVisualGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip_visual",
                                      np.array([0.2, 0.3, 0.85, 1.0]))
-        if arm_geometries:
-            scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(
+        if arm_geometries:     # one filter, the simulation's and the analysis' (which converts this plant)
+            scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(
+                GeometrySet(arm_geometries)).ExcludeBetween(
                 GeometrySet(arm_geometries), GeometrySet([tool_id, *surface_ids.values()])))
         return {"surface_ids": surface_ids, "surface_frames": surface_frames, "tool_ids": (tool_id,),
                 "tool_body": body, "tool_weld": weld, "arm_geometry_ids": tuple(arm_geometries)}
@@ -516,3 +521,4 @@ class ContactScenario:
         tools, surface = GeometrySet(list(closed_loop.extras["tool_ids"])), GeometrySet([ids[name]])
         declaration = CollisionFilterDeclaration()
         manager.Apply(declaration.ExcludeBetween(tools, surface) if exclude else declaration.AllowBetween(tools, surface))
+
