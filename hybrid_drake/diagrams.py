@@ -57,15 +57,15 @@ import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.primitives import Adder
+from pydrake.systems.primitives import Adder, MatrixGain
 
 from hybrid_drake.blocks.control_laws import (APPROACH_SPEED, REAPPROACH_DISTANCE, ForceControlLaw, PositionControlLaw,
                                               gain_matrix)
 from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction, PoseErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics, rotational_rows
 from hybrid_drake.blocks.mappings import JacobianMapping, mapping_damping
-from hybrid_drake.models import (ROBOTS as ROBOT_NAMES, Robot, get_robot, gravity_acts_on, load_arm,  # noqa: F401
-                                 note_arm_collisions)
+from hybrid_drake.models import (ROBOTS as ROBOT_NAMES, Robot, get_robot, gravity_acts_on, joint_damping,  # noqa: F401
+                                 load_arm, note_arm_collisions)
 from hybrid_drake.blocks.null_space import JointErrorObjective, PostureObjective, SelfMotionDamping
 from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, inertia_damping
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy, as_policy
@@ -255,7 +255,12 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
             (gravity-compensation mode, C++) at the torque sum, as the robots'
             own firmware does; the paper's figures omit it.  None (default):
             only where gravity acts on the arm's joints (not for the planar
-            arms, whose joints are parallel to gravity).
+            arms, whose joints are parallel to gravity) or the file declares
+            joint damping.  With it comes the damping the file declares,
+            cancelled (the paper's dynamics term, Eq. 36's h(θ, θ̇)):
+            ``damping_compensation`` τ = D θ̇, a C++ ``MatrixGain`` on the
+            state (``hybrid_drake.models.joint_damping``; inverse dynamics
+            holds it already).
         posture: θ_ref of the operational-space scheme's null-space posture
             unless its options set one (the other schemes ignore it).
         constraint_frame: ``world`` (S constant, in world axes) or
@@ -408,13 +413,20 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
         builder.Connect(torques[0], inverse_dynamics.get_input_port_desired_acceleration())
         torques[0] = inverse_dynamics.get_output_port_generalized_force()
         gravity_compensation = False             # inverse dynamics includes it
+    damping = joint_damping(plant)
+    damped = bool(np.any(damping > 0)) and not (gains.inverse_dynamics and not osc)   # (inverse dynamics: in it)
     if gravity_compensation is None:
-        gravity_compensation = gravity_acts_on(plant)
+        gravity_compensation = gravity_acts_on(plant) or damped
     if gravity_compensation:
         gravity = add("gravity_compensation",
                       InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
         builder.ConnectInput("estimated_state", gravity.get_input_port_estimated_state())
         torques.append(gravity.get_output_port_generalized_force())
+        if damped:      # the dynamics term of the file's joint damping: τ += D θ̇ cancels the plant's −D θ̇
+            damping_compensation = add("damping_compensation",
+                                       MatrixGain(np.hstack([np.zeros((n, plant.num_positions())), np.diag(damping)])))
+            builder.ConnectInput("estimated_state", damping_compensation.get_input_port())
+            torques.append(damping_compensation.get_output_port())
 
     torque_sum = add("torque_sum", Adder(len(torques), n))
     for i, torque in enumerate(torques):

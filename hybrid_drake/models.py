@@ -532,6 +532,18 @@ def gravity_acts_on(plant, samples: int = 5) -> bool:
     return False
 
 
+def joint_damping(plant) -> np.ndarray:
+    """D (n): the viscous damping of each of the finalized ``plant``'s
+    one-DOF joints, by velocity index (N·m·s/rad or N·s/m; the file's
+    ``<dynamics damping>``), which Drake's plant applies as τ = −D θ̇."""
+    damping = np.zeros(plant.num_velocities())
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities() == 1 and hasattr(joint, "default_damping"):
+            damping[joint.velocity_start()] = float(joint.default_damping())
+    return damping
+
+
 _ANNOUNCED_FILTERS: set = set()
 
 

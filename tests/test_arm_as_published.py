@@ -132,3 +132,33 @@ def test_links_that_overlap_at_rest_never_touch_in_the_simulation(tmp_path):
     pairs = [contact.point_pair_contact_info(i) for i in range(contact.num_point_pair_contacts())]
     assert pairs and all(tool in (p.bodyA_index(), p.bodyB_index()) for p in pairs)
     assert not result.diverged
+
+
+def damped(text: str, damping: float) -> str:
+    """The arm's last joint (pitch2) with viscous damping ``damping`` (N·m·s/rad)."""
+    head, joint, tail = text.partition('<joint name="pitch2"')
+    tail = tail.replace('<limit lower="-2.5"', f'<dynamics damping="{damping}"/><limit lower="-2.5"', 1)
+    return head + joint + tail
+
+
+@pytest.mark.parametrize("engine", ["fused", "blocks"])
+def test_the_files_joint_damping_is_cancelled_by_the_law(tmp_path, engine):
+    """Heavy joint damping (h·d/M ≫ 2 on the last joint: TAMSI's explicit
+    damping alone would diverge in a few steps) and none: the law's
+    compensation D θ̇ cancels the plant's −D θ̇, so the damped arm's run is
+    the undamped arm's (Drake's contact results) to round-off."""
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    runs = {}
+    for d in (0.0, 100.0):
+        path = tmp_path / f"arm_d{d:g}.urdf"
+        path.write_text(damped(spatial_arm(), d))
+        task = make_task("wall-slide", str(path), end_effector="tip", force=5.0, duration=0.4)
+        simulation = build_task_simulation(task, "stable", engine=engine)
+        if d:
+            plant = simulation.closed_loop.plant
+            M = plant.CalcMassMatrix(plant.CreateDefaultContext())
+            assert 1e-3 * d / M[2, 2] > 2                  # explicit damping alone: |1 − h d/M| > 1
+        runs[d] = run_task(simulation, chunks=2)
+    assert not runs[100.0].diverged
+    np.testing.assert_allclose(runs[100.0].normal_force, runs[0.0].normal_force, rtol=0, atol=1e-6)

@@ -65,7 +65,7 @@ from hybrid_drake.blocks.pseudoinverse import (SingularityPolicy, as_policy, lar
                                                singular_gains)
 from hybrid_drake.blocks.selection import apply_stacked, complement, orthonormal_range, task_rotation, \
     validate_projection
-from hybrid_drake.models import gravity_acts_on
+from hybrid_drake.models import gravity_acts_on, joint_damping
 from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_constraint_frame, check_scheme
 
 
@@ -235,11 +235,14 @@ class FusedHybridController(LeafSystem):
             self.options, self.inertia_policy = options, self.operational_space_law.inertia_policy
             self.mass_matrix = self.operational_space_law.mass_matrix
         self.inverse_dynamics = bool(gains.inverse_dynamics) and not self.osc
+        damping = joint_damping(plant)
         if self.inverse_dynamics:
-            gravity_compensation = False                      # inverse dynamics includes it
+            gravity_compensation = False                      # inverse dynamics includes it (and the damping)
         elif gravity_compensation is None:
-            gravity_compensation = gravity_acts_on(plant)
+            gravity_compensation = gravity_acts_on(plant) or bool(np.any(damping > 0))
         self.gravity_compensation = bool(gravity_compensation)
+        # The file's joint damping, cancelled with gravity (MakeHybridController's damping_compensation).
+        self.joint_damping = damping if self.gravity_compensation and np.any(damping > 0) else None
         self._null_theta = "z_theta" in self.row.null_space_inputs
         self._null_tau = "z_tau" in self.row.null_space_inputs
         self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
@@ -335,6 +338,8 @@ class FusedHybridController(LeafSystem):
                            "R_MB": chain.R_MB.reshape(count, 9), "p_MB": chain.p_MB, "axis": chain.axis,
                            "mass": chain.mass, "com": chain.com, "R_BE": chain.R_BE, "p_BE": chain.p_BE,
                            "gravity": chain.gravity})
+        if self.joint_damping is not None:
+            floats["joint_damping"] = self.joint_damping
         arrays = {"axes": self.task_axes}
         if chain is not None:
             arrays.update(parent=chain.parent, joint_type=chain.joint_type, coordinate=chain.coordinate)
@@ -371,6 +376,8 @@ class FusedHybridController(LeafSystem):
             k.R_WE = R_WE
             k.gravity = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
                          else None)
+            if self.joint_damping is not None:
+                k.gravity = k.gravity + self.joint_damping * state[self.num_joints:]
         if self.moving:                      # ToolFrameSelection's S_W = R S_E Rᵀ, E_W = R E_E
             R = task_rotation(self.task_axes, R_WE)
             if np.max(np.abs(R.T @ R - self._identity)) > 1e-6:

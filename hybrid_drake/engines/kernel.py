@@ -542,7 +542,7 @@ def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
 # settings, at the indices below.
 F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desired", "C_velocity",
             "metric_inverse", "kp", "kv", "C_contact", "C_error", "bound", "R_PF", "p_PF", "R_MB", "p_MB",
-            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "real")
+            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "real")
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
 I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
@@ -557,7 +557,7 @@ REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time",
 (_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME) = range(len(REALS))
 (_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
  _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
- _FGRAVITY, _FREAL) = range(len(F_FIELDS))
+ _FGRAVITY, _FJOINT_DAMPING, _FREAL) = range(len(F_FIELDS))
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
 (_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL, _JOINT_REFERENCE,
  _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
@@ -609,8 +609,10 @@ def _ints(I, k):
 
 
 def packed_kinematics(state, F, I):
-    """(task_state, J, R_WE (9), gravity compensation −τ_g (n)) at
-    ``state`` from the packed tree (``chain_kinematics``, ``task_state_of``)."""
+    """(task_state, J, R_WE (9), the model's compensation −τ_g + D θ̇ (n))
+    at ``state`` from the packed tree (``chain_kinematics``,
+    ``task_state_of``); D the joints' viscous damping where the pack holds
+    it (``joint_damping``)."""
     n = I[_N]
     q = state[:n]
     R_WE, p_WE, J6, tau_g = chain_kinematics(
@@ -619,7 +621,10 @@ def packed_kinematics(state, F, I):
         _field(F, I, _FMASS)[0], _field(F, I, _FCOM), I[_END_BODY], _field(F, I, _FR_BE),
         _field(F, I, _FP_BE)[0], _field(F, I, _FGRAVITY)[0], n)
     task_state, J = task_state_of(R_WE, p_WE, J6, state[n:], _ints(I, _IAXES), I[_ROTATIONAL] == 1)
-    return task_state, J, R_WE.copy().reshape(9), -tau_g
+    compensation = -tau_g
+    if I[3 * _FJOINT_DAMPING + 2] == n:              # the joints' viscous damping, cancelled: + D θ̇
+        compensation = compensation + _field(F, I, _FJOINT_DAMPING)[0] * state[n:2 * n]
+    return task_state, J, R_WE.copy().reshape(9), compensation
 
 
 def packed_tick(inputs, kinematics, law_state, F, I):
