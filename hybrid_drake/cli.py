@@ -41,7 +41,7 @@ from typing import Sequence
 import numpy as np
 
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, HybridGains
-from hybrid_drake.drake_messages import drake_messages
+from hybrid_drake.drake_messages import drake_failure, drake_messages
 from hybrid_drake.progress import Progress
 from hybrid_drake.runs import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises
 from hybrid_drake.analysis.linearization import (PARALLEL_LOCUS_MIN, NoEquilibriumError, damping_summary,
@@ -1833,6 +1833,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (InputError, ValueError) as error:
         print(f"hybrid-drake: error: {' '.join(str(error).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except RuntimeError as error:       # Drake's C++ stopped a computation: its cause, one line
+        print(f"hybrid-drake: error: {drake_failure(error)}", file=sys.stderr)
+        return EXIT_COMPUTATION_FAILED
     except OSError as error:            # a write that fails after the checks (disk full, ...)
         print(f"hybrid-drake: error: {error.strerror or error}: {error.filename}", file=sys.stderr)
         return 1

@@ -12,6 +12,7 @@ user's input (``DRAKE_NOISE``) are not shown at all.  The command line
 from __future__ import annotations
 
 import logging
+import re
 import sys
 from contextlib import contextmanager
 
@@ -36,6 +37,31 @@ class DrakeMessages(logging.Handler):
         self.shown.add(message)
         level = "" if f"{record.levelname.lower()}:" in message else f"{record.levelname.lower()}: "
         print(f"hybrid-drake: drake: {level}{message}", file=sys.stderr)
+
+
+# Drake's C++ assertion text: "Failure at path/file.h:123 in Function(): condition 'x' failed."
+_FAILURE = re.compile(r"Failure at \S+ in (?P<function>[\w:~<>]+)\(\): condition '(?P<condition>.*)' failed")
+# What a failed condition means for a run, where it has one meaning.
+_CAUSES = (("AllFinite", "the state is no longer finite: the loop diverged"),
+           ("isfinite", "a value is no longer finite: the loop diverged"))
+
+
+def drake_failure(error: BaseException) -> str:
+    """One line saying why Drake stopped, for a ``RuntimeError`` it raised:
+    a C++ assertion (``Failure at …multibody_plant.h:2826 in
+    SetPositionsAndVelocities(): condition 'AllFinite(q_v)' failed``) as
+    its cause and the function (``the state is no longer finite: the loop
+    diverged (Drake's SetPositionsAndVelocities)``), anything else as its
+    first line, with Drake's source paths left out."""
+    text = " ".join(str(error).split())
+    match = _FAILURE.search(text)
+    if match is None:
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        return " ".join(re.sub(r"\S+\.(?:h|cc):\d+", "", first).split())
+    function = match.group("function").split("::")[-1]
+    condition = match.group("condition")
+    cause = next((meaning for key, meaning in _CAUSES if key in condition), f"condition {condition!r} failed")
+    return f"{cause} (Drake's {function})"
 
 
 @contextmanager

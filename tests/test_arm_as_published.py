@@ -162,3 +162,30 @@ def test_the_files_joint_damping_is_cancelled_by_the_law(tmp_path, engine):
         runs[d] = run_task(simulation, chunks=2)
     assert not runs[100.0].diverged
     np.testing.assert_allclose(runs[100.0].normal_force, runs[0.0].normal_force, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("raw, line", [
+    ("Failure at bazel-out/k8-opt/bin/multibody/plant/_virtual_includes/multibody_plant_core/drake/multibody/"
+     "plant/multibody_plant.h:2826 in SetPositionsAndVelocities(): condition 'AllFinite(q_v)' failed.",
+     "the state is no longer finite: the loop diverged (Drake's SetPositionsAndVelocities)"),
+    ("Failure at a/b.cc:12 in Foo(): condition 'x > 0' failed.", "condition 'x > 0' failed (Drake's Foo)"),
+    ("something at multibody/tree/x.cc:33 went wrong\nmore", "something at went wrong"),
+])
+def test_drakes_cpp_failures_read_as_their_cause(raw, line):
+    from hybrid_drake.drake_messages import drake_failure
+
+    assert drake_failure(RuntimeError(raw)) == line
+
+
+def test_a_drake_failure_reaching_the_command_line_is_one_line(monkeypatch, capsys):
+    import hybrid_drake.cli as cli
+
+    def fail(argv):
+        raise RuntimeError("Failure at x/multibody_plant.h:2826 in SetPositionsAndVelocities(): "
+                           "condition 'AllFinite(q_v)' failed.")
+
+    monkeypatch.setattr(cli, "_run", fail)
+    assert cli.main(["simulate"]) == cli.EXIT_COMPUTATION_FAILED
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hybrid-drake: error: the state is no longer finite: the loop diverged "
+                   "(Drake's SetPositionsAndVelocities)"]

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybrid_drake.blocks.axes import task_axis_indices
+from hybrid_drake.drake_messages import drake_failure
 from hybrid_drake.tasks.definitions import Task, world_direction
 from hybrid_drake.tasks.simulation import MAX_FORCE_FACTOR, MAX_JOINT_SPEED, TaskSimulation
 
@@ -222,7 +223,7 @@ def run_task(simulation: TaskSimulation, duration: float | None = None, progress
             try:
                 simulator.AdvanceTo(when)
             except RuntimeError as error:
-                reason = f"integrator failed: {str(error).splitlines()[0]}"
+                reason = f"Drake stopped the run: {drake_failure(error)}"
                 break
             action(simulation)
             happened.append({"time": when, "event": name})
@@ -231,7 +232,7 @@ def run_task(simulation: TaskSimulation, duration: float | None = None, progress
         try:
             simulator.AdvanceTo(target)
         except RuntimeError as error:
-            reason = f"integrator failed: {str(error).splitlines()[0]}"
+            reason = f"Drake stopped the run: {drake_failure(error)}"
             break
         reason = _diverged(simulation, bound_force)
         if progress is not None:
