@@ -28,6 +28,9 @@ SELECT_THEN_LAW = "S_perp -> law -> J^T"          # Figures 1, 2, 4 (and operati
 LAW_THEN_MAPPING = "law -> (S_perp J)^T"          # Figure 3 (Eq. 34)
 FORCE_PATHS = (SELECT_THEN_LAW, LAW_THEN_MAPPING)
 
+# What drives a redundant arm's self-motion (``Scheme.self_motion``).
+SELF_MOTION = ("z_theta", "held", "law", "reference", "undriven")
+
 # Torque models: the joint PD law after a kinematic mapping, or Khatib's law.
 JOINT_PD = "joint PD"
 OPERATIONAL_SPACE = "operational space"
@@ -53,7 +56,16 @@ class Scheme:
     null-space input ports ([z_θ; ż_θ] at the position law, Eq. 35; z_τ at
     the torque sum, Eq. 36).  torque_model: ``JOINT_PD`` (τ = Kp θ_es +
     Kv θ̇_es, optionally through inverse dynamics) or ``OPERATIONAL_SPACE``
-    (``hybrid_drake.blocks.operational_space``).
+    (``hybrid_drake.blocks.operational_space``).  self_motion: what moves
+    a redundant arm's self-motion (the directions no task row sees):
+    ``z_theta`` (the null-space input's objective, Eq. 35), ``held``
+    (Figure 4 has no null-space term; beyond the figure, as gravity
+    compensation is, the controller's own z_θ = [θ_ref − θ; −θ̇] through
+    [I − J⁺J] holds it at the task's start posture with Kp, Kv — damps it
+    only, z_θ = [0; −θ̇], where no posture is given — so a redundant arm's
+    free joints neither drift nor spin), ``law`` (the operational-space
+    law's own null-space posture), ``reference`` (a joint reference holds
+    every joint) or ``undriven`` (Figure 1, kept as published).
     """
 
     name: str
@@ -67,6 +79,7 @@ class Scheme:
     force_block: str | None
     null_space_inputs: tuple[str, ...]
     torque_model: str
+    self_motion: str = "undriven"
 
     def __post_init__(self):
         if self.reference not in ("task", "joint"):
@@ -75,6 +88,8 @@ class Scheme:
             raise ValueError(f"scheme {self.name}: unknown force path {self.force_path!r}")
         if self.torque_model not in (JOINT_PD, OPERATIONAL_SPACE):
             raise ValueError(f"scheme {self.name}: unknown torque model {self.torque_model!r}")
+        if self.self_motion not in SELF_MOTION:
+            raise ValueError(f"scheme {self.name}: unknown self-motion {self.self_motion!r}")
 
     @property
     def position_reference(self) -> str:
@@ -85,6 +100,11 @@ class Scheme:
     def operational_space(self) -> bool:
         return self.torque_model == OPERATIONAL_SPACE
 
+    def holds_self_motion(self, num_joints: int, num_rows: int) -> bool:
+        """Whether the controller adds its own self-motion hold: the row says
+        ``held`` and the arm has self-motion (more joints than task rows)."""
+        return self.self_motion == "held" and num_joints > num_rows
+
     def __getitem__(self, index):
         """(figure, position mapping), the old tuple's reading."""
         return (self.figure, self.position_mapping)[index]
@@ -94,13 +114,13 @@ SCHEMES: dict[str, Scheme] = {scheme.name: scheme for scheme in (
     Scheme("craig-raibert", "Figure 1", "task", "jacobian_inverse", "J_inverse", True,
            SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD),
     Scheme("zhang-paul", "Figure 2", "joint", "zhang_paul", "J_inverse_S_J", False,
-           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD),
+           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD, "reference"),
     Scheme("generalized", "Figure 3", "task", "selected_pseudoinverse", "SJ_pseudoinverse", False,
-           LAW_THEN_MAPPING, "force", "S_perp_J_transpose", ("z_theta", "z_tau"), JOINT_PD),
+           LAW_THEN_MAPPING, "force", "S_perp_J_transpose", ("z_theta", "z_tau"), JOINT_PD, "z_theta"),
     Scheme("stable", "Figure 4", "task", "selected_pseudoinverse", "SJ_pseudoinverse", False,
-           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD),
+           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD, "held"),
     Scheme("operational-space", "Khatib 1987", "task", "selected_pseudoinverse", None, False,
-           SELECT_THEN_LAW, None, None, (), OPERATIONAL_SPACE),
+           SELECT_THEN_LAW, None, None, (), OPERATIONAL_SPACE, "law"),
 )}
 
 

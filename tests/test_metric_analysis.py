@@ -200,7 +200,9 @@ def test_three_link_approach_deflates_only_an_invariant_subspace(scheme, frictio
     μ = 0.2): residual ≤ 1e-9, roots and structural roots are numpy's
     eigenvalues of the whole A, the structural ones at z = 1; the generalized
     scheme's posture drives the self-motion (nothing deflated), the wall's
-    friction reaches the self-motion's rate (only [δq; 0] deflated), and the
+    friction reaches the self-motion's rate (only [δq; 0] deflated) for
+    craig-raibert, which leaves it undriven (the stable scheme holds it:
+    nothing deflated), and the
     operational-space posture's self-motion modes (invariant under its
     dynamically consistent null space, but at |z| ≈ 0.99) are roots."""
     _, A, result, _, _ = _in_contact("three-link", "approach", scheme, friction=friction)
@@ -208,7 +210,7 @@ def test_three_link_approach_deflates_only_an_invariant_subspace(scheme, frictio
     np.testing.assert_allclose(np.sort_complex(result.eigenvalues), np.sort_complex(np.linalg.eigvals(A)),
                                atol=1e-9)
     np.testing.assert_allclose(result.structural, 1.0, atol=1e-9)
-    expected = {"generalized": 0, "zhang-paul": 0, "operational-space": 0}.get(scheme, 2 if friction == 0.0 else 1)
+    expected = {"craig-raibert": 2 if friction == 0.0 else 1}.get(scheme, 0)
     assert result.num_structural == expected
 
 

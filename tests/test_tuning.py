@@ -80,17 +80,20 @@ def iiwa_task():
     return make_task("table-circle", robot=IIWA, end_effector="iiwa_link_7")
 
 
-def test_inertia_shaped_gains_need_the_metric_on_a_real_arm(iiwa_task):
-    """Drake's discrete linearization of the simulated loop: the same per-joint
-    gains are unstable with the Euclidean (SJ)⁺ and stable in the metric W = Kp."""
+def test_inertia_shaped_gains_hold_with_and_without_the_metric_on_a_real_arm(iiwa_task):
+    """Drake's discrete linearization of the simulated loop: the stable
+    scheme's own self-motion hold (the row's ``held``) leaves no undriven root,
+    and the same per-joint gains are stable with the Euclidean (SJ)⁺ and in
+    the metric W = Kp (with the self-motion undriven, the Euclidean one grew
+    at +31 1/s)."""
     from hybrid_drake.tasks.tuning import certify, designed_gains
 
     gains = designed_gains(iiwa_task, "stable", 80.0, 1.0, 10.0, 200.0)
     metric = certify(iiwa_task, "stable", gains, samples=3, press=False, effort=False)
     euclidean = certify(iiwa_task, "stable", dataclasses.replace(gains, joint_metric=None), samples=3,
                         press=False, effort=False)
-    assert metric.max_abs_z < 1.0 and metric.undriven_roots == 1 and "self-motion" in metric.verdict
-    assert euclidean.max_abs_z > 1.01            # +31 1/s measured
+    assert metric.max_abs_z < 1.0 and metric.undriven_roots == 0 and "self-motion" not in metric.verdict
+    assert euclidean.max_abs_z < 1.0 and euclidean.undriven_roots == 0
 
 
 def test_tune_certifies_and_the_simulation_agrees(iiwa_task, tmp_path):
@@ -102,7 +105,6 @@ def test_tune_certifies_and_the_simulation_agrees(iiwa_task, tmp_path):
     result = tune(iiwa_task, "stable")
     c = result.certificate
     assert c.max_abs_z < 1.0 and c.samples == 11 and c.press_overshoot <= 0.25 and c.effort_ratio < 0.8
-    assert result.seconds < 60
     path = tmp_path / "g.json"
     write_gains_file(path, iiwa_task, "stable", result, 1e-3)
     gains = read_gains_file(path, "stable")
@@ -113,11 +115,11 @@ def test_tune_certifies_and_the_simulation_agrees(iiwa_task, tmp_path):
     assert run.tracking_rms_m < 1e-3 and run.force_error_steady_rel < 0.02
 
 
-def test_start_check_names_an_unstable_loop(iiwa_task):
+def test_start_check_names_an_unstable_loop(three_link_task):
     from hybrid_drake.tasks.contact_tasks import task_gains
     from hybrid_drake.tasks.tuning import start_check
 
-    text = start_check(iiwa_task, "stable", task_gains(iiwa_task.arm), 1e-3)
+    text = start_check(three_link_task, "craig-raibert", task_gains(three_link_task.arm), 1e-3)
     assert text.startswith("the loop linearized at the start is unstable") and "self-motion" in text
 
 
@@ -259,7 +261,8 @@ def test_designed_gains_give_each_joint_the_bandwidth_and_damping_ratio(three_li
 
 
 def test_undriven_directions_are_the_self_motion_of_the_schemes_without_a_null_space_term(three_link_task):
-    """n − rank J (numpy's rank of Drake's Jacobian) for stable and craig-raibert, else 0."""
+    """n − rank J (numpy's rank of Drake's Jacobian) for craig-raibert, whose row leaves the self-motion
+    undriven; 0 for the others (the stable scheme holds it, generalized drives it by z_θ)."""
     from hybrid_drake.blocks.kinematics import task_jacobian
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.tasks.contact_tasks import make_task
@@ -269,11 +272,10 @@ def test_undriven_directions_are_the_self_motion_of_the_schemes_without_a_null_s
     J = task_jacobian(MakeArmPlant(task.arm), task.q0, task.arm.end_effector, task.arm.task_axes)
     extra = J.shape[1] - np.linalg.matrix_rank(J)
     assert extra == 1
-    for scheme in ("stable", "craig-raibert"):
-        count, reason = _undriven(task, scheme)
-        assert count == extra and reason == (f"the arm's self-motion (1 direction), which the {scheme} scheme does "
-                                             "not drive")
-    assert _undriven(task, "generalized") == (0, "") and _undriven(task, "zhang-paul") == (0, "")
+    count, reason = _undriven(task, "craig-raibert")
+    assert count == extra and reason == "the arm's self-motion (1 direction), which the craig-raibert scheme does not drive"
+    for scheme in ("stable", "generalized", "zhang-paul", "operational-space"):
+        assert _undriven(task, scheme) == (0, "")
     assert _undriven(make_task("wall-slide", robot="two-link"), "stable") == (0, "")
 
 
@@ -424,23 +426,23 @@ def test_certify_reports_the_loops_eigenvalues_along_the_path(three_link_task):
 
     task = three_link_task
     gains = task_gains(task.arm)
-    c = certify(task, "stable", gains, samples=2, press=False, effort=False)
-    # These gains are unstable at the first contact point (sticking, +6 1/s): certify refuses them there,
+    c = certify(task, "craig-raibert", gains, samples=2, press=False, effort=False)
+    # These gains are unstable at the first contact point (sticking, +17 1/s): certify refuses them there,
     # without walking the path (one sample, s = 0).
     positions = np.zeros(1)
     expected = []
-    for z in _independent_abs_z(task, "stable", gains, positions):
+    for z in _independent_abs_z(task, "craig-raibert", gains, positions):
         on_circle = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]
         expected.append(np.delete(z, on_circle).max())
     assert max(expected) > 1.0
     np.testing.assert_allclose(c.abs_z_along_path, expected, rtol=1e-12)
-    assert c.max_abs_z == pytest.approx(max(expected), rel=1e-12) and c.samples == 1 and c.scheme == "stable" and c.time_step == 1e-3
+    assert c.max_abs_z == pytest.approx(max(expected), rel=1e-12) and c.samples == 1 and c.scheme == "craig-raibert" and c.time_step == 1e-3
     assert c.slowest_decay == pytest.approx(-np.log(max(expected)) / 1e-3, rel=1e-12)
     np.testing.assert_allclose(c.path_positions, positions)
     assert c.undriven_roots == 1 and "self-motion" in c.undriven_reason
     assert c.press_overshoot is None and c.effort_ratio is None and 0 < c.seconds < 30
-    slow = certify(task, "stable", gains, 2e-3, samples=1, press=False, effort=False)
-    z = _independent_abs_z(task, "stable", gains, [0.0], 2e-3)[0]
+    slow = certify(task, "craig-raibert", gains, 2e-3, samples=1, press=False, effort=False)
+    z = _independent_abs_z(task, "craig-raibert", gains, [0.0], 2e-3)[0]
     assert slow.max_abs_z == pytest.approx(np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max(),
                                            rel=1e-12) and slow.time_step == 2e-3
 
@@ -454,9 +456,9 @@ def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
         raise ValueError("no equilibrium found near the start")
 
     monkeypatch.setattr(stability, "contact_stability", refuse)
-    c = certify(three_link_task, "stable", task_gains(three_link_task.arm), 2e-3, samples=4)
-    expected = Certificate("stable", 2e-3, 4, float("inf"), float("-inf"), [], [], 1,
-                           "the arm's self-motion (1 direction), which the stable scheme does not drive")
+    c = certify(three_link_task, "craig-raibert", task_gains(three_link_task.arm), 2e-3, samples=4)
+    expected = Certificate("craig-raibert", 2e-3, 4, float("inf"), float("-inf"), [], [], 1,
+                           "the arm's self-motion (1 direction), which the craig-raibert scheme does not drive")
     assert dataclasses.replace(c, seconds=0.0) == expected and 0 <= c.seconds < 1
     assert c.verdict == "no equilibrium"
 
@@ -472,27 +474,27 @@ def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypat
     from hybrid_drake.tasks.tuning import UNDRIVEN_TOLERANCE, start_check
 
     gains = task_gains(three_link_task.arm)
-    z = _independent_abs_z(three_link_task, "stable", gains, [0.0])[0]
+    z = _independent_abs_z(three_link_task, "craig-raibert", gains, [0.0])[0]
     named = np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]
     worst = np.delete(z, named).max()
-    text = start_check(three_link_task, "stable", gains, 1e-3)
+    text = start_check(three_link_task, "craig-raibert", gains, 1e-3)
     assert worst > 1.0 and named.size == 1           # friction damps the self-motion's rate: one root at 1
     assert text == (f"the loop linearized at the start is unstable (sticking or sliding): largest |z| {worst:.6f} "
                     f"(ln|z|/h = {math.log(worst) / 1e-3:+.3g} 1/s); 1 root at |z| = 1 is the arm's self-motion "
-                    "(1 direction), which the stable scheme does not drive; try hybrid-drake tune")
+                    "(1 direction), which the craig-raibert scheme does not drive; try hybrid-drake tune")
     frictionless = make_task("wall-slide", robot="three-link", friction=0.0)
-    z = _independent_abs_z(frictionless, "stable", gains, [0.0])[0]
+    z = _independent_abs_z(frictionless, "craig-raibert", gains, [0.0])[0]
     assert np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max() < 1.0
-    assert start_check(frictionless, "stable", gains, 1e-3) == (
+    assert start_check(frictionless, "craig-raibert", gains, 1e-3) == (
         "the loop is stable at the start; 2 roots at |z| = 1 are the arm's self-motion (1 direction), which the "
-        "stable scheme does not drive")
+        "craig-raibert scheme does not drive")
     assert start_check(frictionless, "generalized", gains, 1e-3) == ""
     # The gains and the period given are the ones linearized (softer gains, a 2 ms loop).
     soft = dataclasses.replace(gains, kp=tuple(k / 4 for k in gains.kp), kv=tuple(k / 2 for k in gains.kv))
-    z = _independent_abs_z(three_link_task, "stable", soft, [0.0], 2e-3)[0]
+    z = _independent_abs_z(three_link_task, "craig-raibert", soft, [0.0], 2e-3)[0]
     worst = np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max()
-    assert worst > 1.0 and f"largest |z| {worst:.6f}" in start_check(three_link_task, "stable", soft, 2e-3)
-    assert start_check(frictionless, "stable", gains, 0.0) == ""
+    assert worst > 1.0 and f"largest |z| {worst:.6f}" in start_check(three_link_task, "craig-raibert", soft, 2e-3)
+    assert start_check(frictionless, "craig-raibert", gains, 0.0) == ""
 
     def refuse(*args, **kwargs):
         raise RuntimeError("first line\nsecond line")

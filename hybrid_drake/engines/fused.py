@@ -244,6 +244,10 @@ class FusedHybridController(LeafSystem):
         # The file's joint damping, cancelled with gravity (MakeHybridController's damping_compensation).
         self.joint_damping = damping if self.gravity_compensation and np.any(damping > 0) else None
         self._null_theta = "z_theta" in self.row.null_space_inputs
+        # The row's self-motion hold (Figure 4): z_θ = [θ_ref − θ; −θ̇] (no posture: [0; −θ̇]) from the state.
+        self._hold_self_motion = not self.osc and self.row.holds_self_motion(n, m)
+        self._hold_posture = (None if posture is None or not self._hold_self_motion
+                              else np.asarray(posture, dtype=float).reshape(n))
         self._null_tau = "z_tau" in self.row.null_space_inputs
         self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
         if self.compiled:
@@ -340,13 +344,15 @@ class FusedHybridController(LeafSystem):
                            "gravity": chain.gravity})
         if self.joint_damping is not None:
             floats["joint_damping"] = self.joint_damping
+        if self._hold_posture is not None:
+            floats["posture"] = self._hold_posture
         arrays = {"axes": self.task_axes}
         if chain is not None:
             arrays.update(parent=chain.parent, joint_type=chain.joint_type, coordinate=chain.coordinate)
         sizes = dict(self.input_layout)
         settings = {
             "n": n, "m": m, "reference_size": sizes[self.row.position_reference], "use_z_theta": self._null_theta,
-            "use_z_tau": self._null_tau, "held_integral": "force_law_integral" in sizes,
+            "use_z_tau": self._null_tau, "hold_self_motion": self._hold_self_motion, "held_integral": "force_law_integral" in sizes,
             "held_mode": "force_law_mode" in sizes, "rotational": self._pose_rows,
             "joint_reference": self.row.reference == "joint", "select_first": self.row.select_before_mapping,
             "force_select_first": self.row.force_path != LAW_THEN_MAPPING, "has_metric": self._metric is not None,
@@ -516,9 +522,15 @@ class FusedHybridController(LeafSystem):
             else:
                 raise NotImplementedError(f"the fused engine has no position mapping {mapping!r}")
             selected = apply_stacked(G, error, 2)
-            N = factors.null_space(self.policy) if (self._null_theta or self._null_tau) else None
+            N = (factors.null_space(self.policy) if (self._null_theta or self._null_tau or self._hold_self_motion)
+                 else None)
             if self._null_theta:
                 selected = selected + apply_stacked(N, self._z_theta.Eval(context), 2)
+            elif self._hold_self_motion:
+                state = self._state.Eval(context)
+                q, v = state[:self.num_joints], state[self.num_joints:]
+                hold = np.zeros_like(q) if self._hold_posture is None else self._hold_posture - q
+                selected = selected + apply_stacked(N, np.concatenate([hold, -v]), 2)
             tau = self._inverse_dynamics(k, self.kp @ selected[:n] + self.kv @ selected[n:])
             if row.force_mapping == "jacobian_transpose":
                 tau = tau + J.T @ w

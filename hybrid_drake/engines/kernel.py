@@ -542,9 +542,9 @@ def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
 # settings, at the indices below.
 F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desired", "C_velocity",
             "metric_inverse", "kp", "kv", "C_contact", "C_error", "bound", "R_PF", "p_PF", "R_MB", "p_MB",
-            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "real")
+            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "posture", "real")
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
-I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "held_integral", "held_mode", "rotational",
+I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "hold_self_motion", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
               "force_code", "moving", "gravity_compensation", "end_body", "has_chain", "has_modes", "has_integral",
               "split")
@@ -557,10 +557,10 @@ REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time",
 (_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME) = range(len(REALS))
 (_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
  _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
- _FGRAVITY, _FJOINT_DAMPING, _FREAL) = range(len(F_FIELDS))
+ _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL) = range(len(F_FIELDS))
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
-(_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL, _JOINT_REFERENCE,
- _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
+(_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HOLD_SELF_MOTION, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL,
+ _JOINT_REFERENCE, _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
  _END_BODY, _HAS_CHAIN, _HAS_MODES, _HAS_INTEGRAL, _SPLIT) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
                                                              for i in range(len(I_SETTINGS)))
 
@@ -659,6 +659,11 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     if I[_USE_Z_THETA] == 1:
         z_theta = inputs[o:o + 2 * n]
         o += 2 * n
+    elif I[_HOLD_SELF_MOTION] == 1:           # the row's self-motion hold: z_θ = [θ_ref − θ; −θ̇]
+        if I[3 * _FPOSTURE + 2] == n:
+            z_theta[:n] = _field(F, I, _FPOSTURE)[0] - state[:n]
+        z_theta[n:] = -state[n:]
+    use_z_theta = I[_USE_Z_THETA] == 1 or I[_HOLD_SELF_MOTION] == 1
     z_tau = np.zeros(n)
     if I[_USE_Z_TAU] == 1:
         z_tau = inputs[o:o + n]
@@ -699,7 +704,7 @@ def packed_tick(inputs, kinematics, law_state, F, I):
         S_perp = np.eye(m) - S
         E = _mm(rotation, E)
     a, rest, xi, mode_next, without_next = joint_tick_step(
-        J, task_state, R_WE, reference, state, f_d, f, z_theta, I[_USE_Z_THETA] == 1, z_tau, I[_USE_Z_TAU] == 1,
+        J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, I[_USE_Z_TAU] == 1,
         integral, mode, rotation, moving, S, S_perp, E, axes, I[_ROTATIONAL] == 1, I[_JOINT_REFERENCE] == 1,
         I[_SELECT_FIRST] == 1, I[_FORCE_SELECT_FIRST] == 1, _field(F, I, _FW_U), _field(F, I, _FW_XI),
         _field(F, I, _FW_LOST), _field(F, I, _FE_LAW), _field(F, I, _FKD)[0], _field(F, I, _FC_DESIRED),

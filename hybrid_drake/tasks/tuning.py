@@ -90,6 +90,7 @@ import numpy as np
 from hybrid_drake.blocks.axes import TRANSLATIONAL_AXES
 from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.diagrams import HybridGains, MakeArmPlant
+from hybrid_drake.schemes import SCHEMES
 from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
 from hybrid_drake.tasks.contact_tasks import Task, task_gains
 from hybrid_drake.analysis.linearization import stability_verdict
@@ -122,7 +123,8 @@ def joint_inertias(task: Task) -> np.ndarray:
 
 
 FAMILIES = ("shaped", "matched")   # the joint gains' shape: D = diag M(θ₀), or M(θ₀) itself
-SEARCH_VERSION = 2                 # of the search (the cache of default gains keys on it): 2 = two gain families
+SEARCH_VERSION = 3                 # of the search (the cache of default gains keys on it): 2 = two gain families,
+#                                   3 = the law cancels joint damping and damps Figure 4's self-motion
 MATCHED_ADVANTAGE = 1.1            # the matched family goes first where it samples this much faster, and is needed
 
 
@@ -245,11 +247,11 @@ def _finite(x):
 
 def _undriven(task: Task, scheme: str) -> tuple[int, str]:
     """How many roots at |z| = 1 the scheme leaves undriven on this arm: the
-    self-motion (n − rows) of a redundant arm in the schemes without a
-    null-space term."""
+    self-motion (n − rows) of a redundant arm in a scheme whose row leaves
+    it ``undriven`` (``Scheme.self_motion``)."""
     n = MakeArmPlant(task.arm).num_velocities()
     extra = n - len(task.arm.task_axes)
-    if extra > 0 and scheme in ("stable", "craig-raibert"):
+    if extra > 0 and SCHEMES[scheme].self_motion == "undriven":
         return extra, f"the arm's self-motion ({extra} direction{'s' if extra > 1 else ''}), which the {scheme} " \
                       "scheme does not drive"
     return 0, ""
@@ -602,7 +604,8 @@ def _task_key(task: Task, scheme: str, time_step: float, z_theta: str) -> str:
         content = model.encode()
     surface = task.scenario.surfaces[0]
     description = json.dumps({
-        "model": hashlib.sha256(content).hexdigest(), "ee": task.arm.end_effector, "task": task.name,
+        "model": hashlib.sha256(content).hexdigest(), "ee": task.arm.end_effector, "locked": task.arm.locked,
+        "task": task.name,
         "scheme": scheme, "h": time_step, "z_theta": z_theta, "force": task.force,
         "q0": np.round(task.q0, 9).tolist(), "normal": np.round(task.normal, 9).tolist(),
         "slide": task.slide, "friction": surface.material.friction,
