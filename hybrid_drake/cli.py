@@ -1079,9 +1079,6 @@ def run_simulate(args) -> int:
         for line in task_table(results) + [line for scheme, line in zip(schemes, gain_lines)
                                            if scheme in {r.scheme for r in results}]:
             print(line)
-        for result in results:
-            for note in result.limit_notes():
-                print(f"note: {note}")
         if json_paths:
             data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme])} for r in results]
             wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
@@ -1198,7 +1195,21 @@ def _contact_column(result) -> str:
     return format_contact_loss(episodes[0][0] if episodes else None, ends_in_contact, touched, len(episodes))
 
 
+# Problems the contact note already says, not repeated in its problems part.
+_NOTED_PROBLEMS = ("diverged", "never-touched", "contact-lost")
+
+
 def _note(result) -> str:
+    """The contact note (``_contact_note``), then ``problems: ...``: the
+    run's other problems (``TaskResult.problems``), each in a few words."""
+    note = _contact_note(result)
+    others = [p["text"] for p in getattr(result, "problems", []) if p["kind"] not in _NOTED_PROBLEMS]
+    if not others:
+        return note
+    return (f"{note}; " if note else "") + "problems: " + "; ".join(others)
+
+
+def _contact_note(result) -> str:
     """Why a run diverged; that it never touched; or each loss of contact
     and when it was regained (by the true force), prefixed by how the run
     ends: out of contact (and after which event), or regained only

@@ -96,6 +96,7 @@ class Task:
     timeline: float | None = None            # T (s): the timeline the path and force run on; None: duration
     speed_demand: SpeedDemand | None = None  # the path's joint speed demand at T (placement.timeline_scale)
     timeline_note: str = ""                  # one line when T was stretched for the joints' velocity limits
+    phases: tuple = (0.0,)                   # when each phase of the timeline starts (s): press, slide, hold, ...
 
     def __post_init__(self):
         self.arm = get_robot(self.robot) if self.arm is None else self.arm
@@ -370,7 +371,7 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
 
         return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration, path, pressing,
                     steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)), slide=slide,
-                    **common)
+                    phases=(0.0, 0.1 * T, 0.5 * T, 0.9 * T), **common)
 
     if name.endswith("circle"):
         # Press for 0.1 T, once round the circle in 0.8 T (smooth start and stop), hold.
@@ -383,7 +384,8 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
 
         return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration, round_path,
                     pressing, steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)),
-                    slide=length, path_geometry=_circle(radius, tangent, task_vector(robot, across)), **common)
+                    slide=length, path_geometry=_circle(radius, tangent, task_vector(robot, across)),
+                    phases=(0.0, 0.1 * T, 0.9 * T), **common)
 
     if name == "stretch":
         # Out to 5 mm beyond full reach along the wall, in 2.5 s after the press.
@@ -398,7 +400,7 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
 
         return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration, stretch_path,
                     pressing, steady_window=(0.8 * end, end), tracking_window=(0.1 * T, min(0.75 * T, end)),
-                    slide=slide, checked_length=0.0, **common)
+                    slide=slide, checked_length=0.0, phases=(0.0, 0.125 * T, 0.75 * T), **common)
 
     # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
     q_off = inverse_kinematics(plant, [origin - gap * normal], q_start, robot.end_effector, robot.task_axes)[0]
@@ -416,7 +418,8 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
     loss = 0.6 * T
     return Task(name, robot.name, scenario, q_off, normal, tangent, origin, force, duration, still, constant,
                 steady_window=(min(0.5 * T, 0.9 * end), min(loss, end)), tracking_window=(0.0, min(loss, end)),
-                events=[(loss, "wall removed", lose_wall)] if loss < end else [], standoff=gap, **common)
+                events=[(loss, "wall removed", lose_wall)] if loss < end else [], standoff=gap,
+                phases=(0.0, loss), **common)
 
 
 def _positive_length(value, what):

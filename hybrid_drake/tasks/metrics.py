@@ -1,6 +1,8 @@
 """Running a task's simulation to its figures of merit: ``run_task``, and
 ``evaluate`` of the logs — forces from Drake's contact results (the truth),
-the measured force beside them, tracking, limits, contact episodes."""
+the measured force beside them, tracking, limits, contact episodes, and
+what went wrong (``problems``: the detectors of
+``hybrid_drake.tasks.problems``)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybrid_drake.blocks.axes import task_axis_indices
+from hybrid_drake.tasks import problems as run_checks
 from hybrid_drake.tasks.definitions import Task, world_direction
+from hybrid_drake.tasks.problems import LIMIT_TOLERANCE  # noqa: F401  (re-exported: contact_tasks gathers it)
 from hybrid_drake.tasks.simulation import MAX_FORCE_FACTOR, MAX_JOINT_SPEED, TaskSimulation
 
 @dataclass
@@ -21,7 +25,10 @@ class TaskResult:
     controller's sensor measured (its filtered output) is
     ``measured_normal_force``, beside it.  ``contact_episodes``: each loss
     of contact after the first touch, (lost, regained or None) times (s),
-    by the true force (``contact_episodes``)."""
+    by the true force (``contact_episodes``).  ``limit_use``,
+    ``limits_exceeded`` and ``problems``: how much of each joint limit the
+    run used, which it exceeded, and every problem found
+    (``hybrid_drake.tasks.problems``; [] for a sound run)."""
 
     robot: str
     scheme: str
@@ -62,6 +69,9 @@ class TaskResult:
     surface_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     desired_surface_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     path_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    limit_use: dict = field(default_factory=dict)        # {kind: {"peak", "joint", "time"}}
+    limits_exceeded: list = field(default_factory=list)  # [{"joint", "kind", "first_time", "peak"}]
+    problems: list = field(default_factory=list)         # [{"kind", "text"}]
 
     @property
     def ends_in_contact(self) -> bool:
@@ -99,24 +109,6 @@ class TaskResult:
         limits; NaN for a joint without one)."""
         return _column_peaks(self.velocity_ratio)
 
-    def limit_notes(self) -> list[str]:
-        """One line per kind of limit the run exceeded (effort: the command
-        asked more than the limit; velocity: |θ̇_i| beyond it), naming the
-        joint with the largest ratio."""
-        notes = []
-        for kind, peaks, limits, unit, what in (
-                ("effort", self.peak_effort_ratio, self.effort_limits, "N·m", "the command asked"),
-                ("velocity", self.peak_velocity_ratio, self.velocity_limits, "rad/s", "|θ̇| reached")):
-            over = np.flatnonzero(np.nan_to_num(peaks, nan=0.0) > 1.0 + LIMIT_TOLERANCE)
-            if over.size:
-                worst = int(over[np.argmax(peaks[over])])
-                name = self.joint_names[worst] if worst < len(self.joint_names) else f"#{worst + 1}"
-                others = f" ({over.size} joints over)" if over.size > 1 else ""
-                applied = "; the plant applied the limit" if kind == "effort" else ""
-                notes.append(f"{self.scheme}: {kind} limit exceeded: {what} {peaks[worst]:.2f} times the limit of "
-                             f"joint {name!r} ({limits[worst]:g} {unit}){others}{applied}")
-        return notes
-
     @property
     def conditions_met_fraction(self) -> float:
         """Share of the monitored samples where Conditions I and II both hold."""
@@ -143,6 +135,7 @@ class TaskResult:
             "effort_limits": [clean(t) for t in self.effort_limits],
             "velocity_limits": [clean(v) for v in self.velocity_limits],
             "peak_joint_speed": clean(self.peak_joint_speed),
+            "limit_use": self.limit_use, "limits_exceeded": self.limits_exceeded, "problems": self.problems,
             "contact_lost": clean(self.contact_lost),
             "contact_regained": self.contact_regained,
             "touched": self.touched, "ends_in_contact": self.ends_in_contact,
@@ -167,9 +160,6 @@ class TaskResult:
         }
 
 
-LIMIT_TOLERANCE = 1e-6     # a ratio up to 1 + this is at the limit, not beyond it
-
-
 def _column_peaks(ratio: np.ndarray) -> np.ndarray:
     """Each column's maximum (NaN for an all-NaN column), without warnings."""
     if not ratio.size:
@@ -177,14 +167,6 @@ def _column_peaks(ratio: np.ndarray) -> np.ndarray:
     finite = np.isfinite(ratio)
     peaks = np.max(np.where(finite, ratio, -np.inf), axis=0)
     return np.where(finite.any(axis=0), peaks, np.nan)
-
-
-def _ratio(values: np.ndarray, limits: np.ndarray) -> np.ndarray:
-    """|values| (joint x time) / limits, as time x joint; NaN where a joint
-    has no finite, positive limit."""
-    limited = np.isfinite(limits) & (limits > 0)
-    safe = np.where(limited, limits, 1.0)
-    return np.where(limited[:, None], np.abs(values) / safe[:, None], np.nan).T
 
 
 def _diverged(simulation, bound_force) -> str:
@@ -293,24 +275,67 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     plant = simulation.closed_loop.plant
     effort_limits = np.asarray(plant.GetEffortUpperLimits(), dtype=float)
     velocity_limits = np.asarray(plant.GetVelocityUpperLimits(), dtype=float)
-    effort_ratio = _ratio(torque, effort_limits)
+    effort_ratio = run_checks.used_fraction("effort", torque, -effort_limits, effort_limits)
     applied = logs["applied_actuation"].data()[:, :time.size]
     peak_applied = np.max(np.abs(applied), axis=1) if applied.size else np.full(n, np.nan)
-    velocity_ratio = _ratio(state[n:], velocity_limits)
+    velocity_ratio = run_checks.used_fraction("velocity", state[n:], -velocity_limits, velocity_limits)
     joint_names = tuple(plant.get_joint_actuator(index).joint().name() for index in plant.GetJointActuatorIndices())
+    position_names, velocity_names = _coordinate_names(plant)
     peak_speed = float(np.max(np.abs(state[n:]))) if state.size else float("nan")
     touched, episodes = contact_episodes(time, normal_force, task.force)
     lost = episodes[0][0] if episodes else None
     regained = bool(episodes) and episodes[0][1] is not None
     margin_log = logs["kinematic_margins"]
     keep = margin_log.sample_times() <= time[-1] + 1e-12 if time.size else np.zeros(0, dtype=bool)
+    fractions = {"position": run_checks.used_fraction("position", state[:n], plant.GetPositionLowerLimits(),
+                                                      plant.GetPositionUpperLimits()),
+                 "velocity": velocity_ratio, "effort": effort_ratio}
+    names = {"position": position_names, "velocity": velocity_names, "effort": joint_names}
+    limit_use = run_checks.limit_use(time, fractions, names)
+    exceeded = run_checks.limits_exceeded(time, fractions, names)
+    torque_units = [_effort_unit(plant, index) for index in plant.GetJointActuatorIndices()]
+    scales = run_checks.torque_scales(torque)
+    signals = [("normal force", normal_force, task.force, "N")] + [
+        (f"joint {name!r} torque", torque[i], scales[i], unit)
+        for i, (name, unit) in enumerate(zip(joint_names, torque_units))]
+    found = run_checks.oscillations(time, signals, run_checks.phase_windows(task.phases, time[-1])) \
+        if time.size else []
+    problems = run_checks.run_problems(
+        diverged_reason=reason, touched=touched, episodes=episodes, events=events or [], force=task.force,
+        peak_force=float(np.max(normal_force)) if normal_force.size else 0.0, force_error=float(force_error),
+        exceeded=exceeded, saturated=run_checks.effort_saturation(effort_ratio),
+        units={"velocity": "rad/s", "effort": "N·m"},
+        limits={"velocity": dict(zip(velocity_names, velocity_limits)), "effort": dict(zip(joint_names, effort_limits))},
+        found=found, still=run_checks.never_moving_joints(state[:n].T, position_names),
+        moving=run_checks.motion_commanded(desired_surface_path))
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
                       tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
                       speed, events or [], peak_torque, peak_speed, lost, regained,
                       margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio,
                       peak_applied, velocity_ratio, joint_names, effort_limits, velocity_limits,
                       task.scenario.describe(task.force), measured, float(measured_error), touched,
-                      episodes, surface_path, desired_surface_path, path_error)
+                      episodes, surface_path, desired_surface_path, path_error, limit_use, exceeded, problems)
+
+
+def _coordinate_names(plant) -> tuple[tuple, tuple]:
+    """The name of the joint each position and each velocity belongs to
+    (a joint with several: its name and the coordinate's index)."""
+    positions = [f"#{i + 1}" for i in range(plant.num_positions())]
+    velocities = [f"#{i + 1}" for i in range(plant.num_velocities())]
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        for k in range(joint.num_positions()):
+            positions[joint.position_start() + k] = joint.name() if joint.num_positions() == 1 else f"{joint.name()}[{k}]"
+        for k in range(joint.num_velocities()):
+            velocities[joint.velocity_start() + k] = joint.name() if joint.num_velocities() == 1 else f"{joint.name()}[{k}]"
+    return tuple(positions), tuple(velocities)
+
+
+def _effort_unit(plant, actuator_index) -> str:
+    """N for a prismatic joint's actuator, N·m otherwise."""
+    from pydrake.multibody.tree import PrismaticJoint
+
+    return "N" if isinstance(plant.get_joint_actuator(actuator_index).joint(), PrismaticJoint) else "N·m"
 
 
 def surface_across(task: Task) -> np.ndarray:

@@ -44,7 +44,6 @@ from hybrid_drake.tasks.run_description import PARAMETERS, RunDescription, as_js
 from hybrid_drake.tasks.tuning import gains_to_json
 
 
-SUCCESS_FORCE_ERROR = 0.05      # a run succeeds: no divergence, contact kept, steady force error ≤ 5 %
 
 
 @dataclass(frozen=True)
@@ -147,6 +146,8 @@ def run_point(point: RunDescription) -> dict:
             "tracking_rms_m": _clean(result.tracking_rms_m),
             "force_overshoot_rel": _clean(result.force_overshoot_rel),
             "peak_torque": [_clean(t) for t in result.peak_torque],
+            "limit_use": result.limit_use, "limits_exceeded": result.limits_exceeded,
+            "problems": result.problems,
             "error": None,
         })
     except Exception as error:            # recorded, and the sweep goes on
@@ -163,11 +164,11 @@ def _clean(x):
 
 
 def succeeded(record: dict) -> bool:
-    """No error, no divergence, contact never lost (after it was made), and the
-    steady force error within SUCCESS_FORCE_ERROR."""
-    error = record.get("force_error_steady_rel")
-    return (record.get("error") is None and not record.get("diverged") and record.get("contact_lost") is None
-            and error is not None and error <= SUCCESS_FORCE_ERROR)
+    """The run ran and found no problem (``problems == []``: no divergence,
+    contact made and kept, the steady force error within
+    ``problems.FORCE_ERROR_LIMIT``, no saturation, limit breach, chatter,
+    limit cycle or still joint; ``hybrid_drake.tasks.problems``)."""
+    return record.get("error") is None and record.get("problems") == []
 
 
 def read_records(path: Path) -> list[dict]:
