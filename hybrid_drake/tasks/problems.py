@@ -61,8 +61,8 @@ def used_fraction(kind: str, values: np.ndarray, lower: np.ndarray, upper: np.nd
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     if kind == "position":
         limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
-        centre = np.where(limited, 0.5 * (lower + upper), 0.0)
-        half = np.where(limited, 0.5 * (upper - lower), 1.0)
+        low, high = np.where(limited, lower, -1.0), np.where(limited, upper, 1.0)
+        centre, half = 0.5 * (low + high), 0.5 * (high - low)
         used = np.abs(values - centre[:, None]) / half[:, None]
     elif kind in ("velocity", "effort"):
         limited = np.isfinite(upper) & (upper > 0)
