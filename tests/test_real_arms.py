@@ -274,14 +274,15 @@ def test_effort_and_velocity_limits_are_applied_and_reported(tmp_path, capsys):
     record = result.to_json()
     assert max(record["peak_applied_torque"]) <= 3.0 + 1e-9
     assert len(record["peak_velocity_ratio"]) == 3 and record["velocity_limits"] == [0.05] * 3
+    assert {p["kind"] for p in record["problems"]} >= {"effort-saturation", "limit-breach"}
     code = main(["simulate", "--robot", str(path), "--end-effector", "tip", "--task", "wall-slide",
                  "--duration", "0.3", "--force", "200"])
     out = capsys.readouterr().out.splitlines()
     assert code == 0
-    notes = [line for line in out if line.startswith("note: stable: ")]
-    assert [n.split(":")[2].strip() for n in notes] == ["effort limit exceeded", "velocity limit exceeded"]
-    assert notes[0].endswith("(3 N·m) (3 joints over); the plant applied the limit") or \
-        notes[0].endswith("(3 N·m); the plant applied the limit")
+    row = next(line for line in out if line.startswith("stable "))
+    problems = row.split("problems: ", 1)[1]
+    assert problems.startswith("effort saturated on ") and "its limit (limit 3 N·m)" in problems
+    assert "; velocity limit exceeded: joint " in problems and "(limit 0.05 rad/s)" in problems
 
 
 def test_drake_model_warnings_are_shown_once(tmp_path, capsys):
@@ -294,18 +295,13 @@ def test_drake_model_warnings_are_shown_once(tmp_path, capsys):
     assert len(shown) == 1 and "bad_inertia.urdf" in shown[0]
 
 
-def test_limit_notes_flag_a_ratio_just_above_one_and_not_one_below():
-    from hybrid_drake.tasks.contact_tasks import TaskResult
+def test_limits_flag_a_ratio_just_above_one_and_not_one_below():
+    from hybrid_drake.tasks.problems import limits_exceeded
 
-    def result(effort, velocity):
-        empty = np.zeros(0)
-        return TaskResult("arm", "stable", "wall-slide", False, "", empty, empty, empty, empty, np.zeros((0, 2)),
-                          5.0, 0.0, 0.0, 0.0, 0.0, [], effort_ratio=np.array([[0.2, effort]]),
-                          velocity_ratio=np.array([[velocity, 0.1]]), joint_names=("a", "b"),
-                          effort_limits=np.array([10.0, 20.0]), velocity_limits=np.array([2.0, 3.0]))
+    def exceeded(effort, velocity):
+        fractions = {"effort": np.array([[0.2, effort]]), "velocity": np.array([[velocity, 0.1]])}
+        return limits_exceeded(np.array([0.5]), fractions, {"effort": ("a", "b"), "velocity": ("a", "b")})
 
-    assert result(0.99, 0.99).limit_notes() == []
-    assert result(1.05, 1.5).limit_notes() == [
-        "stable: effort limit exceeded: the command asked 1.05 times the limit of joint 'b' (20 N·m); "
-        "the plant applied the limit",
-        "stable: velocity limit exceeded: |θ̇| reached 1.50 times the limit of joint 'a' (2 rad/s)"]
+    assert exceeded(0.99, 1.0) == []                 # at the limit is not beyond it
+    assert exceeded(1.05, 1.5) == [{"joint": "a", "kind": "velocity", "first_time": 0.5, "peak": 1.5},
+                                   {"joint": "b", "kind": "effort", "first_time": 0.5, "peak": 1.05}]

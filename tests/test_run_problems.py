@@ -39,10 +39,11 @@ def test_a_torque_alternating_every_step_is_chatter_at_nyquist(time_step, amplit
 
 def test_a_sine_on_a_constant_force_is_a_limit_cycle_at_its_frequency():
     """15 N + 0.9 sin(2π 3.75 t) for 1 s at 1 kHz: a 3.75 Hz limit cycle
-    of amplitude 0.9 N, whatever the phase and a slow ramp beneath it."""
+    of amplitude 0.9 N, whatever its phase and on a 10 N/s ramp of the
+    reference (whose spectrum, not detrended, would hide the tone)."""
     rng = np.random.default_rng(3)
     t = 1.0 + 1e-3 * np.arange(1000)
-    force = 15.0 + 0.9 * np.sin(2 * np.pi * 3.75 * t + rng.uniform(0, 2 * np.pi)) + 0.4 * (t - 1.0)
+    force = 15.0 + 0.9 * np.sin(2 * np.pi * 3.75 * t + rng.uniform(0, 2 * np.pi)) + 10.0 * (t - 1.0)
     found = find_oscillation(t, force, scale=15.0, name="normal force", unit="N")
     assert found.kind == "limit-cycle"
     assert found.frequency == pytest.approx(3.75, abs=0.02)
@@ -51,13 +52,16 @@ def test_a_sine_on_a_constant_force_is_a_limit_cycle_at_its_frequency():
 
 def test_a_decaying_transient_noise_and_a_ramp_are_no_oscillation():
     """A 12 Hz ring decaying with τ = 50 ms (an impact), seeded white noise
-    (broadband, no tone) and a smooth ramp of the reference."""
+    (broadband, no tone, though its strongest bin is well above the
+    amplitude threshold), a smooth ramp of the reference, and noise on a
+    100-unit swing (which, left in, leaks into the lowest frequencies)."""
     rng = np.random.default_rng(7)
     t = 1e-3 * np.arange(1000)
     ring = 15.0 + 5.0 * np.exp(-t / 0.05) * np.sin(2 * np.pi * 12 * t)
-    noise = 15.0 + rng.normal(0.0, 2.0, t.size)
+    noise = 15.0 + rng.normal(0.0, 10.0, t.size)
     ramp = 15.0 * 0.5 * (1 - np.cos(np.pi * t))
-    for signal in (ring, noise, ramp):
+    noisy_swing = 100.0 * 0.5 * (1 - np.cos(np.pi * t)) + rng.normal(0.0, 5.0, t.size)     # not detrended: 2 Hz
+    for signal in (ring, noise, ramp, noisy_swing):
         assert find_oscillation(t, signal, scale=15.0) is None
 
 

@@ -42,7 +42,9 @@ def fake_run_point(point):
     friction = dict(point.parameters)["friction"]
     return {"index": point.index, "key": point.key(), "scheme": point.scheme, "parameters": dict(point.parameters),
             "seed": point.seed,
-            "diverged": friction > 0.4, "contact_lost": None, "force_error_steady_rel": 0.01, "error": None}
+            "diverged": friction > 0.4, "contact_lost": None, "force_error_steady_rel": 0.01, "error": None,
+            "problems": [{"kind": "diverged", "text": "diverged: joint speed above 50 rad/s"}] if friction > 0.4
+            else []}
 
 
 def test_stream_resume_and_a_half_written_line(tmp_path, monkeypatch):
@@ -71,7 +73,7 @@ def test_summary_from_the_records():
     assert summary["success_rate"] == pytest.approx(5 / 7)      # friction 0.5 diverges, one failed to run
     cells = summary["by_parameter"]["friction"]
     assert cells["0.5"]["success_rate"] == 0.0 and cells["0.1"] == {"success_rate": 0.5, "runs": 2}
-    assert not succeeded({"error": None, "diverged": False, "contact_lost": 1.9, "force_error_steady_rel": 0.0})
+    assert not succeeded({"error": None, "problems": [{"kind": "contact-lost", "text": "contact lost at 1.9 s"}]})
 
 
 def test_real_points_are_the_same_on_one_or_two_workers(tmp_path):
@@ -244,7 +246,7 @@ def test_summary_by_pair_and_its_plot(tmp_path):
 
     ranges = [parse_parameter_range("friction=0:0.5:3"), parse_parameter_range("noise=0:1:2")]
     records = [fake_run_point(p) for p in sweep_points("wall-slide", "two-link", ["stable"], ranges)][:-1]
-    records[0]["contact_lost"] = 1.0                        # friction 0, noise 0 fails
+    records[0]["problems"] = [{"kind": "contact-lost", "text": "contact lost at 1 s, for good"}]   # friction 0, noise 0 fails
     table = summarize(records)["stable"]["by_pair"]["friction,noise"]
     assert table["friction"] == [0.0, 0.25, 0.5] and table["noise"] == [0.0, 1.0]
     assert table["runs"] == [[1, 1], [1, 1], [1, 0]]
