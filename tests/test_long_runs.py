@@ -161,7 +161,7 @@ def fake_run_point(point):
     return {"index": point.index, "key": point.key(), "scheme": point.scheme, "task": point.task,
             "robot": robot_name(point.robot), "seed": point.seed, "duration": point.duration,
             "parameters": dict(point.parameters), "diverged": False, "contact_lost": None,
-            "force_error_steady_rel": 0.01, "error": None}
+            "force_error_steady_rel": 0.01, "problems": [], "error": None}
 
 
 def test_runs_finished_when_the_interrupt_comes_are_all_written(tmp_path, monkeypatch):
