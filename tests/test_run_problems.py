@@ -65,6 +65,21 @@ def test_a_decaying_transient_noise_and_a_ramp_are_no_oscillation():
         assert find_oscillation(t, signal, scale=15.0) is None
 
 
+@pytest.mark.parametrize("ratio, sustained", [(0.55, False), (0.85, True), (1.0, True), (1.6, True)])
+def test_only_an_oscillation_that_keeps_its_amplitude_is_sustained(ratio, sustained):
+    """A 5 Hz wave whose amplitude changes by ``ratio`` from one half of the
+    window to the other (e^(−σt), σ = −ln(ratio)/(T/2)): a lightly damped
+    ring (ratio below OSCILLATION_SUSTAINED) is a transient; a steady or
+    growing one is a limit cycle."""
+    t = 1e-3 * np.arange(1000)
+    rate = -np.log(ratio) / 0.5
+    wave = 2.0 * np.exp(-rate * (t - 0.5)) * np.sin(2 * np.pi * 5 * t)
+    found = find_oscillation(t, 15.0 + wave, scale=15.0)
+    assert (found is not None) == sustained
+    if sustained:
+        assert found.kind == "limit-cycle" and found.frequency == pytest.approx(5.0, abs=0.05)
+
+
 def test_an_oscillation_below_its_share_of_the_scale_is_no_problem():
     """Amplitude just under OSCILLATION_MIN_AMPLITUDE · scale: none; just over: one."""
     t = 1e-3 * np.arange(500)

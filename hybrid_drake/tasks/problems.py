@@ -33,7 +33,7 @@ OSCILLATION_MIN_SAMPLES = 20       # a shorter window is not examined
 OSCILLATION_MIN_CYCLES = 2.0       # a frequency must fit this many periods in the window (slower: the trend)
 OSCILLATION_MIN_AMPLITUDE = 0.05   # the oscillation's amplitude must reach this fraction of the signal's scale ...
 OSCILLATION_MIN_TONE = 0.5         # ... one sinusoid must explain this share of the detrended signal's variance ...
-OSCILLATION_SUSTAINED = 0.5        # ... and its amplitude in the window's second half be at least this of the first's
+OSCILLATION_SUSTAINED = 0.7        # ... and its amplitude in the window's second half be at least this of the first's
 CHATTER_PERIOD_STEPS = 4.0         # a period of at most this many steps is chatter; longer, a limit cycle
 TORQUE_SCALE_FLOOR = 0.1           # a joint's torque scale: its RMS, at least this of the largest joint's
 
