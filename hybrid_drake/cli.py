@@ -1641,7 +1641,8 @@ def _add_sweep(subparsers):
         formatter_class=_TableEpilogFormatter,
         description="Simulates every combination of the --vary ranges (or --samples seeded random draws within "
                     "them) for each scheme, streams each run's figures of merit to OUT/records.jsonl as it "
-                    "completes, and writes a success-rate summary and plot.",
+                    "completes, and writes a success-rate summary and plot (a run succeeds when it ran and "
+                    "found no problem: simulate's problems).",
         epilog="parameters --vary takes (a joint's gain replaces that joint's base gain — --gains, --kp/--kv or "
                "the default —, then the scales multiply; the rest keep the task's defaults):\n"
                + "\n".join(f"  {name:<{width}}  {parameter.description}" for name, parameter in PARAMETERS.items()))
@@ -1775,7 +1776,9 @@ def run_sweep_command(args) -> int:
           "already recorded)")
     for scheme, s in summary.items():
         print(f"{scheme:<17} success {format_percent(s['success_rate']):>6} of {counted(s['runs'], 'run')}"
-              + (f" ({s['failed_to_run']} failed to run)" if s["failed_to_run"] else ""))
+              + (f" ({s['failed_to_run']} failed to run)" if s["failed_to_run"] else "")
+              + ("; problems: " + ", ".join(f"{kind} {counted(runs, 'run')}" for kind, runs in s["problems"].items())
+                 if s["problems"] else ""))
     for scheme in schemes:
         print(gains_summary(gains[scheme], scheme, sources[scheme]))
     wrote(out / "records.jsonl")

@@ -44,7 +44,7 @@ def _robot(path):
 # sweep.
 
 FIGURES = ("diverged", "contact_lost", "force_error_steady_rel", "tracking_rms_m", "force_overshoot_rel",
-           "peak_torque")
+           "peak_torque", "limit_use", "limits_exceeded", "problems")
 
 
 def test_a_sweep_of_a_user_arm_with_a_gains_file_is_simulate_of_each_point(arm, tmp_path, capsys):

@@ -130,6 +130,11 @@ def test_used_fractions_and_the_limits_exceeded():
         {"joint": "j1", "kind": "position", "first_time": 0.2, "peak": pytest.approx(1.2)},
         {"joint": "j1", "kind": "effort", "first_time": 0.1, "peak": pytest.approx(1.75)}]
     assert problems.effort_saturation(effort) == pytest.approx(0.5)      # two of the four steps
+    # A diverged run's last sample, not finite, is no limit's use: the JSON stays finite.
+    q[0, -1] = np.inf
+    position = used_fraction("position", q, lower, upper)
+    assert limit_use(t, {"position": position}, names)["position"]["peak"] == pytest.approx(1.2)
+    assert limits_exceeded(t, {"position": position}, names)[0]["peak"] == pytest.approx(1.2)
 
 
 def clean_inputs(**changes) -> dict:
@@ -168,6 +173,24 @@ def test_sweep_success_is_no_problem():
     assert not succeeded({"error": None, "problems": [{"kind": "chatter", "text": "chatter: ..."}]})
     assert not succeeded({"error": "RuntimeError: x", "problems": []})
     assert not succeeded({"error": None})          # a record without problems (an older version's)
+
+
+def test_a_sweep_counts_and_prints_the_problems_of_its_runs(tmp_path, monkeypatch, capsys):
+    """A sweep of fake runs, the first of three chattering: success 2 of 3,
+    the chatter counted in summary.json and named in the printed line."""
+    from hybrid_drake.tasks import sweeps
+
+    def fake_run_point(point):
+        found = [problems.problem("chatter", "chatter: x")] if point.index == 0 else []
+        return {"index": point.index, "key": point.key(), "scheme": point.scheme, "parameters": dict(point.parameters),
+                "seed": point.seed, "problems": found, "error": None}
+
+    monkeypatch.setattr(sweeps, "run_point", fake_run_point)
+    monkeypatch.setattr("hybrid_drake.plotting.plot_sweep_summary", lambda summary, path, title: path)
+    out = tmp_path / "out"
+    assert main(["sweep", "--scheme", "stable", "--vary", "friction=0:0.2:3", "--workers", "1", "--out", str(out)]) == 0
+    assert "stable            success  66.7% of 3 runs; problems: chatter 1 run" in capsys.readouterr().out
+    assert json.loads((out / "summary.json").read_text())["schemes"]["stable"]["problems"] == {"chatter": 1}
 
 
 def test_the_table_row_says_the_problems_once():

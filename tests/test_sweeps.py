@@ -71,6 +71,7 @@ def test_summary_from_the_records():
     summary = summarize(records)["stable"]
     assert summary["runs"] == 7 and summary["failed_to_run"] == 1
     assert summary["success_rate"] == pytest.approx(5 / 7)      # friction 0.5 diverges, one failed to run
+    assert summary["problems"] == {"diverged": 1}
     cells = summary["by_parameter"]["friction"]
     assert cells["0.5"]["success_rate"] == 0.0 and cells["0.1"] == {"success_rate": 0.5, "runs": 2}
     assert not succeeded({"error": None, "problems": [{"kind": "contact-lost", "text": "contact lost at 1.9 s"}]})

@@ -72,13 +72,21 @@ def used_fraction(kind: str, values: np.ndarray, lower: np.ndarray, upper: np.nd
     return np.where(limited[:, None], used, np.nan).T
 
 
+def _finite(used) -> np.ndarray:
+    """A used-fraction array (time x joint) with its non-finite samples (a
+    diverged run's last state) as NaN: not a limit's use."""
+    used = np.asarray(used if used is not None else np.zeros((0, 0)), dtype=float)
+    return np.where(np.isfinite(used), used, np.nan)
+
+
 def limit_use(time: np.ndarray, fractions: Mapping[str, np.ndarray], names: Mapping[str, Sequence[str]]) -> dict:
     """``{kind: {"peak": f, "joint": name, "time": s}}``: the largest used
-    fraction of each kind over the run, the joint and the time where it
-    peaks; a kind no joint is limited in (all NaN) is left out."""
+    fraction of each kind over the run (finite samples), the joint and the
+    time where it peaks; a kind no joint is limited in (all NaN) is left
+    out."""
     use = {}
     for kind in LIMIT_KINDS:
-        used = np.asarray(fractions.get(kind, np.zeros((0, 0))), dtype=float)
+        used = _finite(fractions.get(kind))
         if not used.size or not np.isfinite(used).any():
             continue
         k, joint = np.unravel_index(np.nanargmax(used), used.shape)
@@ -93,7 +101,7 @@ def limits_exceeded(time: np.ndarray, fractions: Mapping[str, np.ndarray],
     (s) and its peak; in LIMIT_KINDS order, then by joint."""
     exceeded = []
     for kind in LIMIT_KINDS:
-        used = np.asarray(fractions.get(kind, np.zeros((0, 0))), dtype=float)
+        used = _finite(fractions.get(kind))
         if not used.size:
             continue
         over = np.nan_to_num(used, nan=0.0) > 1.0 + LIMIT_TOLERANCE

@@ -292,8 +292,9 @@ MAX_PAIR_VALUES = 50           # a parameter with more distinct values (random d
 
 
 def summarize(records: Sequence[dict]) -> dict:
-    """Success rate per scheme, overall, against each varied parameter's
-    values and, for each pair of varied parameters, on the grid of their
+    """Success rate per scheme (``succeeded``: no problem), how many runs
+    had each kind of problem (``problems``: kind → runs), overall, against
+    each varied parameter's values and, for each pair of varied parameters, on the grid of their
     values (``by_pair``: the two value lists and success-rate and run-count
     matrices, rows the first parameter, null where no run; only parameters
     with at most MAX_PAIR_VALUES distinct values, as a grid sweep has) —
@@ -301,10 +302,12 @@ def summarize(records: Sequence[dict]) -> dict:
     summary: dict = {}
     for record in records:
         scheme = summary.setdefault(record["scheme"], {"runs": 0, "succeeded": 0, "failed_to_run": 0,
-                                                       "by_parameter": {}, "by_pair": {}})
+                                                       "problems": {}, "by_parameter": {}, "by_pair": {}})
         scheme["runs"] += 1
         scheme["succeeded"] += int(succeeded(record))
         scheme["failed_to_run"] += int(record.get("error") is not None)
+        for kind in dict.fromkeys(p["kind"] for p in record.get("problems") or []):
+            scheme["problems"][kind] = scheme["problems"].get(kind, 0) + 1
         for name, value in record["parameters"].items():
             cell = scheme["by_parameter"].setdefault(name, {}).setdefault(f"{value:.6g}", [0, 0])
             cell[0] += int(succeeded(record))
