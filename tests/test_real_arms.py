@@ -281,8 +281,8 @@ def test_effort_and_velocity_limits_are_applied_and_reported(tmp_path, capsys):
     assert code == 0
     row = next(line for line in out if line.startswith("stable "))
     problems = row.split("problems: ", 1)[1]
-    assert problems.startswith("effort saturated on ") and "its limit (limit 3 N·m)" in problems
-    assert "; velocity limit exceeded: joint " in problems and "(limit 0.05 rad/s)" in problems
+    assert problems.startswith("effort saturated on ") and "x its limit (3 N·m)" in problems
+    assert "; velocity limit exceeded: joint " in problems and "x its limit (0.05 rad/s) from " in problems
 
 
 def test_drake_model_warnings_are_shown_once(tmp_path, capsys):

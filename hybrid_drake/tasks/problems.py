@@ -133,13 +133,14 @@ def _limit_problems(exceeded: list[dict], saturated: float, units: Mapping[str, 
         worst = max(entries, key=lambda e: e["peak"])
         others = f", {len(entries)} joints over" if len(entries) > 1 else ""
         limit = limits.get(kind, {}).get(worst["joint"])
-        of = f" (limit {limit:g} {units[kind]})" if limit is not None and units.get(kind) else ""
+        of = f"{worst['peak']:.2f}x " + ("its half-range off centre" if kind == "position" else "its limit") \
+            + (f" ({limit:g} {units[kind]})" if limit is not None and units.get(kind) else "")
         if kind == "effort":
             found.append(problem("effort-saturation", f"effort saturated on {100 * saturated:.3g}% of steps: joint "
-                                 f"{worst['joint']!r} asked {worst['peak']:.2f}x its limit{of}{others}"))
+                                 f"{worst['joint']!r} asked {of}{others}"))
         else:
-            found.append(problem("limit-breach", f"{kind} limit exceeded: joint {worst['joint']!r} "
-                                 f"{worst['peak']:.2f}x{of} from {worst['first_time']:.3g} s{others}"))
+            found.append(problem("limit-breach", f"{kind} limit exceeded: joint {worst['joint']!r} at {of} from "
+                                 f"{worst['first_time']:.3g} s{others}"))
     return found
 
 
