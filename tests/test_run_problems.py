@@ -4,6 +4,7 @@ with known answers, then short real runs: a sound one, one whose sample
 period the gains cannot take, one whose joints are too weak."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -236,11 +237,23 @@ def test_the_panda_at_its_gains_step_is_sound(panda_runs):
 
 
 def test_the_panda_at_twice_its_gains_step_chatters_and_saturates(panda_runs):
+    """The run names the saturation and the chatter, at the frequency of
+    the unstable root of Drake's linearization of the same loop at the
+    start (z real and negative: 1/(2h), the run alone says the same)."""
+    from hybrid_drake.analysis.stability import contact_stability_regimes
+
     result = panda_runs[2e-3]
     found = kinds(result.problems)
     assert {"effort-saturation", "chatter"} <= set(found)
     chatter = next(p["text"] for p in result.problems if p["kind"] == "chatter")
     assert "250 Hz (period 2 steps)" in chatter         # 1/(2 · 2 ms)
+    regimes = contact_stability_regimes(make_task("table-circle", "panda", duration=1.0), "stable", 1,
+                                        task_gains("panda"), slide=0.0, time_step=2e-3)
+    z = np.concatenate([np.asarray(r.analyses[0].eigenvalues, dtype=complex) for r in regimes.results])
+    unstable = z[np.abs(z) > 1 + 1e-6]
+    predicted = np.abs(np.angle(unstable)) / (2 * np.pi * 2e-3)
+    detected = float(re.search(r"at ([0-9.]+) Hz", chatter).group(1))
+    assert unstable.size and np.min(np.abs(predicted - detected)) < 1.0
     assert result.to_json()["problems"] == result.problems
 
 
