@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.multibody.tree import PrismaticJoint
 
 from hybrid_drake.blocks.axes import task_axis_indices
 from hybrid_drake.tasks import problems as run_checks
@@ -279,35 +280,17 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
     applied = logs["applied_actuation"].data()[:, :time.size]
     peak_applied = np.max(np.abs(applied), axis=1) if applied.size else np.full(n, np.nan)
     velocity_ratio = run_checks.used_fraction("velocity", state[n:], -velocity_limits, velocity_limits)
-    joint_names = tuple(plant.get_joint_actuator(index).joint().name() for index in plant.GetJointActuatorIndices())
-    position_names, velocity_names = _coordinate_names(plant)
+    joint_names = _actuated_joint_names(plant)
     peak_speed = float(np.max(np.abs(state[n:]))) if state.size else float("nan")
     touched, episodes = contact_episodes(time, normal_force, task.force)
     lost = episodes[0][0] if episodes else None
     regained = bool(episodes) and episodes[0][1] is not None
     margin_log = logs["kinematic_margins"]
     keep = margin_log.sample_times() <= time[-1] + 1e-12 if time.size else np.zeros(0, dtype=bool)
-    fractions = {"position": run_checks.used_fraction("position", state[:n], plant.GetPositionLowerLimits(),
-                                                      plant.GetPositionUpperLimits()),
-                 "velocity": velocity_ratio, "effort": effort_ratio}
-    names = {"position": position_names, "velocity": velocity_names, "effort": joint_names}
-    limit_use = run_checks.limit_use(time, fractions, names)
-    exceeded = run_checks.limits_exceeded(time, fractions, names)
-    torque_units = [_effort_unit(plant, index) for index in plant.GetJointActuatorIndices()]
-    scales = run_checks.torque_scales(torque)
-    signals = [("normal force", normal_force, task.force, "N")] + [
-        (f"joint {name!r} torque", torque[i], scales[i], unit)
-        for i, (name, unit) in enumerate(zip(joint_names, torque_units))]
-    found = run_checks.oscillations(time, signals, run_checks.phase_windows(task.phases, time[-1])) \
-        if time.size else []
-    problems = run_checks.run_problems(
-        diverged_reason=reason, touched=touched, episodes=episodes, events=events or [], force=task.force,
-        peak_force=float(np.max(normal_force)) if normal_force.size else 0.0, force_error=float(force_error),
-        exceeded=exceeded, saturated=run_checks.effort_saturation(effort_ratio),
-        units={"velocity": "rad/s", "effort": "N·m"},
-        limits={"velocity": dict(zip(velocity_names, velocity_limits)), "effort": dict(zip(joint_names, effort_limits))},
-        found=found, still=run_checks.never_moving_joints(state[:n].T, position_names),
-        moving=run_checks.motion_commanded(desired_surface_path))
+    limit_use, exceeded, problems = _what_happened(
+        task, plant, time, state[:n], torque, normal_force, effort_ratio, velocity_ratio,
+        dict(diverged_reason=reason, touched=touched, episodes=episodes, events=events or [],
+             force_error=float(force_error)), desired_surface_path)
     return TaskResult(task.robot, simulation.scheme, task.name, bool(reason), reason, time, normal_force,
                       tangential, desired, state[:n].T, task.force, float(force_error), rms, float(overshoot),
                       speed, events or [], peak_torque, peak_speed, lost, regained,
@@ -317,6 +300,43 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
                       episodes, surface_path, desired_surface_path, path_error, limit_use, exceeded, problems)
 
 
+def _what_happened(task: Task, plant, time: np.ndarray, q: np.ndarray, torque: np.ndarray, normal_force: np.ndarray,
+                   effort_ratio: np.ndarray, velocity_ratio: np.ndarray, outcome: dict,
+                   desired_surface_path: np.ndarray) -> tuple[dict, list, list]:
+    """(limit_use, limits_exceeded, problems) of a run: q (joint x time,
+    rad or m) and the commanded torque (actuator x time) against the
+    plant's limits, the true normal force and each torque searched for
+    oscillations at the end of each phase of the task, and ``outcome``
+    (divergence, contact, force error: ``run_checks.run_problems``'
+    keywords)."""
+    joint_names = _actuated_joint_names(plant)
+    position_names, velocity_names = _coordinate_names(plant)
+    fractions = {"position": run_checks.used_fraction("position", q, plant.GetPositionLowerLimits(),
+                                                      plant.GetPositionUpperLimits()),
+                 "velocity": velocity_ratio, "effort": effort_ratio}
+    names = {"position": position_names, "velocity": velocity_names, "effort": joint_names}
+    exceeded = run_checks.limits_exceeded(time, fractions, names)
+    scales = run_checks.torque_scales(torque)
+    signals = [("normal force", normal_force, task.force, "N")] + [
+        (f"joint {name!r} torque", torque[i], scales[i], _effort_unit(plant, index))
+        for i, (name, index) in enumerate(zip(joint_names, plant.GetJointActuatorIndices()))]
+    found = run_checks.oscillations(time, signals, run_checks.phase_windows(task.phases, time[-1])) \
+        if time.size else []
+    limits = {"velocity": dict(zip(velocity_names, plant.GetVelocityUpperLimits())),
+              "effort": dict(zip(joint_names, plant.GetEffortUpperLimits()))}
+    problems = run_checks.run_problems(
+        **outcome, force=task.force, peak_force=float(np.max(normal_force)) if normal_force.size else 0.0,
+        exceeded=exceeded, saturated=run_checks.effort_saturation(effort_ratio),
+        units={"velocity": "rad/s", "effort": "N·m"}, limits=limits, found=found,
+        still=run_checks.never_moving_joints(q.T, position_names),
+        moving=run_checks.motion_commanded(desired_surface_path))
+    return run_checks.limit_use(time, fractions, names), exceeded, problems
+
+
+def _actuated_joint_names(plant) -> tuple:
+    """The joint each actuator drives, in actuation order."""
+    return tuple(plant.get_joint_actuator(index).joint().name() for index in plant.GetJointActuatorIndices())
+
 def _coordinate_names(plant) -> tuple[tuple, tuple]:
     """The name of the joint each position and each velocity belongs to
     (a joint with several: its name and the coordinate's index)."""
@@ -324,17 +344,15 @@ def _coordinate_names(plant) -> tuple[tuple, tuple]:
     velocities = [f"#{i + 1}" for i in range(plant.num_velocities())]
     for index in plant.GetJointIndices():
         joint = plant.get_joint(index)
-        for k in range(joint.num_positions()):
-            positions[joint.position_start() + k] = joint.name() if joint.num_positions() == 1 else f"{joint.name()}[{k}]"
-        for k in range(joint.num_velocities()):
-            velocities[joint.velocity_start() + k] = joint.name() if joint.num_velocities() == 1 else f"{joint.name()}[{k}]"
+        for names, start, count in ((positions, joint.position_start(), joint.num_positions()),
+                                    (velocities, joint.velocity_start(), joint.num_velocities())):
+            for k in range(count):
+                names[start + k] = joint.name() if count == 1 else f"{joint.name()}[{k}]"
     return tuple(positions), tuple(velocities)
 
 
 def _effort_unit(plant, actuator_index) -> str:
     """N for a prismatic joint's actuator, N·m otherwise."""
-    from pydrake.multibody.tree import PrismaticJoint
-
     return "N" if isinstance(plant.get_joint_actuator(actuator_index).joint(), PrismaticJoint) else "N·m"
 
 
