@@ -249,7 +249,7 @@ def find_oscillation(time: np.ndarray, signal: np.ndarray, scale: float, name: s
     second = _sinusoid_amplitude(t[half:], y[half:], frequency)[0]
     if second < OSCILLATION_SUSTAINED * first:
         return None
-    return Oscillation(name, amplitude, frequency, float(t[0]), float(t[-1]), step, amplitude / scale, unit)
+    return Oscillation(name, amplitude, frequency, float(t[0]), float(t[-1]), step, float(amplitude / scale), unit)
 
 
 def phase_windows(phase_starts: Sequence[float], end: float) -> list[tuple[float, float]]:
