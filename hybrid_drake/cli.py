@@ -1084,9 +1084,6 @@ def run_simulate(args) -> int:
         for line in task_table(results) + [line for scheme, line in zip(schemes, gain_lines)
                                            if scheme in {r.scheme for r in results}]:
             print(line)
-        for result in results:
-            for note in result.limit_notes():
-                print(f"note: {note}")
         if json_paths:
             data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme])} for r in results]
             wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
@@ -1203,7 +1200,21 @@ def _contact_column(result) -> str:
     return format_contact_loss(episodes[0][0] if episodes else None, ends_in_contact, touched, len(episodes))
 
 
+# Problems the contact note already says, not repeated in its problems part.
+_NOTED_PROBLEMS = ("diverged", "never-touched", "contact-lost")
+
+
 def _note(result) -> str:
+    """The contact note (``_contact_note``), then ``problems: ...``: the
+    run's other problems (``TaskResult.problems``), each in a few words."""
+    note = _contact_note(result)
+    others = [p["text"] for p in getattr(result, "problems", []) if p["kind"] not in _NOTED_PROBLEMS]
+    if not others:
+        return note
+    return (f"{note}; " if note else "") + "problems: " + "; ".join(others)
+
+
+def _contact_note(result) -> str:
     """Why a run diverged; that it never touched; or each loss of contact
     and when it was regained (by the true force), prefixed by how the run
     ends: out of contact (and after which event), or regained only
@@ -1635,7 +1646,8 @@ def _add_sweep(subparsers):
         formatter_class=_TableEpilogFormatter,
         description="Simulates every combination of the --vary ranges (or --samples seeded random draws within "
                     "them) for each scheme, streams each run's figures of merit to OUT/records.jsonl as it "
-                    "completes, and writes a success-rate summary and plot.",
+                    "completes, and writes a success-rate summary and plot (a run succeeds when it ran and "
+                    "found no problem: simulate's problems).",
         epilog="parameters --vary takes (a joint's gain replaces that joint's base gain — --gains, --kp/--kv or "
                "the default —, then the scales multiply; the rest keep the task's defaults):\n"
                + "\n".join(f"  {name:<{width}}  {parameter.description}" for name, parameter in PARAMETERS.items()))
@@ -1769,7 +1781,9 @@ def run_sweep_command(args) -> int:
           "already recorded)")
     for scheme, s in summary.items():
         print(f"{scheme:<17} success {format_percent(s['success_rate']):>6} of {counted(s['runs'], 'run')}"
-              + (f" ({s['failed_to_run']} failed to run)" if s["failed_to_run"] else ""))
+              + (f" ({s['failed_to_run']} failed to run)" if s["failed_to_run"] else "")
+              + ("; problems: " + ", ".join(f"{kind} {counted(runs, 'run')}" for kind, runs in s["problems"].items())
+                 if s["problems"] else ""))
     for scheme in schemes:
         print(gains_summary(gains[scheme], scheme, sources[scheme]))
     wrote(out / "records.jsonl")

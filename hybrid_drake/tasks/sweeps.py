@@ -44,7 +44,6 @@ from hybrid_drake.tasks.run_description import PARAMETERS, RunDescription, as_js
 from hybrid_drake.tasks.tuning import gains_to_json
 
 
-SUCCESS_FORCE_ERROR = 0.05      # a run succeeds: no divergence, contact kept, steady force error ≤ 5 %
 
 
 @dataclass(frozen=True)
@@ -147,6 +146,8 @@ def run_point(point: RunDescription) -> dict:
             "tracking_rms_m": _clean(result.tracking_rms_m),
             "force_overshoot_rel": _clean(result.force_overshoot_rel),
             "peak_torque": [_clean(t) for t in result.peak_torque],
+            "limit_use": result.limit_use, "limits_exceeded": result.limits_exceeded,
+            "problems": result.problems,
             "error": None,
         })
     except Exception as error:            # recorded, and the sweep goes on
@@ -163,11 +164,11 @@ def _clean(x):
 
 
 def succeeded(record: dict) -> bool:
-    """No error, no divergence, contact never lost (after it was made), and the
-    steady force error within SUCCESS_FORCE_ERROR."""
-    error = record.get("force_error_steady_rel")
-    return (record.get("error") is None and not record.get("diverged") and record.get("contact_lost") is None
-            and error is not None and error <= SUCCESS_FORCE_ERROR)
+    """The run ran and found no problem (``problems == []``: no divergence,
+    contact made and kept, the steady force error within
+    ``problems.FORCE_ERROR_LIMIT``, no saturation, limit breach, chatter,
+    limit cycle or still joint; ``hybrid_drake.tasks.problems``)."""
+    return record.get("error") is None and record.get("problems") == []
 
 
 def read_records(path: Path) -> list[dict]:
@@ -291,8 +292,9 @@ MAX_PAIR_VALUES = 50           # a parameter with more distinct values (random d
 
 
 def summarize(records: Sequence[dict]) -> dict:
-    """Success rate per scheme, overall, against each varied parameter's
-    values and, for each pair of varied parameters, on the grid of their
+    """Success rate per scheme (``succeeded``: no problem), how many runs
+    had each kind of problem (``problems``: kind → runs), overall, against
+    each varied parameter's values and, for each pair of varied parameters, on the grid of their
     values (``by_pair``: the two value lists and success-rate and run-count
     matrices, rows the first parameter, null where no run; only parameters
     with at most MAX_PAIR_VALUES distinct values, as a grid sweep has) —
@@ -300,10 +302,12 @@ def summarize(records: Sequence[dict]) -> dict:
     summary: dict = {}
     for record in records:
         scheme = summary.setdefault(record["scheme"], {"runs": 0, "succeeded": 0, "failed_to_run": 0,
-                                                       "by_parameter": {}, "by_pair": {}})
+                                                       "problems": {}, "by_parameter": {}, "by_pair": {}})
         scheme["runs"] += 1
         scheme["succeeded"] += int(succeeded(record))
         scheme["failed_to_run"] += int(record.get("error") is not None)
+        for kind in dict.fromkeys(p["kind"] for p in record.get("problems") or []):
+            scheme["problems"][kind] = scheme["problems"].get(kind, 0) + 1
         for name, value in record["parameters"].items():
             cell = scheme["by_parameter"].setdefault(name, {}).setdefault(f"{value:.6g}", [0, 0])
             cell[0] += int(succeeded(record))
