@@ -789,6 +789,28 @@ def _add_surface_arguments(p, when: str = "") -> None:
                         "hydroelastic one)")
 
 
+def _add_payload_argument(p, when: str = "") -> None:
+    """--payload KG[@X,Y,Z]: a mass on the tool the controller is not told of."""
+    p.add_argument("--payload", default=None, metavar="KG[@X,Y,Z]",
+                   help=f"{when}a mass (kg) fixed to the tool, its centre of mass at X,Y,Z (m, the end-effector "
+                        "frame; default 0,0,0), that the controller is not told of: it identifies the mass and "
+                        "centre of mass at rest before contact (the wrist reading, or the joint torques) and "
+                        "uses them in its gravity term and tare; a load that changes during the task is not "
+                        "followed (default: none)")
+
+
+def _payload(args):
+    """--payload's ``Payload`` (None without it); InputError, one line, for a bad one."""
+    from hybrid_drake.tasks.scenarios import parse_payload
+
+    if getattr(args, "payload", None) is None:
+        return None
+    try:
+        return parse_payload(args.payload)
+    except ValueError as error:
+        raise InputError(str(error)) from None
+
+
 def surface_keywords(args) -> dict:
     """make_task's force, stiffness, friction and contact from the surface
     options (None: the task's defaults); InputError, one line, for a bad
@@ -801,8 +823,10 @@ def surface_keywords(args) -> dict:
             raise InputError(f"--{name} must be > 0, got {value}")
     if args.friction is not None and not (math.isfinite(args.friction) and args.friction >= 0):
         raise InputError(f"--friction must be >= 0, got {args.friction}")
-    return {"force": args.force, "stiffness": args.stiffness, "friction": args.friction,
-            "contact": args.contact or DEFAULT_CONTACT}
+    payload = _payload(args)
+    surface = {"force": args.force, "stiffness": args.stiffness, "friction": args.friction,
+               "contact": args.contact or DEFAULT_CONTACT}
+    return {**surface, "payload": payload} if hasattr(args, "payload") else surface
 
 
 def surface_header(task, time_step: float) -> str:
@@ -843,6 +867,7 @@ def _add_task_arguments(p, json_help: str, plot_help: str) -> None:
     p.add_argument("--scheme", default="stable", help=_SCHEME_HELP)
     p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)} (see the README)")
     _add_surface_arguments(p)
+    _add_payload_argument(p)
     p.add_argument("--z-theta", default="posture", choices=Z_THETA_SOURCES,
                    help="the generalized scheme's null-space objective z_θ: a posture toward the start, "
                         "Section 5.3.1's z_θ = θ_e (keeps Conditions I and II), the self-motion damped only, or "
@@ -1274,6 +1299,7 @@ def _add_tune(subparsers):
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
                    help="contact stiffness at f_d (N/m; default: the material's)")
     p.add_argument("--contact", default=DEFAULT_CONTACT, help="contact model, as simulate's")
+    _add_payload_argument(p)
     p.add_argument("--z-theta", default="posture", choices=Z_THETA_SOURCES,
                    help="the generalized scheme's null-space objective, as simulate's")
     p.add_argument("--time-step", type=float, default=1e-3, metavar="H", help="the loop's sample period (s), > 0")
@@ -1306,7 +1332,7 @@ def run_tune(args) -> int:
     out = check_writable(args.out, "--out")
     workers = _workers(args.workers)
     task = make_task(args.task, args.robot, args.force, args.stiffness, contact=args.contact,
-                     **_robot_options(args))
+                     payload=_payload(args), **_robot_options(args))
     results, failures = {}, []
     for scheme in schemes:
         progress = Progress(f"tune {scheme}")

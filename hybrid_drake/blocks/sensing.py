@@ -288,13 +288,15 @@ WristForceTorqueSensor = WristForceTorqueSensor_[None]
 
 
 def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, options: SensorOptions,
-                   period: float):
+                   period: float, extra_load=None):
     """Adds the wrist F/T sensor on ``weld`` (whose child is ``tool_body``),
     its filter and (if asked) its noise source to ``builder``; returns
     (sensor, filter).  The tool's weight is read from ``plant`` (its gravity
     field, the tool's mass and centre of mass), so ``plant`` is finalized or
     at least holds its final gravity and tool inertia.  ``measured_force`` is the
-    filter's output, ``contact_force`` the sensor's."""
+    filter's output, ``contact_force`` the sensor's.  ``extra_load``: (mass
+    kg, centre of mass m in the tool body's frame) of what else the tare
+    removes (an identified payload), beside the tool body's own mass."""
     options.validate(period > 0)
     if weld.child_body().index() != tool_body.index():
         raise ValueError(f"the force sensor's weld {weld.name()!r} must have the tool {tool_body.name()!r} "
@@ -304,9 +306,14 @@ def AddForceSensor(builder: DiagramBuilder, plant, weld, tool_body, task_axes, o
     # removed before finalizing (a locked one, hybrid_drake.models.weld_joint)
     # leaves a gap in the indices, not in the list.
     ordinal = sorted(int(j) for j in plant.GetJointIndices()).index(int(weld.index()))
+    weight, com = tool_weight(plant, tool_body), np.asarray(tool_body.default_com(), dtype=float).reshape(3)
+    if extra_load is not None and extra_load[0] > 0:      # the tool and the payload as one body
+        mass, extra = float(tool_body.default_mass()), float(extra_load[0])
+        com = (mass * com + extra * np.asarray(extra_load[1], dtype=float)) / (mass + extra)
+        weight = weight * (mass + extra) / mass
     sensor = builder.AddSystem(WristForceTorqueSensor(
-        ordinal, int(tool_body.index()), tool_weight(plant, tool_body),
-        tool_body.default_com(), X_CJc.rotation().matrix(), X_CJc.translation(), task_axes, options))
+        ordinal, int(tool_body.index()), weight, com, X_CJc.rotation().matrix(), X_CJc.translation(), task_axes,
+        options))
     sensor.set_name("force_sensor")
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
     builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))

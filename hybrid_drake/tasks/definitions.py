@@ -38,9 +38,9 @@ from hybrid_drake.blocks.axes import SPATIAL_AXES, TRANSLATIONAL_AXES, task_axis
 from hybrid_drake.blocks.kinematics import forward_kinematics, inverse_kinematics
 from hybrid_drake.models import ROBOTS, Robot, get_robot
 from hybrid_drake.tasks.placement import Placement, SpeedDemand, arm_reach, path_speed_demand, place_task
-from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, ToolTip, Wall,
-                                          modulus_for_stiffness, parse_contact, sphere_contact_stiffness,
-                                          sphere_penetration)
+from hybrid_drake.tasks.scenarios import (DEFAULT_CONTACT, ContactScenario, ContactSettings, Payload, ToolTip, Wall,
+                                          modulus_for_stiffness, parse_contact, parse_payload,
+                                          sphere_contact_stiffness, sphere_penetration)
 from hybrid_drake.blocks.sensing import SensorOptions
 
 TASKS = ("wall-slide", "approach", "stretch", "table-circle", "incline-circle")
@@ -249,7 +249,8 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
               slide: float = 0.2, gap: float = 0.03, friction: float | None = None,
               sensor: SensorOptions | None = None, tool: ToolTip | None = None, start_deg=None,
               contact: str | ContactSettings = DEFAULT_CONTACT, end_effector: str | None = None,
-              incline_deg: float = 30.0, circle_diameter: float = 0.10, package_paths=(), locks=()) -> Task:
+              incline_deg: float = 30.0, circle_diameter: float = 0.10, package_paths=(), locks=(),
+              payload=None) -> Task:
     """Builds task ``name`` (``TASKS``) for ``robot`` (a name, a ``Robot`` or
     a URDF/SDFormat path with ``end_effector``; ``hybrid_drake.models.get_robot``).
 
@@ -270,7 +271,10 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     checks it.  contact: the contact model by name (``parse_contact``).
     package_paths: where a robot file's ``package://`` URIs resolve
     (``get_robot``); locks: a robot file's joints welded at positions
-    (``get_robot``).  friction: the wall's Coulomb coefficient; None keeps
+    (``get_robot``).  payload: a ``Payload`` (or ``KG[@X,Y,Z]``) fixed to
+    the tool in the plant, which the controller is not told of: it
+    identifies it before contact (``identification.identify_payload``) and
+    uses its estimate in its model and its tare.  friction: the wall's Coulomb coefficient; None keeps
     the material's (``models/contact_environment.sdf``: 0.2), what
     ``simulate`` and ``stability`` use unless told otherwise (the pair's μ
     is Drake's combination with the tool's, ``ContactScenario.friction``).
@@ -319,7 +323,14 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
     if demand.scale > 1:
         task = dataclasses.replace(build(_touching_start(task), demand.scale),
                                    placement=task.placement, timeline_note=demand.describe(nominal))
-    return dataclasses.replace(task, speed_demand=demand)
+    task = dataclasses.replace(task, speed_demand=demand)
+    if payload is not None:
+        from hybrid_drake.tasks.identification import with_identified_payload
+
+        payload = payload if isinstance(payload, Payload) else parse_payload(payload)
+        task = with_identified_payload(dataclasses.replace(task, scenario=dataclasses.replace(task.scenario,
+                                                                                              payload=payload)))
+    return task
 
 
 # A user's arm's placements (module placement), by robot, task and path: a

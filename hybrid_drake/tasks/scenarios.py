@@ -328,18 +328,69 @@ TOOL_MASS = 0.05        # kg: the spherical tool's own body, beyond the F/T sens
 @dataclass(frozen=True)
 class ToolLoad:
     """``load(plant)`` welds the tool's mass (TOOL_MASS, a solid sphere of
-    ``radius`` m) to ``frame`` of a plant not yet finalized.  A plain value,
-    so the loaded arm plant is parsed once per process and reused
+    ``radius`` m) to ``frame`` of a plant not yet finalized, and the payload
+    the controller identified (``payload``: its estimate), if any.  A plain
+    value, so the loaded arm plant is parsed once per process and reused
     (``MakeArmPlant``'s cache)."""
 
     frame: str
     radius: float
+    payload: "Payload | None" = None
 
     def __call__(self, plant) -> None:
         frame = plant.GetFrameByName(self.frame)
         body = plant.AddRigidBody("tool_load", frame.body().model_instance(),
                                   SpatialInertia.SolidSphereWithMass(TOOL_MASS, self.radius))
         plant.WeldFrames(frame, body.body_frame())
+        if self.payload is not None:
+            self.payload.add_to(plant, frame, "payload_load")
+
+
+PAYLOAD_RADIUS = 0.02    # m: a payload is a small solid sphere (its rotational inertia is not identified)
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A mass fixed to the tool: ``mass`` (kg) with its centre of mass at
+    ``offset`` (m, in the tool's frame, the end-effector frame).  The world's
+    (``ContactScenario.payload``, which the controller is not told of) or the
+    controller's estimate of it (``payload_estimate``, ``identification``)."""
+
+    mass: float
+    offset: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        if not (math.isfinite(self.mass) and self.mass >= 0):
+            raise ValueError(f"a payload's mass must be >= 0 kg, got {self.mass:g}")
+        offset = tuple(float(x) for x in self.offset)
+        if len(offset) != 3 or not all(math.isfinite(x) for x in offset):
+            raise ValueError(f"a payload's offset is three finite numbers (m), got {self.offset}")
+        object.__setattr__(self, "offset", offset)
+
+    def add_to(self, plant, frame, name: str = "payload"):
+        """Welds the payload, as a body ``name`` (a solid sphere of
+        PAYLOAD_RADIUS), to ``frame`` of the unfinalized ``plant``."""
+        body = plant.AddRigidBody(name, frame.body().model_instance(),
+                                  SpatialInertia.SolidSphereWithMass(self.mass, PAYLOAD_RADIUS))
+        plant.WeldFrames(frame, body.body_frame(), RigidTransform(np.asarray(self.offset)))
+        return body
+
+    def describe(self) -> dict:
+        return {"mass": self.mass, "offset": list(self.offset)}
+
+
+def parse_payload(text: str) -> Payload:
+    """``KG`` or ``KG@X,Y,Z`` (kg; m in the tool frame): a ``Payload``;
+    ValueError, one line, for anything else."""
+    mass, at, offset = str(text).partition("@")
+    try:
+        values = [float(v) for v in offset.split(",")] if at else [0.0, 0.0, 0.0]
+        if len(values) != 3:
+            raise ValueError
+        return Payload(float(mass), tuple(values))
+    except ValueError as error:
+        detail = str(error) if str(error).startswith("a payload") else "give KG or KG@X,Y,Z (kg; m, tool frame)"
+        raise ValueError(f"--payload {text}: {detail}") from None
 SURFACE_PATCH = 0.5     # m: the side of the square drawn for a surface (its half-space is unbounded)
 
 
@@ -356,7 +407,10 @@ class ContactScenario:
     diagram (and its AutoDiffXd conversion) serves every placement of the
     wall; otherwise surfaces are anchored to the world as registered (SceneGraph
     keeps an anchored geometry's world pose fixed, even through a context's
-    ``ChangeShape``)."""
+    ``ChangeShape``).  ``payload``: a mass fixed to the tool in the plant
+    that the controller is not told of; ``payload_estimate``: the
+    controller's estimate of it (``hybrid_drake.tasks.identification``),
+    in the controller's model of the arm and in the wrist sensor's tare."""
 
     surfaces: list = field(default_factory=list)
     tool: ToolTip = field(default_factory=ToolTip)
@@ -366,6 +420,8 @@ class ContactScenario:
     contact: ContactSettings = field(default_factory=lambda: parse_contact(DEFAULT_CONTACT))
     point_stiffness: float = 1e4
     movable_surfaces: bool = False
+    payload: Payload | None = None             # on the tool, in the plant only: the controller is not told
+    payload_estimate: Payload | None = None    # what the controller identified (its model and its tare)
 
     def friction(self, surface: int = 0) -> float:
         """μ of the tool on surface ``surface`` as the plant computes it: Drake
@@ -397,9 +453,18 @@ class ContactScenario:
     def describe(self, force: float) -> dict:
         """The wall the plant simulates, for headers and JSON: the contact
         setting's name, the pair's μ, the stiffness (N/m) and the penetration
-        (m) at ``force`` N, on the first surface."""
-        return {"contact": self.contact.name, "friction": self.friction(),
+        (m) at ``force`` N, on the first surface; with a payload on the tool,
+        ``payload``: the true one, the controller's estimate and its errors
+        (kg, m)."""
+        wall = {"contact": self.contact.name, "friction": self.friction(),
                 "stiffness_at_force": self.stiffness(force), "penetration_at_force": self.penetration(force)}
+        if self.payload is not None:    # the world's payload, the controller's estimate and its error
+            true, estimate = self.payload, self.payload_estimate
+            wall["payload"] = {"true": true.describe(), "estimate": None if estimate is None else estimate.describe()}
+            if estimate is not None:
+                wall["payload"].update(mass_error=estimate.mass - true.mass, offset_error=float(
+                    np.linalg.norm(np.subtract(estimate.offset, true.offset))))
+        return wall
 
     def add_geometry(self, plant, scene_graph) -> dict:
         """Registers the surfaces and the tool on ``plant`` (not finalized;
@@ -460,6 +525,8 @@ class ContactScenario:
         body = plant.AddRigidBody("tool", instance,
                                   SpatialInertia.SolidSphereWithMass(TOOL_MASS, self.tool.radius))
         weld = plant.WeldFrames(frame, body.body_frame())
+        if self.payload is not None and self.payload.mass > 0:
+            self.payload.add_to(plant, body.body_frame())
         tool_id = plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip", tool)
         plant.RegisterVisualGeometry(body, RigidTransform(), Sphere(self.tool.radius), "tool_tip_visual",
                                      np.array([0.2, 0.3, 0.85, 1.0]))
@@ -475,7 +542,7 @@ class ContactScenario:
         """What adds the tool's mass alone (no geometry), welded where
         ``add_geometry`` welds the tool: the load the controller's model of
         the arm carries (``MakeArmPlant(robot, load=...)``)."""
-        return ToolLoad(self.tool.frame, self.tool.radius)
+        return ToolLoad(self.tool.frame, self.tool.radius, self.payload_estimate)
 
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
@@ -485,8 +552,10 @@ class ContactScenario:
                                                          controller_system.GetOutputPort("jacobian"), task_axes,
                                                          self.sensor, period)
         else:
+            estimate = self.payload_estimate
             sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"],
-                                                   task_axes, self.sensor, period)
+                                                   task_axes, self.sensor, period,
+                                                   None if estimate is None else (estimate.mass, estimate.offset))
         builder.Connect(sensor_filter.get_output_port(), controller_system.GetInputPort("measured_force"))
         return {"force_sensor": sensor, "sensor_filter": sensor_filter}
 
