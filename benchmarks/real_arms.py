@@ -22,12 +22,25 @@ from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, r
 from hybrid_drake.tasks.tuning import tune
 
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data"
-ARMS = {"iiwa14": (DATA / "iiwa14" / "iiwa14_no_collision.urdf", "iiwa_link_7"),
-        "ur3e": (DATA / "ur3e" / "ur3e_cylinders_collision.urdf", "ur_tool0"),
-        "jaco": (DATA / "jaco" / "j2s7s300_arm.urdf", "j2s7s300_link_7"),
-        "iiwa7": (DATA / "iiwa7" / "iiwa7_with_box_collision.sdf", "iiwa_link_7"),
-        "jaco6": (DATA / "jaco6" / "j2n6s300_arm.urdf", "j2n6s300_end_effector"),
-        "panda": ("panda", None)}
+
+
+def corpus_arms() -> list[dict]:
+    """tests/data/corpus.json's arms: name, file (under tests/data), end_effector, maker, chain_joints, off_chain."""
+    return json.loads((DATA / "corpus.json").read_text())["arms"]
+
+
+# The arms this script runs: the first five of the corpus (their chains have
+# no movable joints off them) and the built-in Panda.
+_CORPUS = {arm["name"]: arm for arm in corpus_arms()}
+ARMS = {name: (DATA / _CORPUS[name]["file"], _CORPUS[name]["end_effector"])
+        for name in ("iiwa14", "ur3e", "jaco", "iiwa7", "jaco6")}
+ARMS["panda"] = ("panda", None)
+
+
+def peak_limit_ratio(effort_ratios, velocity_ratios=()) -> float:
+    """The largest fraction of a joint's effort or velocity limit a run used."""
+    return float(max(np.max(np.asarray(effort_ratios, dtype=float), initial=0.0),
+                     np.max(np.asarray(velocity_ratios, dtype=float), initial=0.0)))
 
 
 def main() -> None:
@@ -58,8 +71,7 @@ def main() -> None:
                 seconds = time.perf_counter() - start
                 run = run_task(build_task_simulation(task, scheme, result.gains))
                 c = result.certificate
-                limit = max(np.max(run.peak_effort_ratio, initial=0.0),
-                            np.max(getattr(run, "peak_velocity_ratio", np.zeros(0)), initial=0.0))
+                limit = peak_limit_ratio(run.peak_effort_ratio, getattr(run, "peak_velocity_ratio", ()))
                 row = {"arm": arm, "task": task_name, "scheme": scheme, "tune_s": seconds, "max_abs_z": c.max_abs_z,
                        "undriven": c.undriven_roots, "diverged": run.diverged, "contact_lost": run.contact_lost,
                        "force_error": run.force_error_steady_rel, "tracking_rms_mm": 1e3 * run.tracking_rms_m,
