@@ -4,6 +4,7 @@ chain from the world to its end effector is the one the corpus records,
 with the movable joints it records off that chain.  Parsing only: fast."""
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -52,6 +53,14 @@ def test_each_corpus_arm_parses_with_physical_masses_and_its_chain(arm):
                  if plant.get_joint(j).num_velocities() and not plant.get_joint(j).type_name().endswith("floating")
                  and plant.get_joint(j).name() not in on_chain]
     assert sorted(off_chain) == sorted(arm["off_chain"])
+
+
+@pytest.mark.parametrize("arm", CORPUS, ids=lambda arm: arm["name"])
+def test_each_corpus_file_loads_offline(arm):
+    # meshes (visual and collision) are not available offline: none is left,
+    # nor a package:// URI to resolve (comments aside)
+    text = re.sub(r"<!--.*?-->", "", (DATA / arm["file"]).read_text(), flags=re.S)
+    assert "<mesh" not in text and "package://" not in text and "<visual" not in text
 
 
 def test_the_corpus_lists_every_arm_in_tests_data_from_at_least_seven_makers():
