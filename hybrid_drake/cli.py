@@ -789,6 +789,41 @@ def _add_surface_arguments(p, when: str = "") -> None:
                         "hydroelastic one)")
 
 
+def _add_box_arguments(p) -> None:
+    """--stiffness-range, --friction-range, --payload-range: a box of worlds."""
+    p.add_argument("--stiffness-range", metavar="LO:HI", default=None,
+                   help="certify over contact stiffnesses at f_d from LO to HI (N/m, as --stiffness) "
+                        "(default: the one stiffness)")
+    p.add_argument("--friction-range", metavar="LO:HI", default=None,
+                   help="certify over the wall's friction from LO to HI (default: the one friction)")
+    p.add_argument("--payload-range", metavar="LO:HI", default=None,
+                   help="certify over unknown payloads (kg, at the tool frame's origin, identified before "
+                        "contact as --payload's) from LO to HI (default: the one payload); with any range the "
+                        "gains are certified at every corner of the box and at seeded points inside it")
+
+
+def _box(args):
+    """The ``WorldBox`` of the range options (None without any); InputError for a bad one."""
+    from hybrid_drake.tasks.tuning import WorldBox
+
+    ranges = {}
+    for name in WorldBox.NAMES:
+        text = getattr(args, f"{name}_range", None)
+        if text is None:
+            continue
+        lo, colon, hi = text.partition(":")
+        try:
+            ranges[name] = (float(lo), float(hi if colon else "x"))
+        except ValueError:
+            raise InputError(f"--{name}-range {text}: give LO:HI") from None
+    if not ranges:
+        return None
+    try:
+        return WorldBox(**ranges)
+    except ValueError as error:
+        raise InputError(str(error)) from None
+
+
 def _add_payload_argument(p, when: str = "") -> None:
     """--payload KG[@X,Y,Z]: a mass on the tool the controller is not told of."""
     p.add_argument("--payload", default=None, metavar="KG[@X,Y,Z]",
@@ -1299,7 +1334,10 @@ def _add_tune(subparsers):
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
                    help="contact stiffness at f_d (N/m; default: the material's)")
     p.add_argument("--contact", default=DEFAULT_CONTACT, help="contact model, as simulate's")
+    p.add_argument("--friction", type=float, default=None, metavar="MU",
+                   help="the wall's Coulomb friction coefficient, >= 0 (default: the material's, as simulate's)")
     _add_payload_argument(p)
+    _add_box_arguments(p)
     p.add_argument("--z-theta", default="posture", choices=Z_THETA_SOURCES,
                    help="the generalized scheme's null-space objective, as simulate's")
     p.add_argument("--time-step", type=float, default=1e-3, metavar="H", help="the loop's sample period (s), > 0")
@@ -1320,7 +1358,7 @@ def _add_tune(subparsers):
 
 def run_tune(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.tasks.tuning import GAINS_FORMAT, gains_summary, tune, write_gains_file
+    from hybrid_drake.tasks.tuning import GAINS_FORMAT, box_cost, gains_summary, tune, tune_box, write_gains_file
 
     schemes = _schemes(args.scheme)
     time_step = _time_step(args.time_step, allow_zero=False)
@@ -1331,15 +1369,32 @@ def run_tune(args) -> int:
             raise InputError(f"{name} must be between {bounds[0]} and {bounds[1]}, got {value}")
     out = check_writable(args.out, "--out")
     workers = _workers(args.workers)
-    task = make_task(args.task, args.robot, args.force, args.stiffness, contact=args.contact,
-                     payload=_payload(args), **_robot_options(args))
+    if args.friction is not None and not (math.isfinite(args.friction) and args.friction >= 0):
+        raise InputError(f"--friction must be >= 0, got {args.friction}")
+    box = _box(args)
+    payload = _payload(args)
+
+    def make_world(world: dict):
+        from hybrid_drake.tasks.scenarios import Payload
+
+        mass = world.get("payload")
+        return make_task(args.task, args.robot, args.force, world.get("stiffness", args.stiffness),
+                         contact=args.contact, friction=world.get("friction", args.friction),
+                         payload=payload if mass is None else (Payload(mass) if mass > 0 else None),
+                         **_robot_options(args))
+
+    task = make_world({})
     results, failures = {}, []
     for scheme in schemes:
         progress = Progress(f"tune {scheme}")
         progress.start(1)
         try:
-            result = tune(task, scheme, time_step, args.z_theta, args.min_decay, args.max_overshoot,
-                          args.max_effort, progress=progress, workers=workers)
+            if box is None:
+                result = tune(task, scheme, time_step, args.z_theta, args.min_decay, args.max_overshoot,
+                              args.max_effort, progress=progress, workers=workers)
+            else:
+                result = tune_box(make_world, task, box, scheme, time_step, args.z_theta, args.min_decay,
+                                  args.max_overshoot, args.max_effort, progress=progress, workers=workers)
         except ValueError as error:
             print(f"{scheme}: {error}")
             failures.append(scheme)
@@ -1347,6 +1402,8 @@ def run_tune(args) -> int:
         results[scheme] = result
         print(gains_summary(result.gains, scheme, f"tuned in {result.seconds:.1f} s"))
         print(f"{scheme}: " + result.certificate.summary())
+        if box is not None:
+            print(f"{scheme}: " + box_cost(result.design))
     if results:
         if len(schemes) == 1:
             write_gains_file(out, task, schemes[0], results[schemes[0]], time_step)

@@ -390,9 +390,40 @@ def load_arm(plant, model: str, announce: bool = False, package_paths=(), locked
             joint = plant.get_joint(j)
             if joint.num_velocities() == 1 and int(j) not in actuated:
                 plant.AddJointActuator(f"{joint.name()}_actuator", joint, efforts.get(joint.name(), math.inf))
+    if locked and plant.num_constraints():
+        release_mimics(plant, model, {name for name, _ in locked})
     for joint_name, position in locked:
         weld_joint(plant, plant.GetJointByName(joint_name), position)
     return instances
+
+
+def file_mimics(model: str) -> list:
+    """(joint, the joint it mimics) of every ``<mimic>`` in a URDF file."""
+    if model.startswith("package://") or Path(model).suffix.lower() != ".urdf":
+        return []
+    try:
+        root = ElementTree.parse(model).getroot()
+    except ElementTree.ParseError:
+        return []
+    return [(joint.get("name"), joint.find("mimic").get("joint")) for joint in root.findall("joint")
+            if joint.find("mimic") is not None]
+
+
+def release_mimics(plant, model: str, locked: set) -> None:
+    """Removes the coupler constraints Drake's parser made of the file's
+    ``<mimic>`` joints (a gripper's second finger follows the first), which
+    must go before a joint they couple is removed: every one of them couples
+    a joint that is being locked, so the lock holds both.  ValueError (one
+    line) if a mimic couples joints that both stay movable, or the plant
+    holds constraints the file's mimics do not explain."""
+    mimics = file_mimics(model)
+    free = [(a, b) for a, b in mimics if a not in locked and b not in locked]
+    if free or len(mimics) != plant.num_constraints():
+        what = (f"joint {free[0][0]!r} mimics {free[0][1]!r}, both on the chain" if free else
+                f"{plant.num_constraints()} constraints that are not the file's mimic joints")
+        raise ValueError(f"robot file {Path(model).name}: {what}; the arm's joints must be independent")
+    for constraint in list(plant.GetConstraintIds()):
+        plant.RemoveConstraint(constraint)
 
 
 def weld_joint(plant, joint, position: float):

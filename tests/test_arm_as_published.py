@@ -189,3 +189,23 @@ def test_a_drake_failure_reaching_the_command_line_is_one_line(monkeypatch, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["hybrid-drake: error: the state is no longer finite: the loop diverged "
                    "(Drake's SetPositionsAndVelocities)"]
+
+
+def test_a_gripper_whose_finger_mimics_the_other_is_locked_whole(tmp_path):
+    """Drake makes a coupler constraint of a <mimic>; locking the fingers
+    releases it (a joint under a constraint cannot be removed)."""
+    text = with_side_joints().replace(
+        '<joint name="finger_r_joint" type="prismatic"><parent link="tip"/><child link="finger_r"/>',
+        '<joint name="finger_r_joint" type="prismatic"><parent link="tip"/><child link="finger_r"/>'
+        '<mimic joint="finger_l_joint" multiplier="1"/>')
+    assert "<mimic" in text
+    path = tmp_path / "mimic.urdf"
+    path.write_text(text)
+    plant = MakeArmPlant(get_robot(str(path), "tip"))
+    assert (plant.num_positions(), plant.num_constraints()) == (3, 0)
+    chained = spatial_arm().replace('<joint name="pitch2" type="revolute">',
+                                    '<joint name="pitch2" type="revolute"><mimic joint="pitch1"/>')
+    path = tmp_path / "chained.urdf"
+    path.write_text(chained.replace("</robot>", with_side_joints()[with_side_joints().index('  <link name="head">'):]))
+    with pytest.raises(ValueError, match="joint 'pitch2' mimics 'pitch1', both on the chain"):
+        get_robot(str(path), "tip")
