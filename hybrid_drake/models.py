@@ -269,13 +269,18 @@ def resolve_locks(plant, locks: tuple, off_chain: list, name: str) -> tuple:
     return tuple(locked)
 
 
+NEGLIGIBLE_INERTIA = 1e-6   # an invalid inertia within this of the arm's largest moment is a placeholder's
+
+
 def check_inertias(model: str) -> None:
     """ValueError (one line, naming the link) for a link of the URDF or
     SDFormat file ``model`` whose mass is negative or not finite, or whose
     inertia about its centre of mass is not physically valid: a negative
     principal moment, or one larger than the sum of the other two (the
     triangle inequality).  Read from the file, since Drake's parser replaces
-    such an inertia with a valid one and only warns."""
+    such an inertia with a valid one and only warns.  A violation within
+    NEGLIGIBLE_INERTIA of the file's largest principal moment (a placeholder
+    link of 1e-8 kg, as published arms carry) is said in one line and kept."""
     try:
         root = ElementTree.parse(model).getroot()
     except (ElementTree.ParseError, OSError):
@@ -294,6 +299,7 @@ def check_inertias(model: str) -> None:
         except ValueError:
             return None
 
+    invalid, largest = [], 0.0
     for link in root.iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
@@ -310,11 +316,19 @@ def check_inertias(model: str) -> None:
             continue
         ixx, ixy, ixz, iyy, iyz, izz = values
         moments = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
-        tolerance = 1e-9 * max(float(np.max(np.abs(moments))), 1e-300)
-        if moments[0] < -tolerance or moments[2] > moments[0] + moments[1] + tolerance:
-            raise ValueError(f"robot file {name}: link {link.get('name')!r} has an inertia that is not physically "
+        largest = max(largest, float(np.max(np.abs(moments))))
+        violation = max(-moments[0], moments[2] - moments[0] - moments[1])
+        if violation > 1e-9 * max(float(np.max(np.abs(moments))), 1e-300):
+            invalid.append((link.get("name"), moments, violation))
+    for link_name, moments, violation in invalid:
+        if violation > NEGLIGIBLE_INERTIA * largest:
+            raise ValueError(f"robot file {name}: link {link_name!r} has an inertia that is not physically "
                              f"valid (principal moments {', '.join(f'{m:.3g}' for m in moments)} kg·m² about its "
                              "centre of mass: each must be ≥ 0 and none larger than the sum of the other two)")
+    if invalid:
+        print(f"hybrid-drake: note: {name}: {name_list(repr(n) for n, _, _ in invalid)}: an inertia not "
+              f"physically valid by at most {max(v for _, _, v in invalid):.2g} kg·m², negligible against the "
+              f"arm's (largest principal moment {largest:.3g} kg·m²); kept as Drake repairs it", file=sys.stderr)
 
 
 _PACKAGE_URI = re.compile(r"package://([^/\s\"'<>]+)(/[^\s\"'<>]*)?")

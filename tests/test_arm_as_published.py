@@ -209,3 +209,18 @@ def test_a_gripper_whose_finger_mimics_the_other_is_locked_whole(tmp_path):
     path.write_text(chained.replace("</robot>", with_side_joints()[with_side_joints().index('  <link name="head">'):]))
     with pytest.raises(ValueError, match="joint 'pitch2' mimics 'pitch1', both on the chain"):
         get_robot(str(path), "tip")
+
+
+def test_a_negligible_placeholder_inertia_is_said_and_kept(tmp_path, capsys):
+    """A 1e-8 kg link whose products equal its moments (the Sawyer's
+    right_hand): invalid by 3e-8 kg·m², nothing against the arm's."""
+    from hybrid_drake.models import check_inertias
+
+    text = spatial_arm().replace('<link name="tip"/>', '<link name="tip"><inertial><mass value="1e-8"/>'
+                                 '<inertia ixx="1e-8" ixy="1e-8" ixz="1e-8" iyy="1e-8" iyz="1e-8" izz="1e-8"/>'
+                                 '</inertial></link>')
+    path = tmp_path / "placeholder.urdf"
+    path.write_text(text)
+    check_inertias(str(path))
+    err = capsys.readouterr().err
+    assert "'tip': an inertia not physically valid by at most 3e-08 kg·m², negligible" in err
