@@ -269,7 +269,7 @@ def resolve_locks(plant, locks: tuple, off_chain: list, name: str) -> tuple:
     return tuple(locked)
 
 
-NEGLIGIBLE_INERTIA = 1e-6   # an invalid inertia within this of the arm's largest moment is a placeholder's
+NEGLIGIBLE_INERTIA = 1e-4   # an invalid inertia within this of the arm's largest moment is a placeholder's
 
 
 def check_inertias(model: str) -> None:
