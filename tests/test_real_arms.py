@@ -11,7 +11,7 @@ import pytest
 from hybrid_drake import models
 from hybrid_drake.cli import main
 from hybrid_drake.diagrams import MakeArmPlant
-from hybrid_drake.models import ROBOT_REQUIREMENTS, get_robot
+from hybrid_drake.models import get_robot
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 DATA = Path(__file__).parent / "data"
@@ -232,14 +232,14 @@ def test_a_fixed_side_branch_is_part_of_the_arm(tmp_path, capsys):
     assert code == 0, out.err
     row = [line.split() for line in out.out.splitlines() if line.startswith("stable")][0]
     assert row[1] == "False" and float(row[3].rstrip("%")) < 5.0
-    # A frame on the side branch as the end effector: pitch2 then moves nothing it carries.
-    with pytest.raises(ValueError, match="robot side.urdf: joint 'pitch2' is not on the chain to 'camera'"):
-        get_robot(str(path), "camera")
+    # A frame on the side branch as the end effector: pitch2 then moves nothing it carries, and is locked.
+    camera = get_robot(str(path), "camera")
+    assert camera.locked == (("pitch2", 0.0),) and MakeArmPlant(camera).num_positions() == 2
+    assert "the joint off the chain to 'camera' locked at their default positions: pitch2 = 0" in \
+        capsys.readouterr().err
 
 
 @pytest.mark.parametrize("side, end_effector, message", [
-    ("revolute", "tip", "robot file side.urdf: robot side.urdf: joint 'side_mount' is not on the chain to 'tip'; "
-                        f"it must be {ROBOT_REQUIREMENTS}"),
     ("fixed", "hand", "robot file side.urdf: no frame named 'hand'; frames: base, l1, l2, l3, tip, side, camera"),
 ])
 def test_chain_and_frame_errors_name_what_is_wrong(tmp_path, side, end_effector, message, capsys):
