@@ -7,6 +7,7 @@ stepped by Drake's simulator against the linearization's |z|."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -17,7 +18,7 @@ from hybrid_drake.analysis.linearization import stacked_state
 from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability, one_step_drift
 from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.cli import main
-from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task, task_gains
 
 
 def test_stability_and_simulate_see_the_same_friction_by_default(tmp_path, capsys):
@@ -92,9 +93,11 @@ def test_rest_friction_mode_grows_as_analysed():
     """The at-rest friction mode (two-link wall-slide held at s = 200 mm, μ =
     0.2, stable scheme, 1 ms): Drake's nonlinear loop, stepped from the
     equilibrium plus a small push along the unstable eigenvector, grows as
-    the linearization's |z|^N."""
+    the linearization's |z|^N.  With the force law's former active damping
+    kd = 100 N·s/m (the task's gains with it: the shipped kd, 250, keeps this
+    mode inside the unit circle, tests/test_shipped_gains.py)."""
     task = make_task("wall-slide", friction=0.2)
-    analysis = ContactLinearizer(task, "stable")
+    analysis = ContactLinearizer(task, "stable", dataclasses.replace(task_gains(task.arm), force_kd=100.0))
     linearizer = analysis.linearizer
     inputs = analysis.references(0.2)
     state, A = analysis.analyse(0.2, task.q0)[0], None

@@ -15,20 +15,24 @@ from hybrid_drake.models import get_robot
 # Position gains: 4x An & Hollerbach's Case 2 stiffness, 2x its damping (the
 # Case 2 gains track the slide to about 1.7 mm against wall friction); force
 # law: feedforward, PI and active damping (kd, N·s/m), the integral clamped.
-# With these gains the loop sticking at rest against the wall's regularized
-# friction (μ = 0.2) is weakly unstable at s = 200 mm (|z| 1.0013, the
-# friction force and the force integral oscillating at 3.4 Hz; sliding it is
-# stable, 0.99086), and `stability` says so; kd = 300 N·s/m would keep both
-# regimes stable (sticking 0.99917, sliding 0.99125) at the cost of the
-# press's overshoot (8.3 → 13.8 %), and `hybrid-drake tune` finds certified
-# gains.  They stay the paper-derived gains the figures were measured with.
 TASK_GAINS = HybridGains(kp=tuple(4 * k for k in CASE2_KP), kv=tuple(2 * k for k in CASE2_KV),
                          force_kf=1.0, force_ki=20.0, force_kd=100.0, force_integral_limit=10.0,
                          force_integral_contact_fraction=0.1)
-# The three-link arm: joint gains scaled to its inertias (about 2.4, 0.9 and
-# 0.1 kg·m² seen from each joint stretched out), the same force law.
+# The two-link arm's active damping.  With kd = 100 the loop sticking at rest
+# against the wall's regularized friction (μ = 0.2) is weakly unstable at
+# s = 200 mm (|z| 1.001317 at 1 ms, +1.316 1/s: the friction force and the
+# force integral oscillating at 3.4 Hz; sliding it is stable, 0.990863).
+# kd ≥ 230 N·s/m keeps the sticking loop stable; kd = 250 certifies the
+# stable, generalized and operational-space schemes in both friction regimes,
+# continuous and at 1 ms (sticking 0.999563, sliding 0.991134 at 1 ms), and
+# leaves the paper's J⁻¹S and J⁻¹SJ schemes unstable while sliding (1.0104
+# at 1 ms, +11.5 1/s continuous).  kd = 300 would also certify the stable
+# ones, but its damping along the normal steadies J⁻¹SJ's sliding loop at
+# 1 ms (0.99927), which the continuous loop still shows unstable: it would
+# hide, in the 1 ms runs, the instability the paper is about.
+TWO_LINK_FORCE_KD = 250.0
 ROBOT_TASK_GAINS = {
-    "two-link": TASK_GAINS,
+    "two-link": dataclasses.replace(TASK_GAINS, force_kd=TWO_LINK_FORCE_KD),
     "three-link": dataclasses.replace(TASK_GAINS, kp=(1500.0, 800.0, 250.0), kv=(80.0, 40.0, 12.0)),
 }
 
