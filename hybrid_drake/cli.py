@@ -984,14 +984,28 @@ def _duration(duration: float | None, task: str, time_step: float) -> float:
     return float(duration)
 
 
-def _add_sensor_argument(p) -> None:
-    """--sensor wrist|joint-torque, the same for simulate, stability and sweep."""
+def _add_sensor_argument(p, seed: bool = True) -> None:
+    """--sensor wrist|joint-torque and the sensor's faults (--sensor-bias,
+    --sensor-noise, --sensor-dropout, --sensor-delay, and --seed unless the
+    command has its own), the same for simulate, stability and sweep."""
     from hybrid_drake.blocks.sensing import SENSORS, SensorOptions
 
     p.add_argument("--sensor", default=SensorOptions().kind, metavar="|".join(SENSORS),
                    help="the force the controller measures: the wrist F/T sensor (the tool's weld reaction, its "
                         "weight tared) or joint-torque sensing (the arm's generalized contact forces mapped to "
                         "the tool, -(J^T)^+ tau_c); both through the same first-order filter (docs/tasks.md)")
+    p.add_argument("--sensor-bias", type=float, default=0.0, metavar="N",
+                   help="a constant bias (N) added to the measured force along the press direction: the loop "
+                        "regulates the measured force, so the arm presses N less")
+    p.add_argument("--sensor-noise", type=float, default=0.0, metavar="N",
+                   help="Gaussian noise (N, standard deviation) on each measured force row, seeded by --seed")
+    p.add_argument("--sensor-dropout", action="append", default=[], metavar="T0:T1",
+                   help="the reading held from T0 to T1 (s of the task's timeline); repeatable")
+    p.add_argument("--sensor-delay", type=int, default=0, metavar="STEPS",
+                   help="the filtered reading reaches the controller STEPS periods late (a shift register of "
+                        "STEPS x rows discrete states, which stability analyses)")
+    if seed:
+        p.add_argument("--seed", type=int, default=0, help="the sensor noise's seed")
 
 
 def sensor_kind(args) -> str:
@@ -1004,11 +1018,45 @@ def sensor_kind(args) -> str:
         raise InputError(f"--sensor: {error}") from None
 
 
+def sensor_faults(args):
+    """``SensorFaults`` from --sensor-bias, --sensor-noise, --sensor-dropout
+    and --sensor-delay, each checked (InputError, one line, naming it)."""
+    from hybrid_drake.blocks.sensing import SensorFaults
+
+    if not math.isfinite(args.sensor_bias):
+        raise InputError(f"--sensor-bias must be finite, got {args.sensor_bias}")
+    if not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
+        raise InputError(f"--sensor-noise must be >= 0 N, got {args.sensor_noise}")
+    if args.sensor_delay < 0:
+        raise InputError(f"--sensor-delay must be >= 0 steps, got {args.sensor_delay}")
+    dropouts = []
+    for text in args.sensor_dropout:
+        bounds = parse_numbers(text.replace(":", ","), "--sensor-dropout")
+        if len(bounds) != 2 or not 0 <= bounds[0] < bounds[1]:
+            raise InputError(f"--sensor-dropout must be T0:T1 with 0 <= T0 < T1 (s), got {text!r}")
+        dropouts.append(tuple(bounds))
+    return SensorFaults(args.sensor_bias, args.sensor_noise, tuple(dropouts), args.sensor_delay)
+
+
 def sensor_keywords(args) -> dict:
-    """make_task's ``sensor`` from --sensor (the default options otherwise)."""
+    """make_task's ``sensor`` from --sensor and --seed (the faults are the
+    task's, ``with_sensor_faults``)."""
     from hybrid_drake.blocks.sensing import SensorOptions
 
-    return {"sensor": SensorOptions(kind=sensor_kind(args))}
+    return {"sensor": SensorOptions(kind=sensor_kind(args), seed=getattr(args, "seed", 0))}
+
+
+def with_sensor_faults(task, faults, time_step: float):
+    """``task`` with ``faults`` on its sensor (the bias along its press
+    direction); InputError, one line, when a sampled-only fault meets the
+    continuous loop."""
+    given = [option for option, value in (("--sensor-bias", faults.bias), ("--sensor-noise", faults.noise_std),
+                                          ("--sensor-dropout", faults.dropouts), ("--sensor-delay", faults.delay_steps))
+             if value]
+    if time_step <= 0 and given:
+        raise InputError(f"{', '.join(given)}: a sampled sensor's; use --time-step > 0")
+    faults.apply(task.scenario.sensor, task.normal)
+    return task
 
 
 def _robot_options(args) -> dict:
@@ -1064,8 +1112,10 @@ def run_simulate(args) -> int:
     policy = _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
     html_paths = _outputs(args.html, "--html", schemes)
+    faults = sensor_faults(args)
     task = make_task(args.task, args.robot, duration=None if args.duration is None else duration,
                      **surface_keywords(args), **_robot_options(args), **sensor_keywords(args))
+    with_sensor_faults(task, faults, time_step)
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
@@ -1088,7 +1138,8 @@ def run_simulate(args) -> int:
             for note in result.limit_notes():
                 print(f"note: {note}")
         if json_paths:
-            data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme])} for r in results]
+            data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme]),
+                     "sensor_faults": {**faults.to_json(), "seed": args.seed}} for r in results]
             wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
         if plot_paths and plot:
             from hybrid_drake.plotting import plot_task_results
@@ -1356,7 +1407,14 @@ def run_stability(args) -> int:
     surface = surface_keywords(args)
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
     json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
+    faults = sensor_faults(args)
+    if faults.noise_std or faults.dropouts:
+        notes.append("hybrid-drake: note: --sensor-noise and --sensor-dropout are ignored by the analysis (at rest "
+                     "noise has zero mean and a dropout is an event in time); --sensor-bias and --sensor-delay are "
+                     "analysed")
+        faults = faults.linear()
     task = make_task(args.task, args.robot, **surface, **_robot_options(args), **sensor_keywords(args))
+    with_sensor_faults(task, faults, time_step)
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
@@ -1389,7 +1447,8 @@ def run_stability(args) -> int:
     for line in gain_lines:
         print(line)
     if json_paths and results:
-        data = [{**r.to_json(), "gains": gains_to_json(used[r.sticking.scheme])} for r in results]
+        data = [{**r.to_json(), "gains": gains_to_json(used[r.sticking.scheme]), "sensor_faults": faults.to_json()}
+                for r in results]
         wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
     if plot_paths:
         from hybrid_drake.plotting import plot_root_locus
@@ -1669,7 +1728,7 @@ def _add_sweep(subparsers):
                         "records is refused)")
     p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
                    help="how each run's controller runs, as simulate's (the same law)")
-    _add_sensor_argument(p)
+    _add_sensor_argument(p, seed=False)
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json, success.png and (two or more --vary) pairs.png go here")
     p.set_defaults(run=run_sweep_command)
@@ -1735,14 +1794,15 @@ def run_sweep_command(args) -> int:
         check_writable(out / name, "--out")
     # The base gains, once per scheme here (a robot file's tuned here, never in the workers): the task with its
     # default parameters and the sweep's 1 ms step.
-    sensor = sensor_kind(args)
+    sensor, faults = sensor_kind(args), sensor_faults(args)
     nominal = make_task(args.task, robot, duration=args.duration, **sensor_keywords(args))
+    with_sensor_faults(nominal, faults, SWEEP_TIME_STEP)
     check_placement(nominal)
     gains, sources = {}, {}
     for scheme in schemes:
         gains[scheme], sources[scheme] = resolve_gains(args, nominal, scheme, SWEEP_TIME_STEP)
     points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains,
-                          args.engine, sensor)
+                          args.engine, sensor, faults=None if faults == type(faults)() else faults)
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     for name in names:
         reserve_output(out / name, "--out")
@@ -1775,7 +1835,7 @@ def run_sweep_command(args) -> int:
     wrote(out / "records.jsonl")
     wrote(write_json(out / "summary.json", {"robot": robot.name, "task": args.task,
                                             "ranges": [vars(r) for r in ranges], "samples": args.samples,
-                                            "seed": args.seed, "schemes": summary,
+                                            "seed": args.seed, "sensor_faults": faults.to_json(), "schemes": summary,
                                             "gains": {scheme: gains_to_json(gains[scheme]) for scheme in schemes},
                                             "gains_source": sources}))
     from hybrid_drake.plotting import plot_sweep_summary

@@ -607,7 +607,8 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
 
         extras["visualizer"] = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     if "force_sensor" in extras:
-        builder.ExportOutput(extras["sensor_filter"].get_output_port(), "measured_force")
+        builder.ExportOutput(extras.get("measured_force", extras["sensor_filter"].get_output_port()),
+                             "measured_force")       # what the controller reads (after any delay)
         for name in ("contact_force", "wrench"):       # the joint-torque sensor has no full wrench
             if extras["force_sensor"].HasOutputPort(name):
                 builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)

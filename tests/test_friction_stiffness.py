@@ -7,7 +7,6 @@ stepped by Drake's simulator against the linearization's |z|."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -18,7 +17,7 @@ from hybrid_drake.analysis.linearization import stacked_state
 from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability, one_step_drift
 from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.cli import main
-from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task, task_gains
+from hybrid_drake.tasks.contact_tasks import TASK_GAINS, build_task_simulation, make_task, run_task
 
 
 def test_stability_and_simulate_see_the_same_friction_by_default(tmp_path, capsys):
@@ -79,10 +78,13 @@ def test_stiffness_sweep_verdict_matches_the_simulation(stiffness, friction):
     """Two-link wall-slide, stable scheme, 1 ms, point-tamsi, 2 s (past the
     slide's peak speed at 1.5 s): 'stable' exactly where the run keeps
     contact without diverging; above k ≈ 3e8 N/m the verdict is
-    'unresolved' and the run loses the wall."""
+    'unresolved' and the run loses the wall.  With the force law's kd = 100
+    N·s/m (TASK_GAINS): at the two-link's shipped kd = 250 the run at 1e12
+    N/m keeps the wall for these 2 s (the verdict, unresolved, is then
+    conservative)."""
     task = make_task("wall-slide", stiffness=stiffness, friction=friction, duration=2.0)
-    analysis = contact_stability(task, "stable", samples=5)
-    result = run_task(build_task_simulation(task, "stable"))
+    analysis = contact_stability(task, "stable", gains=TASK_GAINS, samples=5)
+    result = run_task(build_task_simulation(task, "stable", TASK_GAINS))
     held = not result.diverged and result.contact_lost is None
     assert analysis.verdict in ("stable", "unresolved")
     assert (analysis.verdict == "stable") == held, (analysis.verdict, result.reason, result.contact_lost)
@@ -94,10 +96,10 @@ def test_rest_friction_mode_grows_as_analysed():
     0.2, stable scheme, 1 ms): Drake's nonlinear loop, stepped from the
     equilibrium plus a small push along the unstable eigenvector, grows as
     the linearization's |z|^N.  With the force law's former active damping
-    kd = 100 N·s/m (the task's gains with it: the shipped kd, 250, keeps this
+    kd = 100 N·s/m (TASK_GAINS: the two-link's shipped kd, 250, keeps this
     mode inside the unit circle, tests/test_shipped_gains.py)."""
     task = make_task("wall-slide", friction=0.2)
-    analysis = ContactLinearizer(task, "stable", dataclasses.replace(task_gains(task.arm), force_kd=100.0))
+    analysis = ContactLinearizer(task, "stable", TASK_GAINS)
     linearizer = analysis.linearizer
     inputs = analysis.references(0.2)
     state, A = analysis.analyse(0.2, task.q0)[0], None

@@ -252,7 +252,7 @@ class Eigenanalysis:
         z = np.asarray(z, dtype=complex)
         if not self.discrete:
             return z
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):      # z = 0 (a delay's roots): −inf
             return np.log(z) / self.time_step
 
     @property

@@ -336,6 +336,10 @@ class ContactLinearizer:
         filter_context = sensor_filter.GetMyMutableContextFromRoot(context)
         if linearizer.discrete:
             filter_context.SetDiscreteState(f)
+            delay = self.loop.extras.get("sensor_delay")
+            if delay is not None:           # the delayed readings too: k samples of f
+                delay.GetMyMutableContextFromRoot(context).SetDiscreteState(
+                    np.tile(f, delay.A().shape[0] // f.size))
         else:
             filter_context.SetContinuousState(f)
         from hybrid_drake.analysis.linearization import stacked_state

@@ -45,11 +45,16 @@ Drake ``LinearSystem`` (C++):
 A sampled sensor can add a constant bias, Gaussian noise (Drake's
 ``RandomSource``, seeded once through the diagram's random context, see
 ``seed_sensor_noise``) and dropouts (time intervals during which the filter
-holds its last value: the sample is replaced by the filter's own output).
+holds its last value: the sample is replaced by the filter's own output),
+and its reading can reach the controller k periods late (``SensorDelay``: a
+shift register after the filter, k·m discrete states the analysis sees;
+a dropout then holds what the controller reads, k periods later).
+``SensorFaults`` is the plain description of those faults a command sets.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -83,7 +88,9 @@ class SensorOptions:
     """Force sensor settings.  kind: ``wrist`` (the weld's reaction) or
     ``joint-torque`` (−(Jᵀ)⁺ τ_c, see the module doc); time_constant (s) > 0; noise_std (N) and bias
     (N, one per task axis or a scalar) need a sampled sensor; dropouts is a
-    list of (start, end) times (s) with the output held; seed for the noise."""
+    list of (start, end) times (s) with the output held; seed for the noise;
+    delay_steps: the periods the filtered reading takes to reach the
+    controller (``SensorDelay``, a sampled sensor's)."""
 
     time_constant: float = 2e-3
     noise_std: float = 0.0
@@ -91,6 +98,7 @@ class SensorOptions:
     dropouts: Sequence[tuple[float, float]] = field(default_factory=tuple)
     seed: int = 0
     kind: str = "wrist"
+    delay_steps: int = 0
 
     def validate(self, sampled: bool) -> None:
         check_sensor(self.kind)
@@ -103,8 +111,10 @@ class SensorOptions:
         for start, end in self.dropouts:
             if not (0 <= start <= end):
                 raise ValueError(f"sensor dropout ({start}, {end}) is not an interval of times >= 0")
-        if self.has_faults and not sampled:
-            raise ValueError("sensor noise, bias and dropouts need a sampled sensor (period > 0)")
+        if not (isinstance(self.delay_steps, (int, np.integer)) and self.delay_steps >= 0):
+            raise ValueError(f"sensor delay must be a whole number of periods >= 0, got {self.delay_steps!r}")
+        if (self.has_faults or self.delay_steps) and not sampled:
+            raise ValueError("sensor noise, bias, dropouts and delay need a sampled sensor (period > 0)")
 
     @property
     def has_faults(self) -> bool:
@@ -127,6 +137,70 @@ def SensorFilter(size: int, time_constant: float, period: float = 0.0):
         system = LinearSystem(-I / time_constant, I / time_constant, I, 0 * I)
     system.set_name("sensor_filter")
     return system
+
+
+def SensorDelay(size: int, steps: int, period: float):
+    """A delay of ``steps`` periods as a Drake ``LinearSystem`` (C++): a
+    shift register of ``steps`` samples of ``size`` values, x = [u(n−k), …,
+    u(n−1)], y(n) = u(n−k), x⁺ = [u(n−k+1), …, u(n)]: k·size discrete
+    states, each |z| = 0.  (Drake's ``DiscreteTimeDelay`` fed by the filter's
+    discrete output at the same period reads it one period late and holds
+    (k+1)·size states.)"""
+    if steps < 1 or period <= 0:
+        raise ValueError(f"a sensor delay needs steps >= 1 and a period > 0, got {steps}, {period}")
+    n = steps * size
+    A = np.eye(n, k=size)                  # the block shift: x[i] ← x[i+1]
+    B = np.zeros((n, size))
+    B[n - size:] = np.eye(size)            # the newest sample enters last
+    C = np.zeros((size, n))
+    C[:, :size] = np.eye(size)             # the oldest leaves
+    system = LinearSystem(A, B, C, np.zeros((size, size)), period)
+    system.set_name("sensor_delay")
+    return system
+
+
+def AddSensorDelay(builder: DiagramBuilder, source, options: SensorOptions, period: float):
+    """(reading port, delay system or None): ``source`` (the filter's
+    output port) delayed by ``options.delay_steps`` periods, or ``source``
+    itself without a delay.  What the controller reads, and the loop
+    exports as ``measured_force``."""
+    if not options.delay_steps:
+        return source, None
+    delay = builder.AddSystem(SensorDelay(source.size(), int(options.delay_steps), period))
+    builder.Connect(source, delay.get_input_port())
+    return delay.get_output_port(), delay
+
+
+@dataclass(frozen=True)
+class SensorFaults:
+    """The sensor's faults as plain data (what the command line sets, what a
+    run records): ``bias`` (N) added along the task's press direction n
+    (the sensor reads f + bias n, so the arm presses ``bias`` less);
+    ``noise_std`` (N) Gaussian noise per task axis; ``dropouts`` ((t0, t1),
+    ...) (s) with the reading held; ``delay_steps`` periods late."""
+
+    bias: float = 0.0
+    noise_std: float = 0.0
+    dropouts: tuple = ()
+    delay_steps: int = 0
+
+    def apply(self, options: SensorOptions, normal) -> SensorOptions:
+        """``options`` (a task's own: its scenario's) given these faults;
+        ``normal`` the task's press direction (task rows)."""
+        options.bias = self.bias * np.asarray(normal, dtype=float)
+        options.noise_std, options.dropouts = float(self.noise_std), tuple(tuple(d) for d in self.dropouts)
+        options.delay_steps = int(self.delay_steps)
+        return options
+
+    def linear(self) -> "SensorFaults":
+        """The faults a linearization at rest sees: the bias (a constant) and
+        the delay (states); noise (zero mean) and dropouts (events in time)
+        are not."""
+        return dataclasses.replace(self, noise_std=0.0, dropouts=())
+
+    def to_json(self) -> dict:
+        return {"bias": self.bias, "noise_std": self.noise_std,
+                "dropouts": [list(d) for d in self.dropouts], "delay_steps": self.delay_steps}
 
 
 def tool_wrench(F_CJc_Jc, R_WJc, weight_W, p_JcScm_Jc) -> np.ndarray:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_drake.blocks.sensing import SensorOptions
+from hybrid_drake.blocks.sensing import SensorFaults, SensorOptions
 from hybrid_drake.diagrams import HybridGains, MakeArmPlant
 from hybrid_drake.models import robot_label
 from hybrid_drake.tasks.contact_tasks import make_task, task_gains
@@ -66,7 +66,7 @@ def _parameters() -> dict:
         Parameter("tool_friction", "tool", "friction", "", "the tool tip's friction coefficient", ">= 0"),
         Parameter("time_constant", "sensor", "time_constant", "s", "force sensor filter time constant", "> 0"),
         Parameter("noise", "sensor", "noise_std", "N", "force sensor noise standard deviation", ">= 0"),
-        Parameter("bias", "sensor", "bias", "N", "force sensor bias along the wall's normal"),
+        Parameter("bias", "sensor", "bias", "N", "force sensor bias along the press direction (the arm presses that much less)"),
         Parameter("force_kf", "gains", "force_kf", "N/N", "force law proportional gain", ">= 0"),
         Parameter("force_ki", "gains", "force_ki", "1/s", "force law integral gain", ">= 0"),
         Parameter("force_kd", "gains", "force_kd", "N·s/m", "force law active damping", ">= 0"),
@@ -93,7 +93,7 @@ DEFAULT_TIME_STEP = 1e-3        # s: a run's plant and controller period unless 
 
 # Settings left out of a run's key at these values, so that the keys of
 # records made before the setting existed stay valid.
-_KEYED_UNLESS = {"sensor": "wrist", "contact": None, "selection": None, "policy": None}
+_KEYED_UNLESS = {"sensor": "wrist", "contact": None, "selection": None, "policy": None, "faults": None}
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,9 @@ class RunDescription:
     law either way: not part of the key); ``sensor`` ``SensorOptions.kind``;
     ``contact`` the contact model (None: ``make_task``'s); ``selection`` S
     in free space (rows); ``policy`` the singularity policy (None: the
-    default); ``index`` its place in a sweep's list (not part of the key)."""
+    default); ``faults`` the sensor's ``SensorFaults`` (None: none; a
+    varied noise or bias replaces its own); ``index`` its place in a sweep's
+    list (not part of the key)."""
 
     index: int
     task: str | None
@@ -122,6 +124,7 @@ class RunDescription:
     contact: str | None = None
     selection: tuple | None = None
     policy: object = None
+    faults: SensorFaults | None = None
 
     def description(self) -> dict:
         """Every setting of the run (all but its place in a sweep's list)."""
@@ -152,8 +155,12 @@ class RunDescription:
             contact = {} if self.contact is None else {"contact": self.contact}
             task = make_task(self.task, self.robot, **{"duration": self.duration, **settings["task"]}, sensor=sensor,
                              tool=ToolTip(**settings["tool"]) if settings["tool"] else None, **contact)
-            if bias is not None:
-                sensor.bias = bias * np.abs(task.normal)
+            if self.faults is not None:     # then what the run varies on top
+                self.faults.apply(sensor, task.normal)
+                for key, value in settings["sensor"].items():
+                    setattr(sensor, key, value)
+            if bias is not None:            # along the press direction, as SensorFaults.bias
+                sensor.bias = bias * np.asarray(task.normal, dtype=float)
         gains = (gains_from_json(self.gains) if self.gains is not None
                  else task_gains(self.robot) if task is not None else HybridGains())
         joints = joint_count(self.robot)

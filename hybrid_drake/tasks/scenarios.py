@@ -48,7 +48,7 @@ from pydrake.systems.framework import LeafSystem
 
 from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.kinematics import task_axis_indices
-from hybrid_drake.blocks.sensing import AddForceSensor, AddJointTorqueSensor, SensorOptions
+from hybrid_drake.blocks.sensing import AddForceSensor, AddJointTorqueSensor, AddSensorDelay, SensorOptions
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
 _DRAKE = "{http://drake.mit.edu}"
@@ -487,8 +487,10 @@ class ContactScenario:
         else:
             sensor, sensor_filter = AddForceSensor(builder, plant, extras["tool_weld"], extras["tool_body"],
                                                    task_axes, self.sensor, period)
-        builder.Connect(sensor_filter.get_output_port(), controller_system.GetInputPort("measured_force"))
-        return {"force_sensor": sensor, "sensor_filter": sensor_filter}
+        reading, delay = AddSensorDelay(builder, sensor_filter.get_output_port(), self.sensor, period)
+        builder.Connect(reading, controller_system.GetInputPort("measured_force"))
+        return {"force_sensor": sensor, "sensor_filter": sensor_filter, "sensor_delay": delay,
+                "measured_force": reading}
 
     def place_surface(self, plant, plant_context, surface: Surface) -> None:
         """Moves the movable surface of ``surface``'s name to ``surface``'s
