@@ -889,7 +889,8 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
     """(gains, source): the gains of ``scheme``'s loop and where they came
     from (``gains_summary`` prints both in one line).
 
-    --gains FILE (``read_gains_file``, ``scheme``'s); else, for a ``task``,
+    --gains FILE (``load_gains_file``, ``scheme``'s, refused for another
+    arm, its notes said on stderr); else, for a ``task``,
     the task's gains for the planar arms (and for the continuous loop), and
     for any other arm gains tuned for it at ``time_step``
     (``default_tuned_gains``, cached); without a task (a free-space loop of
@@ -901,7 +902,7 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.contact_tasks import ROBOT_TASK_GAINS, task_gains
-    from hybrid_drake.tasks.tuning import default_tuned_gains, read_gains_file
+    from hybrid_drake.tasks.tuning import default_tuned_gains, load_gains_file
 
     arm = task.arm if task is not None else get_robot(robot)
     overrides = {}
@@ -913,7 +914,10 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
             except ValueError as error:
                 raise InputError(str(error)) from None
     if getattr(args, "gains", None):
-        gains, source = read_gains_file(args.gains, scheme), f"from {args.gains}"
+        gains, notes = load_gains_file(args.gains, scheme, task, time_step if task is not None else None, arm)
+        source = f"from {args.gains}"
+        for note in notes:
+            print(f"hybrid-drake: note: {note}", file=sys.stderr)
     elif task is None:
         gains = HybridGains() if arm.name == "two-link" else task_gains(arm)
         source = ("An & Hollerbach's Case 2" if arm.name == "two-link" else
@@ -1418,12 +1422,14 @@ def run_stability(args) -> int:
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
-    print(surface_header(task, time_step))
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
 
-    results, used, gain_lines, failed = [], {}, [], []
+    results, used, sources, gain_lines, failed = [], {}, {}, [], []
+    for scheme in schemes:              # every scheme's gains (and refusals) before any analysis
+        used[scheme], sources[scheme] = resolve_gains(args, task, scheme, time_step)
+    print(surface_header(task, time_step))
     for scheme in schemes:
-        used[scheme], source = resolve_gains(args, task, scheme, time_step)
+        source = sources[scheme]
         progress = Progress(f"stability {scheme}", enabled=args.samples > 5)
         progress.start(args.samples)
         try:
@@ -1674,7 +1680,7 @@ def _map_contact_arguments(args) -> dict:
         raise InputError("--selection is for free space: in contact the task sets S (force along the wall's "
                          "normal, position along it)")
     surface = surface_keywords(args)
-    return {"task": args.task, **surface, "force": 10.0 if surface["force"] is None else surface["force"]}
+    return {"task": args.task, **surface}            # None: the task's own, as simulate presses
 
 
 # sweep.

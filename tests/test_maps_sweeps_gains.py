@@ -31,7 +31,8 @@ def arm(tmp_path_factory):
     robot = folder / "user_arm.urdf"
     robot.write_text(spatial_arm())
     gains = folder / "gains.json"
-    gains.write_text(json.dumps({"scheme": "stable", "gains": gains_to_json(FILE_GAINS)}))
+    gains.write_text(json.dumps({"format": "hybrid-drake-gains/1", "scheme": "stable",          # the previous format
+                                 "gains": gains_to_json(FILE_GAINS)}))
     return str(robot), str(gains)
 
 

@@ -128,10 +128,10 @@ def test_gains_file_errors_are_one_line(tmp_path):
     bad.write_text("{")
     with pytest.raises(ValueError, match="not JSON"):
         read_gains_file(bad, "stable")
-    bad.write_text(json.dumps({"scheme": "generalized", "gains": {}}))
+    bad.write_text(json.dumps({"format": "hybrid-drake-gains/1", "scheme": "generalized", "gains": {}}))
     with pytest.raises(ValueError, match="tuned for scheme generalized, not stable"):
         read_gains_file(bad, "stable")
-    bad.write_text(json.dumps({"gains": {"kq": 1}}))
+    bad.write_text(json.dumps({"format": "hybrid-drake-gains/1", "gains": {"kq": 1}}))
     with pytest.raises(ValueError, match="unknown gain field"):
         read_gains_file(bad, "stable")
 
@@ -335,12 +335,12 @@ def test_gains_file_with_several_schemes(tmp_path):
     from hybrid_drake.tasks.tuning import gains_to_json, read_gains_file
 
     path = tmp_path / "all.json"
-    path.write_text(json.dumps({"schemes": {name: {"scheme": name, "gains": gains_to_json(
-        HybridGains(kp=(1.0, 2.0)))} for name in ("stable", "zhang-paul")}}))
+    path.write_text(json.dumps({"format": "hybrid-drake-gains/1", "schemes": {name: {
+        "scheme": name, "gains": gains_to_json(HybridGains(kp=(1.0, 2.0)))} for name in ("stable", "zhang-paul")}}))
     assert read_gains_file(path, "stable").kp == (1.0, 2.0)
     with pytest.raises(ValueError, match=rf"--gains {path}: no gains for scheme generalized; it has stable, zhang-paul$"):
         read_gains_file(path, "generalized")
-    path.write_text(json.dumps({"kv": [3.0, 4.0]}))                        # a bare gains dict
+    path.write_text(json.dumps({"format": "hybrid-drake-gains/1", "kv": [3.0, 4.0]}))      # bare gains, /1
     assert read_gains_file(path, None).kv == (3.0, 4.0)
     path.write_text("[1]")
     with pytest.raises(ValueError, match="expected a JSON object"):

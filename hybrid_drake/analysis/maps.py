@@ -277,7 +277,7 @@ def map_row(run: RunDescription, joints, at, grid_b, qa: float) -> MapRow:
 def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, robot="two-link",
                   selection=None, gains: HybridGains | None = None, time_step: float = 0.0, policy=None,
                   progress: Callable[[int, int], None] | None = None, workers: int = 1,
-                  executor: Executor | None = None, task: str | None = None, force: float = 10.0,
+                  executor: Executor | None = None, task: str | None = None, force: float | None = None,
                   stiffness: float | None = None, friction: float | None = None,
                   contact: str | None = None) -> StabilityMap:
     """The map of ``scheme`` over joints ``joints`` (0-based) on the grids
@@ -292,7 +292,8 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
     default Case 2's; ``gains`` default Case 2's, of which the position
     law's are used: ``free_space_gains``); with ``task`` (wall-slide,
     approach, stretch) in contact with its wall at every grid point,
-    pressing ``force``, the task's own selection and, by default, its gains
+    pressing ``force`` (None: the task's own f_d, what simulate presses), the task's own selection and, by
+    default, its gains
     (``task_gains``); ``stiffness``, ``friction`` (default None: the
     material's, as simulated) and ``contact`` as for ``make_task``.  The
     map's ``gains`` are those its loop was built with."""
