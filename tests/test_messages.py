@@ -58,7 +58,7 @@ REFUSALS = [  # (what is refused, its message)
     (lambda: SensorOptions(dropouts=[(0.5, 0.1)]).validate(True),
      "sensor dropout (0.5, 0.1) is not an interval of times >= 0"),
     (lambda: SensorOptions(noise_std=1.0).validate(False),
-     "sensor noise, bias and dropouts need a sampled sensor (period > 0)"),
+     "sensor noise, bias, dropouts and delay need a sampled sensor (period > 0)"),
     (lambda: LinearBlock("gain", [("u", 2)], "y", np.eye(3)),
      "gain: matrix has 3 columns for inputs of total size 2"),
     (lambda: block_matrix(_relay()), "relay is not a LinearBlock"),

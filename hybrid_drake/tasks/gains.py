@@ -22,7 +22,7 @@ TASK_GAINS = HybridGains(kp=tuple(4 * k for k in CASE2_KP), kv=tuple(2 * k for k
 # against the wall's regularized friction (μ = 0.2) is weakly unstable at
 # s = 200 mm (|z| 1.001317 at 1 ms, +1.316 1/s: the friction force and the
 # force integral oscillating at 3.4 Hz; sliding it is stable, 0.990863).
-# kd ≥ 230 N·s/m keeps the sticking loop stable; kd = 250 certifies the
+# kd ≥ 225 N·s/m keeps the sticking loop stable (200: 1.000134); kd = 250 certifies the
 # stable, generalized and operational-space schemes in both friction regimes,
 # continuous and at 1 ms (sticking 0.999563, sliding 0.991134 at 1 ms), and
 # leaves the paper's J⁻¹S and J⁻¹SJ schemes unstable while sliding (1.0104
