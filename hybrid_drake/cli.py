@@ -1003,7 +1003,7 @@ def _add_sensor_argument(p, seed: bool = True) -> None:
                         "regulates the measured force, so the arm presses N less")
     p.add_argument("--sensor-noise", type=float, default=0.0, metavar="N",
                    help="Gaussian noise (N, standard deviation) on each measured force row, seeded by --seed")
-    p.add_argument("--sensor-dropout", action="append", default=[], metavar="T0:T1",
+    p.add_argument("--sensor-dropout", action="append", default=None, metavar="T0:T1",
                    help="the reading held from T0 to T1 (s of the task's timeline); repeatable")
     p.add_argument("--sensor-delay", type=int, default=0, metavar="STEPS",
                    help="the filtered reading reaches the controller STEPS periods late (a shift register of "
@@ -1034,7 +1034,7 @@ def sensor_faults(args):
     if args.sensor_delay < 0:
         raise InputError(f"--sensor-delay must be >= 0 steps, got {args.sensor_delay}")
     dropouts = []
-    for text in args.sensor_dropout:
+    for text in args.sensor_dropout or ():
         bounds = parse_numbers(text.replace(":", ","), "--sensor-dropout")
         if len(bounds) != 2 or not 0 <= bounds[0] < bounds[1]:
             raise InputError(f"--sensor-dropout must be T0:T1 with 0 <= T0 < T1 (s), got {text!r}")
@@ -1808,7 +1808,7 @@ def run_sweep_command(args) -> int:
     for scheme in schemes:
         gains[scheme], sources[scheme] = resolve_gains(args, nominal, scheme, SWEEP_TIME_STEP)
     points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains,
-                          args.engine, sensor, faults=None if faults == type(faults)() else faults)
+                          args.engine, sensor, faults=faults if faults.present else None)
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     for name in names:
         reserve_output(out / name, "--out")

@@ -48,7 +48,7 @@ import pytest
 from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake.tasks.scenarios import TOOL_MASS
 from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability
-from hybrid_drake.tasks.contact_tasks import TASK_GAINS, make_task
+from hybrid_drake.tasks.contact_tasks import make_task, task_gains
 
 SCHEMES = ("stable", "zhang-paul")
 SAMPLES = 3                      # s = 0, 0.1, 0.2 m along the slide
@@ -136,8 +136,9 @@ class ContactLoopModel:
         self.S_perp = np.eye(2) - self.S
         # A wall in the plane: S = t tᵀ, S⊥ = n nᵀ.
         np.testing.assert_allclose(self.S, np.outer(self.t, self.t), atol=1e-15)
-        self.Kp, self.Kv = np.diag(TASK_GAINS.kp), np.diag(TASK_GAINS.kv)
-        self.kf, self.ki, self.kd = TASK_GAINS.force_kf, TASK_GAINS.force_ki, TASK_GAINS.force_kd
+        gains = task_gains(task.arm)          # the arm's shipped gains, which contact_stability uses by default
+        self.Kp, self.Kv = np.diag(gains.kp), np.diag(gains.kv)
+        self.kf, self.ki, self.kd = gains.force_kf, gains.force_ki, gains.force_kd
         self.f_d = task.force * task.normal
         self.e = self.n if np.max(self.n) >= -np.min(self.n) else -self.n    # the law's force direction E⊥
         self.m_tool = TOOL_MASS
@@ -284,10 +285,8 @@ def task():
 @pytest.fixture(scope="module", params=SCHEMES)
 def comparison(request, task):
     scheme = request.param
-    # The model's gains (the task's force law, kd = 100 N·s/m: at the two-link's shipped kd = 250 the model's
-    # slowest roots differ from Drake's by 1.3e-3, over EIGENVALUE_RTOL).
-    drake = contact_stability(task, scheme, gains=TASK_GAINS, samples=SAMPLES, time_step=0.0)
-    linearizer = ContactLinearizer(task, scheme, TASK_GAINS, time_step=0.0)
+    drake = contact_stability(task, scheme, samples=SAMPLES, time_step=0.0)
+    linearizer = ContactLinearizer(task, scheme, time_step=0.0)
     model = ContactLoopModel(task, scheme)
     samples = []
     for s, state, analysis in zip(drake.path_positions, drake.states, drake.analyses):
@@ -308,7 +307,7 @@ def comparison(request, task):
 
 def test_drake_state_layout_is_joints_rates_integral_sensor(task):
     """Drake's continuous state is [θ (2), θ̇ (2), ξ (1: one force direction), f_m (2)]."""
-    linearizer = ContactLinearizer(task, "stable", TASK_GAINS, time_step=0.0)
+    linearizer = ContactLinearizer(task, "stable", time_step=0.0)
     loop = linearizer.loop
     context = loop.diagram.CreateDefaultContext()
     loop.plant.GetMyMutableContextFromRoot(context).SetContinuousState([1.0, 2.0, 3.0, 4.0])

@@ -7,7 +7,7 @@ from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, BuildClosedLoop
 from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability
-from hybrid_drake.tasks.contact_tasks import TASK_GAINS, build_task_simulation, make_task, run_task
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 
 @pytest.mark.parametrize("scheme", ["stable", "zhang-paul"])
@@ -69,15 +69,12 @@ def test_a_perturbed_equilibrium_decays_at_the_rate_of_the_largest_z():
 def test_the_schemes_that_lose_the_wall_are_unstable_where_they_lose_it(scheme):
     """The J⁻¹SJ schemes lose the wall in the 1 ms simulation; the 1 ms
     analysis has |z| > 1 at the path position where they do (and stable
-    before it, at the start of the slide).  With the force law's kd = 100
-    N·s/m (TASK_GAINS): the two-link's shipped kd = 250 slows the sliding
-    mode to +10 1/s at the end of the slide, which the 2.5 s run does not
-    reach long enough to lose the wall."""
+    before it, at the start of the slide)."""
     task = make_task("wall-slide", friction=0.0, duration=2.5)
-    result = run_task(build_task_simulation(task, scheme, TASK_GAINS))
+    result = run_task(build_task_simulation(task, scheme))
     assert result.contact_lost is not None
     lost_at = float(task.tangential_path(result.contact_lost)[0])
-    analysis = contact_stability(task, scheme, gains=TASK_GAINS, samples=2, slide=lost_at)   # s = 0 and s = lost_at
+    analysis = contact_stability(task, scheme, samples=2, slide=lost_at)   # s = 0 and s = lost_at
     assert analysis.max_abs_z[0] < 1.0 < analysis.max_abs_z[-1]
 
 

@@ -78,13 +78,10 @@ def test_stiffness_sweep_verdict_matches_the_simulation(stiffness, friction):
     """Two-link wall-slide, stable scheme, 1 ms, point-tamsi, 2 s (past the
     slide's peak speed at 1.5 s): 'stable' exactly where the run keeps
     contact without diverging; above k ≈ 3e8 N/m the verdict is
-    'unresolved' and the run loses the wall.  With the force law's kd = 100
-    N·s/m (TASK_GAINS): at the two-link's shipped kd = 250 the run at 1e12
-    N/m keeps the wall for these 2 s (the verdict, unresolved, is then
-    conservative)."""
+    'unresolved' and the run loses the wall."""
     task = make_task("wall-slide", stiffness=stiffness, friction=friction, duration=2.0)
-    analysis = contact_stability(task, "stable", gains=TASK_GAINS, samples=5)
-    result = run_task(build_task_simulation(task, "stable", TASK_GAINS))
+    analysis = contact_stability(task, "stable", samples=5)
+    result = run_task(build_task_simulation(task, "stable"))
     held = not result.diverged and result.contact_lost is None
     assert analysis.verdict in ("stable", "unresolved")
     assert (analysis.verdict == "stable") == held, (analysis.verdict, result.reason, result.contact_lost)
@@ -95,9 +92,9 @@ def test_rest_friction_mode_grows_as_analysed():
     """The at-rest friction mode (two-link wall-slide held at s = 200 mm, μ =
     0.2, stable scheme, 1 ms): Drake's nonlinear loop, stepped from the
     equilibrium plus a small push along the unstable eigenvector, grows as
-    the linearization's |z|^N.  With the force law's former active damping
-    kd = 100 N·s/m (TASK_GAINS: the two-link's shipped kd, 250, keeps this
-    mode inside the unit circle, tests/test_shipped_gains.py)."""
+    the linearization's |z|^N.  With the force law's k_i = 20 1/s
+    (TASK_GAINS: the two-link's shipped k_i, 10 1/s, keeps this mode inside
+    the unit circle, tests/test_shipped_gains.py)."""
     task = make_task("wall-slide", friction=0.2)
     analysis = ContactLinearizer(task, "stable", TASK_GAINS)
     linearizer = analysis.linearizer

@@ -164,3 +164,22 @@ def test_a_sweep_records_its_faults(tmp_path):
     np.testing.assert_allclose(task.scenario.sensor.bias, 0.5 * task.normal)
     plain = sweep_points("wall-slide", "two-link", ["stable"], [], None, 0, 0.05)
     assert points[0].key() != plain[0].key()
+
+
+def test_a_sweep_command_passes_its_faults_to_every_run(tmp_path):
+    """sweep --sensor-bias: every run presses the bias less (Drake's contact
+    force against the unbiased sweep's), and summary.json says the faults."""
+    def sweep(name, *options):
+        out = tmp_path / name
+        assert main(["sweep", "--scheme", "stable", "--vary", "friction=0:0:1", "--duration", "1.0",
+                     "--workers", "1", "--out", str(out), *options]) == 0
+        records = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
+        return records, json.loads((out / "summary.json").read_text())
+
+    (clean,), _ = sweep("clean")
+    (biased,), summary = sweep("biased", "--sensor-bias", "0.8", "--sensor-delay", "1")
+    assert summary["sensor_faults"] == {"bias": 0.8, "noise_std": 0.0, "dropouts": [], "delay_steps": 1}
+    assert biased["key"] != clean["key"] and biased["faults"]["bias"] == 0.8
+    # the steady force error is |f − f_d| / f_d of the true force: 0.8 N of 10 N
+    assert biased["force_error_steady_rel"] == pytest.approx(0.08, abs=0.005)
+    assert clean["force_error_steady_rel"] < 0.005

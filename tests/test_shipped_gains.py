@@ -34,11 +34,11 @@ def test_the_shipped_two_link_gains_are_certified_in_both_regimes(scheme, time_s
     assert _largest(regimes.sticking, time_step) < bound and _largest(regimes.sliding, time_step) < bound
 
 
-def test_the_former_damping_was_not_certified_sticking():
-    """The check above can fail: with the former kd = 100 N·s/m the stable
+def test_the_former_integral_gain_was_not_certified_sticking():
+    """The check above can fail: with the former k_i = 20 1/s the stable
     scheme sticking at s = 200 mm has |z| 1.0013 at 1 ms."""
     task = make_task("wall-slide", "two-link")
-    gains = dataclasses.replace(task_gains("two-link"), force_kd=100.0)
+    gains = dataclasses.replace(task_gains("two-link"), force_ki=20.0)
     regimes = contact_stability_regimes(task, "stable", 11, gains, time_step=1e-3)
     assert regimes.sticking.verdict == "unstable" and regimes.sliding.verdict == "stable"
     assert _largest(regimes.sticking, 1e-3) == pytest.approx(1.001317, abs=2e-6)

@@ -184,6 +184,11 @@ class SensorFaults:
     dropouts: tuple = ()
     delay_steps: int = 0
 
+    @property
+    def present(self) -> bool:
+        """Any fault at all."""
+        return bool(self.bias or self.noise_std or self.dropouts or self.delay_steps)
+
     def apply(self, options: SensorOptions, normal) -> SensorOptions:
         """``options`` (a task's own: its scenario's) given these faults;
         ``normal`` the task's press direction (task rows)."""

@@ -18,21 +18,22 @@ from hybrid_drake.models import get_robot
 TASK_GAINS = HybridGains(kp=tuple(4 * k for k in CASE2_KP), kv=tuple(2 * k for k in CASE2_KV),
                          force_kf=1.0, force_ki=20.0, force_kd=100.0, force_integral_limit=10.0,
                          force_integral_contact_fraction=0.1)
-# The two-link arm's active damping.  With kd = 100 the loop sticking at rest
-# against the wall's regularized friction (μ = 0.2) is weakly unstable at
-# s = 200 mm (|z| 1.001317 at 1 ms, +1.316 1/s: the friction force and the
-# force integral oscillating at 3.4 Hz; sliding it is stable, 0.990863).
-# kd ≥ 225 N·s/m keeps the sticking loop stable (200: 1.000134); kd = 250 certifies the
-# stable, generalized and operational-space schemes in both friction regimes,
-# continuous and at 1 ms (sticking 0.999563, sliding 0.991134 at 1 ms), and
-# leaves the paper's J⁻¹S and J⁻¹SJ schemes unstable while sliding (1.0104
-# at 1 ms, +11.5 1/s continuous).  kd = 300 would also certify the stable
-# ones, but its damping along the normal steadies J⁻¹SJ's sliding loop at
-# 1 ms (0.99927), which the continuous loop still shows unstable: it would
-# hide, in the 1 ms runs, the instability the paper is about.
-TWO_LINK_FORCE_KD = 250.0
+# The two-link arm's force integral.  With k_i = 20 1/s the loop sticking at
+# rest against the wall's regularized friction (μ = 0.2) is weakly unstable
+# at s = 200 mm (|z| 1.001317 at 1 ms, +1.316 1/s: the friction force and
+# the force integral oscillating at 3.4 Hz; sliding it is stable, 0.990863).
+# k_i = 10 1/s certifies the stable, generalized and operational-space
+# schemes in both friction regimes, continuous and at 1 ms (stable sticking
+# 0.999358, sliding 0.994816 at 1 ms; k_i = 12: 0.999788, 15: 1.000398), and
+# leaves the paper's J⁻¹S and J⁻¹SJ schemes as unstable while sliding as
+# before (1.0415 at 1 ms, +43.5 1/s continuous).  More active damping would
+# also do at rest (kd ≥ 225 N·s/m) but not elsewhere: from kd = 200 the
+# stable scheme diverges in stretch (contact force above 200 N as it
+# stretches out), and kd = 300 steadies J⁻¹SJ's sliding loop at 1 ms
+# (0.99927), hiding the instability the paper is about.
+TWO_LINK_FORCE_KI = 10.0
 ROBOT_TASK_GAINS = {
-    "two-link": dataclasses.replace(TASK_GAINS, force_kd=TWO_LINK_FORCE_KD),
+    "two-link": dataclasses.replace(TASK_GAINS, force_ki=TWO_LINK_FORCE_KI),
     "three-link": dataclasses.replace(TASK_GAINS, kp=(1500.0, 800.0, 250.0), kv=(80.0, 40.0, 12.0)),
 }
 
