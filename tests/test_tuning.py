@@ -539,7 +539,7 @@ def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, 
     assert data["format"] == tuning.GAINS_FORMAT and data["scheme"] == "stable" and data["task"] == "wall-slide"
     assert data["robot"] == "three-link" and data["end_effector"] == three_link_task.arm.end_effector
     assert data["time_step"] == 1e-3 and data["force"] == three_link_task.force and data["tune_seconds"] == 0.5
-    assert data["friction"] == three_link_task.scenario.surfaces[0].material.friction
+    assert data["friction"] == pytest.approx(three_link_task.scenario.friction()) and data["box"] is None
     assert data["design"] == {"omega": 1.0} and data["certificate"]["verdict"] == "stable"
     gains, cert, cached = tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")
     assert cached and len(calls) == 1 and gains.kp == (5.0, 4.0, 3.0) and cert == certificate
