@@ -1486,6 +1486,7 @@ def _add_stability(subparsers):
     p.add_argument("--samples", type=int, default=11, metavar="N",
                    help=f"equilibria along the task's path (wall-slide: 0.2 m; approach: its one contact point); "
                         f"at most {MAX_SAMPLES}")
+    _add_box_arguments(p)
     p.add_argument("--time-step", type=float, default=1e-3, metavar="H",
                    help="H > 0: the discrete loop exactly as simulate runs it (z-plane eigenvalues, stable iff "
                         "|z| < 1); 0: the continuous loop (hydroelastic --contact only)")
@@ -1514,6 +1515,7 @@ def run_stability(args) -> int:
     task = make_task(args.task, args.robot, **surface, **_robot_options(args), **sensor_keywords(args))
     with_sensor_faults(task, faults, time_step)
     check_placement(task)
+    box = _box(args)
     for note in notes:
         print(note, file=sys.stderr)
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
@@ -1544,11 +1546,13 @@ def run_stability(args) -> int:
             print(f"{scheme}: verdict {regimes.verdict} (the worse of the two)")
         gain_lines.append(gains_summary(used[scheme], scheme, source))
         _print_notes(damping_summary(result.analyses, result.damping_units), deflation_summary(result.analyses))
+        if box is not None:
+            regimes.corners = _stability_corners(args, surface, box, scheme, used[scheme], time_step, policy, faults)
     for line in gain_lines:
         print(line)
     if json_paths and results:
-        data = [{**r.to_json(), "gains": gains_to_json(used[r.sticking.scheme]), "sensor_faults": faults.to_json()}
-                for r in results]
+        data = [{**r.to_json(), "gains": gains_to_json(used[r.sticking.scheme]), "sensor_faults": faults.to_json(),
+                 **({"box": box.to_json(), "corners": r.corners} if box is not None else {})} for r in results]
         wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
     if plot_paths:
         from hybrid_drake.plotting import plot_root_locus
@@ -1565,6 +1569,39 @@ def run_stability(args) -> int:
               "others' results are above", file=sys.stderr)
         return EXIT_COMPUTATION_FAILED
     return 0
+
+
+def _stability_corners(args, surface, box, scheme, gains, time_step, policy, faults) -> list:
+    """``stability`` at every corner of the box (--stiffness-range, ...):
+    one line each, the same gains; their records for the JSON."""
+    from hybrid_drake.analysis.stability import contact_stability_regimes
+    from hybrid_drake.tasks.contact_tasks import make_task
+    from hybrid_drake.tasks.scenarios import Payload
+    from hybrid_drake.tasks.tuning import describe_world
+
+    records = []
+    for world in box.corners():
+        mass = world.get("payload")
+        options = {**surface, "stiffness": world.get("stiffness", surface["stiffness"]),
+                   "friction": world.get("friction", surface["friction"]),
+                   "payload": surface.get("payload") if mass is None else (Payload(mass) if mass > 0 else None)}
+        task = make_task(args.task, args.robot, **options, **_robot_options(args), **sensor_keywords(args))
+        with_sensor_faults(task, faults, time_step)
+        try:
+            regimes = contact_stability_regimes(task, scheme, args.samples, gains, time_step=time_step,
+                                                policy=policy, z_theta=args.z_theta,
+                                                constraint_frame=args.constraint_frame)
+        except (NoEquilibriumError, RuntimeError) as error:
+            print(f"{scheme} at ({describe_world(world)}): failed: {' '.join(str(error).split())}")
+            records.append({"world": world, "verdict": "failed"})
+            continue
+        worst = regimes.worst
+        value = float(np.nanmax(worst.max_abs_z if time_step > 0 else worst.max_real_parts))
+        print(f"{scheme} at ({describe_world(world)}): verdict {regimes.verdict}, "
+              + (f"largest |z| {value:.6f}" if time_step > 0 else f"largest Re(s) {value:+.3g} 1/s"))
+        records.append({"world": world, "verdict": regimes.verdict,
+                        ("max_abs_z" if time_step > 0 else "max_real_part"): value})
+    return records
 
 
 def _stability_summary(result, time_step: float, regime: str = "") -> str:

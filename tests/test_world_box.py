@@ -74,3 +74,23 @@ def test_a_box_that_stays_uncertified_names_the_world(monkeypatch):
 def test_tune_refuses_a_malformed_range_before_the_search(capsys, tmp_path):
     assert main(["tune", "--robot", "two-link", "--stiffness-range", "3000", "--out", str(tmp_path / "g.json")]) == 2
     assert capsys.readouterr().err.strip() == "hybrid-drake: error: --stiffness-range 3000: give LO:HI"
+
+
+def test_stability_reports_each_corner_against_the_one_world_analysis(tmp_path, capsys):
+    """Each corner's line equals stability run at that world alone."""
+    import json
+
+    out = tmp_path / "box.json"
+    assert main(["stability", "--robot", "two-link", "--task", "wall-slide", "--scheme", "stable", "--samples", "1",
+                 "--friction-range", "0.1:0.8", "--json", str(out)]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("stable at (")]
+    assert [line.split(":")[0] for line in lines] == ["stable at (μ 0.1)", "stable at (μ 0.8)"]
+    corners = json.loads(out.read_text())["corners"]
+    single = tmp_path / "one.json"
+    assert main(["stability", "--robot", "two-link", "--task", "wall-slide", "--scheme", "stable", "--samples", "1",
+                 "--friction", "0.8", "--json", str(single)]) == 0
+    alone = json.loads(single.read_text())
+    worst = max([alone["max_abs_z"]] + ([alone["sliding"]["max_abs_z"]] if "sliding" in alone else []),
+                key=lambda z: max(z) if isinstance(z, list) else z)
+    worst = max(worst) if isinstance(worst, list) else worst
+    assert corners[1]["max_abs_z"] == pytest.approx(worst, rel=1e-12)
