@@ -17,7 +17,7 @@ from hybrid_drake.analysis.linearization import stacked_state
 from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability, one_step_drift
 from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.cli import main
-from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+from hybrid_drake.tasks.contact_tasks import TASK_GAINS, build_task_simulation, make_task, run_task
 
 
 def test_stability_and_simulate_see_the_same_friction_by_default(tmp_path, capsys):
@@ -92,9 +92,11 @@ def test_rest_friction_mode_grows_as_analysed():
     """The at-rest friction mode (two-link wall-slide held at s = 200 mm, μ =
     0.2, stable scheme, 1 ms): Drake's nonlinear loop, stepped from the
     equilibrium plus a small push along the unstable eigenvector, grows as
-    the linearization's |z|^N."""
+    the linearization's |z|^N.  With the force law's k_i = 20 1/s
+    (TASK_GAINS: the two-link's shipped k_i, 10 1/s, keeps this mode inside
+    the unit circle, tests/test_shipped_gains.py)."""
     task = make_task("wall-slide", friction=0.2)
-    analysis = ContactLinearizer(task, "stable")
+    analysis = ContactLinearizer(task, "stable", TASK_GAINS)
     linearizer = analysis.linearizer
     inputs = analysis.references(0.2)
     state, A = analysis.analyse(0.2, task.q0)[0], None
