@@ -48,7 +48,7 @@ from hybrid_drake.analysis.linearization import (PARALLEL_LOCUS_MIN, NoEquilibri
                                               deflation_summary)
 from hybrid_drake.analysis.reproduce import root_locus_sweep, sweep_configurations, theta2_sweep
 from hybrid_drake.models import robot_label
-from hybrid_drake.text import counted
+from hybrid_drake.text import counted, plural
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
 EXIT_BAD_INPUT = 2                # bad input, refused before anything is computed
@@ -114,7 +114,7 @@ EXIT_CODES = (
     (1, "a file could not be written after the checks (disk full)"),
     (EXIT_BAD_INPUT, "bad input (one line on stderr), refused before anything is computed or written"),
     (EXIT_COMPUTATION_FAILED, "a computation failed — a scheme with no equilibrium (stability), runs that raised "
-                              "(sweep), cells that raised (stability-map), gains not certified (tune); each is "
+                              "(sweep), cells that raised (stability-map), no scheme certified (tune); each is "
                               "named, and what succeeded is printed and written"),
     (EXIT_INTERRUPTED, "interrupted (Ctrl-C): what had finished is printed and written (a sweep's records, "
                        "simulate's schemes), no worker process is left"),
@@ -1079,6 +1079,19 @@ def check_null_space_options(args, schemes: Sequence[str]) -> list[str]:
     return notes
 
 
+def skipped_schemes_note(path, skipped: dict, kept: Sequence[str]) -> str:
+    """One line: the schemes ``simulate --gains FILE`` skips (their gains
+    not in the file: ``skipped`` maps each to the error reading them), and
+    why where the file says (``tune`` did not certify them: the rule)."""
+    from hybrid_drake.tasks.tuning import gains_file_refusals
+
+    refused = gains_file_refusals(path)
+    named = [f"{scheme} (not certified by tune: {refused[scheme]})" if scheme in refused else scheme
+             for scheme in skipped]
+    return (f"hybrid-drake: note: skipped {', '.join(named)}: no gains for {plural(len(skipped), 'it', 'them')} "
+            f"in --gains {path}; running {', '.join(kept)}")
+
+
 def run_simulate(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 
@@ -1096,13 +1109,28 @@ def run_simulate(args) -> int:
         print(note, file=sys.stderr)
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json, start_check
 
-    gains, gain_lines = {}, []
-    for scheme in schemes:
-        gains[scheme], source = resolve_gains(args, task, scheme, time_step)
+    requested = schemes
+    gains, gain_lines, skipped = {}, [], {}
+    for scheme in requested:
+        try:
+            gains[scheme], source = resolve_gains(args, task, scheme, time_step)
+        except InputError:
+            raise
+        except ValueError as error:     # --gains FILE without this scheme: run the ones it has
+            if not args.gains or len(requested) == 1:
+                raise
+            skipped[scheme] = error
+            continue
         gain_lines.append(gains_summary(gains[scheme], scheme, source))
         warning = start_check(task, scheme, gains[scheme], time_step, args.z_theta, policy)
         if warning:
             print(f"hybrid-drake: note: {scheme}: {warning}", file=sys.stderr)
+    if skipped:
+        if not gains:
+            raise next(iter(skipped.values()))
+        print(skipped_schemes_note(args.gains, skipped, list(gains)), file=sys.stderr)
+        schemes = [scheme for scheme in requested if scheme in gains]
+        html_paths = [path for scheme, path in zip(requested, html_paths) if scheme in gains]
 
     def report(results, plot: bool = True) -> None:
         print(f"{surface_header(task, time_step)}, {task.duration:g} s")
@@ -1111,7 +1139,7 @@ def run_simulate(args) -> int:
             print(line)
         if json_paths:
             data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme])} for r in results]
-            wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
+            wrote(write_json(json_paths[0], data[0] if len(requested) == 1 else data))
         if plot_paths and plot:
             from hybrid_drake.plotting import plot_task_results
 
@@ -1320,7 +1348,7 @@ def _add_tune(subparsers):
 
 def run_tune(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.tasks.tuning import GAINS_FORMAT, gains_summary, tune, write_gains_file
+    from hybrid_drake.tasks.tuning import GAINS_FORMAT, TuneRefusal, gains_summary, tune, write_gains_file
 
     schemes = _schemes(args.scheme)
     time_step = _time_step(args.time_step, allow_zero=False)
@@ -1329,20 +1357,20 @@ def run_tune(args) -> int:
                                 ("--max-effort", args.max_effort, (0, 1))):
         if not (math.isfinite(value) and bounds[0] <= value <= bounds[1]):
             raise InputError(f"{name} must be between {bounds[0]} and {bounds[1]}, got {value}")
-    out = check_writable(args.out, "--out")
+    out = reserve_output(args.out, "--out")
     workers = _workers(args.workers)
     task = make_task(args.task, args.robot, args.force, args.stiffness, contact=args.contact,
                      payload=_payload(args), **_robot_options(args))
-    results, failures = {}, []
+    results, failures = {}, {}
     for scheme in schemes:
         progress = Progress(f"tune {scheme}")
         progress.start(1)
         try:
             result = tune(task, scheme, time_step, args.z_theta, args.min_decay, args.max_overshoot,
                           args.max_effort, progress=progress, workers=workers)
-        except ValueError as error:
-            print(f"{scheme}: {error}")
-            failures.append(scheme)
+        except TuneRefusal as refusal:      # this scheme's search; the others go on
+            failures[scheme] = refusal
+            print(f"hybrid-drake: {scheme}: not certified: {' '.join(str(refusal).split())}", file=sys.stderr)
             continue
         results[scheme] = result
         print(gains_summary(result.gains, scheme, f"tuned in {result.seconds:.1f} s"))
@@ -1358,9 +1386,17 @@ def run_tune(args) -> int:
                 with tempfile.TemporaryDirectory() as folder:
                     data["schemes"][scheme] = write_gains_file(Path(folder) / "g.json", task, scheme, result,
                                                                time_step)
+            if failures:                    # said by simulate --gains when it skips them
+                data["not_certified"] = {scheme: refusal.to_json() for scheme, refusal in failures.items()}
             write_json(out, data)
         wrote(out)
-    return 3 if failures else 0
+    if failures and results:
+        print(f"hybrid-drake: {len(results)} of {len(schemes)} schemes certified and written to {out} "
+              f"({', '.join(results)}); not certified: {', '.join(failures)}", file=sys.stderr)
+    if not results:
+        print(f"hybrid-drake: error: no scheme certified ({', '.join(failures)}); nothing written", file=sys.stderr)
+        return EXIT_COMPUTATION_FAILED
+    return 0
 
 
 def _add_stability(subparsers):

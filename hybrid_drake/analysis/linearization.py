@@ -77,7 +77,12 @@ STRUCTURAL_TOLERANCE = 1e-6   # |z − 1| (or |s|/‖A‖) of a root on the undr
 class NoEquilibriumError(ValueError):
     """Newton's method found no equilibrium (``solve_equilibrium``): a
     property of the loop at that configuration (out of reach, singular), not
-    a bug or bad input, which raise other errors."""
+    a bug or bad input, which raise other errors.  ``residual``: the largest
+    |r(x)| where Newton stopped (None where it did not run: out of reach)."""
+
+    def __init__(self, message: str, residual: float | None = None):
+        super().__init__(message)
+        self.residual = residual
 
 
 def null_basis(A, rcond: float = SUBSPACE_RCOND) -> np.ndarray:
@@ -1046,4 +1051,5 @@ def solve_equilibrium(linearizer: ClosedLoopLinearizer, state, inputs: dict, tol
             x = x - np.linalg.lstsq(A - identity, residual, rcond=1e-12)[0]
         except np.linalg.LinAlgError:               # (the SVD of a non-finite step)
             break
-    raise NoEquilibriumError(f"no equilibrium found near the start (residual {np.max(np.abs(residual)):.2e})")
+    largest = float(np.max(np.abs(residual)))
+    raise NoEquilibriumError(f"no equilibrium found near the start (residual {largest:.2e})", residual=largest)

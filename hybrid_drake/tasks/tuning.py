@@ -92,6 +92,7 @@ from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.diagrams import HybridGains, MakeArmPlant
 from hybrid_drake.schemes import SCHEMES
 from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
+from hybrid_drake.progress import ForwardProgress
 from hybrid_drake.tasks.contact_tasks import Task, task_gains
 from hybrid_drake.analysis.linearization import stability_verdict
 from hybrid_drake.text import counted, plural
@@ -201,6 +202,10 @@ class Certificate:
     effort_ratio: float | None = None     # max static |τ_i|/τ_max,i along the path
     seconds: float = 0.0
     press_limit_ratio: float | None = None  # max |τ_i|/τ_max,i and |θ̇_i|/θ̇_max,i in the press simulation
+    failed_rule: str | None = None        # the first of RULES it fails (``judged``), None when certified
+    measured: float | None = None         # that rule's measured value (see RULES for its units)
+    bound: float | None = None            # and its bound
+    detail: str = ""                      # no-equilibrium: what Newton's method (or the kinematics) said
 
     @property
     def verdict(self) -> str:
@@ -217,6 +222,59 @@ class Certificate:
         """1 − max |z|."""
         return 1.0 - self.max_abs_z
 
+    @property
+    def certified(self) -> bool:
+        """Stable and passing every rule it was ``judged`` by."""
+        return self.failed_rule is None and self.max_abs_z < 1.0
+
+    def judged(self, min_decay: float = MIN_DECAY, max_overshoot: float = MAX_OVERSHOOT,
+               max_effort_ratio: float = MAX_EFFORT_RATIO) -> "Certificate":
+        """This certificate with the first of ``RULES`` it fails, its
+        measured value and bound (``failed_rule``, ``measured``, ``bound``;
+        all None when it passes them all).  A figure not computed (the press
+        of a screening certificate) passes its rule."""
+        rule, measured, bound = None, None, None
+        if not math.isfinite(self.max_abs_z):
+            rule = "no-equilibrium"
+            measured = self.measured if self.failed_rule == "no-equilibrium" else None     # Newton's residual
+        elif self.max_abs_z >= 1.0:
+            rule, measured, bound = "unstable", self.max_abs_z, 1.0
+        elif not self.slowest_decay >= min_decay:
+            rule, measured, bound = "min-decay", self.slowest_decay, min_decay
+        elif self.press_overshoot is not None and not self.press_overshoot <= max_overshoot:
+            rule, measured, bound = "max-overshoot", self.press_overshoot, max_overshoot
+        elif self.press_limit_ratio is not None and self.press_limit_ratio > 1.0:
+            rule, measured, bound = "press-limits", self.press_limit_ratio, 1.0
+        elif self.effort_ratio is not None and self.effort_ratio > max_effort_ratio:
+            rule, measured, bound = "max-effort", self.effort_ratio, max_effort_ratio
+        return dataclasses.replace(self, failed_rule=rule, measured=measured, bound=bound)
+
+    def refusal(self) -> str:
+        """``fails rule NAME: measured against bound``, one line ('' when no
+        rule failed)."""
+        if self.failed_rule is None:
+            return ""
+        return f"fails rule {self.failed_rule}: {self._failure()}"
+
+    def _failure(self) -> str:
+        m, b = self.measured, self.bound
+        if self.failed_rule == "no-equilibrium":
+            found = self.detail or "Newton's method found no equilibrium in contact"
+            return found + ("" if m is None or "residual" in found else f" (residual {m:.2e})")
+        if self.failed_rule == "unstable":
+            rate = math.log(m) / self.time_step
+            grows = f"grows at {rate:+.3g} 1/s" if rate > 1e-6 else "marginal, on the unit circle"
+            return f"largest |z| {m:.6f} ≥ 1 ({grows})"
+        if self.failed_rule == "min-decay":
+            return f"slowest decay {m:+.3g} 1/s < {b:g} 1/s (--min-decay)"
+        if self.failed_rule == "max-overshoot":
+            measured = (f"{100 * m:.1f}% of f_d" if m is not None and math.isfinite(m) else
+                        "unbounded (the press diverged or never touched)")
+            return f"press overshoot {measured} > {100 * b:g}% (--max-overshoot {b:g})"
+        if self.failed_rule == "press-limits":
+            return f"the press asks {100 * m:.0f}% of a joint's torque or speed limit (> 100%)"
+        return f"static torque {100 * m:.0f}% of an effort limit > {100 * b:g}% (--max-effort {b:g})"
+
     def summary(self) -> str:
         text = (f"certificate: {self.verdict}; largest |z| {self.max_abs_z:.6f} along {counted(self.samples, 'equilibrium')} "
                 f"(slowest decay {self.slowest_decay:+.2f} 1/s, margin {self.margin:.2e})")
@@ -226,13 +284,57 @@ class Certificate:
             text += f", static effort {100 * self.effort_ratio:.0f}% of the limits"
         if self.press_limit_ratio is not None:
             text += f", {100 * self.press_limit_ratio:.0f}% of a limit in the press"
+        if self.failed_rule is not None:
+            text += f"; not certified: {self.refusal()}"
         return text
 
     def to_json(self) -> dict:
         data = dataclasses.asdict(self)
         data["verdict"] = self.verdict
         data["margin"] = self.margin
+        data["certified"] = self.certified
+        data["refusal"] = self.refusal()
         return _finite(data)
+
+    @classmethod
+    def from_json(cls, data: dict) -> "Certificate":
+        """``to_json``'s certificate (derived keys dropped; a file from
+        before the rules' fields reads with none failed)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        values = {k: v for k, v in data.items() if k in names}
+        for name in ("max_abs_z", "slowest_decay"):         # JSON's null for ±inf
+            if values.get(name) is None and name in values:
+                values[name] = float("inf") if name == "max_abs_z" else float("-inf")
+        return cls(**values)
+
+
+# The rules a certificate is judged by (``Certificate.judged``), in the order
+# they are checked: a candidate that fails a later one came closer.  Each is
+# named, with its measured value and bound, wherever a candidate fails it.
+RULES = {
+    "no-equilibrium": "Newton's method finds an equilibrium in contact along the path (measured: its residual)",
+    "unstable": "largest |z| < 1 along the path (measured: the largest |z|; bound 1)",
+    "min-decay": "slowest decay −ln max|z| / h ≥ --min-decay (1/s)",
+    "max-overshoot": "press overshoot of f_d ≤ --max-overshoot (fraction of f_d)",
+    "press-limits": "the press asks no joint for more than its torque or speed limit (fraction of the limit; bound 1)",
+    "max-effort": "static torque Jᵀf − τ_g along the path ≤ --max-effort of each effort limit (fraction)",
+}
+RULE_HINTS = {"no-equilibrium": "check that the task is within reach (hybrid-drake stability)",
+              "unstable": "try a smaller --time-step", "min-decay": "lower --min-decay",
+              "max-overshoot": "raise --max-overshoot", "press-limits": "lower --force",
+              "max-effort": "lower --force or move the task"}
+
+
+def closeness(certificate: Certificate) -> tuple:
+    """How near a judged certificate came to certified (larger is nearer):
+    the later its failed rule in ``RULES``, then the smaller its excess over
+    the bound (a decay: the faster)."""
+    order = list(RULES)
+    if certificate.failed_rule is None:
+        return (len(order), 0.0)
+    m = certificate.measured
+    excess = math.inf if m is None or not math.isfinite(m) else (-m if certificate.failed_rule == "min-decay" else m)
+    return (order.index(certificate.failed_rule), -excess)
 
 
 def _finite(x):
@@ -258,8 +360,12 @@ def _undriven(task: Task, scheme: str) -> tuple[int, str]:
 
 
 def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3, samples: int = 11,
-            z_theta: str = "posture", press: bool = True, effort: bool = True) -> Certificate:
-    """The certificate of ``gains`` on ``task`` (see the module doc)."""
+            z_theta: str = "posture", press: bool = True, effort: bool = True, min_decay: float = MIN_DECAY,
+            max_overshoot: float = MAX_OVERSHOOT, max_effort_ratio: float = MAX_EFFORT_RATIO) -> Certificate:
+    """The certificate of ``gains`` on ``task`` (see the module doc),
+    ``judged`` by ``min_decay`` (1/s), ``max_overshoot`` (of f_d) and
+    ``max_effort_ratio`` (of each effort limit): its ``failed_rule``, if any,
+    with the value measured and the bound."""
     from hybrid_drake.analysis.stability import contact_stability_regimes
 
     start = _time.perf_counter()
@@ -276,14 +382,16 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
                                                       z_theta=z_theta))[0]
         if first >= 1.0:
             return Certificate(scheme, time_step, 1, first, -math.log(first) / time_step, [first], [0.0],
-                               undriven, reason, seconds=_time.perf_counter() - start)
+                               undriven, reason, seconds=_time.perf_counter() - start).judged()
         # Along the path, a candidate is refused at the first equilibrium where it is not stable
         # (its certificate then holds the equilibria up to there).
         regimes = contact_stability_regimes(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta,
                                             stop=lambda a: _certified_abs_z(a, undriven, time_step) >= 1.0)
-    except (ValueError, RuntimeError):
+    except (ValueError, RuntimeError) as error:
         return Certificate(scheme, time_step, samples, float("inf"), float("-inf"), [], [], undriven, reason,
-                           seconds=_time.perf_counter() - start)
+                           seconds=_time.perf_counter() - start, failed_rule="no-equilibrium",
+                           measured=getattr(error, "residual", None),
+                           detail=(str(error).strip().splitlines() or [type(error).__name__])[0])
     result = regimes.sticking
     along = worst_along(regimes)
     worst = max(along)
@@ -296,7 +404,7 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
         certificate.press_overshoot, certificate.press_limit_ratio = press_response(task, scheme, gains, time_step,
                                                                                     z_theta)
     certificate.seconds = _time.perf_counter() - start
-    return certificate
+    return certificate.judged(min_decay, max_overshoot, max_effort_ratio)
 
 
 def _certified_abs_z(analysis, undriven: int, time_step: float) -> float:
@@ -429,71 +537,119 @@ def family_order(task: Task, scheme: str, time_step: float) -> list[str]:
     return list(reversed(FAMILIES)) if matched_first else list(FAMILIES)
 
 
+class TuneRefusal(ValueError):
+    """``tune`` certified no candidate.  ``closest``: the judged certificate
+    that came nearest (``closeness``), its ``failed_rule`` the rule that
+    bound the search; ``candidate``: its (family, ω rad/s, k_i 1/s, k_d
+    N·s/m); ``counts``: candidates per failed rule, in ``RULES``' order."""
+
+    def __init__(self, scheme: str, closest: Certificate, candidate: tuple, counts: dict):
+        self.scheme, self.closest, self.candidate, self.counts = scheme, closest, candidate, counts
+        family, omega, ki, kd = candidate
+        name = _family_name(scheme, family)
+        tally = ", ".join(f"{n} {rule}" for rule, n in counts.items())
+        super().__init__(f"no gains certified for {scheme} on this task ({counted(sum(counts.values()), 'candidate')}: "
+                         f"{tally}); the closest ({name}, ω = {omega:.1f} rad/s, k_i = {ki:g} 1/s, k_d = {kd:g} "
+                         f"N·s/m) {closest.refusal()}; {RULE_HINTS[closest.failed_rule]}")
+
+    def to_json(self) -> dict:
+        """What a gains file says of a scheme it has no gains for."""
+        family, omega, ki, kd = self.candidate
+        c = self.closest
+        return _finite({"reason": str(self), "refusal": c.refusal(), "failed_rule": c.failed_rule,
+                        "measured": c.measured, "bound": c.bound,
+                        "closest": {"family": _family_name(self.scheme, family), "omega": omega, "force_ki": ki,
+                                    "force_kd": kd}, "counts": dict(self.counts)})
+
+
+def _family_name(scheme: str, family: str) -> str:
+    return ("operational-space" if scheme == "operational-space" else
+            "inertia-shaped" if family == "shaped" else "inertia-matched")
+
+
+SCREEN_FORCE_GRID = FORCE_GRID[3:6] + FORCE_GRID[-2:]   # every bandwidth is screened with these force gains; the
+#                                                         full search adds the rest where one of them passes
+
+
 def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
           workers) -> TuneResult:
     start = _time.perf_counter()
-    screen = FORCE_GRID[3:6] + FORCE_GRID[-2:]          # every bandwidth is screened with these force gains;
-    trials = []                                         # the full search adds the rest where one of them passes
-    state = {"done": 0, "total": 0, "best": None}
+    screen = list(SCREEN_FORCE_GRID)
+    trials = []
+    bar = ForwardProgress(progress)         # the search adds work as it goes: reported forward, never back
+    judge = dict(min_decay=min_decay, max_overshoot=max_overshoot, max_effort_ratio=max_effort_ratio)
+    failed = {}                             # (family, ω, k_i, k_d) -> the rule its latest certificate failed
+    closest = None                          # (closeness, certificate, candidate)
 
-    def step_done():
-        state["done"] += 1
-        if progress is not None:
-            progress(state["done"], state["total"])
+    def judged(candidate, certificate):
+        nonlocal closest
+        failed[candidate] = certificate.failed_rule
+        if closest is None or closeness(certificate) > closest[0]:
+            closest = (closeness(certificate), certificate, candidate)
 
+    def refusal():
+        counts = {}
+        for rule in failed.values():
+            counts[rule] = counts.get(rule, 0) + 1
+        bar.finish()
+        return TuneRefusal(scheme, closest[1], closest[2],
+                           {rule: counts[rule] for rule in RULES if rule in counts})
+
+    # Every family's bandwidths are announced at once (a search that certifies in the first family jumps
+    # forward to 100 %); the full certifications are added as the screening finds their candidates.
+    plans = []
     for family in family_order(task, scheme, time_step):
         omega_max = sampling_limit(task, time_step, family=family)
         omega_needed = min(max(needed_bandwidth(task, family=family), MIN_BANDWIDTH), omega_max)
         omegas = [w for w in dict.fromkeys(min(omega_max, r * omega_needed) for r in BANDWIDTH_RATIOS)]
-        steps = omegas[:2] + omegas[3:5] if quick else omegas
-        refine = [] if quick else [g for g in FORCE_GRID if g not in screen]
-        state["total"] += len(steps) * len(screen) + len(refine)
+        plans.append((family, omega_max, omega_needed, omegas[:2] + omegas[3:5] if quick else omegas))
+    full_grid = [] if quick else [g for g in FORCE_GRID if g not in screen]
+    bar.extend(sum(len(steps) * len(screen) + len(full_grid) for *_, steps in plans))
+    for family, omega_max, omega_needed, steps in plans:
+        refine = list(full_grid)
         for omega in steps:
             candidates = []
             grid = list(screen)
             while grid:
                 batch, grid = grid, []
-                certificates = _screen_all([(omega, ki, kd, family) for ki, kd in batch], workers, step_done)
+                certificates = _screen_all([(omega, ki, kd, family) for ki, kd in batch], workers, bar.step)
                 for (ki, kd), c in zip(batch, certificates):
+                    c = c.judged(**judge)
+                    judged((family, omega, ki, kd), c)
                     trials.append({"family": family, "omega": omega, "force_ki": ki, "force_kd": kd,
-                                   "max_abs_z": _finite(c.max_abs_z), "slowest_decay": _finite(c.slowest_decay)})
+                                   "max_abs_z": _finite(c.max_abs_z), "slowest_decay": _finite(c.slowest_decay),
+                                   "failed_rule": c.failed_rule})
                     if c.max_abs_z < 1.0:
                         candidates.append((c.slowest_decay, ki, kd))
                         if refine:      # this bandwidth works: try every force gain of the full grid here
                             grid.extend(refine)
                             refine = []
-                    if state["best"] is None or c.max_abs_z < state["best"][0]:
-                        state["best"] = (c.max_abs_z, omega, ki, kd, family)
             # Fastest slowest decay first; decays within 10 % of each other (the
             # slowest mode is often the tip's creep, which the force gains do not
             # move) go by the larger k_i: the force integral settles f_d sooner.
             ranked = sorted(candidates, key=lambda c: (round(math.log(max(c[0], 1e-12)) / math.log(1.1)), c[1],
                                                        c[2]), reverse=True)
+            ranked = [(decay, ki, kd) for decay, ki, kd in ranked if decay >= min_decay]
+            bar.extend(len(ranked))
             for decay, ki, kd in ranked:
-                if decay < min_decay:
-                    continue
                 gains = designed_gains(task, scheme, omega, 1.0, ki, kd, family)
-                c = certify(task, scheme, gains, time_step, samples=11, z_theta=z_theta)
-                trials[-1]["checked"] = True
-                if c.max_abs_z >= 1.0 or c.slowest_decay < min_decay:
+                c = certify(task, scheme, gains, time_step, samples=11, z_theta=z_theta, **judge)
+                bar.step()
+                judged((family, omega, ki, kd), c)
+                trial = next(t for t in reversed(trials) if (t["family"], t["omega"], t["force_ki"],
+                                                              t["force_kd"]) == (family, omega, ki, kd))
+                trial.update(checked=True, failed_rule=c.failed_rule)
+                if c.failed_rule == "max-effort":     # the static torque: the same for any gains
+                    raise refusal()
+                if c.failed_rule is not None:
                     continue
-                if c.press_overshoot is not None and c.press_overshoot > max_overshoot:
-                    continue
-                if c.press_limit_ratio is not None and c.press_limit_ratio > 1.0:
-                    continue            # the press asks a joint for more torque or speed than it has
-                if c.effort_ratio is not None and c.effort_ratio > max_effort_ratio:
-                    raise ValueError(f"the task needs {100 * c.effort_ratio:.0f}% of an effort limit at rest "
-                                     f"(> {100 * max_effort_ratio:.0f}%): lower --force or move the task")
-                name = ("operational-space" if scheme == "operational-space" else
-                        "inertia-shaped" if family == "shaped" else "inertia-matched")
-                design = {"family": name, "omega": omega, "omega_sampling_limit": omega_max,
+                design = {"family": _family_name(scheme, family), "omega": omega, "omega_sampling_limit": omega_max,
                           "omega_needed": omega_needed, "zeta": 1.0, "force_ki": ki, "force_kd": kd,
                           "min_decay": min_decay, "max_overshoot": max_overshoot,
                           "max_effort_ratio": max_effort_ratio}
+                bar.finish()
                 return TuneResult(gains, c, design, trials, _time.perf_counter() - start)
-    z, omega, ki, kd, family = state["best"]
-    raise ValueError(f"no gains certified for {scheme} on this task: best largest |z| {z:.6f} "
-                     f"(ω = {omega:.1f} rad/s, k_i = {ki:g}, k_d = {kd:g}); try a smaller --time-step")
+    raise refusal()
 
 
 # ---------------------------------------------------------------- gains files
@@ -588,6 +744,18 @@ def read_gains_file(path, scheme: str | None = None) -> HybridGains:
         raise ValueError(f"--gains {path}: {error}") from None
 
 
+def gains_file_refusals(path) -> dict:
+    """{scheme: why tune did not certify it} from a several-scheme gains
+    file's ``not_certified`` (the closest candidate's ``refusal``); {} when
+    the file says nothing of it (or cannot be read: ``read_gains_file`` says
+    why)."""
+    try:
+        data = json.loads(Path(path).read_text())
+        return {scheme: str(entry["refusal"]) for scheme, entry in data.get("not_certified", {}).items()}
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return {}
+
+
 # ---------------------------------------------------------------- the default for a user's arm
 
 def cache_directory() -> Path:
@@ -632,8 +800,7 @@ def default_tuned_gains(task: Task, scheme: str, time_step: float, z_theta: str 
             data = json.loads(path.read_text())
             if "refused" in data:
                 raise _CachedRefusal(data["refused"])
-            return gains_from_json(data["gains"]), Certificate(**{k: v for k, v in data["certificate"].items()
-                                                                   if k not in ("verdict", "margin")}), True
+            return gains_from_json(data["gains"]), Certificate.from_json(data["certificate"]), True
         except _CachedRefusal as refusal:
             raise ValueError(str(refusal)) from None
         except (OSError, ValueError, KeyError, TypeError):
