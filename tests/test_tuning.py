@@ -452,15 +452,23 @@ def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
     from hybrid_drake.tasks.contact_tasks import task_gains
     from hybrid_drake.tasks.tuning import Certificate, certify
 
+    from hybrid_drake.analysis.linearization import NoEquilibriumError
+
     def refuse(*args, **kwargs):
-        raise ValueError("no equilibrium found near the start")
+        raise NoEquilibriumError("no equilibrium found near the start (residual 1.07e+06)", residual=1.07e6)
 
     monkeypatch.setattr(stability, "contact_stability", refuse)
     c = certify(three_link_task, "craig-raibert", task_gains(three_link_task.arm), 2e-3, samples=4)
     expected = Certificate("craig-raibert", 2e-3, 4, float("inf"), float("-inf"), [], [], 1,
-                           "the arm's self-motion (1 direction), which the craig-raibert scheme does not drive")
+                           "the arm's self-motion (1 direction), which the craig-raibert scheme does not drive",
+                           failed_rule="no-equilibrium", measured=1.07e6,
+                           detail="no equilibrium found near the start (residual 1.07e+06)")
     assert dataclasses.replace(c, seconds=0.0) == expected and 0 <= c.seconds < 1
-    assert c.verdict == "no equilibrium"
+    assert c.verdict == "no equilibrium" and not c.certified
+    assert c.refusal() == "fails rule no-equilibrium: no equilibrium found near the start (residual 1.07e+06)"
+    data = c.to_json()
+    assert (data["failed_rule"], data["measured"], data["bound"]) == ("no-equilibrium", 1.07e6, None)
+    assert Certificate.from_json(json.loads(json.dumps(data))) == c
 
 
 def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypatch):

@@ -541,10 +541,12 @@ class TuneRefusal(ValueError):
     """``tune`` certified no candidate.  ``closest``: the judged certificate
     that came nearest (``closeness``), its ``failed_rule`` the rule that
     bound the search; ``candidate``: its (family, ω rad/s, k_i 1/s, k_d
-    N·s/m); ``counts``: candidates per failed rule, in ``RULES``' order."""
+    N·s/m); ``counts``: candidates per failed rule, in ``RULES``' order;
+    ``trials``: the search's record (as ``TuneResult.trials``)."""
 
-    def __init__(self, scheme: str, closest: Certificate, candidate: tuple, counts: dict):
+    def __init__(self, scheme: str, closest: Certificate, candidate: tuple, counts: dict, trials: list = ()):
         self.scheme, self.closest, self.candidate, self.counts = scheme, closest, candidate, counts
+        self.trials = list(trials)
         family, omega, ki, kd = candidate
         name = _family_name(scheme, family)
         tally = ", ".join(f"{n} {rule}" for rule, n in counts.items())
@@ -593,7 +595,7 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
             counts[rule] = counts.get(rule, 0) + 1
         bar.finish()
         return TuneRefusal(scheme, closest[1], closest[2],
-                           {rule: counts[rule] for rule in RULES if rule in counts})
+                           {rule: counts[rule] for rule in RULES if rule in counts}, trials)
 
     # Every family's bandwidths are announced at once (a search that certifies in the first family jumps
     # forward to 100 %); the full certifications are added as the screening finds their candidates.
