@@ -1313,8 +1313,10 @@ def _add_tune(subparsers):
                     "discrete linearization of the very loop simulate runs, at equilibria along the whole task "
                     "path (largest |z|, slowest decay, the press's overshoot from Drake's contact results, the "
                     "static effort).  Prints the certificate and writes gains and certificate into --out, which "
-                    "simulate, stability, sweep and stability-map read with --gains.  See "
-                    "hybrid_drake.tasks.tuning for what is optimised.")
+                    "simulate, stability, sweep and stability-map read with --gains.  A scheme it cannot certify "
+                    "is named on stderr in one line with the rule its closest candidate failed (no-equilibrium, "
+                    "unstable, min-decay, max-overshoot, press-limits, max-effort), the value measured and the "
+                    "bound.  See hybrid_drake.tasks.tuning for what is optimised.")
     p.add_argument("--robot", default="panda",
                    help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
     p.add_argument("--end-effector", metavar="FRAME", default=None,
@@ -1322,7 +1324,9 @@ def _add_tune(subparsers):
     p.add_argument("--start", metavar="DEG,...", default=None, help="start configuration (deg), as simulate's")
     _add_package_path_argument(p)
     p.add_argument("--task", default="table-circle", help=f"one of {', '.join(TASKS)}")
-    p.add_argument("--scheme", default="stable", help=_SCHEME_HELP + " (several: one file with every scheme)")
+    p.add_argument("--scheme", default="stable",
+                   help=_SCHEME_HELP + " (several: one file with every scheme certified; exit 0 if any is, 3 if "
+                                       "none)")
     p.add_argument("--force", type=float, default=None, metavar="N", help="desired normal force f_d (N)")
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
                    help="contact stiffness at f_d (N/m; default: the material's)")
@@ -1332,11 +1336,12 @@ def _add_tune(subparsers):
                    help="the generalized scheme's null-space objective, as simulate's")
     p.add_argument("--time-step", type=float, default=1e-3, metavar="H", help="the loop's sample period (s), > 0")
     p.add_argument("--min-decay", type=float, default=MIN_DECAY, metavar="RATE",
-                   help="the slowest certified mode must decay at least this fast (1/s)")
+                   help="rule min-decay: the slowest certified mode must decay at least this fast (1/s)")
     p.add_argument("--max-overshoot", type=float, default=MAX_OVERSHOOT, metavar="FRACTION",
-                   help="largest overshoot of f_d in the press (of f_d), from Drake's contact results")
+                   help="rule max-overshoot: largest overshoot of f_d in the press (of f_d), from Drake's contact "
+                        "results")
     p.add_argument("--max-effort", type=float, default=MAX_EFFORT_RATIO, metavar="FRACTION",
-                   help="largest static torque along the path, of each effort limit")
+                   help="rule max-effort: largest static torque along the path, of each effort limit")
     p.add_argument("--workers", type=int, default=0, metavar="N",
                    help="processes that screen a bandwidth's candidate gains side by side (0: all cores; the same "
                         "gains either way)")

@@ -71,6 +71,16 @@ Lexicographic, in this order:
 The certificate (largest |z| along the path, slowest decay, margins, the
 undriven roots, the press overshoot, the effort ratio) is printed by the
 command line and written with the gains into the gains file.
+
+What was refused, and why
+-------------------------
+Each of the tests above is a rule (``RULES``: no-equilibrium, unstable,
+min-decay, max-overshoot, press-limits, max-effort, checked in that order);
+``Certificate.judged`` names the first one a candidate fails with the value
+measured and its bound (``failed_rule``, ``measured``, ``bound``), and a
+search that certifies nothing raises ``TuneRefusal``: the candidates per
+rule, and the closest candidate (``closeness``: the furthest down the rules,
+then the nearest its bound) with the rule that bound it.
 """
 
 from __future__ import annotations
