@@ -1373,9 +1373,9 @@ def run_tune(args) -> int:
         try:
             result = tune(task, scheme, time_step, args.z_theta, args.min_decay, args.max_overshoot,
                           args.max_effort, progress=progress, workers=workers)
-        except TuneRefusal as refusal:      # this scheme's search; the others go on
+        except ValueError as refusal:       # this scheme's search (a TuneRefusal names its rule); the others go on
             failures[scheme] = refusal
-            print(f"hybrid-drake: {scheme}: not certified: {' '.join(str(refusal).split())}", file=sys.stderr)
+            print(f"hybrid-drake: not certified: {' '.join(str(refusal).split())}", file=sys.stderr)
             continue
         results[scheme] = result
         print(gains_summary(result.gains, scheme, f"tuned in {result.seconds:.1f} s"))
@@ -1392,7 +1392,8 @@ def run_tune(args) -> int:
                     data["schemes"][scheme] = write_gains_file(Path(folder) / "g.json", task, scheme, result,
                                                                time_step)
             if failures:                    # said by simulate --gains when it skips them
-                data["not_certified"] = {scheme: refusal.to_json() for scheme, refusal in failures.items()}
+                data["not_certified"] = {scheme: refusal.to_json() if isinstance(refusal, TuneRefusal) else
+                                         {"reason": str(refusal)} for scheme, refusal in failures.items()}
             write_json(out, data)
         wrote(out)
     if failures and results:

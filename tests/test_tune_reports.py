@@ -86,6 +86,21 @@ def test_a_slow_decay_fails_the_min_decay_rule_and_passes_a_lower_bound(three_li
     assert "not certified" not in below.summary()
 
 
+def test_a_path_walked_in_steps_too_long_fails_the_no_equilibrium_rule_with_newtons_residual(
+        three_link_task, stable_gains_and_certificate):
+    """The same gains walked along the wall in one 0.2 m step (two samples):
+    Newton's continuation finds no equilibrium at the far end, and the
+    certificate carries the residual it stopped at."""
+    from hybrid_drake.tasks.tuning import certify
+
+    gains, _ = stable_gains_and_certificate
+    c = certify(three_link_task, "stable", gains, samples=2, press=False, effort=False)
+    assert c.verdict == "no equilibrium" and (c.failed_rule, c.bound) == ("no-equilibrium", None)
+    assert c.measured > 1.0 and c.detail == f"no equilibrium found near the start (residual {c.measured:.2e})"
+    assert c.refusal() == f"fails rule no-equilibrium: {c.detail}"
+    assert json.loads(json.dumps(c.to_json()))["measured"] == c.measured
+
+
 def test_each_rule_in_order_with_its_measured_value_and_bound():
     """The press and effort rules (and their order) on certificates whose
     figures are given: the first rule failed is the one named."""
@@ -232,7 +247,11 @@ def test_tune_writes_the_certified_schemes_and_simulate_skips_the_others(three_l
                                  "stable,craig-raibert", "--out", str(out))
     assert code == 0, stderr
     lines = stderr.strip().splitlines()
-    assert f"hybrid-drake: craig-raibert: not certified: {refusal}" in lines
+    assert f"hybrid-drake: not certified: {refusal}" in lines
+    assert str(refusal).startswith("no gains certified for craig-raibert on this task (1 candidate: 1 unstable); "
+                                   "the closest (inertia-shaped, ω = 73.1 rad/s, k_i = 10 1/s, k_d = 200 N·s/m) "
+                                   "fails rule unstable: largest |z| ")
+    assert str(refusal).endswith("1/s); try a smaller --time-step")
     assert (f"hybrid-drake: 1 of 2 schemes certified and written to {out} (stable); not certified: craig-raibert"
             in lines)
     assert "stable: certificate: stable" in stdout and f"wrote {out}" in stdout
@@ -261,6 +280,20 @@ def test_tune_writes_the_certified_schemes_and_simulate_skips_the_others(three_l
                             "--out", str(one))
     assert code == 0 and stderr.count("not certified") == 0
     assert tuning.read_gains_file(one, "stable") == result.gains
+
+    def plain(task, scheme, *args, **kwargs):      # a search that refuses with a bare ValueError
+        if scheme == "stable":
+            return result
+        raise ValueError("the box is not certified for craig-raibert: at (1e3 N/m) unstable")
+
+    monkeypatch.setattr(tuning, "tune", plain)
+    other = tmp_path / "other.json"
+    code, _, stderr = _main(capsys, "tune", "--robot", "three-link", "--task", "wall-slide", "--scheme",
+                            "stable,craig-raibert", "--out", str(other))
+    assert code == 0 and "hybrid-drake: not certified: the box is not certified for craig-raibert" in stderr
+    assert tuning.gains_file_refusals(other) == {
+        "craig-raibert": "the box is not certified for craig-raibert: at (1e3 N/m) unstable"}
+    monkeypatch.setattr(tuning, "tune", search)
 
     none = tmp_path / "none.json"
     code, _, stderr = _main(capsys, "tune", "--robot", "three-link", "--task", "wall-slide", "--scheme",

@@ -763,7 +763,8 @@ def gains_file_refusals(path) -> dict:
     why)."""
     try:
         data = json.loads(Path(path).read_text())
-        return {scheme: str(entry["refusal"]) for scheme, entry in data.get("not_certified", {}).items()}
+        return {scheme: str(entry.get("refusal") or entry["reason"])
+                for scheme, entry in data.get("not_certified", {}).items()}
     except (OSError, ValueError, TypeError, KeyError, AttributeError):
         return {}
 
