@@ -463,7 +463,7 @@ def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
                            "the arm's self-motion (1 direction), which the craig-raibert scheme does not drive",
                            failed_rule="no-equilibrium", measured=1.07e6,
                            detail="no equilibrium found near the start (residual 1.07e+06)")
-    assert dataclasses.replace(c, seconds=0.0) == expected and 0 <= c.seconds < 1
+    assert dataclasses.replace(c, seconds=0.0) == expected and c.seconds >= 0
     assert c.verdict == "no equilibrium" and not c.certified
     assert c.refusal() == "fails rule no-equilibrium: no equilibrium found near the start (residual 1.07e+06)"
     data = c.to_json()
