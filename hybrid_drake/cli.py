@@ -48,7 +48,7 @@ from hybrid_drake.analysis.linearization import (PARALLEL_LOCUS_MIN, NoEquilibri
                                               deflation_summary)
 from hybrid_drake.analysis.reproduce import root_locus_sweep, sweep_configurations, theta2_sweep
 from hybrid_drake.models import robot_label
-from hybrid_drake.text import counted
+from hybrid_drake.text import counted, plural
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
 EXIT_BAD_INPUT = 2                # bad input, refused before anything is computed
@@ -114,7 +114,7 @@ EXIT_CODES = (
     (1, "a file could not be written after the checks (disk full)"),
     (EXIT_BAD_INPUT, "bad input (one line on stderr), refused before anything is computed or written"),
     (EXIT_COMPUTATION_FAILED, "a computation failed — a scheme with no equilibrium (stability), runs that raised "
-                              "(sweep), cells that raised (stability-map), gains not certified (tune); each is "
+                              "(sweep), cells that raised (stability-map), no scheme certified (tune); each is "
                               "named, and what succeeded is printed and written"),
     (EXIT_INTERRUPTED, "interrupted (Ctrl-C): what had finished is printed and written (a sweep's records, "
                        "simulate's schemes), no worker process is left"),
@@ -1166,6 +1166,19 @@ def check_null_space_options(args, schemes: Sequence[str]) -> list[str]:
     return notes
 
 
+def skipped_schemes_note(path, skipped: dict, kept: Sequence[str]) -> str:
+    """One line: the schemes ``simulate --gains FILE`` skips (their gains
+    not in the file: ``skipped`` maps each to the error reading them), and
+    why where the file says (``tune`` did not certify them: the rule)."""
+    from hybrid_drake.tasks.tuning import gains_file_refusals
+
+    refused = gains_file_refusals(path)
+    named = [f"{scheme} (not certified by tune: {refused[scheme]})" if scheme in refused else scheme
+             for scheme in skipped]
+    return (f"hybrid-drake: note: skipped {', '.join(named)}: no gains for {plural(len(skipped), 'it', 'them')} "
+            f"in --gains {path}; running {', '.join(kept)}")
+
+
 def run_simulate(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 
@@ -1185,13 +1198,28 @@ def run_simulate(args) -> int:
         print(note, file=sys.stderr)
     from hybrid_drake.tasks.tuning import gains_summary, gains_to_json, start_check
 
-    gains, gain_lines = {}, []
-    for scheme in schemes:
-        gains[scheme], source = resolve_gains(args, task, scheme, time_step)
+    requested = schemes
+    gains, gain_lines, skipped = {}, [], {}
+    for scheme in requested:
+        try:
+            gains[scheme], source = resolve_gains(args, task, scheme, time_step)
+        except InputError:
+            raise
+        except ValueError as error:     # --gains FILE without this scheme: run the ones it has
+            if not args.gains or len(requested) == 1:
+                raise
+            skipped[scheme] = error
+            continue
         gain_lines.append(gains_summary(gains[scheme], scheme, source))
         warning = start_check(task, scheme, gains[scheme], time_step, args.z_theta, policy)
         if warning:
             print(f"hybrid-drake: note: {scheme}: {warning}", file=sys.stderr)
+    if skipped:
+        if not gains:
+            raise next(iter(skipped.values()))
+        print(skipped_schemes_note(args.gains, skipped, list(gains)), file=sys.stderr)
+        schemes = [scheme for scheme in requested if scheme in gains]
+        html_paths = [path for scheme, path in zip(requested, html_paths) if scheme in gains]
 
     def report(results, plot: bool = True) -> None:
         print(f"{surface_header(task, time_step)}, {task.duration:g} s")
@@ -1201,7 +1229,7 @@ def run_simulate(args) -> int:
         if json_paths:
             data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme]),
                      "sensor_faults": {**faults.to_json(), "seed": args.seed}} for r in results]
-            wrote(write_json(json_paths[0], data[0] if len(schemes) == 1 else data))
+            wrote(write_json(json_paths[0], data[0] if len(requested) == 1 else data))
         if plot_paths and plot:
             from hybrid_drake.plotting import plot_task_results
 
@@ -1375,8 +1403,10 @@ def _add_tune(subparsers):
                     "discrete linearization of the very loop simulate runs, at equilibria along the whole task "
                     "path (largest |z|, slowest decay, the press's overshoot from Drake's contact results, the "
                     "static effort).  Prints the certificate and writes gains and certificate into --out, which "
-                    "simulate, stability, sweep and stability-map read with --gains.  See "
-                    "hybrid_drake.tasks.tuning for what is optimised.")
+                    "simulate, stability, sweep and stability-map read with --gains.  A scheme it cannot certify "
+                    "is named on stderr in one line with the rule its closest candidate failed (no-equilibrium, "
+                    "unstable, min-decay, max-overshoot, press-limits, max-effort), the value measured and the "
+                    "bound.  See hybrid_drake.tasks.tuning for what is optimised.")
     p.add_argument("--robot", default="panda",
                    help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
     p.add_argument("--end-effector", metavar="FRAME", default=None,
@@ -1384,7 +1414,9 @@ def _add_tune(subparsers):
     p.add_argument("--start", metavar="DEG,...", default=None, help="start configuration (deg), as simulate's")
     _add_package_path_argument(p)
     p.add_argument("--task", default="table-circle", help=f"one of {', '.join(TASKS)}")
-    p.add_argument("--scheme", default="stable", help=_SCHEME_HELP + " (several: one file with every scheme)")
+    p.add_argument("--scheme", default="stable",
+                   help=_SCHEME_HELP + " (several: one file with every scheme certified; exit 0 if any is, 3 if "
+                                       "none)")
     p.add_argument("--force", type=float, default=None, metavar="N", help="desired normal force f_d (N)")
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
                    help="contact stiffness at f_d (N/m; default: the material's)")
@@ -1397,11 +1429,12 @@ def _add_tune(subparsers):
                    help="the generalized scheme's null-space objective, as simulate's")
     p.add_argument("--time-step", type=float, default=1e-3, metavar="H", help="the loop's sample period (s), > 0")
     p.add_argument("--min-decay", type=float, default=MIN_DECAY, metavar="RATE",
-                   help="the slowest certified mode must decay at least this fast (1/s)")
+                   help="rule min-decay: the slowest certified mode must decay at least this fast (1/s)")
     p.add_argument("--max-overshoot", type=float, default=MAX_OVERSHOOT, metavar="FRACTION",
-                   help="largest overshoot of f_d in the press (of f_d), from Drake's contact results")
+                   help="rule max-overshoot: largest overshoot of f_d in the press (of f_d), from Drake's contact "
+                        "results")
     p.add_argument("--max-effort", type=float, default=MAX_EFFORT_RATIO, metavar="FRACTION",
-                   help="largest static torque along the path, of each effort limit")
+                   help="rule max-effort: largest static torque along the path, of each effort limit")
     p.add_argument("--workers", type=int, default=0, metavar="N",
                    help="processes that screen a bandwidth's candidate gains side by side (0: all cores; the same "
                         "gains either way)")
@@ -1413,7 +1446,8 @@ def _add_tune(subparsers):
 
 def run_tune(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.tasks.tuning import GAINS_FORMAT, box_cost, gains_summary, tune, tune_box, write_gains_file
+    from hybrid_drake.tasks.tuning import (GAINS_FORMAT, TuneRefusal, box_cost, gains_summary, tune, tune_box,
+                                           write_gains_file)
 
     schemes = _schemes(args.scheme)
     time_step = _time_step(args.time_step, allow_zero=False)
@@ -1422,7 +1456,7 @@ def run_tune(args) -> int:
                                 ("--max-effort", args.max_effort, (0, 1))):
         if not (math.isfinite(value) and bounds[0] <= value <= bounds[1]):
             raise InputError(f"{name} must be between {bounds[0]} and {bounds[1]}, got {value}")
-    out = check_writable(args.out, "--out")
+    out = reserve_output(args.out, "--out")
     workers = _workers(args.workers)
     if args.friction is not None and not (math.isfinite(args.friction) and args.friction >= 0):
         raise InputError(f"--friction must be >= 0, got {args.friction}")
@@ -1439,7 +1473,7 @@ def run_tune(args) -> int:
                          **_robot_options(args))
 
     task = make_world({})
-    results, failures = {}, []
+    results, failures = {}, {}
     for scheme in schemes:
         progress = Progress(f"tune {scheme}")
         progress.start(1)
@@ -1450,9 +1484,9 @@ def run_tune(args) -> int:
             else:
                 result = tune_box(make_world, task, box, scheme, time_step, args.z_theta, args.min_decay,
                                   args.max_overshoot, args.max_effort, progress=progress, workers=workers)
-        except ValueError as error:
-            print(f"{scheme}: {error}")
-            failures.append(scheme)
+        except ValueError as refusal:       # this scheme's search (a TuneRefusal names its rule); the others go on
+            failures[scheme] = refusal
+            print(f"hybrid-drake: not certified: {' '.join(str(refusal).split())}", file=sys.stderr)
             continue
         results[scheme] = result
         print(gains_summary(result.gains, scheme, f"tuned in {result.seconds:.1f} s"))
@@ -1470,9 +1504,18 @@ def run_tune(args) -> int:
                 with tempfile.TemporaryDirectory() as folder:
                     data["schemes"][scheme] = write_gains_file(Path(folder) / "g.json", task, scheme, result,
                                                                time_step)
+            if failures:                    # said by simulate --gains when it skips them
+                data["not_certified"] = {scheme: refusal.to_json() if isinstance(refusal, TuneRefusal) else
+                                         {"reason": str(refusal)} for scheme, refusal in failures.items()}
             write_json(out, data)
         wrote(out)
-    return 3 if failures else 0
+    if failures and results:
+        print(f"hybrid-drake: {len(results)} of {len(schemes)} schemes certified and written to {out} "
+              f"({', '.join(results)}); not certified: {', '.join(failures)}", file=sys.stderr)
+    if not results:
+        print(f"hybrid-drake: error: no scheme certified ({', '.join(failures)}); nothing written", file=sys.stderr)
+        return EXIT_COMPUTATION_FAILED
+    return 0
 
 
 def _add_stability(subparsers):
