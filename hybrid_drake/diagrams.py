@@ -331,7 +331,7 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
         builder.ConnectInput("estimated_state", position_law.GetInputPort("estimated_state"))
         builder.Connect(jacobian, position_law.GetInputPort("jacobian"))
     else:
-        hold = row.holds_self_motion(n, m)
+        hold = row.holds_self_motion(n, m, posture)
         position_law = add("position_control_law",
                            PositionControlLaw(kp, kv, null_space_input="z_theta" in row.null_space_inputs or hold))
     force_law = add("force_control_law", ForceControlLaw(S_perp, gains.force_kf, gains.force_ki, gains.force_kd,
@@ -403,9 +403,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     if "z_theta" in row.null_space_inputs:
         builder.Connect(mapping_block("position_null_space", "null_space", 2, "z_theta"),
                         position_law.GetInputPort("null_space_term"))
-    elif not osc and hold:     # the row's self-motion hold: z_θ = [θ_ref − θ; −θ̇] (or [0; −θ̇]) via [I − J⁺J]
-        self_motion = add("self_motion_hold", SelfMotionDamping(n, "self_motion_hold") if posture is None else
-                          PostureObjective(posture, "self_motion_hold"))
+    elif not osc and hold:     # the row's self-motion hold: z_θ = [θ_ref − θ; −θ̇] through [I − J⁺J]
+        self_motion = add("self_motion_hold", PostureObjective(posture, "self_motion_hold"))
         builder.ConnectInput("estimated_state", self_motion.GetInputPort("estimated_state"))
         builder.Connect(mapping_block("position_null_space", "null_space", 2, self_motion.GetOutputPort("z_theta")),
                         position_law.GetInputPort("null_space_term"))

@@ -61,9 +61,10 @@ class Scheme:
     ``z_theta`` (the null-space input's objective, Eq. 35), ``held``
     (Figure 4 has no null-space term; beyond the figure, as gravity
     compensation is, the controller's own z_θ = [θ_ref − θ; −θ̇] through
-    [I − J⁺J] holds it at the task's start posture with Kp, Kv — damps it
-    only, z_θ = [0; −θ̇], where no posture is given — so a redundant arm's
-    free joints neither drift nor spin), ``law`` (the operational-space
+    [I − J⁺J] holds it at the posture given, the task's start, with Kp, Kv,
+    so a redundant arm's free joints neither drift nor spin; given no
+    posture — the paper's figures, Eq. 57 — Figure 4 is as published),
+    ``law`` (the operational-space
     law's own null-space posture), ``reference`` (a joint reference holds
     every joint) or ``undriven`` (Figure 1, kept as published).
     """
@@ -100,10 +101,11 @@ class Scheme:
     def operational_space(self) -> bool:
         return self.torque_model == OPERATIONAL_SPACE
 
-    def holds_self_motion(self, num_joints: int, num_rows: int) -> bool:
+    def holds_self_motion(self, num_joints: int, num_rows: int, posture) -> bool:
         """Whether the controller adds its own self-motion hold: the row says
-        ``held`` and the arm has self-motion (more joints than task rows)."""
-        return self.self_motion == "held" and num_joints > num_rows
+        ``held``, the arm has self-motion (more joints than task rows) and a
+        posture to hold it at is given."""
+        return self.self_motion == "held" and num_joints > num_rows and posture is not None
 
     def __getitem__(self, index):
         """(figure, position mapping), the old tuple's reading."""

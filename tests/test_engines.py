@@ -170,8 +170,8 @@ def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_n
 @pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
 @pytest.mark.parametrize("arm_name, posture", [("panda", True), ("three-link", True), ("three-link", False)])
 def test_fused_tick_equals_the_block_diagram_for_the_stable_schemes_self_motion_hold(arm_name, posture, core):
-    """The stable scheme's own hold of a redundant arm's self-motion: toward
-    a posture (given), or damped (none)."""
+    """The stable scheme's own hold of a redundant arm's self-motion toward
+    a posture (given), and Figure 4 as published (none)."""
     robot = arm(arm_name)
     options = {"posture": 0.3 * np.ones(MakeArmPlant(robot).num_positions())} if posture else {}
     seed = 31 + ARMS.index(arm_name) * 10 + posture

@@ -287,13 +287,25 @@ def test_effort_and_velocity_limits_are_applied_and_reported(tmp_path, capsys):
 
 
 def test_drake_model_warnings_are_shown_once(tmp_path, capsys):
-    text = arm_text().replace('ixx="0.02"', 'ixx="-0.02"', 1)     # l2: a negative moment of inertia
-    path = tmp_path / "bad_inertia.urdf"
+    # An element Drake's parser does not support, on one joint: one warning line, though the file is parsed
+    # by every plant of the run.
+    text = arm_text().replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><safety_controller k_velocity="1"/>', 1)
+    assert "safety_controller" in text
+    path = tmp_path / "unsupported.urdf"
     path.write_text(text)
     main(["simulate", "--robot", str(path), "--end-effector", "tip", "--task", "wall-slide", "--duration", "0.05"])
     err = capsys.readouterr().err.splitlines()
-    shown = [line for line in err if line.startswith("hybrid-drake: drake: ") and "CouldBePhysicallyValid" in line]
-    assert len(shown) == 1 and "bad_inertia.urdf" in shown[0]
+    shown = [line for line in err if line.startswith("hybrid-drake: drake: ") and "safety_controller" in line]
+    assert len(shown) == 1 and "unsupported.urdf" in shown[0]
+
+
+def test_a_negative_moment_of_inertia_is_refused_naming_the_link(tmp_path, capsys):
+    text = arm_text().replace('ixx="0.02"', 'ixx="-0.02"', 1)     # l2: a negative moment of inertia
+    path = tmp_path / "bad_inertia.urdf"
+    path.write_text(text)
+    assert main(["simulate", "--robot", str(path), "--end-effector", "tip", "--task", "wall-slide"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "link 'l2' has an inertia that is not physically valid" in err[0]
 
 
 def test_limits_flag_a_ratio_just_above_one_and_not_one_below():

@@ -68,11 +68,16 @@ def wall_slide():
 
 
 def test_without_a_null_space_term_the_redundant_arm_drifts_off_the_wall(wall_slide):
+    """Figure 4 as published (no posture: --z-theta none) leaves N(J)
+    undriven and the arm drifts off the wall; the stable scheme's own hold
+    (the row's, toward the start) keeps it."""
     task, results = wall_slide
-    stable = results["stable"]
-    assert stable.contact_lost is not None                       # Figure 4 alone: N(J) undriven
-    drift = np.degrees(np.abs(stable.joint_angles[-1] - task.q0))
-    assert drift.max() > 20.0
+    published = run_task(build_task_simulation(task, "stable", z_theta="none"))
+    assert published.contact_lost is not None
+    assert np.degrees(np.abs(published.joint_angles[-1] - task.q0)).max() > 20.0
+    held = results["stable"]
+    assert not held.diverged and held.contact_lost is None
+    assert np.degrees(np.abs(held.joint_angles[-1] - task.q0)).max() < 5.0
 
 
 def test_with_a_posture_the_generalized_scheme_holds_the_wall(wall_slide):
@@ -84,13 +89,15 @@ def test_with_a_posture_the_generalized_scheme_holds_the_wall(wall_slide):
 
 
 def test_in_contact_the_posture_drives_the_null_space():
-    """The 1 ms loop in contact: Figure 4 has the null-space pair of N(J) as
-    structural roots (z = 1: nothing drives it); Figure 3 with the posture
-    has none, and every root inside the unit circle."""
+    """The 1 ms loop in contact: Figure 4 as published (no posture) has the
+    null-space pair of N(J) as structural roots (z = 1: nothing drives it);
+    Figure 3 with the posture, and Figure 4 with its own hold toward it,
+    have none, and every root inside the unit circle."""
     task = make_task("wall-slide", robot="three-link", friction=0.0)
-    stable = contact_stability(task, "stable", samples=3)
+    published = contact_stability(task, "stable", samples=3, z_theta="none")
+    held = contact_stability(task, "stable", samples=3)
     generalized = contact_stability(task, "generalized", samples=3)
-    for analysis in stable.analyses:
+    for analysis in published.analyses:
         assert analysis.num_structural == 2
         np.testing.assert_allclose(analysis.structural, 1.0, atol=1e-6)
-    assert all(a.num_structural == 0 and a.stable for a in generalized.analyses)
+    assert all(a.num_structural == 0 and a.stable for a in generalized.analyses + held.analyses)

@@ -244,10 +244,9 @@ class FusedHybridController(LeafSystem):
         # The file's joint damping, cancelled with gravity (MakeHybridController's damping_compensation).
         self.joint_damping = damping if self.gravity_compensation and np.any(damping > 0) else None
         self._null_theta = "z_theta" in self.row.null_space_inputs
-        # The row's self-motion hold (Figure 4): z_θ = [θ_ref − θ; −θ̇] (no posture: [0; −θ̇]) from the state.
-        self._hold_self_motion = not self.osc and self.row.holds_self_motion(n, m)
-        self._hold_posture = (None if posture is None or not self._hold_self_motion
-                              else np.asarray(posture, dtype=float).reshape(n))
+        # The row's self-motion hold (Figure 4 given a posture): z_θ = [θ_ref − θ; −θ̇] from the state.
+        self._hold_self_motion = not self.osc and self.row.holds_self_motion(n, m, posture)
+        self._hold_posture = np.asarray(posture, dtype=float).reshape(n) if self._hold_self_motion else None
         self._null_tau = "z_tau" in self.row.null_space_inputs
         self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
         if self.compiled:
