@@ -66,3 +66,13 @@ def test_a_bad_payload_is_one_line(text, message, capsys):
 def test_parse_payload():
     assert parse_payload("1.5") == Payload(1.5)
     assert parse_payload("2@0.01,0.02,0.05") == PAYLOAD
+
+
+def test_a_sweep_varies_the_payload_and_zero_is_none():
+    from hybrid_drake.tasks.run_description import PARAMETERS, RunDescription
+
+    assert PARAMETERS["payload"].unit == "kg"
+    task, _, _ = RunDescription(0, "table-circle", "panda", "stable", (("payload", 2.0),), duration=0.1).setup()
+    assert task.scenario.payload == Payload(2.0) and task.scenario.payload_estimate.mass == pytest.approx(2.0, rel=0.01)
+    bare, _, _ = RunDescription(0, "table-circle", "panda", "stable", (("payload", 0.0),), duration=0.1).setup()
+    assert bare.scenario.payload is None and bare.scenario.payload_estimate is None

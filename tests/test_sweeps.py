@@ -139,6 +139,7 @@ def _normal_deg(task):
 PROBES = {  # name -> (value, what the built task, gains and time step show of it)
     "stiffness": (3e4, lambda t, g, h: t.scenario.point_stiffness),
     "friction": (0.3, lambda t, g, h: t.scenario.surfaces[0].material.friction),
+    "payload": (1.5, lambda t, g, h: 0.0 if t.scenario.payload is None else t.scenario.payload.mass),
     "force": (7.0, lambda t, g, h: t.force),
     "slide": (0.05, lambda t, g, h: t.slide),
     "gap": (0.02, lambda t, g, h: None),                 # approach only: below

@@ -324,10 +324,13 @@ def make_task(name: str, robot: str | Robot = "two-link", force: float | None = 
         task = dataclasses.replace(build(_touching_start(task), demand.scale),
                                    placement=task.placement, timeline_note=demand.describe(nominal))
     task = dataclasses.replace(task, speed_demand=demand)
+    if isinstance(payload, (int, float)) and payload == 0:
+        payload = None                          # no mass on the tool beyond the known one
     if payload is not None:
         from hybrid_drake.tasks.identification import with_identified_payload
 
-        payload = payload if isinstance(payload, Payload) else parse_payload(payload)
+        payload = (payload if isinstance(payload, Payload) else Payload(float(payload))
+                   if isinstance(payload, (int, float)) else parse_payload(payload))
         task = with_identified_payload(dataclasses.replace(task, scenario=dataclasses.replace(task.scenario,
                                                                                               payload=payload)))
     return task

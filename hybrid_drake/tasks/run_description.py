@@ -54,6 +54,8 @@ def _parameters() -> dict:
     table = [
         Parameter("stiffness", "task", "stiffness", "N/m", "contact stiffness at f_d", "> 0"),
         Parameter("friction", "task", "friction", "", "wall friction coefficient", ">= 0"),
+        Parameter("payload", "task", "payload", "kg", "a mass on the tool (at its frame's origin) the controller "
+                  "is not told of, identified before contact", ">= 0"),
         Parameter("force", "task", "force", "N", "desired normal force f_d", "> 0"),
         Parameter("slide", "task", "slide", "m", "wall-slide: how far the tip slides along the wall",
                   tasks=("wall-slide",)),
