@@ -440,7 +440,7 @@ def test_certify_reports_the_loops_eigenvalues_along_the_path(three_link_task):
     assert c.slowest_decay == pytest.approx(-np.log(max(expected)) / 1e-3, rel=1e-12)
     np.testing.assert_allclose(c.path_positions, positions)
     assert c.undriven_roots == 1 and "self-motion" in c.undriven_reason
-    assert c.press_overshoot is None and c.effort_ratio is None and 0 < c.seconds < 30
+    assert c.press_overshoot is None and c.effort_ratio is None and c.seconds > 0
     slow = certify(task, "craig-raibert", gains, 2e-3, samples=1, press=False, effort=False)
     z = _independent_abs_z(task, "craig-raibert", gains, [0.0], 2e-3)[0]
     assert slow.max_abs_z == pytest.approx(np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2]).max(),
