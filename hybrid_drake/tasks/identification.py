@@ -34,6 +34,7 @@ import dataclasses
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
@@ -94,15 +95,9 @@ def held_wrench(task, sensor_kind: str | None = None) -> np.ndarray:
     model.SetPositions(model_context, plant.GetPositions(plant_context))
     residual = applied + model.CalcGravityGeneralizedForces(model_context)
     frame = model.GetFrameByName(task.arm.end_effector)
-    J = model.CalcJacobianSpatialVelocity(model_context, _velocity_kind(), frame, np.zeros(3),
+    J = model.CalcJacobianSpatialVelocity(model_context, JacobianWrtVariable.kV, frame, np.zeros(3),
                                           model.world_frame(), model.world_frame())
     return np.linalg.lstsq(J.T, -residual, rcond=None)[0]
-
-
-def _velocity_kind():
-    from pydrake.multibody.tree import JacobianWrtVariable
-
-    return JacobianWrtVariable.kV
 
 
 def payload_from_wrench(wrench: np.ndarray, gravity: np.ndarray, R_WE: np.ndarray) -> Payload:
