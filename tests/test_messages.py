@@ -63,7 +63,7 @@ REFUSALS = [  # (what is refused, its message)
      "gain: matrix has 3 columns for inputs of total size 2"),
     (lambda: block_matrix(_relay()), "relay is not a LinearBlock"),
     (lambda: parse_parameter_range("gravity=0:1:2"),
-     "--vary: unknown parameter 'gravity'; choose one of stiffness, friction, force, slide, gap, wall_angle, "
+     "--vary: unknown parameter 'gravity'; choose one of stiffness, friction, payload, force, slide, gap, wall_angle, "
      "duration, tool_radius, tool_friction, time_constant, noise, bias, force_kf, force_ki, force_kd, "
      "force_integral_limit, force_integral_contact_fraction, force_contact_loss_time, position_gain_scale, "
      "kp_scale, kv_scale, kp1, kp2, kp3, kp4, kp5, kp6, kp7, kv1, kv2, kv3, kv4, kv5, kv6, kv7, time_step"),
