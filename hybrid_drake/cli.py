@@ -12,9 +12,12 @@ Bad input — including an output path that cannot be written, and a run
 larger than the limits below — ends with one line on stderr and exit status
 2, before anything is computed or written.  Every file written is reported
 as a ``wrote PATH`` line on stdout as it is written; progress goes to
-stderr.  The output files are created (empty) before computing, the one
-sure test that they can be written; a command that ends without writing
-one (an error, an interrupt) removes the empty files and folders it made.
+stderr.  Every command hands all its outputs to one call of
+``outputs.reserve`` before computing: two outputs on one path are refused,
+the files are created (empty), the one sure test that they can be written,
+and an output folder (sweep's, reproduce's) is locked, so a second command
+writing into it is refused; a command that ends without writing a file (an
+error, an interrupt) removes the empty files and folders it made.
 
 Exit status (``EXIT_CODES``): 0 done; 1 a write failed after the checks
 (disk full); 2 bad input; 3 a computation failed (a scheme with no
@@ -43,11 +46,13 @@ import numpy as np
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, SCHEMES, HybridGains
 from hybrid_drake.drake_messages import drake_failure, drake_messages
 from hybrid_drake.progress import Progress
-from hybrid_drake.runs import EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises
+from hybrid_drake.runs import (EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises,
+                               start_method)
 from hybrid_drake.analysis.linearization import (PARALLEL_LOCUS_MIN, NoEquilibriumError, damping_summary,
                                               deflation_summary)
 from hybrid_drake.analysis.reproduce import root_locus_sweep, sweep_configurations, theta2_sweep
 from hybrid_drake.models import robot_label
+from hybrid_drake.outputs import Output, release, reserve
 from hybrid_drake.text import counted, plural
 from hybrid_drake.blocks.selection import selection_matrix, validate_projection
 
@@ -235,118 +240,6 @@ def _policy(args):
     from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
 
     return SingularityPolicy(args.rcond, args.damping, args.damping_threshold)
-
-
-# Output files: checked before anything is computed.
-
-def check_writable(path, option: str) -> Path:
-    """``path`` if a file can be written there (its folder existing or
-    creatable); InputError otherwise.  Creates nothing."""
-    path = Path(path)
-    if str(path) in ("", "."):
-        raise InputError(f"{option} needs a file name")
-    if path.is_dir():
-        raise InputError(f"cannot write {option} {path}: it is a directory")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise InputError(f"cannot write {option} {path}: permission denied")
-    folder = path.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    if not folder.is_dir():
-        raise InputError(f"cannot write {option} {path}: {folder} is not a directory")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise InputError(f"cannot write {option} {path}: permission denied in {folder}")
-    return path
-
-
-# Files and folders this command created to check its outputs (reserve_output),
-# removed at its end if still empty (``release_placeholders``): a run that
-# fails or is interrupted leaves no empty file behind.
-_PLACEHOLDERS: list[Path] = []
-
-
-def reserve_output(path, option: str) -> Path:
-    """``path`` checked (``check_writable``) and created, empty, with any
-    folder it needs: as root the permission bits say nothing (/proc), so
-    only creating the file shows it can be written, before anything is
-    computed.  An existing file is opened for appending (not changed)."""
-    path = check_writable(path, option)
-    reserve_folder(path.parent, option, path)
-    try:
-        if path.exists():
-            open(path, "a").close()
-        else:
-            open(path, "x").close()
-            _PLACEHOLDERS.append(path)
-    except OSError as error:
-        raise InputError(f"cannot write {option} {path}: {error.strerror or error}") from None
-    return path
-
-
-def reserve_folder(folder, option: str, named=None) -> Path:
-    """``folder`` made (with its parents) if missing, before anything is
-    computed; InputError (one line, naming ``named``, default the folder)
-    if it cannot be."""
-    folder = Path(folder)
-    missing = []
-    parent = folder
-    while not parent.exists() and parent != parent.parent:
-        missing.append(parent)
-        parent = parent.parent
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise InputError(f"cannot write {option} {named or folder}: {error.strerror or error}") from None
-    _PLACEHOLDERS.extend(reversed(missing))
-    return folder
-
-
-def release_placeholders() -> None:
-    """Removes what ``reserve_output`` created and nothing was written to
-    (an empty file, then an empty folder)."""
-    for path in reversed(_PLACEHOLDERS):
-        try:
-            if path.is_dir():
-                if not any(path.iterdir()):
-                    path.rmdir()
-            elif path.exists() and path.stat().st_size == 0:
-                path.unlink()
-        except OSError:
-            pass
-    _PLACEHOLDERS.clear()
-
-
-def check_plot_format(path: Path, option: str = "--plot") -> Path:
-    """``path``'s extension is an image format Matplotlib writes."""
-    from matplotlib.backend_bases import FigureCanvasBase
-
-    formats = FigureCanvasBase.get_supported_filetypes()
-    suffix = Path(path).suffix.lower().lstrip(".")
-    if suffix not in formats:
-        shown = f"format {suffix!r}" if suffix else "no extension"
-        raise InputError(f"{option} {path}: {shown}; end the name with one of "
-                         f"{', '.join('.' + f for f in sorted(formats))} (e.g. .png, .pdf, .svg)")
-    return Path(path)
-
-
-def suffixed(path: Path, scheme: str) -> Path:
-    """PATH_<scheme>.EXT: one file per scheme."""
-    path = Path(path)
-    return path.with_name(f"{path.stem}_{scheme}{path.suffix}")
-
-
-def _outputs(path, option: str, schemes: Sequence[str] | None = None) -> list[Path]:
-    """The files an option writes, checked and reserved (``reserve_output``;
-    a --plot's format too): none without it; one; or, with several
-    ``schemes``, one per scheme (``suffixed``)."""
-    if path is None:
-        return []
-    if option == "--plot":
-        check_plot_format(path, option)
-    paths = [Path(path)] if schemes is None or len(schemes) == 1 else [suffixed(Path(path), s) for s in schemes]
-    for candidate in paths:             # every one checked before any is created
-        check_writable(candidate, option)
-    return [reserve_output(candidate, option) for candidate in paths]
 
 
 def json_text(data) -> str:
@@ -685,7 +578,8 @@ def run_root_locus(args) -> int:
     selection = _locus_selection(args, plan.robot)
     kp, kv = _locus_gains(args, plan.robot)
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
-    json_paths, plot_paths = _outputs(args.json, "--json", schemes), _outputs(args.plot, "--plot", schemes)
+    json_paths, plot_paths = reserve(Output("--json", args.json, schemes),
+                                     Output("--plot", args.plot, schemes, image=True))
     configurations = sweep_configurations(plan.joint, plan.values, plan.at)
     workers = _workers(args.workers)
     if plan.note:
@@ -736,13 +630,9 @@ def run_reproduce(args) -> int:
     from hybrid_drake.analysis.reproduce import REPRODUCE_PLOTS, REPRODUCE_RUNS, iter_reproduce
     from hybrid_drake.plotting import plot_root_locus
 
-    out = Path(args.out)
     names = [f"{figure}_{scheme}.json" for scheme, _, figure, _ in REPRODUCE_RUNS]
     names += [f"{figure}.png" for _, figure in REPRODUCE_PLOTS] + ["summary.json"]
-    for name in names:
-        check_writable(out / name, "--out")
-    for name in names:
-        reserve_output(out / name, "--out")
+    out, = reserve(Output("--out", args.out, names=names))
     results = []
     for result in iter_reproduce(Progress("reproduce")):        # one report over the four loci, each written when done
         results.append(result)
@@ -1187,8 +1077,8 @@ def run_simulate(args) -> int:
     time_step = _time_step(args.time_step, allow_zero=False)
     duration = _duration(args.duration, args.task, time_step)
     policy = _policy(args)
-    json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
-    html_paths = _outputs(args.html, "--html", schemes)
+    json_paths, plot_paths, html_paths = reserve(Output("--json", args.json), Output("--plot", args.plot, image=True),
+                                                 Output("--html", args.html, schemes))
     faults = sensor_faults(args)
     task = make_task(args.task, args.robot, duration=None if args.duration is None else duration,
                      **surface_keywords(args), **_robot_options(args), **sensor_keywords(args))
@@ -1456,7 +1346,7 @@ def run_tune(args) -> int:
                                 ("--max-effort", args.max_effort, (0, 1))):
         if not (math.isfinite(value) and bounds[0] <= value <= bounds[1]):
             raise InputError(f"{name} must be between {bounds[0]} and {bounds[1]}, got {value}")
-    out = reserve_output(args.out, "--out")
+    (out,), = reserve(Output("--out", args.out))
     workers = _workers(args.workers)
     if args.friction is not None and not (math.isfinite(args.friction) and args.friction >= 0):
         raise InputError(f"--friction must be >= 0, got {args.friction}")
@@ -1548,7 +1438,7 @@ def run_stability(args) -> int:
         raise InputError(f"--samples must be at most {MAX_SAMPLES}, got {args.samples}")
     surface = surface_keywords(args)
     time_step, policy = _time_step(args.time_step, allow_zero=True), _policy(args)
-    json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot", schemes)
+    json_paths, plot_paths = reserve(Output("--json", args.json), Output("--plot", args.plot, schemes, image=True))
     faults = sensor_faults(args)
     if faults.noise_std or faults.dropouts:
         notes.append("hybrid-drake: note: --sensor-noise and --sensor-dropout are ignored by the analysis (at rest "
@@ -1790,7 +1680,7 @@ def run_stability_map(args) -> int:
     if args.workers < 0:
         raise InputError(f"--workers must be >= 0, got {args.workers}")
     workers = _workers(args.workers) if args.workers else (default_workers() if args.grid >= 21 else 1)
-    json_paths, plot_paths = _outputs(args.json, "--json"), _outputs(args.plot, "--plot")
+    json_paths, plot_paths = reserve(Output("--json", args.json), Output("--plot", args.plot, image=True))
     nominal = None
     if contact:
         from hybrid_drake.tasks.contact_tasks import make_task
@@ -1969,10 +1859,9 @@ def run_sweep_command(args) -> int:
     count = len(schemes) * (args.samples or math.prod(r.count for r in ranges))
     if count > MAX_SWEEP_POINTS:
         raise InputError(f"the sweep has {count} runs; at most {MAX_SWEEP_POINTS}")
-    out = Path(args.out)
-    names = ("records.jsonl", "summary.json", "success.png", "pairs.png")
-    for name in names:
-        check_writable(out / name, "--out")
+    # The folder held (its lock) before anything else: a second sweep into it is refused, this one's records
+    # are read and written by it alone.
+    out, = reserve(Output("--out", args.out, names=("records.jsonl", "summary.json", "success.png", "pairs.png")))
     # The base gains, once per scheme here (a robot file's tuned here, never in the workers): the task with its
     # default parameters and the sweep's 1 ms step.
     sensor, faults = sensor_kind(args), sensor_faults(args)
@@ -1985,8 +1874,6 @@ def run_sweep_command(args) -> int:
     points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains,
                           args.engine, sensor, faults=faults if faults.present else None)
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
-    for name in names:
-        reserve_output(out / name, "--out")
     client = dask_client(args.scheduler) if args.scheduler else None
     progress = Progress(f"sweep {args.task}")
     progress.start(len(points))
@@ -2066,6 +1953,7 @@ def _run(argv: Sequence[str] | None) -> int:
     if args.command is None:            # bare hybrid-drake: the list of commands
         parser.print_help()
         return 0
+    start_method()                      # a bad $HYBRID_DRAKE_START_METHOD refused before any work
     return args.run(args)
 
 
@@ -2089,7 +1977,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("hybrid-drake: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:
-        release_placeholders()
+        release()
 
 
 if __name__ == "__main__":

@@ -10,20 +10,35 @@ killed, and the command exits ``EXIT_INTERRUPTED`` (130 = 128 + SIGINT) or
 ``EXIT_TERMINATED`` (143 = 128 + SIGTERM).  The workers ignore SIGINT (a
 terminal's Ctrl-C reaches the whole process group): the main process
 decides, and takes them down.
+
+A pool's workers start the same way under every start method (fork,
+forkserver, spawn: ``start_method``, ``HYBRID_DRAKE_START_METHOD``): what
+their work needs reaches them as picklable values (``run_all``'s
+``shared``, handed to each worker once as its initializer's argument, and
+the items), never through globals a fork would copy.  A worker ends when
+the process that started the pool dies, however it dies (SIGKILL too):
+``_end_with_parent``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import multiprocessing
 import os
 import signal
+import sys
 import threading
+import time
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from typing import Callable, Sequence
 
 EXIT_INTERRUPTED = 128 + signal.SIGINT       # 130
 EXIT_TERMINATED = 128 + signal.SIGTERM       # 143
 STOP_TIMEOUT = 1.0                           # s a worker has to end after SIGTERM before SIGKILL
+START_METHODS = ("fork", "forkserver", "spawn")
+START_METHOD_VARIABLE = "HYBRID_DRAKE_START_METHOD"     # picks the pools' start method (default: Python's)
+PARENT_POLL = 0.5                            # s between a worker's checks of its parent (without prctl)
 
 
 class Terminated(KeyboardInterrupt):
@@ -70,11 +85,102 @@ def capped_workers(requested: int) -> tuple[int, str | None]:
     return requested, None
 
 
+def start_method() -> str | None:
+    """The pools' start method: ``$HYBRID_DRAKE_START_METHOD`` (fork,
+    forkserver or spawn), else None (Python's default for the platform);
+    ValueError, one line, for another value or one the platform lacks."""
+    method = os.environ.get(START_METHOD_VARIABLE) or None
+    if method is not None and (method not in START_METHODS or method not in multiprocessing.get_all_start_methods()):
+        available = [m for m in START_METHODS if m in multiprocessing.get_all_start_methods()]
+        raise ValueError(f"{START_METHOD_VARIABLE}={method}: choose one of {', '.join(available)}")
+    return method
+
+
+# File descriptors a forked worker closes at its start (an output folder's lock:
+# the worker's copy would keep it locked after this process ends).
+_CLOSED_IN_WORKERS: set = set()
+
+
+def close_in_workers(fd: int) -> None:
+    """Workers forked from now on close ``fd`` at their start."""
+    _CLOSED_IN_WORKERS.add(fd)
+
+
+def keep_in_workers(fd: int) -> None:
+    """Undoes ``close_in_workers`` (before ``fd`` is closed here)."""
+    _CLOSED_IN_WORKERS.discard(fd)
+
+
 def _ignore_interrupts() -> None:
     """A worker's start: Ctrl-C is for the main process; SIGTERM kills (the
     main process's handler, inherited through fork, is dropped)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _end_with_parent(owner: int) -> None:
+    """This worker ends when its parent process does: on Linux the kernel
+    sends it SIGKILL then (``prctl(PR_SET_PDEATHSIG)``; under forkserver the
+    parent is the fork server, which ends when ``owner``, the process that
+    started the pool, does); elsewhere a thread sees the parent gone (the
+    worker handed to another parent) within ``PARENT_POLL`` s.  If
+    ``owner`` died before this ran, the worker ends at once."""
+    parent = os.getppid()
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            PR_SET_PDEATHSIG = 1
+            armed = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent or not _alive(owner):
+        os._exit(1)
+    if armed:
+        return
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+# In a pool's worker: the ``shared`` value of the ``run_all`` that started it.
+_SHARED = None
+
+
+def _start_worker(owner: int, closed: tuple, shared) -> None:
+    """A pool worker's initializer: interrupts for the main process
+    (``_ignore_interrupts``), the end with its parent (``_end_with_parent``),
+    the lock descriptors a fork copied (``closed``) closed, and ``shared``
+    kept for its work."""
+    global _SHARED
+    _ignore_interrupts()
+    _end_with_parent(owner)
+    for fd in closed:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _SHARED = shared
+
+
+def _with_shared(work: Callable, item):
+    """``work(shared, item)`` in a worker, with its pool's ``shared``."""
+    return work(_SHARED, item)
 
 
 def stop_pool(pool: ProcessPoolExecutor, timeout: float = STOP_TIMEOUT) -> None:
@@ -94,11 +200,16 @@ def stop_pool(pool: ProcessPoolExecutor, timeout: float = STOP_TIMEOUT) -> None:
 
 
 @contextlib.contextmanager
-def worker_pool(workers: int):
-    """A process pool of ``workers`` processes that ignore SIGINT; leaving
-    it normally waits for its work, leaving it by an exception (an
-    interrupt among them) stops it at once (``stop_pool``)."""
-    pool = ProcessPoolExecutor(workers, initializer=_ignore_interrupts)
+def worker_pool(workers: int, shared=None):
+    """A process pool of ``workers`` processes (started by ``start_method``)
+    that ignore SIGINT, end with this process and hold ``shared`` for their
+    work (``_start_worker``); leaving it normally waits for its work,
+    leaving it by an exception (an interrupt among them) stops it at once
+    (``stop_pool``)."""
+    context = multiprocessing.get_context(start_method())
+    closed = tuple(sorted(_CLOSED_IN_WORKERS)) if context.get_start_method() == "fork" else ()  # else not inherited
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
+                               initargs=(os.getpid(), closed, shared))
     try:
         yield pool
     except BaseException:
@@ -127,9 +238,16 @@ def one_line_error(error: BaseException) -> str:
     return f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
 
 
+_UNSHARED = object()
+
+
 def run_all(work: Callable, items: Sequence, keep: Callable[[int, object], None], *, workers: int = 1,
-            executor: Executor | None = None, progress: Callable[[int, int], None] | None = None) -> None:
-    """``work(item)`` for each of ``items`` — on ``executor`` (any
+            executor: Executor | None = None, progress: Callable[[int, int], None] | None = None,
+            shared=_UNSHARED) -> None:
+    """``work(item)`` — ``work(shared, item)`` if ``shared`` is given: a
+    picklable value every item's work needs (a task), sent once to each
+    worker of an own pool (its initializer's argument), with each item to
+    an ``executor`` — for each of ``items`` — on ``executor`` (any
     ``concurrent.futures.Executor``: a Dask client's, a process pool) if
     given, else on a pool of ``workers`` processes (``worker_pool``), else
     (one worker, or one item) here — and ``keep(index, result)`` here as
@@ -150,13 +268,20 @@ def run_all(work: Callable, items: Sequence, keep: Callable[[int, object], None]
         if progress is not None:
             progress(len(kept), len(items))
 
+    call = work if shared is _UNSHARED else functools.partial(work, shared)
     if executor is None and (workers <= 1 or len(items) <= 1):
         for index, item in enumerate(items):
-            kept_whole(index, work(item))
+            kept_whole(index, call(item))
         return
     with contextlib.ExitStack() as stack:
-        pool = executor or stack.enter_context(worker_pool(min(workers, len(items))))
-        futures = {pool.submit(work, item): index for index, item in enumerate(items)}
+        if executor is not None:
+            futures = {executor.submit(call, item): index for index, item in enumerate(items)}
+        elif shared is _UNSHARED:
+            pool = stack.enter_context(worker_pool(min(workers, len(items))))
+            futures = {pool.submit(work, item): index for index, item in enumerate(items)}
+        else:
+            pool = stack.enter_context(worker_pool(min(workers, len(items)), shared))
+            futures = {pool.submit(_with_shared, work, item): index for index, item in enumerate(items)}
         try:
             for future in as_completed(futures):
                 kept_whole(futures[future], future.result())

@@ -14,7 +14,7 @@ import pytest
 from matplotlib.colors import to_hex
 
 from hybrid_drake.analysis import an_hollerbach as ah
-from hybrid_drake import cli, plotting
+from hybrid_drake import cli, outputs, plotting
 from hybrid_drake.analysis.linearization import Eigenanalysis
 from hybrid_drake.cli import format_contact_loss, format_fixed, format_percent, main, task_table
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, SCHEMES
@@ -219,7 +219,7 @@ def test_unwritable_output_fails_first(command, tmp_path, capsys, no_computation
 
 def test_check_writable_accepts_new_folders_and_creates_nothing(tmp_path):
     target = tmp_path / "a" / "b" / "out.json"
-    assert cli.check_writable(target, "--json") == target
+    assert outputs.check_writable(target, "--json") == target
     assert not (tmp_path / "a").exists()
 
 

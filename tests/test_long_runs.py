@@ -338,17 +338,18 @@ def test_placeholders_of_a_run_that_ends_early_are_removed(tmp_path, monkeypatch
     made, and keeps a file that was there."""
     import hybrid_drake.tasks.contact_tasks
 
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
-
+    new = tmp_path / "new" / "deeper" / "run.json"
     kept = tmp_path / "old.png"
     kept.write_bytes(b"")
+    there = []
+
+    def interrupted(*args, **kwargs):
+        there.append((new.exists(), kept.exists()))        # created before the first simulation
+        raise KeyboardInterrupt
+
     monkeypatch.setattr(hybrid_drake.tasks.contact_tasks, "build_task_simulation", interrupted)
-    seen = []
-    real = cli.reserve_output
-    monkeypatch.setattr(cli, "reserve_output", lambda path, option: seen.append(real(path, option)) or seen[-1])
-    assert main(["simulate", "--json", str(tmp_path / "new" / "deeper" / "run.json"), "--plot", str(kept)]) == 130
-    assert [p.name for p in seen] == ["run.json", "old.png"]
+    assert main(["simulate", "--json", str(new), "--plot", str(kept)]) == 130
+    assert there == [(True, True)]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.png"] and kept.exists()
     assert capsys.readouterr().err.strip().endswith("hybrid-drake: interrupted")
 

@@ -116,4 +116,4 @@ def test_a_long_sweep_on_two_processes_is_the_same_locus(monkeypatch):
     for a, b in zip(one.analyses, two.analyses):
         np.testing.assert_array_equal(a.roots, b.roots)
     assert [c.satisfied for c in one.conditions] == [c.satisfied for c in two.conditions]
-    assert linearization._LOCUS_LINEARIZER is None
+    assert linearization._WORKER_LINEARIZER == (None, None)     # built in the workers, not here

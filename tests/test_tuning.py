@@ -593,7 +593,7 @@ def test_screening_on_two_processes_gives_the_same_search(three_link_task):
     assert two.certificate.max_abs_z == one.certificate.max_abs_z
     import hybrid_drake.tasks.tuning as tuning
 
-    assert tuning._SCREENING is None            # nothing of the search left behind
+    assert not hasattr(tuning, "_SCREENING")    # the task reaches the workers as a value, not a global
 
 
 JACO6 = str(Path(__file__).parent / "data" / "jaco6" / "j2n6s300_arm.urdf")

@@ -894,13 +894,17 @@ def deflation_summary(analyses) -> str | None:
 
 PARALLEL_LOCUS_MIN = 400        # configurations per worker below which forking costs more than it saves
 
-# The linearizer a forked root-locus worker inherits (set before the pool forks).
-_LOCUS_LINEARIZER = None
+# A root-locus worker's linearizer: (what it was built from, the linearizer), built at its first chunk.
+_WORKER_LINEARIZER = (None, None)
 
 
-def _linearize_chunk(configurations) -> list:
-    """[(A, J, S)] of ``_LOCUS_LINEARIZER`` at each configuration (a worker's share)."""
-    linearizer = _LOCUS_LINEARIZER
+def _linearize_chunk(rebuild, configurations) -> list:
+    """[(A, J, S)] at each configuration (a worker's share) of the
+    linearizer ``rebuild.linearizer()`` builds (once per worker)."""
+    global _WORKER_LINEARIZER
+    if _WORKER_LINEARIZER[0] is not rebuild:
+        _WORKER_LINEARIZER = (rebuild, rebuild.linearizer())
+    linearizer = _WORKER_LINEARIZER[1]
     out = []
     for q in configurations:
         A, J = linearizer.free_space_matrix(q)
@@ -908,11 +912,11 @@ def _linearize_chunk(configurations) -> list:
     return out
 
 
-def _linearize_on_workers(linearizer, configurations, workers: int, progress) -> list:
+def _linearize_on_workers(rebuild, configurations, workers: int, progress) -> list:
     """``_linearize_chunk`` of the whole sweep, in ``workers`` contiguous
-    chunks on forked processes (each with its own copy of the converted
-    diagram and context), in order."""
-    global _LOCUS_LINEARIZER
+    chunks on worker processes (``rebuild``, a picklable value, sent to each
+    worker, which builds its own linearizer from it: any start method), in
+    order."""
     from hybrid_drake.runs import run_all
 
     chunks = [c for c in np.array_split(configurations, 4 * workers) if len(c)]
@@ -926,17 +930,13 @@ def _linearize_on_workers(linearizer, configurations, workers: int, progress) ->
         if progress is not None:
             progress(done, len(configurations))
 
-    _LOCUS_LINEARIZER = linearizer
-    try:
-        run_all(_linearize_chunk, chunks, keep, workers=workers)
-    finally:
-        _LOCUS_LINEARIZER = None
+    run_all(_linearize_chunk, chunks, keep, workers=workers, shared=rebuild)
     return [item for chunk in results for item in chunk]
 
 
 def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequence[float]],
                progress: Callable[[int, int], None] | None = None, conditions: bool = False,
-               workers: int = 1) -> RootLocus:
+               workers: int = 1, rebuild=None) -> RootLocus:
     """Eigenanalysis at each configuration (joint angles, rad); with
     ``conditions``, also the paper's Conditions I and II for the scheme's
     joint mapping there.  Each configuration is linearized in turn
@@ -944,15 +944,18 @@ def root_locus(linearizer: ClosedLoopLinearizer, configurations: Iterable[Sequen
     Conditions (``kinematic_stability_conditions_many``) of the whole sweep
     then run batched — except for a moving constraint frame, whose S(θ)
     each configuration's own state gives: analysed as it is linearized.
-    ``workers`` > 1: the linearizations of a sweep of at least
-    ``PARALLEL_LOCUS_MIN`` configurations per worker run on forked
-    processes (the same matrices; a moving frame's sweep stays in this one)."""
+    ``workers`` > 1 and ``rebuild`` (a picklable value whose
+    ``linearizer()`` builds the same linearizer: ``reproduce.FreeSpaceLoop``):
+    the linearizations of a sweep of at least ``PARALLEL_LOCUS_MIN``
+    configurations per worker run on worker processes (the same matrices;
+    a moving frame's sweep stays in this one)."""
     configurations = np.atleast_2d(np.asarray(list(configurations), dtype=float))
     controller = linearizer.closed_loop.controller
     result = RootLocus(controller.scheme, configurations, damping_units=controller.damping_units)
     matrices, jacobians, selections = [], [], []
-    if workers > 1 and not controller.moving_frame and len(configurations) >= PARALLEL_LOCUS_MIN * workers:
-        for A, J, S in _linearize_on_workers(linearizer, configurations, workers, progress):
+    if (workers > 1 and rebuild is not None and not controller.moving_frame
+            and len(configurations) >= PARALLEL_LOCUS_MIN * workers):
+        for A, J, S in _linearize_on_workers(rebuild, configurations, workers, progress):
             matrices.append(A)
             jacobians.append(J)
             selections.append(S)

@@ -33,6 +33,24 @@ def sweep_configurations(joint: int, values_deg: Sequence[float], at_deg: Sequen
     return rows
 
 
+@dataclass(frozen=True, eq=False)
+class FreeSpaceLoop:
+    """A free-space loop as a picklable value (``BuildClosedLoop``'s
+    arguments): what a root locus's worker processes build their own
+    linearizer from (``root_locus``'s ``rebuild``), under any start method."""
+
+    scheme: str
+    selection: np.ndarray
+    gains: HybridGains
+    robot: object
+    time_step: float
+    policy: object
+
+    def linearizer(self) -> ClosedLoopLinearizer:
+        return ClosedLoopLinearizer(BuildClosedLoop(self.scheme, self.selection, self.gains, robot=self.robot,
+                                                    time_step=self.time_step, policy=self.policy))
+
+
 def root_locus_sweep(scheme: str, robot, joint: int, values_deg: Sequence[float], at_deg: Sequence[float],
                      selection, kp, kv, progress=None, time_step: float = 0.0,
                      policy=None, workers: int = 1) -> tuple[ClosedLoopLinearizer, RootLocus]:
@@ -46,12 +64,13 @@ def root_locus_sweep(scheme: str, robot, joint: int, values_deg: Sequence[float]
     object with ``start(total)`` and ``(done, total)`` calls
     (``hybrid_drake.progress.Progress``), or None; ``workers``: processes
     for a long sweep's linearizations (``root_locus``)."""
-    linearizer = ClosedLoopLinearizer(BuildClosedLoop(scheme, selection, HybridGains(kp=kp, kv=kv), robot=robot,
-                                                      time_step=time_step, policy=policy))
+    loop = FreeSpaceLoop(scheme, selection, HybridGains(kp=kp, kv=kv), robot, time_step, policy)
+    linearizer = loop.linearizer()
     configurations = [[math.radians(a) for a in row] for row in sweep_configurations(joint, values_deg, at_deg)]
     if progress is not None:
         progress.start(len(configurations))
-    return linearizer, root_locus(linearizer, configurations, progress, conditions=True, workers=workers)
+    return linearizer, root_locus(linearizer, configurations, progress, conditions=True, workers=workers,
+                                  rebuild=loop)
 
 
 def theta2_sweep(scheme: str, theta1_deg: float, theta2_deg: Sequence[float], selection, kp, kv, progress=None,

@@ -235,13 +235,82 @@ def check_joint_limits(plant, q, what: str = "--start") -> None:
                          f"[{low:.4g}{unit}, {high:.4g}{unit}]")
 
 
-def _circle(radius, t1, t2):
+# A task's timing laws and path shapes are small picklable values (not
+# closures), so a task travels to a worker process under any start method.
+
+@dataclass(frozen=True, eq=False)
+class _Circle:
     """The circle through the origin, centre radius·t1, in the plane (t1, t2),
-    by arc length."""
-    def geometry(s):
+    by arc length: s -> (offset, d offset/ds)."""
+
+    radius: float
+    t1: np.ndarray
+    t2: np.ndarray
+
+    def __call__(self, s):
+        radius, t1, t2 = self.radius, self.t1, self.t2
         a = s / radius
         return radius * ((1 - math.cos(a)) * t1 + math.sin(a) * t2), math.sin(a) * t1 + math.cos(a) * t2
-    return geometry
+
+
+@dataclass(frozen=True, eq=False)
+class _Pressing:
+    """f_d(t): ``force`` reached smoothly over min(0.2 s, 0.1 T)."""
+
+    force: float
+    T: float
+
+    def __call__(self, t):
+        return self.force * smooth_step(t / min(0.2, 0.1 * self.T))[0]
+
+
+@dataclass(frozen=True, eq=False)
+class _Constant:
+    """f_d(t) = ``force``."""
+
+    force: float
+
+    def __call__(self, t):
+        return self.force
+
+
+def _still(t):
+    return 0.0, 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class _OutAndBack:
+    """wall-slide's s(t): out ``slide`` m from 0.1 T to 0.5 T, back by 0.9 T."""
+
+    slide: float
+    T: float
+
+    def __call__(self, t):
+        T = self.T
+        out, out_dot = smooth_step((t - 0.1 * T) / (0.4 * T))
+        back, back_dot = smooth_step((t - 0.5 * T) / (0.4 * T))
+        return self.slide * (out - back), self.slide * (out_dot - back_dot) / (0.4 * T)
+
+
+@dataclass(frozen=True, eq=False)
+class _Once:
+    """s(t): 0 → ``length`` smoothly from ``begin`` T over ``span`` T (the
+    circles: once round; stretch: out beyond reach)."""
+
+    length: float
+    T: float
+    begin: float
+    span: float
+
+    def __call__(self, t):
+        u, u_dot = smooth_step((t - self.begin * self.T) / (self.span * self.T))
+        return self.length * u, self.length * u_dot / (self.span * self.T)
+
+
+def _lose_wall(simulation):
+    """approach's event: the wall taken away."""
+    simulation.task.scenario.remove_surface(simulation.closed_loop, simulation.simulator.get_mutable_context(),
+                                            simulation.task.scenario.surfaces[0].name)
 
 
 def make_task(name: str, robot: str | Robot = "two-link", force: float | None = None,
@@ -374,17 +443,11 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
     T = nominal          # the task's timeline; ``duration`` only sets how long to run
     end = duration
 
-    def pressing(t):
-        return force * smooth_step(t / min(0.2, 0.1 * T))[0]
-
+    pressing = _Pressing(force, T)
     common = dict(arm=robot, timeline=T)
     if name == "wall-slide":
-        def path(t):
-            out, out_dot = smooth_step((t - 0.1 * T) / (0.4 * T))
-            back, back_dot = smooth_step((t - 0.5 * T) / (0.4 * T))
-            return slide * (out - back), slide * (out_dot - back_dot) / (0.4 * T)
-
-        return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration, path, pressing,
+        return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration,
+                    _OutAndBack(slide, T), pressing,
                     steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)), slide=slide,
                     phases=(0.0, 0.1 * T, 0.5 * T, 0.9 * T), **common)
 
@@ -392,14 +455,9 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
         # Press for 0.1 T, once round the circle in 0.8 T (smooth start and stop), hold.
         radius = 0.5 * _positive_length(circle_diameter, "circle diameter")
         length = 2 * math.pi * radius
-
-        def round_path(t):
-            u, u_dot = smooth_step((t - 0.1 * T) / (0.8 * T))
-            return length * u, length * u_dot / (0.8 * T)
-
-        return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration, round_path,
-                    pressing, steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)),
-                    slide=length, path_geometry=_circle(radius, tangent, task_vector(robot, across)),
+        return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration,
+                    _Once(length, T, 0.1, 0.8), pressing, steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)),
+                    slide=length, path_geometry=_Circle(radius, tangent, task_vector(robot, across)),
                     phases=(0.0, 0.1 * T, 0.9 * T), **common)
 
     if name == "stretch":
@@ -408,32 +466,16 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
         b = float(tip @ along)
         c = float(tip @ tip) - reach ** 2
         slide = -b + math.sqrt(b * b - c) + STRETCH_BEYOND_REACH
-
-        def stretch_path(t):
-            out, out_dot = smooth_step((t - 0.125 * T) / (0.625 * T))
-            return slide * out, slide * out_dot / (0.625 * T)
-
-        return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration, stretch_path,
-                    pressing, steady_window=(0.8 * end, end), tracking_window=(0.1 * T, min(0.75 * T, end)),
+        return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration,
+                    _Once(slide, T, 0.125, 0.625), pressing, steady_window=(0.8 * end, end), tracking_window=(0.1 * T, min(0.75 * T, end)),
                     slide=slide, checked_length=0.0, phases=(0.0, 0.125 * T, 0.75 * T), **common)
 
     # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
     q_off = inverse_kinematics(plant, [origin - gap * normal], q_start, robot.end_effector, robot.task_axes)[0]
-
-    def still(t):
-        return 0.0, 0.0
-
-    def constant(t):
-        return force
-
-    def lose_wall(simulation):
-        simulation.task.scenario.remove_surface(simulation.closed_loop, simulation.simulator.get_mutable_context(),
-                                                simulation.task.scenario.surfaces[0].name)
-
     loss = 0.6 * T
-    return Task(name, robot.name, scenario, q_off, normal, tangent, origin, force, duration, still, constant,
+    return Task(name, robot.name, scenario, q_off, normal, tangent, origin, force, duration, _still, _Constant(force),
                 steady_window=(min(0.5 * T, 0.9 * end), min(loss, end)), tracking_window=(0.0, min(loss, end)),
-                events=[(loss, "wall removed", lose_wall)] if loss < end else [], standoff=gap,
+                events=[(loss, "wall removed", _lose_wall)] if loss < end else [], standoff=gap,
                 phases=(0.0, loss), **common)
 
 

@@ -482,24 +482,21 @@ class TuneResult:
     seconds: float = 0.0
 
 
-# What a forked screening worker certifies: (task, scheme, time step, z_θ),
-# set before the pool forks (a task holds closures, so it is inherited, not
-# pickled).
-_SCREENING = None
-
-
-def _screen(candidate) -> Certificate:
-    """The screening certificate of one (ω, k_i, k_d, family) on ``_SCREENING``'s task."""
-    task, scheme, time_step, z_theta = _SCREENING
+def _screen(screening: tuple, candidate) -> Certificate:
+    """The screening certificate of one (ω, k_i, k_d, family) on the
+    (task, scheme, time step, z_θ) of ``screening``."""
+    task, scheme, time_step, z_theta = screening
     omega, ki, kd, family = candidate
     return certify(task, scheme, designed_gains(task, scheme, omega, 1.0, ki, kd, family), time_step,
                    samples=SCREEN_SAMPLES, z_theta=z_theta, press=False, effort=False)
 
 
-def _screen_all(candidates, workers: int, done: Callable[[], None]) -> list:
+def _screen_all(screening: tuple, candidates, workers: int, done: Callable[[], None]) -> list:
     """The screening certificates of ``candidates``, in order, on ``workers``
-    forked processes (``runs.run_all``; each certificate is independent of
-    the others': the same ones either way); ``done()`` after each."""
+    processes (``runs.run_all``: ``screening``, the task among it, sent to
+    each worker as a value, under any start method; each certificate is
+    independent of the others': the same ones either way); ``done()``
+    after each."""
     from hybrid_drake.runs import run_all
 
     certificates = [None] * len(candidates)
@@ -508,7 +505,7 @@ def _screen_all(candidates, workers: int, done: Callable[[], None]) -> list:
         certificates[index] = certificate
         done()
 
-    run_all(_screen, candidates, keep, workers=workers)
+    run_all(_screen, candidates, keep, workers=workers, shared=screening)
     return certificates
 
 
@@ -519,17 +516,12 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
     """Gains for ``scheme`` on ``task`` at ``time_step`` (see the module doc).
     ``quick``: fewer bandwidths and force gains (the default for a user's
     arm when no gains are given).  ``workers``: processes that screen a
-    bandwidth's candidates side by side (forked; the same result as one).
+    bandwidth's candidates side by side (the same result as one).
     Raises ValueError when no candidate is certified."""
     if time_step <= 0:
         raise ValueError("tune needs the sampled loop: --time-step must be > 0")
-    global _SCREENING
-    _SCREENING = (task, scheme, time_step, z_theta)
-    try:
-        return _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
-                     workers)
-    finally:
-        _SCREENING = None
+    return _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
+                 workers)
 
 
 def family_order(task: Task, scheme: str, time_step: float) -> list[str]:
@@ -625,7 +617,8 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
             grid = list(screen)
             while grid:
                 batch, grid = grid, []
-                certificates = _screen_all([(omega, ki, kd, family) for ki, kd in batch], workers, bar.step)
+                certificates = _screen_all((task, scheme, time_step, z_theta),
+                                           [(omega, ki, kd, family) for ki, kd in batch], workers, bar.step)
                 for (ki, kd), c in zip(batch, certificates):
                     c = c.judged(**judge)
                     judged((family, omega, ki, kd), c)
