@@ -119,6 +119,15 @@ def _ignore_interrupts() -> None:
 
 
 def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not yet reaped by
+    its parent, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except FileNotFoundError:
+        return False
+    except OSError:                         # no /proc: ask the system
+        pass
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -129,15 +138,13 @@ def _alive(pid: int) -> bool:
 
 
 def _end_with_parent(owner: int) -> None:
-    """This worker ends when its parent process does: on Linux the kernel
-    sends it SIGKILL then (``prctl(PR_SET_PDEATHSIG)``; under forkserver the
-    parent is the fork server, which ends when ``owner``, the process that
-    started the pool, does); elsewhere a thread sees the parent gone (the
-    worker handed to another parent) within ``PARENT_POLL`` s.  If
-    ``owner`` died before this ran, the worker ends at once."""
-    parent = os.getppid()
-    armed = False
-    if sys.platform.startswith("linux"):
+    """This worker ends when ``owner``, the process that started its pool,
+    does, however it ends: where the owner is the parent (fork, spawn) on
+    Linux the kernel sends it SIGKILL then (``prctl(PR_SET_PDEATHSIG)``);
+    elsewhere (a fork server's child, another system) a thread sees the
+    owner gone within ``PARENT_POLL`` s.  If the owner died before this
+    ran, the worker ends at once."""
+    if os.getppid() == owner and sys.platform.startswith("linux"):
         try:
             import ctypes
 
@@ -145,17 +152,19 @@ def _end_with_parent(owner: int) -> None:
             armed = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
         except (OSError, AttributeError):
             armed = False
-    if os.getppid() != parent or not _alive(owner):
+        if armed:
+            if os.getppid() != owner:       # it died before the kernel was told
+                os._exit(1)
+            return
+    if not _alive(owner):
         os._exit(1)
-    if armed:
-        return
 
     def watch():
-        while os.getppid() == parent:
+        while _alive(owner):
             time.sleep(PARENT_POLL)
         os._exit(1)
 
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+    threading.Thread(target=watch, name="owner-watch", daemon=True).start()
 
 
 # In a pool's worker: the ``shared`` value of the ``run_all`` that started it.
