@@ -33,7 +33,6 @@ import dataclasses
 import importlib.metadata
 import json
 import math
-import os
 import re
 import sys
 import textwrap

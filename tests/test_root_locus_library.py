@@ -102,13 +102,24 @@ def test_locus_json_columns_equal_each_analysis_json():
         assert json.loads(json_text(data)) == json.loads(json.dumps(data))
 
 
-def test_a_long_sweep_on_two_processes_is_the_same_locus(monkeypatch):
-    """The linearizations of a long sweep on forked workers: the same roots
-    (Eq. 57's, checked above for one process), in the same order, and the
-    same Conditions, as in one process."""
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_a_long_sweep_on_two_processes_is_the_same_locus(method, monkeypatch):
+    """The linearizations of a long sweep on worker processes, started by
+    fork or spawn (the loop reaches them as a value, ``FreeSpaceLoop``): the
+    same roots (Eq. 57's, checked above for one process), in the same
+    order, and the same Conditions, as in one process."""
     import hybrid_drake.analysis.linearization as linearization
+    import hybrid_drake.runs as runs
 
+    monkeypatch.setenv(runs.START_METHOD_VARIABLE, method)
     monkeypatch.setattr(linearization, "PARALLEL_LOCUS_MIN", 5)
+    pooled, run_all = [], runs.run_all
+
+    def on_the_pool(work, items, keep, **kwargs):     # the pool itself, as it is
+        pooled.append(kwargs["workers"])
+        return run_all(work, items, keep, **kwargs)
+
+    monkeypatch.setattr(runs, "run_all", on_the_pool)
     theta2 = np.linspace(60.0, 89.0, 12)
     _, one = theta2_sweep("zhang-paul", 0.0, theta2, CASE2_SELECTION, CASE2_KP, CASE2_KV)
     _, two = theta2_sweep("zhang-paul", 0.0, theta2, CASE2_SELECTION, CASE2_KP, CASE2_KV, workers=2)
@@ -116,4 +127,5 @@ def test_a_long_sweep_on_two_processes_is_the_same_locus(monkeypatch):
     for a, b in zip(one.analyses, two.analyses):
         np.testing.assert_array_equal(a.roots, b.roots)
     assert [c.satisfied for c in one.conditions] == [c.satisfied for c in two.conditions]
+    assert pooled == [2]                                         # the linearizations went to the pool
     assert linearization._WORKER_LINEARIZER == (None, None)     # built in the workers, not here
