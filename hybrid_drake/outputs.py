@@ -68,8 +68,11 @@ class Output:
         return [suffixed(path, scheme) for scheme in self.schemes]
 
     def result(self):
-        """What ``reserve`` hands back for it: the folder, or the list of files."""
-        return None if self.path is None and self.folder else Path(self.path) if self.folder else self.files()
+        """What ``reserve`` hands back for it: the folder (None without a
+        path), or the list of files."""
+        if not self.folder:
+            return self.files()
+        return None if self.path is None else Path(self.path)
 
 
 def suffixed(path: Path, scheme: str) -> Path:
@@ -194,7 +197,12 @@ def lock_folder(folder, option: str) -> None:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as error:
             raise OutputError(f"cannot write {option} {folder}: {error.strerror or error}") from None
-        if not _try_lock(fd):
+        try:
+            locked = _try_lock(fd)
+        except OSError as error:            # a file system without locks
+            os.close(fd)
+            raise OutputError(f"cannot lock {option} {folder}: {error.strerror or error}") from None
+        if not locked:
             holder = _read_pid(fd)
             os.close(fd)
             raise OutputError(f"cannot write {option} {folder}: another hybrid-drake command"
