@@ -229,6 +229,26 @@ def test_the_workers_of_a_killed_sweep_end(method, tmp_path, fake_runs):
 
 # The same results under fork and spawn.
 
+@pytest.mark.parametrize("name, robot", [("wall-slide", "two-link"), ("approach", "two-link"),
+                                         ("stretch", "two-link"), ("table-circle", "panda")])
+def test_a_task_pickles_whole(name, robot):
+    """A task reaches a spawned worker as a value: its references along the
+    whole timeline and its events, bit for bit, after a round trip."""
+    import pickle
+
+    import numpy as np
+
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    task = make_task(name, robot)
+    copy = pickle.loads(pickle.dumps(task))
+    for t in np.linspace(0.0, task.duration, 201):
+        for a, b in zip(task.desired_position(t), copy.desired_position(t)):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(task.desired_force(t), copy.desired_force(t))
+    assert [event[:2] for event in copy.events] == [event[:2] for event in task.events]
+
+
 @pytest.fixture
 def quick_tune(monkeypatch):
     """tune's search, its quick form (a few seconds): what the workers get is the same."""

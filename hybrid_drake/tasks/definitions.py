@@ -456,7 +456,8 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
         radius = 0.5 * _positive_length(circle_diameter, "circle diameter")
         length = 2 * math.pi * radius
         return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration,
-                    _Once(length, T, 0.1, 0.8), pressing, steady_window=(0.92 * end, end), tracking_window=(0.1 * T, min(0.9 * T, end)),
+                    _Once(length, T, 0.1, 0.8), pressing, steady_window=(0.92 * end, end),
+                    tracking_window=(0.1 * T, min(0.9 * T, end)),
                     slide=length, path_geometry=_Circle(radius, tangent, task_vector(robot, across)),
                     phases=(0.0, 0.1 * T, 0.9 * T), **common)
 
@@ -467,7 +468,8 @@ def _placed_task(name, robot, plant, q_start, force, stiffness, duration, nomina
         c = float(tip @ tip) - reach ** 2
         slide = -b + math.sqrt(b * b - c) + STRETCH_BEYOND_REACH
         return Task(name, robot.name, scenario, q_start, normal, tangent, origin, force, duration,
-                    _Once(slide, T, 0.125, 0.625), pressing, steady_window=(0.8 * end, end), tracking_window=(0.1 * T, min(0.75 * T, end)),
+                    _Once(slide, T, 0.125, 0.625), pressing, steady_window=(0.8 * end, end),
+                    tracking_window=(0.1 * T, min(0.75 * T, end)),
                     slide=slide, checked_length=0.0, phases=(0.0, 0.125 * T, 0.75 * T), **common)
 
     # approach: start `gap` off the wall, press, lose the wall at 0.6 T.
