@@ -640,3 +640,15 @@ def test_an_arm_that_reaches_its_bandwidth_keeps_the_shaped_family(iiwa_task):
     from hybrid_drake.tasks.tuning import family_order
 
     assert family_order(iiwa_task, "stable", 1e-3) == ["shaped", "matched"]
+
+
+def test_the_quick_search_keeps_0_7_of_the_need_when_the_sampling_limit_caps_the_top():
+    """Gen3 table-circle: need 189.7 rad/s, sampling limit 200: 1.4× and 2×
+    the need both cap at 200; the quick search still tries 0.7 and 0.5 of
+    the need (where the full search certifies that arm), not 0.5 and 0.35."""
+    from hybrid_drake.tasks.tuning import bandwidths
+
+    assert bandwidths(189.7, 200.0, quick=True) == pytest.approx([189.7, 200.0, 0.7 * 189.7, 0.5 * 189.7])
+    full = bandwidths(189.7, 200.0)
+    assert full[:3] == pytest.approx([189.7, 200.0, 0.7 * 189.7]) and len(full) == 7
+    assert bandwidths(50.0, 200.0, quick=True) == pytest.approx([50.0, 70.0, 35.0, 25.0])

@@ -111,6 +111,8 @@ GAINS_FORMAT = "hybrid-drake-gains/2"      # /2 adds robot_sha256, contact and b
 GAINS_FORMATS = ("hybrid-drake-gains/1", GAINS_FORMAT)     # the formats read_gains_file reads
 SAMPLING_FRACTION = 0.5          # ω_max h on the arm's fastest inertia-shaped mode
 BANDWIDTH_RATIOS = (1.0, 1.4, 2.0, 0.7, 0.5, 0.35, 0.25, 0.18)     # of the needed bandwidth, tried in order
+QUICK_BANDWIDTH_RATIOS = (1.0, 1.4, 0.7, 0.5)   # the quick search's (chosen before bandwidths capped at the
+#                                                 sampling limit merge, so a cap does not drop 0.7 of the need)
 FRICTION_ERROR = 2e-4            # m: the tangential error the surface's friction may cause at rest
 MIN_BANDWIDTH = 5.0              # rad/s
 FORCE_GRID = ((5.0, 50.0), (5.0, 100.0), (5.0, 200.0), (10.0, 100.0), (10.0, 200.0), (10.0, 400.0),
@@ -135,8 +137,9 @@ def joint_inertias(task: Task) -> np.ndarray:
 
 
 FAMILIES = ("shaped", "matched")   # the joint gains' shape: D = diag M(θ₀), or M(θ₀) itself
-SEARCH_VERSION = 3                 # of the search (the cache of default gains keys on it): 2 = two gain families,
-#                                   3 = the law cancels joint damping and damps Figure 4's self-motion
+SEARCH_VERSION = 4                 # of the search (the cache of default gains keys on it): 2 = two gain families,
+#                                   3 = the law cancels joint damping and damps Figure 4's self-motion,
+#                                   4 = the quick search refines a passing bandwidth's force gains as the full one
 MATCHED_ADVANTAGE = 1.1            # the matched family goes first where it samples this much faster, and is needed
 
 
@@ -517,8 +520,9 @@ def tune(task: Task, scheme: str, time_step: float = 1e-3, z_theta: str = "postu
          max_effort_ratio: float = MAX_EFFORT_RATIO, progress: Callable | None = None,
          quick: bool = False, workers: int = 1) -> TuneResult:
     """Gains for ``scheme`` on ``task`` at ``time_step`` (see the module doc).
-    ``quick``: fewer bandwidths and force gains (the default for a user's
-    arm when no gains are given).  ``workers``: processes that screen a
+    ``quick``: fewer bandwidths (the default for a user's arm when no gains
+    are given); a bandwidth whose screening passes gets the whole force-gain
+    grid in both.  ``workers``: processes that screen a
     bandwidth's candidates side by side (forked; the same result as one).
     Raises ValueError when no candidate is certified."""
     if time_step <= 0:
@@ -584,6 +588,14 @@ SCREEN_FORCE_GRID = FORCE_GRID[3:6] + FORCE_GRID[-2:]   # every bandwidth is scr
 #                                                         full search adds the rest where one of them passes
 
 
+def bandwidths(omega_needed: float, omega_max: float, quick: bool = False) -> list[float]:
+    """The bandwidths a family is searched at, in order: ``BANDWIDTH_RATIOS``
+    (quick: ``QUICK_BANDWIDTH_RATIOS``) of the path's need, each capped at
+    the sampling limit, the same one once."""
+    ratios = QUICK_BANDWIDTH_RATIOS if quick else BANDWIDTH_RATIOS
+    return list(dict.fromkeys(min(omega_max, r * omega_needed) for r in ratios))
+
+
 def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
           workers) -> TuneResult:
     start = _time.perf_counter()
@@ -614,9 +626,8 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
     for family in family_order(task, scheme, time_step):
         omega_max = sampling_limit(task, time_step, family=family)
         omega_needed = min(max(needed_bandwidth(task, family=family), MIN_BANDWIDTH), omega_max)
-        omegas = [w for w in dict.fromkeys(min(omega_max, r * omega_needed) for r in BANDWIDTH_RATIOS)]
-        plans.append((family, omega_max, omega_needed, omegas[:2] + omegas[3:5] if quick else omegas))
-    full_grid = [] if quick else [g for g in FORCE_GRID if g not in screen]
+        plans.append((family, omega_max, omega_needed, bandwidths(omega_needed, omega_max, quick)))
+    full_grid = [g for g in FORCE_GRID if g not in screen]
     bar.extend(sum(len(steps) * len(screen) + len(full_grid) for *_, steps in plans))
     for family, omega_max, omega_needed, steps in plans:
         refine = list(full_grid)
