@@ -19,7 +19,7 @@ import numpy as np
 
 from hybrid_drake.runs import capped_workers
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
-from hybrid_drake.tasks.tuning import tune
+from hybrid_drake.studies.tuning import tune
 
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data"
 

@@ -620,7 +620,7 @@ def _default_range_note(plant, joint: int, name: str) -> str:
 def _locus_plan(args) -> LocusPlan:
     """The sweep the arguments ask for; InputError for a mixed or
     incomplete one."""
-    from hybrid_drake.analysis.maps import _joint_names
+    from hybrid_drake.studies.maps import _joint_names
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
 
@@ -804,7 +804,7 @@ def _add_box_arguments(p) -> None:
 
 def _box(args):
     """The ``WorldBox`` of the range options (None without any); InputError for a bad one."""
-    from hybrid_drake.tasks.tuning import WorldBox
+    from hybrid_drake.studies.tuning import WorldBox
 
     ranges = {}
     for name in WorldBox.NAMES:
@@ -962,7 +962,7 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.contact_tasks import ROBOT_TASK_GAINS, task_gains
-    from hybrid_drake.tasks.tuning import default_tuned_gains, load_gains_file
+    from hybrid_drake.studies.tuning import default_tuned_gains, load_gains_file
 
     arm = task.arm if task is not None else get_robot(robot)
     overrides = {}
@@ -1170,7 +1170,7 @@ def skipped_schemes_note(path, skipped: dict, kept: Sequence[str]) -> str:
     """One line: the schemes ``simulate --gains FILE`` skips (their gains
     not in the file: ``skipped`` maps each to the error reading them), and
     why where the file says (``tune`` did not certify them: the rule)."""
-    from hybrid_drake.tasks.tuning import gains_file_refusals
+    from hybrid_drake.studies.tuning import gains_file_refusals
 
     refused = gains_file_refusals(path)
     named = [f"{scheme} (not certified by tune: {refused[scheme]})" if scheme in refused else scheme
@@ -1196,7 +1196,7 @@ def run_simulate(args) -> int:
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
-    from hybrid_drake.tasks.tuning import gains_summary, gains_to_json, start_check
+    from hybrid_drake.studies.tuning import gains_summary, gains_to_json, start_check
 
     requested = schemes
     gains, gain_lines, skipped = {}, [], {}
@@ -1391,7 +1391,7 @@ def _add_tune(subparsers):
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS, Z_THETA_SOURCES
     from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
-    from hybrid_drake.tasks.tuning import FRICTION_ERROR, MAX_EFFORT_RATIO, MAX_OVERSHOOT, MIN_DECAY
+    from hybrid_drake.studies.tuning import FRICTION_ERROR, MAX_EFFORT_RATIO, MAX_OVERSHOOT, MIN_DECAY
 
     p = subparsers.add_parser(
         "tune", help="gains for an arm and a task, certified by the discrete linearization of the loop",
@@ -1406,7 +1406,7 @@ def _add_tune(subparsers):
                     "simulate, stability, sweep and stability-map read with --gains.  A scheme it cannot certify "
                     "is named on stderr in one line with the rule its closest candidate failed (no-equilibrium, "
                     "unstable, min-decay, max-overshoot, press-limits, max-effort), the value measured and the "
-                    "bound.  See hybrid_drake.tasks.tuning for what is optimised.")
+                    "bound.  See hybrid_drake.studies.tuning for what is optimised.")
     p.add_argument("--robot", default="panda",
                    help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
     p.add_argument("--end-effector", metavar="FRAME", default=None,
@@ -1446,7 +1446,7 @@ def _add_tune(subparsers):
 
 def run_tune(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.tasks.tuning import (GAINS_FORMAT, TuneRefusal, box_cost, gains_summary, tune, tune_box,
+    from hybrid_drake.studies.tuning import (GAINS_FORMAT, TuneRefusal, box_cost, gains_summary, tune, tune_box,
                                            write_gains_file)
 
     schemes = _schemes(args.scheme)
@@ -1561,7 +1561,7 @@ def run_stability(args) -> int:
     box = _box(args)
     for note in notes:
         print(note, file=sys.stderr)
-    from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
+    from hybrid_drake.studies.tuning import gains_summary, gains_to_json
 
     results, used, sources, gain_lines, failed = [], {}, {}, [], []
     for scheme in schemes:              # every scheme's gains (and refusals) before any analysis
@@ -1620,7 +1620,7 @@ def _stability_corners(args, surface, box, scheme, gains, time_step, policy, fau
     from hybrid_drake.analysis.stability import contact_stability_regimes
     from hybrid_drake.tasks.contact_tasks import make_task
     from hybrid_drake.tasks.scenarios import Payload
-    from hybrid_drake.tasks.tuning import describe_world
+    from hybrid_drake.studies.tuning import describe_world
 
     records = []
     for world in box.corners():
@@ -1664,7 +1664,7 @@ def _stability_summary(result, time_step: float, regime: str = "") -> str:
         line = f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"
     if result.verdict == "unresolved":        # stable at rest, the contact missed while sliding
         line += f"; {result.resolution.describe()}: verdict unresolved"
-    from hybrid_drake.tasks.tuning import _undriven
+    from hybrid_drake.studies.tuning import _undriven
 
     undriven, reason = _undriven(result.task, result.scheme)
     if undriven:        # the verdict excludes them: say what they are and what they do
@@ -1676,7 +1676,7 @@ def _stability_summary(result, time_step: float, regime: str = "") -> str:
 # stability-map.
 
 def _add_stability_map(subparsers):
-    from hybrid_drake.analysis.maps import MAX_GRID
+    from hybrid_drake.studies.maps import MAX_GRID
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS
 
@@ -1744,11 +1744,11 @@ def _joint_indices(text: str, names: list[str]) -> tuple[int, int]:
 
 
 def run_stability_map(args) -> int:
-    from hybrid_drake.analysis.maps import (MAX_GRID, _joint_names, default_workers, free_space_gains,
+    from hybrid_drake.studies.maps import (MAX_GRID, _joint_names, default_workers, free_space_gains,
                                             stability_map)
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
-    from hybrid_drake.tasks.tuning import gains_summary
+    from hybrid_drake.studies.tuning import gains_summary
 
     schemes = _schemes(args.scheme)
     robot = get_robot(args.robot, args.end_effector, args.package_path, args.lock)
@@ -1866,7 +1866,7 @@ SWEEP_TIME_STEP = 1e-3          # s: a sweep's period unless it varies time_step
 def _add_sweep(subparsers):
     from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS
-    from hybrid_drake.tasks.run_description import PARAMETERS
+    from hybrid_drake.studies.run_description import PARAMETERS
 
     width = max(len(name) for name in PARAMETERS)
     p = subparsers.add_parser(
@@ -1942,10 +1942,10 @@ def dask_client(address: str):
 def run_sweep_command(args) -> int:
     from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.contact_tasks import TASKS, make_task
-    from hybrid_drake.tasks.run_description import check_parameters, check_task_parameters
-    from hybrid_drake.tasks.sweeps import (check_records, parse_parameter_range, read_records, run_sweep, summarize,
+    from hybrid_drake.studies.run_description import check_parameters, check_task_parameters
+    from hybrid_drake.studies.sweeps import (check_records, parse_parameter_range, read_records, run_sweep, summarize,
                                            sweep_points)
-    from hybrid_drake.tasks.tuning import gains_summary, gains_to_json
+    from hybrid_drake.studies.tuning import gains_summary, gains_to_json
 
     schemes = _schemes(args.scheme)
     robot = get_robot(args.robot, args.end_effector, args.package_path, args.lock)

@@ -624,7 +624,7 @@ def plot_stability_maps(maps, path, title: str) -> Path:
 def parameter_label(name: str) -> str:
     """A sweep parameter's axis label with its units: 'stiffness (N/m)',
     'friction (–)' for a dimensionless one; the name for an unknown one."""
-    from hybrid_drake.tasks.run_description import PARAMETERS
+    from hybrid_drake.studies.run_description import PARAMETERS
 
     parameter = PARAMETERS.get(name)
     if parameter is None:

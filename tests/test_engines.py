@@ -325,7 +325,7 @@ def test_a_continuous_force_integrator_has_the_blocks_derivative():
 
 
 def test_a_sweep_point_gives_the_same_record_with_either_engine():
-    from hybrid_drake.tasks import sweeps
+    from hybrid_drake.studies import sweeps
 
     ranges = [sweeps.parse_parameter_range("force_ki=5:5:1")]
     records = {engine: sweeps.run_point(sweeps.sweep_points("wall-slide", "two-link", ["stable"], ranges,

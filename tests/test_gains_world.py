@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from hybrid_drake.cli import main
-from hybrid_drake.tasks import tuning
+from hybrid_drake.studies import tuning
 from hybrid_drake.tasks.contact_tasks import make_task, task_gains
 
 REPOSITORY = Path(__file__).resolve().parents[1]

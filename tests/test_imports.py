@@ -142,3 +142,54 @@ def test_the_arm_plant_is_parsed_once_per_robot_and_time_step(monkeypatch):
     mass = [plant.CalcTotalMass(plant.CreateDefaultContext()) for plant in (first, tool)]
     assert mass[1] - mass[0] == pytest.approx(TOOL_MASS, rel=1e-12)
     _arm_plant.cache_clear()
+
+
+# The floors, lowest first: a module may import its own floor's modules and
+# those below, never above (a module's floor is that of the longest prefix
+# named here).  Imports inside functions count (``import_graph``).
+LAYERS = (
+    ("hybrid_drake.text", "hybrid_drake.progress", "hybrid_drake.runs", "hybrid_drake.drake_messages",
+     "hybrid_drake.schemes"),
+    ("hybrid_drake.blocks",),
+    ("hybrid_drake.models",),
+    ("hybrid_drake.engines", "hybrid_drake.diagrams"),
+    ("hybrid_drake.tasks",),
+    ("hybrid_drake.analysis",),
+    ("hybrid_drake.studies",),
+    ("hybrid_drake.application", "hybrid_drake.plotting"),
+    ("hybrid_drake.cli",),
+)
+
+
+def floor_of(module: str) -> int:
+    """The floor of ``module`` (``LAYERS``); KeyError for a module no floor names."""
+    best = None
+    for level, prefixes in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and (best is None or len(prefix) > len(best[1])):
+                best = (level, prefix)
+    if best is None:
+        raise KeyError(f"{module}: no floor in LAYERS")
+    return best[0]
+
+
+def upward_edges(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
+    return {(name, target) for name, targets in graph.items() if name != "hybrid_drake"
+            for target in targets if floor_of(target) > floor_of(name)}
+
+
+def test_the_floor_finder_names_an_upward_edge():
+    graph = {"hybrid_drake.tasks.definitions": {"hybrid_drake.studies.tuning", "hybrid_drake.blocks.axes"},
+             "hybrid_drake.studies.tuning": {"hybrid_drake.tasks.definitions"}}
+    assert upward_edges(graph) == {("hybrid_drake.tasks.definitions", "hybrid_drake.studies.tuning")}
+    assert floor_of("hybrid_drake.engines.kernel") == floor_of("hybrid_drake.diagrams") == 3
+
+
+def test_every_module_has_a_floor_and_no_import_points_up():
+    """blocks → engines/diagrams → tasks → analysis → studies → the
+    application → cli: 0 edges from a lower floor to a higher one."""
+    graph = import_graph()
+    for module in graph:
+        if module != "hybrid_drake":
+            floor_of(module)
+    assert sorted(upward_edges(graph)) == []

@@ -18,9 +18,9 @@ import pytest
 from hybrid_drake import cli
 from hybrid_drake.cli import main
 from hybrid_drake.runs import available_cores, capped_workers
-from hybrid_drake.tasks.run_description import robot_name
-from hybrid_drake.tasks import sweeps
-from hybrid_drake.tasks.sweeps import parse_parameter_range, run_sweep, sweep_points
+from hybrid_drake.studies.run_description import robot_name
+from hybrid_drake.studies import sweeps
+from hybrid_drake.studies.sweeps import parse_parameter_range, run_sweep, sweep_points
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 

@@ -14,7 +14,7 @@ import pytest
 
 from hybrid_drake.cli import main
 from hybrid_drake.diagrams import HybridGains
-from hybrid_drake.tasks.tuning import gains_to_json, read_gains_file
+from hybrid_drake.studies.tuning import gains_to_json, read_gains_file
 from test_user_robot import spatial_arm
 
 # Inertia-shaped per-joint gains in the metric W = Kp, as tune designs them
@@ -77,7 +77,7 @@ def test_a_varied_gain_applies_on_top_of_the_file_gains(arm):
     rest of the file (the metric, the force law) is kept, and the built
     controller has those gains."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation
-    from hybrid_drake.tasks.sweeps import sweep_points, parse_parameter_range
+    from hybrid_drake.studies.sweeps import sweep_points, parse_parameter_range
 
     ranges = [parse_parameter_range("kp2=300:300:1"), parse_parameter_range("kv_scale=2:2:1")]
     point = sweep_points("wall-slide", _robot(arm[0]), ["stable"], ranges, duration=0.2,
@@ -93,7 +93,7 @@ def test_a_varied_gain_applies_on_top_of_the_file_gains(arm):
 
 def test_pooled_points_of_a_user_arm_equal_serial_ones(arm, tmp_path):
     """The Robot and the base gains reach a worker process in the point."""
-    from hybrid_drake.tasks.sweeps import parse_parameter_range, run_sweep, sweep_points
+    from hybrid_drake.studies.sweeps import parse_parameter_range, run_sweep, sweep_points
 
     points = sweep_points("wall-slide", _robot(arm[0]), ["stable"], [parse_parameter_range("kp3=300:900:2")],
                           duration=0.3, seed=2, gains={"stable": FILE_GAINS})
@@ -109,7 +109,7 @@ def test_pooled_points_of_a_user_arm_equal_serial_ones(arm, tmp_path):
 def test_a_robot_file_without_gains_is_tuned_once_in_the_parent(arm, tmp_path, capsys, monkeypatch):
     """Tuned gains (default_tuned_gains) once per scheme, before the points
     run; every point simulates them, --kp on top."""
-    from hybrid_drake.tasks import tuning
+    from hybrid_drake.studies import tuning
 
     calls = []
 
@@ -169,7 +169,7 @@ def test_a_sweep_of_a_package_arm_runs_on_worker_processes(arm, tmp_path, monkey
     (["--robot", "arm.urdf"], "say which frame is the end effector (--end-effector FRAME)"),
 ])
 def test_sweep_bad_gains_are_one_line(argv, message, capsys, tmp_path, monkeypatch):
-    from hybrid_drake.tasks import sweeps
+    from hybrid_drake.studies import sweeps
 
     monkeypatch.setattr(sweeps, "run_sweep", lambda *args, **kwargs: pytest.fail("the sweep ran"))
     (tmp_path / "arm.urdf").write_text(spatial_arm())

@@ -11,8 +11,8 @@ from hybrid_drake.blocks.linear_blocks import LinearBlock, block_matrix
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, pseudoinverse
 from hybrid_drake.blocks.selection import SelectionProjection, selection_matrix, validate_projection
 from hybrid_drake.blocks.sensing import SensorOptions
-from hybrid_drake.tasks.run_description import check_parameters
-from hybrid_drake.tasks.sweeps import parse_parameter_range
+from hybrid_drake.studies.run_description import check_parameters
+from hybrid_drake.studies.sweeps import parse_parameter_range
 
 SKEW = np.array([[1.0, 0.1], [0.0, 0.0]])
 REFUSALS = [  # (what is refused, its message)

@@ -69,7 +69,7 @@ def test_parse_payload():
 
 
 def test_a_sweep_varies_the_payload_and_zero_is_none():
-    from hybrid_drake.tasks.run_description import PARAMETERS, RunDescription
+    from hybrid_drake.studies.run_description import PARAMETERS, RunDescription
 
     assert PARAMETERS["payload"].unit == "kg"
     task, _, _ = RunDescription(0, "table-circle", "panda", "stable", (("payload", 2.0),), duration=0.1).setup()

@@ -13,7 +13,7 @@ import pytest
 
 from hybrid_drake import cli, plotting
 from hybrid_drake.analysis.linearization import MARGINAL_ABS_Z, Eigenanalysis, stability_verdict
-from hybrid_drake.analysis.maps import StabilityMap
+from hybrid_drake.studies.maps import StabilityMap
 from hybrid_drake.cli import main, task_table
 from hybrid_drake.progress import Progress
 from hybrid_drake.tasks.contact_tasks import TaskResult

@@ -15,7 +15,7 @@ from hybrid_drake.tasks import problems
 from hybrid_drake.tasks.contact_tasks import TaskResult, build_task_simulation, make_task, run_task, task_gains
 from hybrid_drake.tasks.problems import (find_oscillation, limit_use, limits_exceeded, never_moving_joints,
                                          oscillations, phase_windows, run_problems, used_fraction)
-from hybrid_drake.tasks.sweeps import succeeded
+from hybrid_drake.studies.sweeps import succeeded
 
 WEAK_ARM = Path(__file__).parent / "data" / "weak_arm.urdf"
 
@@ -179,7 +179,7 @@ def test_sweep_success_is_no_problem():
 def test_a_sweep_counts_and_prints_the_problems_of_its_runs(tmp_path, monkeypatch, capsys):
     """A sweep of fake runs, the first of three chattering: success 2 of 3,
     the chatter counted in summary.json and named in the printed line."""
-    from hybrid_drake.tasks import sweeps
+    from hybrid_drake.studies import sweeps
 
     def fake_run_point(point):
         found = [problems.problem("chatter", "chatter: x")] if point.index == 0 else []

@@ -155,7 +155,7 @@ def test_every_command_has_the_same_fault_options_with_defaults(command, capsys)
 
 
 def test_a_sweep_records_its_faults(tmp_path):
-    from hybrid_drake.tasks.sweeps import sweep_points
+    from hybrid_drake.studies.sweeps import sweep_points
 
     faults = SensorFaults(bias=0.5, delay_steps=2)
     points = sweep_points("wall-slide", "two-link", ["stable"], [], None, 0, 0.05, faults=faults)

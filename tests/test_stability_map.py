@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hybrid_drake.analysis import an_hollerbach as ah
-from hybrid_drake.analysis import maps
-from hybrid_drake.analysis.maps import stability_map
+from hybrid_drake.studies import maps
+from hybrid_drake.studies.maps import stability_map
 from hybrid_drake.cli import main
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
 
@@ -185,7 +185,7 @@ def test_a_bad_contact_map_is_refused_before_any_row_is_sent():
 def test_cells_without_an_equilibrium_are_grey_in_the_heat_map(tmp_path):
     import matplotlib.image
 
-    from hybrid_drake.analysis.maps import StabilityMap
+    from hybrid_drake.studies.maps import StabilityMap
     from hybrid_drake.plotting import MISSING_COLOUR, plot_stability_maps
 
     grid = np.radians([0.0, 90.0])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hybrid_drake.cli import main
-from hybrid_drake.tasks import run_description, sweeps
-from hybrid_drake.tasks.sweeps import (ParameterRange, parse_parameter_range, point_seed, read_records, run_sweep,
+from hybrid_drake.studies import run_description, sweeps
+from hybrid_drake.studies.sweeps import (ParameterRange, parse_parameter_range, point_seed, read_records, run_sweep,
                                        succeeded, summarize, sweep_points)
 
 
@@ -127,7 +127,7 @@ def test_scheduler_that_cannot_be_reached_is_one_line(capsys, tmp_path):
 # Every parameter by name: where the table says it goes, it goes.
 
 def _setup(name, value, robot="two-link", task="wall-slide"):
-    from hybrid_drake.tasks.run_description import RunDescription
+    from hybrid_drake.studies.run_description import RunDescription
 
     return RunDescription(0, task, robot, "stable", ((name, value),), seed=5).setup()
 
@@ -198,7 +198,7 @@ def test_three_link_joint_gains_and_a_joint_the_arm_lacks(capsys, tmp_path):
 def test_a_varied_gain_reaches_the_built_controller():
     """The gains of a point are those of the diagram it simulates."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation
-    from hybrid_drake.tasks.run_description import RunDescription
+    from hybrid_drake.studies.run_description import RunDescription
 
     point = RunDescription(0, "wall-slide", "two-link", "stable",
                        (("force_ki", 7.0), ("force_kd", 30.0), ("kp2", 500.0), ("kv_scale", 2.0)), seed=1)
@@ -262,7 +262,7 @@ def test_summary_by_pair_and_its_plot(tmp_path):
 def test_a_joint_gain_of_the_panda_over_its_uniform_gains():
     """The Panda's uniform gains become per-joint entries, one replaced."""
     from hybrid_drake.tasks.contact_tasks import task_gains
-    from hybrid_drake.tasks.run_description import RunDescription
+    from hybrid_drake.studies.run_description import RunDescription
 
     point = RunDescription(0, "table-circle", "panda", "stable", (("kp5", 50.0), ("kv_scale", 2.0)), seed=1)
     _, gains, _ = point.setup()

@@ -1,5 +1,5 @@
 """What ``tune`` says when it refuses: the rule a candidate fails, with the
-value measured against its bound (hybrid_drake.tasks.tuning: RULES,
+value measured against its bound (hybrid_drake.studies.tuning: RULES,
 Certificate.judged, TuneRefusal); a progress that only moves forward
 (hybrid_drake.progress); ``tune --scheme LIST`` writing the schemes it
 certified and ``simulate --gains`` skipping, in one line, those it has not.
@@ -25,7 +25,7 @@ def three_link_task():
 
 def _largest_certified(z, undriven):
     """The largest |z| without the undriven pair(s) at |z| = 1."""
-    from hybrid_drake.tasks.tuning import UNDRIVEN_TOLERANCE
+    from hybrid_drake.studies.tuning import UNDRIVEN_TOLERANCE
 
     return np.delete(z, np.flatnonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE)[:2 * undriven]).max()
 
@@ -36,7 +36,7 @@ def _largest_certified(z, undriven):
 def unstable_certificate(three_link_task):
     """The three-link task's craig-raibert gains: unstable at the first contact point (+17 1/s)."""
     from hybrid_drake.tasks.contact_tasks import task_gains
-    from hybrid_drake.tasks.tuning import certify
+    from hybrid_drake.studies.tuning import certify
 
     return certify(three_link_task, "craig-raibert", task_gains(three_link_task.arm), samples=2, press=False,
                    effort=False)
@@ -64,7 +64,7 @@ def test_an_unstable_loop_fails_the_unstable_rule_with_its_growth_rate(three_lin
 def stable_gains_and_certificate(three_link_task):
     """Gains the search certifies on the three-link task (the stable scheme at
     the bandwidth the path needs), judged by a --min-decay above their decay."""
-    from hybrid_drake.tasks.tuning import certify, designed_gains, needed_bandwidth
+    from hybrid_drake.studies.tuning import certify, designed_gains, needed_bandwidth
 
     gains = designed_gains(three_link_task, "stable", needed_bandwidth(three_link_task), 1.0, 10.0, 400.0)
     return gains, certify(three_link_task, "stable", gains, press=False, effort=False, min_decay=1.0)
@@ -91,7 +91,7 @@ def test_a_path_walked_in_steps_too_long_fails_the_no_equilibrium_rule_with_newt
     """The same gains walked along the wall in one 0.2 m step (two samples):
     Newton's continuation finds no equilibrium at the far end, and the
     certificate carries the residual it stopped at."""
-    from hybrid_drake.tasks.tuning import certify
+    from hybrid_drake.studies.tuning import certify
 
     gains, _ = stable_gains_and_certificate
     c = certify(three_link_task, "stable", gains, samples=2, press=False, effort=False)
@@ -104,7 +104,7 @@ def test_a_path_walked_in_steps_too_long_fails_the_no_equilibrium_rule_with_newt
 def test_each_rule_in_order_with_its_measured_value_and_bound():
     """The press and effort rules (and their order) on certificates whose
     figures are given: the first rule failed is the one named."""
-    from hybrid_drake.tasks.tuning import RULES, Certificate, closeness
+    from hybrid_drake.studies.tuning import RULES, Certificate, closeness
 
     base = Certificate("stable", 1e-3, 1, 0.999, 1.0005, [0.999], [0.0], press_overshoot=0.3, effort_ratio=0.9,
                        press_limit_ratio=1.2)
@@ -165,7 +165,7 @@ def test_forward_progress_shares_what_is_left_among_the_steps_added():
 @pytest.fixture(scope="module")
 def quick_tune(three_link_task):
     """A real quick search on the three-link task (stable), its progress recorded."""
-    from hybrid_drake.tasks.tuning import tune
+    from hybrid_drake.studies.tuning import tune
 
     values = []
     result = tune(three_link_task, "stable", quick=True, progress=lambda done, total: values.append(done / total))
@@ -185,7 +185,7 @@ def test_a_refused_search_names_the_closest_candidates_rule(three_link_task, mon
     """Every candidate decays slower than --min-decay: the refusal counts them
     all under min-decay and names the fastest as the closest; its progress
     runs through both families forward and ends at 100 %."""
-    import hybrid_drake.tasks.tuning as tuning
+    import hybrid_drake.studies.tuning as tuning
 
     monkeypatch.setattr(tuning, "BANDWIDTH_RATIOS", (1.0,))          # one bandwidth, two force gains a family
     monkeypatch.setattr(tuning, "SCREEN_FORCE_GRID", ((10.0, 100.0), (2.0, 400.0)))
@@ -230,7 +230,7 @@ def test_tune_writes_the_certified_schemes_and_simulate_skips_the_others(three_l
     unstable certificate): the file has stable only and says why not
     craig-raibert; simulate --gains runs stable and skips craig-raibert in
     one line; with neither certified tune exits 3 and writes nothing."""
-    import hybrid_drake.tasks.tuning as tuning
+    import hybrid_drake.studies.tuning as tuning
 
     result, _ = quick_tune
     refusal = tuning.TuneRefusal("craig-raibert", unstable_certificate, ("shaped", 73.1, 10.0, 200.0),

@@ -1,4 +1,4 @@
-"""Gains designed for the arm and certified by the loop (hybrid_drake.tasks.tuning),
+"""Gains designed for the arm and certified by the loop (hybrid_drake.studies.tuning),
 and the joint metric that keeps per-joint gains provably stable
 (hybrid_drake.blocks.mappings).  References: the weighted Penrose conditions
 and a KKT solve (numpy), Drake's discrete linearization, a simulation whose
@@ -86,7 +86,7 @@ def test_inertia_shaped_gains_hold_with_and_without_the_metric_on_a_real_arm(iiw
     and the same per-joint gains are stable with the Euclidean (SJ)⁺ and in
     the metric W = Kp (with the self-motion undriven, the Euclidean one grew
     at +31 1/s)."""
-    from hybrid_drake.tasks.tuning import certify, designed_gains
+    from hybrid_drake.studies.tuning import certify, designed_gains
 
     gains = designed_gains(iiwa_task, "stable", 80.0, 1.0, 10.0, 200.0)
     metric = certify(iiwa_task, "stable", gains, samples=3, press=False, effort=False)
@@ -100,7 +100,7 @@ def test_tune_certifies_and_the_simulation_agrees(iiwa_task, tmp_path):
     """tune on the iiwa14 table-circle: certified; the simulated task with those
     gains keeps the table, with the figures read from the run."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
-    from hybrid_drake.tasks.tuning import read_gains_file, tune, write_gains_file
+    from hybrid_drake.studies.tuning import read_gains_file, tune, write_gains_file
 
     result = tune(iiwa_task, "stable")
     c = result.certificate
@@ -117,14 +117,14 @@ def test_tune_certifies_and_the_simulation_agrees(iiwa_task, tmp_path):
 
 def test_start_check_names_an_unstable_loop(three_link_task):
     from hybrid_drake.tasks.contact_tasks import task_gains
-    from hybrid_drake.tasks.tuning import start_check
+    from hybrid_drake.studies.tuning import start_check
 
     text = start_check(three_link_task, "craig-raibert", task_gains(three_link_task.arm), 1e-3)
     assert text.startswith("the loop linearized at the start is unstable") and "self-motion" in text
 
 
 def test_gains_file_errors_are_one_line(tmp_path):
-    from hybrid_drake.tasks.tuning import read_gains_file
+    from hybrid_drake.studies.tuning import read_gains_file
 
     bad = tmp_path / "bad.json"
     bad.write_text("{")
@@ -185,7 +185,7 @@ def _mass_matrix_by_inverse_dynamics(task):
 
 
 def test_joint_inertias_are_the_arm_and_tools_mass_matrix(three_link_task):
-    from hybrid_drake.tasks.tuning import joint_inertias
+    from hybrid_drake.studies.tuning import joint_inertias
 
     D, M = joint_inertias(three_link_task)
     expected = _mass_matrix_by_inverse_dynamics(three_link_task)
@@ -196,7 +196,7 @@ def test_joint_inertias_are_the_arm_and_tools_mass_matrix(three_link_task):
 def test_sampling_limit_puts_the_fastest_inertia_shaped_mode_at_the_fraction(three_link_task):
     """ω h max √eig(M⁻¹Kp), Kp = ω² D, is the fraction at the limit (numpy's
     generalized eigenvalues), unless capped at MAX_BANDWIDTH."""
-    from hybrid_drake.tasks.tuning import MAX_BANDWIDTH, SAMPLING_FRACTION, sampling_limit
+    from hybrid_drake.studies.tuning import MAX_BANDWIDTH, SAMPLING_FRACTION, sampling_limit
 
     M = _mass_matrix_by_inverse_dynamics(three_link_task)
     D = np.diag(np.diag(M))
@@ -217,7 +217,7 @@ def test_needed_bandwidth_holds_the_friction_force_to_the_friction_error(three_l
 
     from hybrid_drake.blocks.kinematics import task_jacobian
     from hybrid_drake.diagrams import MakeArmPlant
-    from hybrid_drake.tasks.tuning import FRICTION_ERROR, needed_bandwidth
+    from hybrid_drake.studies.tuning import FRICTION_ERROR, needed_bandwidth
 
     task = three_link_task
     omega = needed_bandwidth(task)
@@ -242,7 +242,7 @@ def test_needed_bandwidth_holds_the_friction_force_to_the_friction_error(three_l
 def test_designed_gains_give_each_joint_the_bandwidth_and_damping_ratio(three_link_task, zeta):
     """Each joint's own mode D_i s² + kv_i s + kp_i = 0 (numpy's roots): |s| = ω,
     and ζ = −Re s/|s| when underdamped; the metric is W = Kp; the force gains as given."""
-    from hybrid_drake.tasks.tuning import designed_gains, joint_inertias
+    from hybrid_drake.studies.tuning import designed_gains, joint_inertias
 
     D, _ = joint_inertias(three_link_task)
     gains = designed_gains(three_link_task, "stable", 30.0, zeta, 7.0, 70.0)
@@ -266,7 +266,7 @@ def test_undriven_directions_are_the_self_motion_of_the_schemes_without_a_null_s
     from hybrid_drake.blocks.kinematics import task_jacobian
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.tasks.tuning import _undriven
+    from hybrid_drake.studies.tuning import _undriven
 
     task = three_link_task
     J = task_jacobian(MakeArmPlant(task.arm), task.q0, task.arm.end_effector, task.arm.task_axes)
@@ -280,7 +280,7 @@ def test_undriven_directions_are_the_self_motion_of_the_schemes_without_a_null_s
 
 
 def test_certificate_verdicts_margins_and_json():
-    from hybrid_drake.tasks.tuning import Certificate
+    from hybrid_drake.studies.tuning import Certificate
 
     stable = Certificate("stable", 1e-3, 3, 0.999, 1.0005, [0.99, 0.999, 0.998], [0.0, 0.1, 0.2], 1, "the self-motion",
                          press_overshoot=0.125, effort_ratio=0.9)
@@ -304,7 +304,7 @@ def test_certificate_verdicts_margins_and_json():
 def test_gains_round_trip_through_json_with_matrices_options_and_infinities():
     from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.tasks.tuning import gains_from_json, gains_summary, gains_to_json
+    from hybrid_drake.studies.tuning import gains_from_json, gains_summary, gains_to_json
 
     kp = np.array([[4.0, 1.0], [1.0, 3.0]])
     gains = HybridGains(kp=kp, kv=(2.0, 1.0), force_ki=(3.0, 4.0), force_integral_limit=12.5,
@@ -334,7 +334,7 @@ def test_gains_round_trip_through_json_with_matrices_options_and_infinities():
 
 def test_gains_file_with_several_schemes(tmp_path):
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.tasks.tuning import gains_to_json, read_gains_file
+    from hybrid_drake.studies.tuning import gains_to_json, read_gains_file
 
     path = tmp_path / "all.json"
     path.write_text(json.dumps({"format": "hybrid-drake-gains/1", "schemes": {name: {
@@ -355,7 +355,7 @@ def test_the_default_gains_come_from_a_cache_keyed_by_every_setting(three_link_t
     import dataclasses as dc
 
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.tasks import tuning
+    from hybrid_drake.studies import tuning
 
     monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
     assert tuning.cache_directory() == tmp_path
@@ -379,7 +379,7 @@ def test_needed_bandwidth_on_a_spatial_arm_takes_the_selected_translational_rows
     from hybrid_drake.blocks.kinematics import task_jacobian
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.tasks.tuning import FRICTION_ERROR, needed_bandwidth
+    from hybrid_drake.studies.tuning import FRICTION_ERROR, needed_bandwidth
 
     task = make_task("wall-slide", robot=IIWA, end_effector="iiwa_link_7")
     omega = needed_bandwidth(task)
@@ -422,7 +422,7 @@ def test_certify_reports_the_loops_eigenvalues_along_the_path(three_link_task):
     """certify's |z| along the path are numpy's of the linearized loop, with the
     self-motion's undriven pair (|z| = 1 to 1e-7) left out; decay −ln|z|/h."""
     from hybrid_drake.tasks.contact_tasks import task_gains
-    from hybrid_drake.tasks.tuning import UNDRIVEN_TOLERANCE, certify
+    from hybrid_drake.studies.tuning import UNDRIVEN_TOLERANCE, certify
 
     task = three_link_task
     gains = task_gains(task.arm)
@@ -450,7 +450,7 @@ def test_certify_reports_the_loops_eigenvalues_along_the_path(three_link_task):
 def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
     from hybrid_drake.analysis import stability
     from hybrid_drake.tasks.contact_tasks import task_gains
-    from hybrid_drake.tasks.tuning import Certificate, certify
+    from hybrid_drake.studies.tuning import Certificate, certify
 
     from hybrid_drake.analysis.linearization import NoEquilibriumError
 
@@ -479,7 +479,7 @@ def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypat
 
     from hybrid_drake.analysis import stability
     from hybrid_drake.tasks.contact_tasks import make_task, task_gains
-    from hybrid_drake.tasks.tuning import UNDRIVEN_TOLERANCE, start_check
+    from hybrid_drake.studies.tuning import UNDRIVEN_TOLERANCE, start_check
 
     gains = task_gains(three_link_task.arm)
     z = _independent_abs_z(three_link_task, "craig-raibert", gains, [0.0])[0]
@@ -515,7 +515,7 @@ def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypat
 def test_cache_directory_follows_the_environment(monkeypatch, tmp_path):
     from pathlib import Path as P
 
-    from hybrid_drake.tasks.tuning import cache_directory
+    from hybrid_drake.studies.tuning import cache_directory
 
     monkeypatch.delenv("HYBRID_DRAKE_CACHE", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
@@ -531,7 +531,7 @@ def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, 
     """A cache miss tunes (quick) and writes the file; the next call reads it;
     a corrupt file is tuned again; an unwritable cache still returns gains."""
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.tasks import tuning
+    from hybrid_drake.studies import tuning
 
     calls = []
     certificate = tuning.Certificate("stable", 1e-3, 2, 0.99, 10.0, [0.99, 0.98], [0.0, 0.1])
@@ -564,7 +564,7 @@ def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, 
 def test_a_refused_search_is_cached_too(monkeypatch, tmp_path):
     """default_tuned_gains caches a search that certified nothing: the same
     one-line refusal again without searching."""
-    from hybrid_drake.tasks import tuning
+    from hybrid_drake.studies import tuning
     from hybrid_drake.tasks.contact_tasks import make_task
 
     monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
@@ -585,13 +585,13 @@ def test_a_refused_search_is_cached_too(monkeypatch, tmp_path):
 def test_screening_on_two_processes_gives_the_same_search(three_link_task):
     """The candidates a bandwidth screens are independent: forked workers
     give the same trials, gains and certificate as one process, in order."""
-    from hybrid_drake.tasks.tuning import tune
+    from hybrid_drake.studies.tuning import tune
 
     one = tune(three_link_task, "stable", quick=True, workers=1)
     two = tune(three_link_task, "stable", quick=True, workers=2)
     assert two.trials == one.trials and two.gains == one.gains
     assert two.certificate.max_abs_z == one.certificate.max_abs_z
-    import hybrid_drake.tasks.tuning as tuning
+    import hybrid_drake.studies.tuning as tuning
 
     assert tuning._SCREENING is None            # nothing of the search left behind
 
@@ -615,7 +615,7 @@ def test_matched_gains_put_every_joint_mode_at_the_bandwidth(jaco6_task):
     from hybrid_drake.blocks.kinematics import task_jacobian
     from hybrid_drake.blocks.mappings import range_projector
     from hybrid_drake.diagrams import MakeArmPlant
-    from hybrid_drake.tasks.tuning import (MAX_BANDWIDTH, SAMPLING_FRACTION, designed_gains, family_order,
+    from hybrid_drake.studies.tuning import (MAX_BANDWIDTH, SAMPLING_FRACTION, designed_gains, family_order,
                                            sampling_limit)
 
     M = _mass_matrix_by_inverse_dynamics(jaco6_task)
@@ -637,7 +637,7 @@ def test_matched_gains_put_every_joint_mode_at_the_bandwidth(jaco6_task):
 
 
 def test_an_arm_that_reaches_its_bandwidth_keeps_the_shaped_family(iiwa_task):
-    from hybrid_drake.tasks.tuning import family_order
+    from hybrid_drake.studies.tuning import family_order
 
     assert family_order(iiwa_task, "stable", 1e-3) == ["shaped", "matched"]
 
@@ -646,7 +646,7 @@ def test_the_quick_search_keeps_0_7_of_the_need_when_the_sampling_limit_caps_the
     """Gen3 table-circle: need 189.7 rad/s, sampling limit 200: 1.4× and 2×
     the need both cap at 200; the quick search still tries 0.7 and 0.5 of
     the need (where the full search certifies that arm), not 0.5 and 0.35."""
-    from hybrid_drake.tasks.tuning import bandwidths
+    from hybrid_drake.studies.tuning import bandwidths
 
     assert bandwidths(189.7, 200.0, quick=True) == pytest.approx([189.7, 200.0, 0.7 * 189.7, 0.5 * 189.7])
     full = bandwidths(189.7, 200.0)

@@ -6,8 +6,8 @@ import dataclasses
 import pytest
 
 from hybrid_drake.cli import main
-from hybrid_drake.tasks import tuning
-from hybrid_drake.tasks.tuning import Certificate, TuneResult, WorldBox, box_cost, tune_box
+from hybrid_drake.studies import tuning
+from hybrid_drake.studies.tuning import Certificate, TuneResult, WorldBox, box_cost, tune_box
 
 
 def test_a_box_has_every_corner_and_seeded_points_inside():

@@ -1,6 +1,6 @@
 """The contact tasks' default gains: the two-link's from An & Hollerbach's
 Case 2, the three-link's scaled to its inertias, uniform joint gains on
-any other arm (tuned gains: ``hybrid_drake.tasks.tuning``)."""
+any other arm (tuned gains: ``hybrid_drake.studies.tuning``)."""
 
 from __future__ import annotations
 

@@ -46,9 +46,9 @@ from hybrid_drake.diagrams import CASE2_SELECTION, BuildClosedLoop, HybridGains,
 from hybrid_drake.models import get_robot
 from hybrid_drake.runs import available_cores, one_line_error, run_all
 from hybrid_drake.tasks.contact_tasks import task_gains
-from hybrid_drake.tasks.run_description import RunDescription
+from hybrid_drake.studies.run_description import RunDescription
 from hybrid_drake.tasks.scenarios import check_contact_time_step
-from hybrid_drake.tasks.tuning import gains_to_json
+from hybrid_drake.studies.tuning import gains_to_json
 
 MAX_GRID = 301
 

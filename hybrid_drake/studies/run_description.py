@@ -26,7 +26,7 @@ from hybrid_drake.diagrams import HybridGains, MakeArmPlant
 from hybrid_drake.models import robot_label
 from hybrid_drake.tasks.contact_tasks import make_task, task_gains
 from hybrid_drake.tasks.scenarios import ToolTip
-from hybrid_drake.tasks.tuning import gains_from_json
+from hybrid_drake.studies.tuning import gains_from_json
 
 
 @dataclass(frozen=True)
