@@ -14,7 +14,8 @@ from hybrid_drake.cli import main, task_table
 from hybrid_drake.tasks import problems
 from hybrid_drake.tasks.contact_tasks import TaskResult, build_task_simulation, make_task, run_task, task_gains
 from hybrid_drake.tasks.problems import (find_oscillation, limit_use, limits_exceeded, never_moving_joints,
-                                         oscillations, phase_windows, run_problems, used_fraction)
+                                         oscillations, phase_windows, run_problems, used_fraction,
+                                         chatter_windows)
 from hybrid_drake.studies.sweeps import succeeded
 
 WEAK_ARM = Path(__file__).parent / "data" / "weak_arm.urdf"
@@ -90,17 +91,36 @@ def test_an_oscillation_below_its_share_of_the_scale_is_no_problem():
     assert find_oscillation(t, 1.01 * limit * wave, scale=10.0) is not None
 
 
-def test_oscillations_are_looked_for_at_the_end_of_each_phase_only():
-    """Chatter during a phase's first half (its transient) is not reported;
-    the same chatter in its last half is, in that window."""
+def test_a_limit_cycle_is_looked_for_at_the_end_of_each_phase_only():
+    """A slow oscillation during a phase's first half (its transient) is not
+    reported; the same in its last half is, in that window."""
     t = 1e-3 * np.arange(2000)
-    early = np.where(t < 0.4, (-1.0) ** np.arange(t.size), 0.0)
-    late = np.where(t > 1.6, (-1.0) ** np.arange(t.size), 0.0)
+    wave = np.sin(2 * np.pi * 40.0 * t)
+    early = np.where(t < 0.4, wave, 0.0)
+    late = np.where(t > 1.6, wave, 0.0)
     windows = phase_windows([0.0, 1.0], t[-1])
     assert windows == [(0.5, 1.0), (pytest.approx(1.4995), t[-1])]
     signals = [("early", early, 1.0, ""), ("late", late, 1.0, "")]
-    found = oscillations(t, signals, windows)
-    assert [(o.signal, o.kind) for o in found] == [("late", "chatter")]
+    found = oscillations(t, signals, windows, chatter_windows([0.0, 1.0], t[-1]))
+    assert {(o.signal, o.kind) for o in found} == {("late", "limit-cycle")}
+
+
+def test_chatter_is_found_wherever_it_is_sustained_but_a_ringing_that_dies_is_not():
+    """Chatter (the sign alternating every step) for 0.3 s in mid-phase,
+    far from the phase's end, is reported — the Panda's 1 ms gains at 2 ms
+    chatter from 1.9 to 3.4 s of a 4 s phase and are smooth at its end; an
+    impact's ringing at the same frequency that decays in 20 ms is not."""
+    t = 1e-3 * np.arange(4000)
+    alternating = (-1.0) ** np.arange(t.size)
+    episode = np.where((t > 1.5) & (t < 1.8), alternating, 0.0)
+    ringing = np.where(t > 0.2, np.exp(-(t - 0.2) / 0.02), 0.0) * alternating
+    phases = [0.0, 0.5]
+    np.testing.assert_allclose(chatter_windows(phases, 1.0), [(0.1 * k, 0.1 * (k + 1)) for k in range(10)])
+    found = oscillations(t, [("episode", episode, 1.0, "N"), ("ringing", ringing, 1.0, "N")],
+                         phase_windows(phases, t[-1]), chatter_windows(phases, t[-1]))
+    assert {o.signal for o in found} == {"episode"} and {o.kind for o in found} == {"chatter"}
+    assert all(1.4 <= o.start and o.end <= 1.9 for o in found)
+    assert oscillations(t, [("episode", episode, 1.0, "N")], phase_windows(phases, t[-1])) == []
 
 
 def test_a_constant_joint_never_moves():
@@ -286,3 +306,25 @@ def test_weak_joints_list_their_breaches():
     found = {p["kind"]: p["text"] for p in result.problems}
     assert f"{100 * saturated:.3g}% of steps" in found["effort-saturation"]
     assert found["limit-breach"].startswith("velocity limit exceeded: joint ")
+
+
+def test_a_run_reports_chatter_in_mid_phase():
+    """The figures of a run (``metrics._what_happened``, what ``run_task``
+    calls) scan each phase whole for chatter: a torque alternating for
+    0.2 s in the middle of the two-link wall-slide's slide phase, smooth at
+    the phase's end, is named."""
+    from hybrid_drake.tasks import metrics
+
+    task = make_task("wall-slide")
+    plant = build_task_simulation(task, "stable", task_gains("two-link")).closed_loop.plant
+    time = 1e-3 * np.arange(int(round(task.duration / 1e-3)) + 1)
+    start, end = task.phases[1], task.phases[2]
+    middle = 0.5 * (start + end)
+    torque = np.vstack([np.ones_like(time), np.where(np.abs(time - middle) < 0.1, (-1.0) ** np.arange(time.size),
+                                                     0.0) + 1.0])
+    q = np.vstack([0.3 * np.sin(time), 0.2 * np.cos(time)])
+    zeros = np.zeros((2, time.size))
+    outcome = dict(diverged_reason="", touched=True, episodes=[], events=[], force_error=0.0)
+    _, _, found = metrics._what_happened(task, plant, time, q, torque, np.full(time.size, task.force), zeros,
+                                         zeros, outcome, np.column_stack([np.linspace(0.0, 0.1, time.size), 0 * time]))
+    assert kinds(found) == ["chatter"] and "250 Hz" not in found[0]["text"] and "500 Hz" in found[0]["text"]

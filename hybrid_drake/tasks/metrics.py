@@ -321,8 +321,8 @@ def _what_happened(task: Task, plant, time: np.ndarray, q: np.ndarray, torque: n
     signals = [("normal force", normal_force, task.force, "N")] + [
         (f"joint {name!r} torque", torque[i], scales[i], _effort_unit(plant, index))
         for i, (name, index) in enumerate(zip(joint_names, plant.GetJointActuatorIndices()))]
-    found = run_checks.oscillations(time, signals, run_checks.phase_windows(task.phases, time[-1])) \
-        if time.size else []
+    found = run_checks.oscillations(time, signals, run_checks.phase_windows(task.phases, time[-1]),
+                                    run_checks.chatter_windows(task.phases, time[-1])) if time.size else []
     limits = {"velocity": dict(zip(velocity_names, plant.GetVelocityUpperLimits())),
               "effort": dict(zip(joint_names, plant.GetEffortUpperLimits()))}
     problems = run_checks.run_problems(

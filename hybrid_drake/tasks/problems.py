@@ -18,6 +18,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from hybrid_drake.text import counted
+
 LIMIT_KINDS = ("position", "velocity", "effort")
 LIMIT_TOLERANCE = 1e-6     # a used fraction up to 1 + this is at the limit, not beyond it
 
@@ -35,6 +37,8 @@ OSCILLATION_MIN_AMPLITUDE = 0.05   # the oscillation's amplitude must reach this
 OSCILLATION_MIN_TONE = 0.5         # ... one sinusoid must explain this share of the detrended signal's variance ...
 OSCILLATION_SUSTAINED = 0.7        # ... and its amplitude in the window's second half be at least this of the first's
 CHATTER_PERIOD_STEPS = 4.0         # a period of at most this many steps is chatter; longer, a limit cycle
+CHATTER_WINDOW = 0.1               # s: every phase is also scanned whole, in windows this long, for chatter alone
+#                                    (an episode in mid-phase; a decaying ringing fails OSCILLATION_SUSTAINED)
 TORQUE_SCALE_FLOOR = 0.1           # a joint's torque scale: its RMS, at least this of the largest joint's
 
 # Joints that never move: a joint whose range over the run is at most this
@@ -263,17 +267,34 @@ def phase_windows(phase_starts: Sequence[float], end: float) -> list[tuple[float
     return [(b - min(OSCILLATION_WINDOW_FRACTION * (b - a), OSCILLATION_WINDOW_MAX), b) for a, b in bounds if b > a]
 
 
+def chatter_windows(phase_starts: Sequence[float], end: float) -> list[tuple[float, float]]:
+    """Each phase tiled whole by windows of CHATTER_WINDOW s (the last one
+    of a phase ends with it): chatter — the command's sign alternating
+    every step or two — is a problem wherever it is sustained, in a
+    transient too, where a limit cycle is judged at the phase's end only."""
+    starts = sorted(s for s in phase_starts if s < end) or [0.0]
+    windows = []
+    for a, b in zip(starts, starts[1:] + [end]):
+        count = max(1, int(math.floor((b - a) / CHATTER_WINDOW + 1e-9)))
+        edges = np.linspace(a, b, count + 1)
+        windows += [(float(lo), float(hi)) for lo, hi in zip(edges[:-1], edges[1:])]
+    return windows
+
+
 def oscillations(time: np.ndarray, signals: Sequence[tuple[str, np.ndarray, float, str]],
-                 windows: Sequence[tuple[float, float]]) -> list[Oscillation]:
+                 windows: Sequence[tuple[float, float]], chatter: Sequence[tuple[float, float]] = ()
+                 ) -> list[Oscillation]:
     """Every sustained oscillation (``find_oscillation``) of each signal
-    (name, values over ``time``, scale, unit) in each window (start, end, s)."""
+    (name, values over ``time``, scale, unit) in each window (start, end, s),
+    and every chatter in the ``chatter`` windows (``chatter_windows``)."""
     found = []
-    for start, end in windows:
-        inside = (time >= start - 1e-12) & (time <= end + 1e-12)
-        for name, values, scale, unit in signals:
-            oscillation = find_oscillation(time[inside], np.asarray(values)[inside], scale, name, unit)
-            if oscillation is not None:
-                found.append(oscillation)
+    for kinds, spans in ((None, windows), ("chatter", chatter)):
+        for start, end in spans:
+            inside = (time >= start - 1e-12) & (time <= end + 1e-12)
+            for name, values, scale, unit in signals:
+                oscillation = find_oscillation(time[inside], np.asarray(values)[inside], scale, name, unit)
+                if oscillation is not None and kinds in (None, oscillation.kind):
+                    found.append(oscillation)
     return found
 
 
@@ -293,7 +314,8 @@ def _oscillation_problems(found: Sequence[Oscillation]) -> list[dict]:
         of_kind = [o for o in found if o.kind == kind]
         if of_kind:
             worst = max(of_kind, key=lambda o: o.relative)
-            more = f" (and {len(of_kind) - 1} more)" if len(of_kind) > 1 else ""
+            signals = len({o.signal for o in of_kind})
+            more = f" ({counted(signals, 'signal')}, {counted(len(of_kind), 'window')} in all)" if len(of_kind) > 1 else ""
             problems.append(problem(kind, f"{label}: {worst.describe()}{more}"))
     return problems
 
