@@ -18,7 +18,7 @@ import pytest
 from hybrid_drake import outputs
 from hybrid_drake.cli import main
 from hybrid_drake.runs import START_METHOD_VARIABLE
-from hybrid_drake.tasks import sweeps
+from hybrid_drake.studies import sweeps
 from test_long_runs import _alive, _children, fake_run_point
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -59,7 +59,7 @@ def _one_line_refusal(capsys, code) -> str:
 @pytest.fixture
 def no_search(monkeypatch):
     """tune's search, replaced by one that says it ran."""
-    from hybrid_drake.tasks import tuning
+    from hybrid_drake.studies import tuning
 
     searches = []
 
@@ -252,7 +252,7 @@ def test_a_task_pickles_whole(name, robot):
 @pytest.fixture
 def quick_tune(monkeypatch):
     """tune's search, its quick form (a few seconds): what the workers get is the same."""
-    from hybrid_drake.tasks import tuning
+    from hybrid_drake.studies import tuning
 
     monkeypatch.setattr(tuning, "tune", functools.partial(tuning.tune, quick=True))
 
