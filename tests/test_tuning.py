@@ -652,3 +652,32 @@ def test_the_quick_search_keeps_0_7_of_the_need_when_the_sampling_limit_caps_the
     full = bandwidths(189.7, 200.0)
     assert full[:3] == pytest.approx([189.7, 200.0, 0.7 * 189.7]) and len(full) == 7
     assert bandwidths(50.0, 200.0, quick=True) == pytest.approx([50.0, 70.0, 35.0, 25.0])
+
+
+@pytest.mark.parametrize("time_step", [2e-3, 4e-3])
+def test_tune_certifies_at_the_period_the_arm_runs_at(time_step, monkeypatch):
+    """``tune --time-step H`` at 2 and 4 ms (the search cut to two force
+    gains and two bandwidths, so the test is short): the certificate is the
+    loop sampled at H — Drake's linearization of that loop, analysed apart
+    from tune, gives the same largest |z|, and at 1 ms a different one — and
+    the run at H with the gains is sound, with Drake's contact results."""
+    from hybrid_drake.analysis.stability import contact_stability_regimes
+    from hybrid_drake.studies import tuning
+    from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+    grid = ((20.0, 400.0), (20.0, 100.0))
+    monkeypatch.setattr(tuning, "FORCE_GRID", grid)
+    monkeypatch.setattr(tuning, "SCREEN_FORCE_GRID", grid)
+    monkeypatch.setattr(tuning, "BANDWIDTH_RATIOS", (1.0, 0.7))
+    task = make_task("wall-slide", "two-link")
+    result = tuning.tune(task, "stable", time_step)
+    assert result.certificate.time_step == time_step and result.certificate.max_abs_z < 1.0
+
+    def largest(h):
+        regimes = contact_stability_regimes(task, "stable", 11, result.gains, time_step=h)
+        return max(float(np.max(r.max_abs_z)) for r in regimes.results)
+
+    assert largest(time_step) == pytest.approx(result.certificate.max_abs_z, abs=1e-9)
+    assert abs(largest(1e-3) - result.certificate.max_abs_z) > 1e-5
+    run = run_task(build_task_simulation(task, "stable", result.gains, time_step=time_step))
+    assert run.problems == [] and not run.diverged
