@@ -1910,6 +1910,7 @@ def _add_sweep(subparsers):
     p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
                    help="how each run's controller runs, as simulate's (the same law)")
     _add_sensor_argument(p, seed=False)
+    _add_payload_argument(p, "every run's: ")
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json, success.png and (two or more --vary) pairs.png go here")
     p.set_defaults(run=run_sweep_command)
@@ -1975,15 +1976,15 @@ def run_sweep_command(args) -> int:
         check_writable(out / name, "--out")
     # The base gains, once per scheme here (a robot file's tuned here, never in the workers): the task with its
     # default parameters and the sweep's 1 ms step.
-    sensor, faults = sensor_kind(args), sensor_faults(args)
-    nominal = make_task(args.task, robot, duration=args.duration, **sensor_keywords(args))
+    sensor, faults, payload = sensor_kind(args), sensor_faults(args), _payload(args)
+    nominal = make_task(args.task, robot, duration=args.duration, payload=payload, **sensor_keywords(args))
     with_sensor_faults(nominal, faults, SWEEP_TIME_STEP)
     check_placement(nominal)
     gains, sources = {}, {}
     for scheme in schemes:
         gains[scheme], sources[scheme] = resolve_gains(args, nominal, scheme, SWEEP_TIME_STEP)
     points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains,
-                          args.engine, sensor, faults=faults if faults.present else None)
+                          args.engine, sensor, faults=faults if faults.present else None, payload=payload)
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     for name in names:
         reserve_output(out / name, "--out")

@@ -76,3 +76,31 @@ def test_a_sweep_varies_the_payload_and_zero_is_none():
     assert task.scenario.payload == Payload(2.0) and task.scenario.payload_estimate.mass == pytest.approx(2.0, rel=0.01)
     bare, _, _ = RunDescription(0, "table-circle", "panda", "stable", (("payload", 0.0),), duration=0.1).setup()
     assert bare.scenario.payload is None and bare.scenario.payload_estimate is None
+
+
+def test_a_sweep_carries_a_base_payload_and_a_varied_mass_keeps_its_offset(tmp_path):
+    """``sweep --payload 2@X,Y,Z``: every run's tool carries it (identified
+    at rest as in simulate), a varied ``payload`` mass replaces its mass at
+    the same offset, and runs with and without a payload have other keys."""
+    import json
+
+    from hybrid_drake.studies.run_description import RunDescription
+
+    two_link = make_task("wall-slide", "two-link")
+    offset = (0.01, 0.0, 0.0)
+    based = RunDescription(0, "wall-slide", "two-link", "stable", (), payload=Payload(0.5, offset), duration=0.1)
+    task, _, _ = based.setup()
+    assert task.scenario.payload == Payload(0.5, offset)
+    assert task.scenario.payload_estimate.mass == pytest.approx(0.5, rel=0.01)
+    varied = dataclasses.replace(based, parameters=(("payload", 0.2),))
+    assert varied.setup()[0].scenario.payload == Payload(0.2, offset)
+    assert len({based.key(), varied.key(), dataclasses.replace(based, payload=None).key()}) == 3
+    assert RunDescription(0, "wall-slide", "two-link", "stable", ()).key() == \
+        RunDescription(0, "wall-slide", "two-link", "stable", (), payload=None).key()
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--task", "wall-slide", "--scheme", "stable", "--vary", "payload=0.1:0.3:2",
+                 "--payload", "0.5@0.01,0,0", "--duration", "0.3", "--workers", "1", "--out", str(out)]) == 0
+    records = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
+    assert sorted(r["parameters"]["payload"] for r in records) == [0.1, 0.3]
+    assert all(r["payload"] == {"mass": 0.5, "offset": [0.01, 0.0, 0.0]} for r in records)
+    assert two_link.scenario.payload is None

@@ -25,7 +25,7 @@ from hybrid_drake.blocks.sensing import SensorFaults, SensorOptions
 from hybrid_drake.diagrams import HybridGains, MakeArmPlant
 from hybrid_drake.models import robot_label
 from hybrid_drake.tasks.contact_tasks import make_task, task_gains
-from hybrid_drake.tasks.scenarios import ToolTip
+from hybrid_drake.tasks.scenarios import Payload, ToolTip
 from hybrid_drake.studies.tuning import gains_from_json
 
 
@@ -95,7 +95,8 @@ DEFAULT_TIME_STEP = 1e-3        # s: a run's plant and controller period unless 
 
 # Settings left out of a run's key at these values, so that the keys of
 # records made before the setting existed stay valid.
-_KEYED_UNLESS = {"sensor": "wrist", "contact": None, "selection": None, "policy": None, "faults": None}
+_KEYED_UNLESS = {"sensor": "wrist", "contact": None, "selection": None, "policy": None, "faults": None,
+                 "payload": None}
 
 
 @dataclass(frozen=True)
@@ -110,8 +111,10 @@ class RunDescription:
     ``contact`` the contact model (None: ``make_task``'s); ``selection`` S
     in free space (rows); ``policy`` the singularity policy (None: the
     default); ``faults`` the sensor's ``SensorFaults`` (None: none; a
-    varied noise or bias replaces its own); ``index`` its place in a sweep's
-    list (not part of the key)."""
+    varied noise or bias replaces its own); ``payload`` the ``Payload`` on
+    the tool (None: none; a varied ``payload`` mass replaces its mass, at
+    its offset); ``index`` its place in a sweep's list (not part of the
+    key)."""
 
     index: int
     task: str | None
@@ -127,6 +130,7 @@ class RunDescription:
     selection: tuple | None = None
     policy: object = None
     faults: SensorFaults | None = None
+    payload: Payload | None = None
 
     def description(self) -> dict:
         """Every setting of the run (all but its place in a sweep's list)."""
@@ -155,6 +159,9 @@ class RunDescription:
             bias = settings["sensor"].pop("bias", None)
             sensor = SensorOptions(**settings["sensor"], seed=self.seed % (2 ** 31), kind=self.sensor)
             contact = {} if self.contact is None else {"contact": self.contact}
+            if self.payload is not None:    # the base payload; a varied mass keeps its offset
+                mass = settings["task"].get("payload", self.payload.mass)
+                settings["task"]["payload"] = Payload(float(mass), self.payload.offset)
             task = make_task(self.task, self.robot, **{"duration": self.duration, **settings["task"]}, sensor=sensor,
                              tool=ToolTip(**settings["tool"]) if settings["tool"] else None, **contact)
             if self.faults is not None:     # then what the run varies on top

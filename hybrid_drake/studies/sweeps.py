@@ -103,13 +103,14 @@ def point_seed(sweep_seed: int, index: int) -> int:
 def sweep_points(task: str, robot, schemes: Sequence[str], ranges: Sequence[ParameterRange],
                  samples: int | None = None, seed: int = 0, duration: float | None = None,
                  gains: Mapping | None = None, engine: str = "fused", sensor: str = "wrist",
-                 faults=None) -> list[RunDescription]:
+                 faults=None, payload=None) -> list[RunDescription]:
     """Every combination of the ranges' values (or ``samples`` seeded random
     draws within them), for each scheme; ``gains``: each scheme's base gains
     (scheme → ``HybridGains`` or its ``gains_to_json`` dict; a scheme without
     them, or None: the robot's task gains); ``engine``: the controller's
     (``build_task_simulation``); ``sensor``: the force sensor's kind
-    (``SensorOptions.kind``); ``faults``: its ``SensorFaults`` (None: none)."""
+    (``SensorOptions.kind``); ``faults``: its ``SensorFaults`` (None: none);
+    ``payload``: the ``Payload`` on the tool of every run (None: none)."""
     base = {scheme: g if isinstance(g, dict) or g is None else gains_to_json(g) for scheme, g in (gains or {}).items()}
     if samples is None:
         combinations = list(itertools.product(*[[(r.name, float(v)) for v in r.values] for r in ranges]))
@@ -121,7 +122,8 @@ def sweep_points(task: str, robot, schemes: Sequence[str], ranges: Sequence[Para
         for combination in combinations:
             index = len(points)
             points.append(RunDescription(index, task, robot, scheme, tuple(combination), point_seed(seed, index),
-                                     duration, base.get(scheme), engine, sensor, faults=faults))
+                                     duration, base.get(scheme), engine, sensor, faults=faults,
+                                     payload=payload))
     return points
 
 
@@ -132,6 +134,8 @@ def run_point(point: RunDescription) -> dict:
     values = dict(point.parameters)
     record = {"index": point.index, "key": point.key(), "scheme": point.scheme, "task": point.task,
               "robot": robot_name(point.robot), "seed": point.seed, "duration": point.duration, "parameters": values}
+    if point.payload is not None:       # the base payload (a varied mass is among the parameters)
+        record["payload"] = {"mass": point.payload.mass, "offset": list(point.payload.offset)}
     start = time.perf_counter()
     try:
         task, gains, time_step = point.setup()
