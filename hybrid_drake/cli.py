@@ -1152,17 +1152,20 @@ def check_null_space_options(args, schemes: Sequence[str]) -> list[str]:
     do not."""
     notes = []
     z_tau = getattr(args, "z_tau", "none")          # simulate's only
-    chosen = [(f"--z-tau {z_tau}", z_tau != "none", "null-space torque z_τ"),
-              (f"--z-theta {args.z_theta}", args.z_theta in ("joint-error", "damping"), "null-space objective z_θ")]
-    for option, given, what in chosen:
+    chosen = [(f"--z-tau {z_tau}", z_tau != "none", "null-space torque z_τ", "has_z_tau"),
+              (f"--z-theta {args.z_theta}", args.z_theta in ("joint-error", "damping"), "null-space objective z_θ",
+               "has_z_theta")]
+    for option, given, what, has in chosen:
         if not given:
             continue
-        if "generalized" not in schemes:
-            raise InputError(f"{option}: only the generalized scheme has a {what}; --scheme {','.join(schemes)} "
-                             "has none (add generalized, or drop the option)")
-        if len(schemes) > 1:
-            others = ", ".join(s for s in schemes if s != "generalized")
-            notes.append(f"hybrid-drake: note: {option} acts on generalized only, not on {others}")
+        having = [s for s in SCHEMES if getattr(SCHEMES[s], has)]
+        if not any(s in having for s in schemes):
+            raise InputError(f"{option}: only the {' and '.join(having)} scheme has a {what}; --scheme "
+                             f"{','.join(schemes)} has none (add {having[0]}, or drop the option)")
+        others = [s for s in schemes if s not in having]
+        if others:
+            notes.append(f"hybrid-drake: note: {option} acts on {', '.join(s for s in schemes if s in having)} "
+                         f"only, not on {', '.join(others)}")
     return notes
 
 

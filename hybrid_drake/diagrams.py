@@ -220,7 +220,7 @@ def damping_units(scheme: str, task_axes: Sequence) -> str:
     singular values it damps — J's (m/rad; with rotational rows 1 rad counts
     as 1 m, ``hybrid_drake.blocks.pseudoinverse``), or J M^{-1/2}'s for the
     operational-space Λ (1/√kg)."""
-    if scheme == "operational-space":
+    if SCHEMES[scheme].operational_space:
         return "1/√kg"
     return "m/rad, 1 rad counted as 1 m" if rotational_rows(task_axes) else "m/rad"
 

@@ -19,17 +19,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
+from hybrid_drake.schemes import SCHEMES  # noqa: E402
+
 MISSING_COLOUR = "0.3"          # heat-map cells without a value (no equilibrium in contact)
 ERROR_COLOUR = "#00a651"        # heat-map cells whose analysis failed with an error (not "no equilibrium")
 MARGINAL_COLOUR = "#f2c500"     # heat-map cells on the stability boundary to round-off (``stability_verdict``)
 
-SCHEME_STYLES = {
-    "craig-raibert": {"color": "tab:red", "ls": "-", "lw": 1.3, "zorder": 3},
-    "zhang-paul": {"color": "tab:orange", "ls": "-", "lw": 1.3, "zorder": 3},
-    "stable": {"color": "tab:blue", "ls": "-", "lw": 3.0, "zorder": 2},
-    "generalized": {"color": "tab:green", "ls": "--", "lw": 1.4, "zorder": 4},
-    "operational-space": {"color": "tab:purple", "ls": "-", "lw": 1.3, "zorder": 3},
-}
 _OTHER_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "0.35")
 UNSTABLE_COLOUR = "tab:red"
 UNSTABLE_ALPHA = 0.08
@@ -41,8 +36,9 @@ def scheme_style(scheme: str) -> dict:
     """Line colour, style, width and z-order of ``scheme`` in every plot; a
     label that is not a scheme's name (e.g. "stable, damped") gets a colour
     of its own, the same one every time."""
-    if scheme in SCHEME_STYLES:
-        return dict(SCHEME_STYLES[scheme])
+    if scheme in SCHEMES:
+        color, ls, lw, zorder = SCHEMES[scheme].style
+        return {"color": color, "ls": ls, "lw": lw, "zorder": zorder}
     index = sum(ord(c) for c in scheme) % len(_OTHER_COLOURS)
     return {"color": _OTHER_COLOURS[index], "ls": "-", "lw": 1.3, "zorder": 3}
 

@@ -67,6 +67,7 @@ class Scheme:
     ``law`` (the operational-space
     law's own null-space posture), ``reference`` (a joint reference holds
     every joint) or ``undriven`` (Figure 1, kept as published).
+    style: how every plot draws it, (colour, line style, width, z-order).
     """
 
     name: str
@@ -81,6 +82,7 @@ class Scheme:
     null_space_inputs: tuple[str, ...]
     torque_model: str
     self_motion: str = "undriven"
+    style: tuple = ("0.35", "-", 1.3, 3)
 
     def __post_init__(self):
         if self.reference not in ("task", "joint"):
@@ -101,6 +103,16 @@ class Scheme:
     def operational_space(self) -> bool:
         return self.torque_model == OPERATIONAL_SPACE
 
+    @property
+    def has_z_theta(self) -> bool:
+        """A null-space objective z_θ input (Eq. 35)."""
+        return "z_theta" in self.null_space_inputs
+
+    @property
+    def has_z_tau(self) -> bool:
+        """A null-space torque z_τ input (Eq. 36)."""
+        return "z_tau" in self.null_space_inputs
+
     def holds_self_motion(self, num_joints: int, num_rows: int, posture) -> bool:
         """Whether the controller adds its own self-motion hold: the row says
         ``held``, the arm has self-motion (more joints than task rows) and a
@@ -114,15 +126,20 @@ class Scheme:
 
 SCHEMES: dict[str, Scheme] = {scheme.name: scheme for scheme in (
     Scheme("craig-raibert", "Figure 1", "task", "jacobian_inverse", "J_inverse", True,
-           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD),
+           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD,
+           style=("tab:red", "-", 1.3, 3)),
     Scheme("zhang-paul", "Figure 2", "joint", "zhang_paul", "J_inverse_S_J", False,
-           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD, "reference"),
+           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD, "reference",
+           style=("tab:orange", "-", 1.3, 3)),
     Scheme("generalized", "Figure 3", "task", "selected_pseudoinverse", "SJ_pseudoinverse", False,
-           LAW_THEN_MAPPING, "force", "S_perp_J_transpose", ("z_theta", "z_tau"), JOINT_PD, "z_theta"),
+           LAW_THEN_MAPPING, "force", "S_perp_J_transpose", ("z_theta", "z_tau"), JOINT_PD, "z_theta",
+           style=("tab:green", "--", 1.4, 4)),
     Scheme("stable", "Figure 4", "task", "selected_pseudoinverse", "SJ_pseudoinverse", False,
-           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD, "held"),
+           SELECT_THEN_LAW, "jacobian_transpose", "J_transpose", (), JOINT_PD, "held",
+           style=("tab:blue", "-", 3.0, 2)),
     Scheme("operational-space", "Khatib 1987", "task", "selected_pseudoinverse", None, False,
-           SELECT_THEN_LAW, None, None, (), OPERATIONAL_SPACE, "law"),
+           SELECT_THEN_LAW, None, None, (), OPERATIONAL_SPACE, "law",
+           style=("tab:purple", "-", 1.3, 3)),
 )}
 
 

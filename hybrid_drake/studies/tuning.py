@@ -184,7 +184,7 @@ def designed_gains(task: Task, scheme: str, omega: float, zeta: float = 1.0, for
     ``shaped``, a matrix for ``matched``), every inverse in W = Kp."""
     base = task_gains(task.arm)
     force = dict(force_kf=1.0, force_ki=float(force_ki), force_kd=float(force_kd))
-    if scheme == "operational-space":
+    if SCHEMES[scheme].operational_space:
         options = dataclasses.replace(base.operational_space or OperationalSpaceOptions(),
                                       stiffness=float(omega) ** 2, damping_ratio=float(zeta), damping=None)
         return dataclasses.replace(base, operational_space=options, **force)
@@ -544,7 +544,7 @@ def family_order(task: Task, scheme: str, time_step: float) -> list[str]:
     least ``MATCHED_ADVANTAGE`` times further; the other one after, if the
     first certifies nothing.  The operational-space scheme has one family
     (its task stiffness)."""
-    if scheme == "operational-space":
+    if SCHEMES[scheme].operational_space:
         return ["shaped"]
     limit = sampling_limit(task, time_step)
     matched_first = (needed_bandwidth(task) > limit and
@@ -580,7 +580,7 @@ class TuneRefusal(ValueError):
 
 
 def _family_name(scheme: str, family: str) -> str:
-    return ("operational-space" if scheme == "operational-space" else
+    return ("operational-space" if SCHEMES[scheme].operational_space else
             "inertia-shaped" if family == "shaped" else "inertia-matched")
 
 
@@ -725,7 +725,7 @@ def gains_summary(gains: HybridGains, scheme: str, source: str) -> str:
         return "/".join(f"{x:.4g}" for x in a)
 
     force = f"force k_f {fmt(gains.force_kf)}, k_i {fmt(gains.force_ki)} 1/s, k_d {fmt(gains.force_kd)} N·s/m"
-    if scheme == "operational-space":
+    if SCHEMES[scheme].operational_space:
         o = gains.operational_space or OperationalSpaceOptions()
         position = f"K_x {fmt(o.stiffness)} 1/s², ζ {o.damping_ratio:g}"
     else:
