@@ -130,19 +130,26 @@ CASES = [(a, s, f, None if f == "world" else "stiffness") for a, s, f in itertoo
 CASES += [(a, s, "world", "stiffness") for a, s in itertools.product(ARMS, SCHEMES)]
 
 
-# The fused engine's numeric core: numpy's SVD, or the kernel (compiled by
-# numba where it is installed; else the same kernel as plain Python, slow,
-# so on a third of the cases).
-CORES = [("numpy", case) for case in CASES] + [("kernel", case) for i, case in enumerate(CASES)
-                                              if kernel.COMPILED or i % 3 == 0]
+# The fused engine's law is the kernel's, in either variant: compiled by
+# numba, or the same functions as plain Python (numpy's SVD and products).
+KERNELS = ("python", "numba")
+CORES = [(core, case) for core in KERNELS for case in CASES]
+
+
+def use_kernel(monkeypatch, variant: str) -> str:
+    """The fused engine's kernel for what follows: ``FusedHybridController``
+    reads ``kernel.COMPILED``; the numba variant is skipped, with the reason,
+    where numba is absent or disabled (HYBRID_DRAKE_NUMBA=0)."""
+    if variant == "numba" and kernel.NUMBA is None:
+        pytest.skip(f"the numba kernel: {kernel.NO_NUMBA}")
+    monkeypatch.setattr(kernel, "COMPILED", variant == "numba")
+    return variant
 
 
 @pytest.fixture
 def core(request, monkeypatch):
-    """Selects the fused engine's core (``FusedHybridController(compiled=None)``
-    reads ``kernel.COMPILED``)."""
-    monkeypatch.setattr(kernel, "COMPILED", request.param == "kernel")
-    return request.param
+    """Selects the fused engine's kernel (``use_kernel``)."""
+    return use_kernel(monkeypatch, request.param)
 
 
 @pytest.mark.parametrize("core, case", CORES, indirect=["core"], ids=[f"{c}-{'-'.join(map(str, k))}" for c, k in CORES])
@@ -157,7 +164,7 @@ Z_THETA = {"posture": {"posture": "start"}, "joint-error": {"joint_error_gain": 
            "damping": {"self_motion_damping": True}, "none": {}}
 
 
-@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
 @pytest.mark.parametrize("arm_name, z_theta", list(itertools.product(ARMS, Z_THETA)))
 def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_name, z_theta, core):
     robot = arm(arm_name)
@@ -167,7 +174,7 @@ def test_fused_tick_equals_the_block_diagram_for_each_null_space_objective(arm_n
     assert compare_loops(robot, "generalized", "world", "stiffness", seed, **options) < 1.0
 
 
-@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
 @pytest.mark.parametrize("arm_name, posture", [("panda", True), ("three-link", True), ("three-link", False)])
 def test_fused_tick_equals_the_block_diagram_for_the_stable_schemes_self_motion_hold(arm_name, posture, core):
     """The stable scheme's own hold of a redundant arm's self-motion toward
@@ -178,7 +185,7 @@ def test_fused_tick_equals_the_block_diagram_for_the_stable_schemes_self_motion_
     assert compare_loops(robot, "stable", "world", "stiffness", seed, **options) < 1.0
 
 
-@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
 @pytest.mark.parametrize("arm_name, scheme", [("panda", "stable"), ("iiwa14", "generalized"),
                                               ("three-link", "zhang-paul")])
 def test_fused_tick_equals_the_block_diagram_with_inverse_dynamics(arm_name, scheme, core):
@@ -186,7 +193,7 @@ def test_fused_tick_equals_the_block_diagram_with_inverse_dynamics(arm_name, sch
     assert compare_loops(arm(arm_name), scheme, "world", None, 99, gain_options={"inverse_dynamics": True}) < 1.0
 
 
-@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
 @pytest.mark.parametrize("arm_name, scheme", [("panda", "stable"), ("two-link", "generalized"),
                                               ("three-link", "craig-raibert")])
 def test_fused_tick_equals_the_block_diagram_with_a_stateless_force_law(arm_name, scheme, core):
@@ -196,7 +203,7 @@ def test_fused_tick_equals_the_block_diagram_with_a_stateless_force_law(arm_name
     assert compare_loops(arm(arm_name), scheme, "world", None, 5, gain_options=stateless) < 1.0
 
 
-@pytest.mark.parametrize("core", ["numpy", "kernel"], indirect=True)
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
 def test_the_comparison_sees_a_changed_law(core):
     """The check can fail: a fused law whose Kp differs by 1e-9 relative is
     caught (so the equality above is not a tautology)."""
@@ -239,22 +246,24 @@ def test_an_unknown_engine_is_refused():
         MakeHybridController(MakeArmPlant("two-link"), "stable", np.diag([0.0, 1.0]), engine="turbo")
 
 
-ENGINE_RUNS = ["blocks", "fused"] + (["fused-kernel"] if kernel.COMPILED else [])
+ENGINE_RUNS = ["blocks", "fused-python", "fused-numba"]
 
 
 @pytest.fixture(scope="module")
 def runs():
     """Closed-loop contact runs of each engine: the two-link wall slide
     (1 s) and the Panda's table circle (0.5 s), stable scheme; the fused
-    engine on numpy's SVD, and on the compiled kernel where numba is
-    installed."""
+    engine with the plain-Python kernel, and with the compiled one where
+    numba is installed."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
     results = {}
     for robot, task_name, duration in (("two-link", "wall-slide", 1.0), ("panda", "table-circle", 0.5)):
         for engine in ENGINE_RUNS:
+            if engine == "fused-numba" and kernel.NUMBA is None:
+                continue
             with pytest.MonkeyPatch.context() as patch:
-                patch.setattr(kernel, "COMPILED", engine == "fused-kernel")
+                patch.setattr(kernel, "COMPILED", engine == "fused-numba")
                 task = make_task(task_name, robot, duration=duration)
                 results[robot, engine] = run_task(build_task_simulation(task, "stable", engine=engine.split("-")[0]))
     return results
@@ -262,7 +271,8 @@ def runs():
 
 @pytest.mark.parametrize("engine", ENGINE_RUNS[1:])
 @pytest.mark.parametrize("robot", ["two-link", "panda"])
-def test_closed_loop_runs_are_equal(runs, robot, engine):
+def test_closed_loop_runs_are_equal(runs, robot, engine, monkeypatch):
+    use_kernel(monkeypatch, engine.split("-")[1])
     blocks, fused = runs[robot, "blocks"], runs[robot, engine]
     assert blocks.time.shape == fused.time.shape
     assert np.max(np.abs(blocks.joint_angles - fused.joint_angles)) < 1e-9          # rad
@@ -299,7 +309,8 @@ def test_an_unknown_engine_at_the_command_line_is_one_line(capsys):
     assert captured.out == ""
 
 
-def test_a_continuous_force_integrator_has_the_blocks_derivative():
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
+def test_a_continuous_force_integrator_has_the_blocks_derivative(core):
     """time_step = 0: the force law's integral is continuous state in both
     engines, with the same ξ̇ = E⊥ᵀ f_e and the same torque."""
     robot = ROBOTS["three-link"]
@@ -338,7 +349,51 @@ def test_a_sweep_point_gives_the_same_record_with_either_engine():
         assert numbers["fused"][name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
 
 
-def test_runs_through_contact_loss_and_reapproach_are_equal():
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
+@pytest.mark.parametrize("arm_name, scheme", [("panda", "stable"), ("three-link", "generalized"),
+                                              ("panda", "operational-space")])
+def test_the_fused_system_alone_updates_its_own_law_state_as_the_blocks(arm_name, scheme, core):
+    """``FusedHybridController`` without ``FusedController``'s holds keeps
+    the force law's ξ and mode as its own discrete state: its periodic
+    update and τ equal the block diagram's from the same law state, in
+    every contact mode."""
+    from hybrid_drake.engines.fused import FusedHybridController
+
+    robot = arm(arm_name)
+    plant = MakeArmPlant(robot)
+    m = len(robot.task_axes)
+    options = dict(end_effector_frame=robot.end_effector, task_axes=robot.task_axes, time_step=1e-3)
+    blocks = MakeHybridController(plant, scheme, selection(m), gains(robot), engine="blocks", **options).diagram
+    fused = FusedHybridController(plant, scheme, selection(m), gains(robot), **options)
+    assert fused.num_discrete_state_groups() == 2 and not fused.HasOutputPort("actuation_and_law_state")
+    rng = np.random.default_rng(23 + len(scheme))
+    contexts = [system.CreateDefaultContext() for system in (blocks, fused)]
+    for mode in range(4):
+        state = random_states(plant, rng, 2)[1]
+        values = {name: rng.standard_normal(blocks.GetInputPort(name).size())
+                  for name in [blocks.get_input_port(i).get_name() for i in range(blocks.num_input_ports())]}
+        values["estimated_state"] = state
+        xi, held = rng.standard_normal(1), [float(mode), 0.013]
+        results = []
+        for system, context in zip((blocks, fused), contexts):
+            context.SetDiscreteState(0, xi)
+            context.SetDiscreteState(context.num_discrete_state_groups() - 1, held)
+            if system is fused:
+                inputs = np.concatenate([values[name] for name, _ in fused.input_layout])
+                fused.GetInputPort("inputs").FixValue(context, inputs)
+                fused.GetInputPort("estimated_state").FixValue(context, state)
+            else:
+                for name, value in values.items():
+                    blocks.GetInputPort(name).FixValue(context, value)
+            results.append((system.GetOutputPort("actuation").Eval(context),
+                            discrete_state(system.EvalUniquePeriodicDiscreteUpdate(context))))
+        (tau_b, next_b), (tau_f, next_f) = results
+        assert relative(tau_b, tau_f) < 1e-10 and relative(next_b, next_f) < 1e-12, mode
+        assert np.linalg.norm(next_f - np.r_[xi, held]) > 1e-6                # the update did something
+
+
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
+def test_runs_through_contact_loss_and_reapproach_are_equal(core):
     """The force law's modes and ξ, held by the fused engine's zero-order
     holds (from their initial value zero, the discrete state's default),
     follow the block's discrete update through every mode: the approach,
@@ -397,7 +452,7 @@ PRISMATIC_ARM = """<?xml version="1.0"?>
 """
 
 
-def kinematics_error(plant, frame, rng, samples: int = 20) -> float:
+def kinematics_error(plant, frame, rng, samples: int = 20, compiled: bool | None = None) -> float:
     """The largest difference, over seeded configurations, between the
     kernel's (R_WE, p_WE, J, τ_g) and Drake's (``CalcPoseInWorld``,
     ``CalcJacobianSpatialVelocity``, ``CalcGravityGeneralizedForces``),
@@ -413,7 +468,7 @@ def kinematics_error(plant, frame, rng, samples: int = 20) -> float:
     for _ in range(samples):
         q = rng.uniform(-2.0, 2.0, n)
         plant.SetPositions(context, q)
-        R, p, J, tau = model.kinematics(q, n)
+        R, p, J, tau = model.kinematics(q, n, compiled)
         X = frame.CalcPoseInWorld(context)
         J_drake = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)
         tau_drake = plant.CalcGravityGeneralizedForces(context)
@@ -422,8 +477,9 @@ def kinematics_error(plant, frame, rng, samples: int = 20) -> float:
     return worst
 
 
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
 @pytest.mark.parametrize("arm_name", ARMS + ("jaco6", "ur3e"))
-def test_the_kernels_kinematics_are_drakes(arm_name):
+def test_the_kernels_kinematics_are_drakes(arm_name, core):
     """Pose, Jacobian and gravity torque of the end effector, with the
     tool's load, at random configurations: round-off apart."""
     from hybrid_drake.tasks.scenarios import ToolLoad
@@ -433,10 +489,12 @@ def test_the_kernels_kinematics_are_drakes(arm_name):
              "ur3e": (data / "ur3e" / "ur3e_cylinders_collision.urdf", "ur_tool0")}
     robot = get_robot(str(files[arm_name][0]), files[arm_name][1]) if arm_name in files else arm(arm_name)
     plant = MakeArmPlant(robot, load=ToolLoad(robot.end_effector, 0.02))
-    assert kinematics_error(plant, plant.GetFrameByName(robot.end_effector), np.random.default_rng(11)) < 1e-12
+    assert kinematics_error(plant, plant.GetFrameByName(robot.end_effector), np.random.default_rng(11),
+                            compiled=core == "numba") < 1e-12
 
 
-def test_the_kernels_kinematics_with_a_prismatic_joint_offsets_and_a_side_branch(tmp_path):
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
+def test_the_kernels_kinematics_with_a_prismatic_joint_offsets_and_a_side_branch(tmp_path, core):
     """A rail (prismatic, oblique axis), two revolute joints with rotated
     frames, a welded side branch carrying mass and an offset end-effector
     frame: every kind of body the kernel walks."""
@@ -453,43 +511,83 @@ def test_the_kernels_kinematics_with_a_prismatic_joint_offsets_and_a_side_branch
     tip = plant.AddFrame(FixedOffsetFrame("tip", plant.GetFrameByName("fore"),
                                           RigidTransform(RollPitchYaw(0.2, -0.1, 0.4), [0.3, 0.02, -0.01])))
     plant.Finalize()
-    assert kinematics_error(plant, tip, np.random.default_rng(5)) < 1e-12
+    assert kinematics_error(plant, tip, np.random.default_rng(5), compiled=core == "numba") < 1e-12
 
 
-def test_an_arm_the_kernel_does_not_model_falls_back_to_drakes_kinematics(monkeypatch):
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
+def test_an_arm_the_kernel_does_not_model_falls_back_to_drakes_kinematics(monkeypatch, core):
     """Without a tree (``chain_model`` None) the packed tick takes Drake's
     kinematics from the cache entry, and still equals the block diagram."""
     import hybrid_drake.engines.fused as fused
 
-    monkeypatch.setattr(kernel, "COMPILED", True)
     monkeypatch.setattr(fused, "chain_model", lambda plant, frame: None)
     assert compare_loops(ROBOTS["panda"], "generalized", "end_effector", "stiffness", 41) < 1.0
     assert compare_loops(ROBOTS["two-link"], "stable", "world", None, 42) < 1.0
 
 
-def test_the_fused_tick_is_one_packed_kernel_call(monkeypatch):
-    """The compiled fused controller ticks through the packed kernel with
-    its own kinematics: one input vector, no call into Drake's kinematics
-    (numba or not: without it the kernel runs as plain Python)."""
+@pytest.mark.parametrize("core", KERNELS, indirect=True)
+@pytest.mark.parametrize("scheme, options", [("stable", {}), ("generalized", {}), ("operational-space", {}),
+                                             ("stable", {"inverse_dynamics": True})])
+def test_the_fused_tick_is_one_packed_kernel_call(monkeypatch, core, scheme, options):
+    """The fused controller's actuation is one call of the kernel's
+    ``packed_tick`` (the law's one source: breaking it breaks τ), and the
+    compiled kernel, on an arm its tree models, reads no Drake kinematics
+    (the plain-Python kernel takes Drake's, faster than the tree's loops)."""
     import hybrid_drake.engines.fused as fused
 
-    monkeypatch.setattr(kernel, "COMPILED", True)
     robot = ROBOTS["panda"]
-    loop = BuildClosedLoop("stable", selection(6), gains(robot), robot=robot, time_step=1e-3, engine="fused")
+    loop = BuildClosedLoop(scheme, selection(6), gains(robot, **options), robot=robot, time_step=1e-3,
+                           engine="fused")
     controller = loop.controller_system.controller
-    assert controller._kernel_only and controller.chain is not None
+    own = scheme != "operational-space" and not options
+    assert controller._kernel_only == (own and core == "numba")
+    assert (controller.chain is not None) == (core == "numba" and scheme != "operational-space")
     assert [name for name, _ in controller.input_layout][:4] == ["estimated_state", "desired_task_state",
                                                                  "desired_force", "measured_force"]
+    calls, tick = [], controller.kernel.packed_tick
 
-    def refused(*args, **kwargs):
-        raise AssertionError("the packed tick called Drake's kinematics")
+    def counted(*args):
+        calls.append(args)
+        return tick(*args)
 
-    monkeypatch.setattr(fused, "task_kinematics", refused)
-    context = loop.diagram.CreateDefaultContext()
-    loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(context), robot.start)
-    for i in range(loop.diagram.num_input_ports()):
-        port = loop.diagram.get_input_port(i)
-        port.FixValue(context, np.zeros(port.size()))
-    tau = loop.controller_system.GetOutputPort("actuation").Eval(
-        loop.controller_system.GetMyContextFromRoot(context))
-    assert tau.shape == (7,) and np.all(np.isfinite(tau)) and np.linalg.norm(tau) > 0
+    if controller._kernel_only:
+        def refused(*args, **kwargs):
+            raise AssertionError("the packed tick called Drake's kinematics")
+
+        monkeypatch.setattr(fused, "task_kinematics", refused)
+    def torque():
+        context = loop.diagram.CreateDefaultContext()
+        loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(context), robot.start)
+        for i in range(loop.diagram.num_input_ports()):
+            port = loop.diagram.get_input_port(i)
+            port.FixValue(context, np.ones(port.size()))
+        return loop.controller_system.GetOutputPort("actuation").Eval(
+            loop.controller_system.GetMyContextFromRoot(context))
+
+    monkeypatch.setattr(controller.kernel, "packed_tick", counted)
+    tau = torque()
+    assert tau.shape == (7,) and np.all(np.isfinite(tau)) and np.linalg.norm(tau) > 0 and len(calls) == 1
+    monkeypatch.setattr(controller.kernel, "packed_tick", lambda *args: 2 * tick(*args))
+    assert relative(tau, torque()) > 1e-3
+
+
+@pytest.mark.parametrize("variant", KERNELS)
+def test_the_kernels_jacobi_svd_is_lapacks(variant, monkeypatch):
+    """``jacobi_svd`` (the compiled kernel's SVD; numpy's stands for it in
+    plain Python) against LAPACK's: tall, wide, square, rank-deficient and
+    graded matrices, σ to round-off relative to σ_max and U Σ Vᵀ = A."""
+    use_kernel(monkeypatch, variant)
+    jacobi = kernel.variant(variant == "numba").jacobi_svd
+    rng = np.random.default_rng(17)
+    matrices = [rng.standard_normal(shape) for shape in ((6, 7), (7, 6), (3, 3), (1, 4), (2, 7))]
+    matrices.append(rng.standard_normal((6, 3)) @ rng.standard_normal((3, 7)))          # rank 3
+    matrices.append(rng.standard_normal((5, 7)) * np.logspace(0, -9, 7))                # graded columns
+    matrices.append(np.zeros((2, 3)))
+    for A in matrices:
+        U, s, Vt = jacobi(A)
+        expected = np.linalg.svd(A, compute_uv=False)
+        scale = max(expected[0], 1e-300)
+        assert np.all(np.diff(s) <= 0) and np.max(np.abs(s - expected)) < 1e-14 * max(scale, 1.0)
+        assert np.max(np.abs((U * s) @ Vt - A)) < 1e-14 * max(scale, 1.0)
+        retained = s > 1e-12 * scale
+        assert np.allclose(U[:, retained].T @ U[:, retained], np.eye(retained.sum()), atol=1e-12)

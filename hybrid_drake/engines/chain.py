@@ -6,8 +6,8 @@ per body, in topological order, its parent, its joint's kind (weld,
 revolute, prismatic), coordinate, frames (X_PF on the parent, a weld's own
 X_FM folded into it; X_BM on the body) and axis, its mass and centre of mass, the gravity vector, and the
 end-effector frame E's pose on its body.  The kernel then computes R_WE,
-p_WE, E's spatial Jacobian and the gravity torque in one compiled call
-instead of four calls into Drake per tick.
+p_WE, E's spatial Jacobian and the gravity torque inside its one call per
+tick (where it is compiled) instead of four calls into Drake.
 
 It returns None for what the kernel does not model — a joint of another
 kind (ball, planar, floating, screw ...), positions that are not the
@@ -49,9 +49,12 @@ class ChainModel:
     p_BE: np.ndarray
     gravity: np.ndarray         # (3,), world
 
-    def kinematics(self, q: np.ndarray, num_joints: int):
-        """(R_WE, p_WE, J (6 x n, [ω; v], world), τ_g) at q (``kernel.chain_kinematics``)."""
-        return kernel.chain_kinematics(np.ascontiguousarray(q, dtype=float), self.parent, self.joint_type,
+    def kinematics(self, q: np.ndarray, num_joints: int, compiled: bool | None = None):
+        """(R_WE, p_WE, J (6 x n, [ω; v], world), τ_g) at q
+        (``kernel.chain_kinematics``, ``compiled`` as ``kernel.variant``'s;
+        None: ``kernel.COMPILED``)."""
+        functions = kernel.variant(kernel.COMPILED if compiled is None else compiled)
+        return functions.chain_kinematics(np.ascontiguousarray(q, dtype=float), self.parent, self.joint_type,
                                        self.coordinate, self.R_PF, self.p_PF, self.R_MB, self.p_MB, self.axis,
                                        self.mass, self.com, self.end_body, self.R_BE, self.p_BE, self.gravity,
                                        int(num_joints))

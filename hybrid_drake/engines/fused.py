@@ -3,33 +3,38 @@
 ``MakeHybridController`` wires a scheme's row (``hybrid_drake.schemes``) as
 the paper's block diagram: one block per box, the form the analysis
 linearizes and the wiring tests check.  A simulation does not need the
-boxes, only the law: ``FusedHybridController`` evaluates the same row with
-the blocks' own functions (``hybrid_drake.blocks``: the error junctions,
-the pseudoinverse's gains g(σ), the force law's matrices and step, Khatib's
-torque) in one Python system (float only), so each 1 ms step pays one
-output calculation instead of one per block (``FusedController``: the
-force law's next state comes out of the same calculation as τ and C++
-zero-order holds keep it, so no Python discrete update runs).
+boxes, only the law: ``FusedHybridController`` evaluates the same row in
+one Python system (float only), so each 1 ms step pays one output
+calculation instead of one per block (``FusedController``: the force law's
+next state comes out of the same calculation as τ and C++ zero-order holds
+keep it, so no Python discrete update runs).
 
-Per tick:
+The law has one numeric source, ``hybrid_drake.engines.kernel``: each tick
+is one call of ``kernel.packed_tick`` — compiled by numba where it is
+installed, else the same functions as plain Python (``kernel.variant``) —
+from one input vector (``FusedController`` multiplexes the named ports in
+C++) and two constant arrays (``kernel.pack``).  It computes the pose
+error, the force law's command and its zero-order-hold step (with the
+block's matrices, ``ForceControlLaw.matrices``), and the joint-PD law from
+one factorisation of B = J R⁻¹ (R from the joint metric W = RᵀR; R = I
+without one): its SVD B = U Σ Vᵀ gives σ_max(B) (every rank threshold's
+scale), J⁺_W = R⁻¹ V g(Σ) Uᵀ and N_W = I − J⁺_W J (undamped), and the
+selected (SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ (S = EEᵀ) from the small SVD of EᵀUΣ,
+since EᵀB = (EᵀUΣ) Vᵀ.
 
-* with numba, one call (``kernel.packed_tick``): the inputs arrive as one
-  vector (``FusedController`` multiplexes the named ports in C++), the
-  constants sit in two arrays, and the kinematics (x, ẋ, J, R_WE, the
-  gravity torque) come from the kernel's walk of the arm's tree
-  (``hybrid_drake.engines.chain``, tested against Drake's); without a tree
-  the kernel model supports, or without numba:
-* one kinematics pass on the controller's own arm model (x, ẋ, J, R_WE and
-  the gravity torque from one ``SetPositionsAndVelocities``), cached per
-  context — the plant context lives in that cache entry, so every context
-  of the system has its own;
-* one factorisation of B = J R⁻¹ (R from the joint metric W = RᵀR; R = I
-  without one): its SVD B = U Σ Vᵀ gives σ_max(B) (every rank threshold's
-  scale), J⁺_W = R⁻¹ V g(Σ) Uᵀ and N_W = I − J⁺_W J (undamped), and the
-  selected (SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ (S = EEᵀ) comes from the small SVD of
-  EᵀUΣ, since EᵀB = (EᵀUΣ) Vᵀ;
-* the force law (``ForceControlLaw``'s matrices, modes and zero-order-hold
-  step) with the same discrete state groups.
+The kinematics (x, ẋ, J, R_WE and the gravity torque) come from the
+kernel's walk of the arm's tree (``hybrid_drake.engines.chain``, tested
+against Drake's) inside the same call where the kernel is compiled and
+models the arm; otherwise — an arm the tree does not model (``chain_model``
+None: another joint kind, q̇ ≠ v), the plain-Python kernel (for which
+Drake's C++ is faster than the tree's Python loops), the operational-space
+law (whose Λ = (J M⁻¹ Jᵀ)⁻¹ inverts J with Drake's M(θ)) — from one pass
+on the controller's own arm model (Drake's; the tree's where only Drake's
+inverse dynamics need the plant context), cached per context and passed
+into the same ``packed_tick``.  What the kernel does not compute is Drake's, from that
+pass's plant context: inverse dynamics (the kernel gives a and the rest of
+τ) and the operational-space law's M(θ) (the kernel gives [x_e; ẋ_e] and w,
+then the block's own ``operational_space_torque``).
 
 Ports are the controller diagram's (``FusedController``; the system
 itself reads them as slices of its one ``inputs`` port, plus
@@ -38,8 +43,8 @@ itself reads them as slices of its one ``inputs`` port, plus
 ``measured_force``, the row's null-space inputs; ``actuation``,
 ``task_state``, ``jacobian`` (and ``selection`` for a tool-fixed frame).
 ``tests/test_engines.py`` checks it equals the block diagram per tick and
-over closed-loop runs; that equality is what lets the analysis of the
-diagram certify the fused loop.
+over closed-loop runs, with either variant of the kernel; that equality is
+what lets the analysis of the diagram certify the fused loop.
 """
 
 from __future__ import annotations
@@ -54,110 +59,29 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, ZeroOrderHold
 
 from hybrid_drake.engines import kernel
 from hybrid_drake.engines.chain import chain_model
-from hybrid_drake.blocks.control_laws import (CONTACT, LOST, REAPPROACH, ForceControlLaw, force_command, force_law_step,
-                                              gain_matrix, reapproach_command, _mode_of)
-from hybrid_drake.blocks.junctions import pose_error
+from hybrid_drake.blocks.control_laws import ForceControlLaw, gain_matrix
 from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, task_kinematics, task_rows
 from hybrid_drake.blocks.mappings import joint_metric_factor
 from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, \
     operational_space_torque
-from hybrid_drake.blocks.pseudoinverse import (SingularityPolicy, as_policy, largest_singular_value, pseudoinverse,
-                                               singular_gains)
-from hybrid_drake.blocks.selection import apply_stacked, complement, orthonormal_range, task_rotation, \
-    validate_projection
+from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, as_policy
+from hybrid_drake.blocks.selection import complement, orthonormal_range, validate_projection
 from hybrid_drake.models import gravity_acts_on, joint_damping
 from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_constraint_frame, check_scheme
 
 
-class _InputSlice:
-    """One named input of ``FusedHybridController``: rows [start, start +
-    size) of its ``inputs`` port, read as a port (``Eval``, ``size``,
-    ``get_name``).  Inside one of the system's calculations the port is
-    read once (``FusedHybridController._reading``), however many inputs the
-    law reads."""
-
-    __slots__ = ("system", "name", "start", "stop")
-
-    def __init__(self, system, name: str, start: int, size: int):
-        self.system, self.name, self.start, self.stop = system, name, start, start + size
-
-    def Eval(self, context) -> np.ndarray:
-        reading = self.system._reading
-        values = reading[1] if reading is not None and reading[0] is context else \
-            self.system._inputs.Eval(context)
-        return values[self.start:self.stop]
-
-    def size(self) -> int:
-        return self.stop - self.start
-
-    def get_name(self) -> str:
-        return self.name
-
-
 class _Kinematics:
     """One context's kinematics pass (the value of the cache entry), with
-    that context's own plant context."""
+    that context's own plant context: ``vector`` = [task_state; J; R_WE;
+    gravity compensation] as ``kernel.packed_tick`` reads it, and the
+    constraint frame's R, S_W, S⊥_W (``kernel.tool_frame``)."""
 
-    __slots__ = ("plant_context", "task_state", "J", "R_WE", "gravity", "rotation", "S", "S_perp", "E")
+    __slots__ = ("plant_context", "vector", "task_state", "J", "compensation", "rotation", "S", "S_perp")
 
     def __init__(self, plant_context):
         self.plant_context = plant_context
-        self.task_state = self.J = self.R_WE = self.gravity = None
-        self.rotation = self.S = self.S_perp = self.E = None
-
-
-class JacobianFactorization:
-    """The factorisation of B = J R⁻¹ (R⁻¹: the joint metric's, or None)
-    shared by every mapping of a tick (see the module doc), computed once,
-    on first need: σ_max(B) (closed form for one or two rows, as
-    ``largest_singular_value``), the SVD B = U Σ Vᵀ for J⁺_W and N_W."""
-
-    __slots__ = ("J", "B", "metric_inverse", "_svd", "_scale")
-
-    def __init__(self, J, metric_inverse=None):
-        self.J, self.metric_inverse = J, metric_inverse
-        self.B = J if metric_inverse is None else J @ metric_inverse
-        self._svd = self._scale = None
-
-    @property
-    def svd(self):
-        if self._svd is None:
-            self._svd = np.linalg.svd(self.B, full_matrices=False)
-        return self._svd
-
-    @property
-    def scale(self) -> float:
-        """σ_max(B): every rank threshold's scale."""
-        if self._scale is None:
-            if self.B.shape[0] <= 2 and self._svd is None:
-                self._scale = largest_singular_value(self.B)
-            else:
-                s = self.svd[1]
-                self._scale = float(s[0]) if s.size else 0.0
-        return self._scale
-
-    def _from_metric(self, X):
-        return X if self.metric_inverse is None else self.metric_inverse @ X
-
-    def inverse(self, policy: SingularityPolicy):
-        """J⁺_W under ``policy`` (``jacobian_inverse``, Eq. 4)."""
-        U, s, Vt = self.svd
-        g = singular_gains(s, policy, self.scale)[0]
-        return self._from_metric((Vt.T * g) @ U.T)
-
-    def null_space(self, policy: SingularityPolicy):
-        """I − J⁺_W J with ``policy``'s threshold, undamped (Eqs. 35, 36)."""
-        U, s, Vt = self.svd
-        g = singular_gains(s, policy.undamped, self.scale)[0]
-        return np.eye(self.J.shape[1]) - self._from_metric((Vt.T * g) @ U.T) @ self.J
-
-    def selected_inverse(self, E, policy: SingularityPolicy):
-        """(SJ)⁺_W = R⁻¹ (EᵀB)⁺ Eᵀ, S = EEᵀ (Eq. 33): the block's own
-        ``pseudoinverse`` of EᵀB (closed form for one row), threshold
-        relative to σ_max(B)."""
-        if E.shape[1] == 0:
-            return np.zeros((self.J.shape[1], E.shape[0]))
-        return self._from_metric(pseudoinverse(E.T @ self.B, policy, self.scale)) @ E.T
+        self.vector = self.task_state = self.J = self.compensation = None
+        self.rotation = self.S = self.S_perp = None
 
 
 class FusedHybridController(LeafSystem):
@@ -186,12 +110,9 @@ class FusedHybridController(LeafSystem):
     outputs depend on.
 
     The arguments are ``MakeHybridController``'s (``gains`` a
-    ``hybrid_drake.diagrams.HybridGains``), and ``compiled``: run
-    the joint-PD schemes' numeric core through ``hybrid_drake.engines.kernel``
-    (None: where numba is installed, ``kernel.COMPILED``; True without numba:
-    the kernel as plain Python, slow, for tests; False: numpy's SVD,
-    ``JacobianFactorization``).  The operational-space law always runs on
-    numpy (``operational_space_torque``).  ``held_law_state``: a discrete
+    ``hybrid_drake.diagrams.HybridGains``), and ``compiled``: the kernel
+    compiled by numba (True; ValueError without it) or as plain Python
+    (False); None: ``kernel.COMPILED``.  ``held_law_state``: a discrete
     force law's state (ξ; mode and time without contact) is read from the
     inputs ``force_law_integral`` / ``force_law_mode`` instead of this
     system's discrete state, and ``actuation_and_law_state`` gives
@@ -210,6 +131,7 @@ class FusedHybridController(LeafSystem):
         n, m = plant.num_velocities(), len(task_axes)
         self.num_joints, self.task_size = n, m
         self.task_axes = task_axis_indices(task_axes)
+        self._axes = np.asarray(self.task_axes, dtype=np.int64)
         self.selection = validate_projection(selection, m)
         self.moving = check_constraint_frame(constraint_frame) == "end_effector"
         S_perp = complement(self.selection)
@@ -248,10 +170,8 @@ class FusedHybridController(LeafSystem):
         self._hold_self_motion = not self.osc and self.row.holds_self_motion(n, m, posture)
         self._hold_posture = np.asarray(posture, dtype=float).reshape(n) if self._hold_self_motion else None
         self._null_tau = "z_tau" in self.row.null_space_inputs
-        self.compiled = (kernel.COMPILED if compiled is None else bool(compiled)) and not self.osc
-        if self.compiled:
-            self._zeros = np.zeros(2 * n)
-            self._no_rotation = np.zeros(9)
+        self.compiled = kernel.COMPILED if compiled is None else bool(compiled)
+        self.kernel = kernel.variant(self.compiled)
 
         law = self.force_law
         self._integral_group = self._mode_group = None
@@ -281,26 +201,29 @@ class FusedHybridController(LeafSystem):
                   ("force_law_mode", 2 if held and law.has_modes else 0)]
         self.input_layout = [(name, size) for name, size in layout if size]
         self._inputs = self.DeclareVectorInputPort("inputs", sum(size for _, size in self.input_layout))
-        self._reading = None            # (context, the inputs' values) during one calculation
-        slices, start = {}, 0
+        self._slices, start = {}, 0
         for name, size in self.input_layout:
-            slices[name] = _InputSlice(self, name, start, size)
+            self._slices[name] = slice(start, start + size)
             start += size
         # The state also on its own port: the kinematics (task_state, jacobian)
         # depend on it alone, as the block diagram's do.
         self._state_port = self.DeclareVectorInputPort("estimated_state", 2 * n)
-        self._state, self._reference = self._state_port, slices[self.row.position_reference]
-        self._desired_force, self._measured_force = slices["desired_force"], slices["measured_force"]
-        self._z_theta, self._z_tau = slices.get("z_theta"), slices.get("z_tau")
-        self._held_integral, self._held_mode = slices.get("force_law_integral"), slices.get("force_law_mode")
-        # The arm's tree for the kernel's kinematics (None: Drake's, per tick).
-        self.chain = chain_model(plant, self._frame_E) if self.compiled else None
-        # The compiled tick's constants (``kernel.packed_tick``); the common
-        # case — the kernel's own kinematics, the law's state held outside,
-        # no inverse dynamics — reads nothing else.
-        self._pack = self._tick_pack() if self.compiled else None
-        self._kernel_only = (self.compiled and self.chain is not None and not self.inverse_dynamics
-                             and (self.held_law_state or not (law.has_integral or law.has_modes)))
+        # The arm's tree for the kernel's kinematics (None: Drake's, in the
+        # cache entry).  The operational-space law takes Drake's, as its M(θ):
+        # Λ = (J M⁻¹ Jᵀ)⁻¹ would amplify the tree's round-off in J by κ(Λ).
+        self.chain = chain_model(plant, self._frame_E) if self.compiled and not self.osc else None
+        # Drake's plant context is needed for inverse dynamics and the
+        # operational-space law's M(θ): then the cache entry's kinematics feed
+        # the tick (computed once per state), else the kernel's own.
+        self._needs_plant = self.inverse_dynamics or self.osc
+        self._own_kinematics = self.chain is not None and not self._needs_plant
+        # The tick's constants (``kernel.packed_tick``) and the length of its
+        # output's head (τ; a and τ_rest; or [x_e; ẋ_e; w]) before the law's state.
+        self._pack = self._tick_pack()
+        self._head = 3 * m if self.osc else (2 * n if self.inverse_dynamics else n)
+        # The common case — the kernel's own kinematics, the law's state held
+        # outside (or none), τ straight from the call — reads nothing else.
+        self._kernel_only = (self._own_kinematics and (self.held_law_state or not (law.has_integral or law.has_modes)))
         self._empty = np.zeros(0)
 
         self._kinematics = self.DeclareCacheEntry(
@@ -309,8 +232,7 @@ class FusedHybridController(LeafSystem):
             {self._state_port.ticket()})
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
         if self.held_law_state:
-            self.law_state_sizes = [size for size, held in ((r, self._held_integral), (2, self._held_mode))
-                                    if held is not None]
+            self.law_state_sizes = [size for size, present in ((r, law.has_integral), (2, law.has_modes)) if present]
             self.DeclareVectorOutputPort("actuation_and_law_state", n + sum(self.law_state_sizes),
                                          self._calc_actuation_and_law_state)
         self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state, {self._kinematics.ticket()})
@@ -349,49 +271,46 @@ class FusedHybridController(LeafSystem):
         if chain is not None:
             arrays.update(parent=chain.parent, joint_type=chain.joint_type, coordinate=chain.coordinate)
         sizes = dict(self.input_layout)
+        position_code = kernel.SELECTED_PSEUDOINVERSE if self.osc else kernel.POSITION_CODES[self.row.position_mapping]
         settings = {
             "n": n, "m": m, "reference_size": sizes[self.row.position_reference], "use_z_theta": self._null_theta,
             "use_z_tau": self._null_tau, "hold_self_motion": self._hold_self_motion, "held_integral": "force_law_integral" in sizes,
             "held_mode": "force_law_mode" in sizes, "rotational": self._pose_rows,
             "joint_reference": self.row.reference == "joint", "select_first": self.row.select_before_mapping,
             "force_select_first": self.row.force_path != LAW_THEN_MAPPING, "has_metric": self._metric is not None,
-            "position_code": kernel.POSITION_CODES[self.row.position_mapping],
-            "force_code": kernel.FORCE_CODES[self.row.force_mapping], "moving": self.moving,
-            "gravity_compensation": self.gravity_compensation, "end_body": 0 if chain is None else chain.end_body,
-            "has_chain": chain is not None, "has_modes": law.has_modes, "has_integral": law.has_integral,
-            "split": self.inverse_dynamics}
-        return kernel.pack(floats, arrays, settings)
+            "position_code": position_code, "force_code": kernel.FORCE_CODES[self.row.force_mapping],
+            "moving": self.moving, "gravity_compensation": self.gravity_compensation,
+            "end_body": 0 if chain is None else chain.end_body, "own_kinematics": self._own_kinematics,
+            "has_modes": law.has_modes, "has_integral": law.has_integral, "split": self.inverse_dynamics,
+            "law_only": self.osc}
+        return self.kernel.prepare(*kernel.pack(floats, arrays, settings))
 
     # One kinematics pass per context and state.
     def _calc_kinematics(self, context, value):
         k = value.get_mutable_value()
-        state = self._state.Eval(context)
+        state = self._state_port.Eval(context)
+        n = self.num_joints
         if self.chain is not None:                                 # the kernel's kinematics (one call)
-            k.task_state, k.J, R_WE, gravity = kernel.packed_kinematics(state, *self._pack)
-            k.R_WE = R_WE if (self._pose_rows or self.moving) else None
-            k.gravity = gravity if self.gravity_compensation else None
-            if self.inverse_dynamics:                              # Drake's inverse dynamics reads the context
+            k.task_state, k.J, R_WE, compensation = self.kernel.packed_kinematics(state, *self._pack)
+            if self._needs_plant:                                  # Drake's inverse dynamics or M(θ) read the context
                 self._plant.SetPositionsAndVelocities(k.plant_context, state)
         else:
             k.task_state, k.J, R_WE = task_kinematics(self._plant, k.plant_context, self._frame_E, self._rows,
-                                                      state, self.num_joints)
-            if R_WE is None and self.moving:
-                R_WE = self._plant.CalcRelativeRotationMatrix(k.plant_context, self._plant.world_frame(),
-                                                              self._frame_E).matrix().reshape(-1)
-            k.R_WE = R_WE
-            k.gravity = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
-                         else None)
+                                                      state, n)
+            if R_WE is None:
+                R_WE = (self._plant.CalcRelativeRotationMatrix(k.plant_context, self._plant.world_frame(),
+                                                               self._frame_E).matrix().reshape(-1)
+                        if self.moving else np.zeros(9))
+            compensation = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
+                            else np.zeros(n))
             if self.joint_damping is not None:
-                k.gravity = k.gravity + self.joint_damping * state[self.num_joints:]
-        if self.moving:                      # ToolFrameSelection's S_W = R S_E Rᵀ, E_W = R E_E
-            R = task_rotation(self.task_axes, R_WE)
-            if np.max(np.abs(R.T @ R - self._identity)) > 1e-6:
-                raise RuntimeError(f"the tool frame turns the task rows {list(self.task_axes)} out of "
-                                   "themselves; a tool-fixed constraint frame needs rows it maps onto themselves")
-            k.rotation, k.S = R, R @ self.selection @ R.T
-            k.S_perp, k.E = self._identity - k.S, R @ self._E
+                compensation = compensation + self.joint_damping * state[n:]
+        k.compensation = compensation
+        k.vector = np.concatenate([k.task_state, k.J.reshape(-1), R_WE, compensation])
+        if self.moving:                      # ToolFrameSelection's S_W = R S_E Rᵀ (the kernel's own)
+            k.rotation, k.S, k.S_perp, _ = self.kernel.tool_frame(R_WE, self._axes, self.selection, self._E)
         else:
-            k.rotation, k.S, k.S_perp, k.E = None, self.selection, self.force_law.force_projection, self._E
+            k.rotation, k.S, k.S_perp = self._identity, self.selection, self.force_law.force_projection
 
     def _calc_task_state(self, context, output):
         output.SetFromVector(self._kinematics.Eval(context).task_state)
@@ -402,230 +321,84 @@ class FusedHybridController(LeafSystem):
     def _calc_selection(self, context, output):
         output.SetFromVector(self._kinematics.Eval(context).S.reshape(-1))
 
-    # The force law.
-    def _law_input(self, context, k):
-        """The force law's input [f_d; f_e; ẋ_e] (after S⊥ where the row's
-        force path selects first), in the constraint frame's axes."""
-        f_d = self._desired_force.Eval(context)
-        m = self.task_size
-        u = np.concatenate([f_d, f_d - self._measured_force.Eval(context), -k.task_state[m:]])
-        if self.row.force_path != LAW_THEN_MAPPING:
-            u = apply_stacked(k.S_perp, u, 3)
-        return u if k.rotation is None else apply_stacked(k.rotation.T, u, 3)
-
-    def integral(self, context) -> np.ndarray:
+    # The force law's own state, where this system holds it.
+    def _law_state(self, context) -> np.ndarray:
+        """[ξ; mode; time without contact] for ``kernel.packed_tick`` (empty
+        where the inputs hold it or the law has none)."""
         law = self.force_law
+        if self.held_law_state or not (law.has_integral or law.has_modes):
+            return self._empty
         if not law.has_integral:
-            return np.zeros(law.num_directions)
-        if self._held_integral is not None:
-            return self._held_integral.Eval(context)
-        if law.discrete:
-            return context.get_discrete_state(self._integral_group).CopyToVector()
-        return context.get_continuous_state_vector().CopyToVector()
-
-    def _mode_state(self, context):
-        """[mode, time without contact (s)] of the force law."""
-        if self._held_mode is not None:
-            return self._held_mode.Eval(context)
-        return context.get_discrete_state(self._mode_group).CopyToVector()
-
-    def mode(self, context) -> int:
-        if not self.force_law.has_modes:
-            return CONTACT
-        return _mode_of(self._mode_state(context)[0])
-
-    def _force_command(self, context, k, u):
-        mode = self.mode(context)
-        if mode == REAPPROACH:
-            w = reapproach_command(self._law_matrices, u, self.force_law.approach_speed)
+            integral = np.zeros(law.num_directions)
+        elif law.discrete:
+            integral = context.get_discrete_state(self._integral_group).CopyToVector()
         else:
-            w = force_command(self._law_matrices, u, self.integral(context), mode == LOST)
-        return w if k.rotation is None else k.rotation @ w
-
-    def _step_mode(self, context):
-        """(mode, time without contact, contact fraction) the law's step
-        starts from (CONTACT, 0, 0 without contact modes)."""
-        if not self.force_law.has_modes:
-            return CONTACT, 0.0, 0.0
-        mode, without = self._mode_state(context)
-        return _mode_of(mode), without, self.force_law.contact_fraction
-
-    def next_law_state(self, context, u=None):
-        """(ξ, mode, time without contact) one period on: the force law's
-        zero-order-hold step (``force_law_step``) from ``context``; u: the
-        law's input if already computed (the compiled tick computes it
-        itself)."""
-        law = self.force_law
-        if self.compiled:
-            return self._compiled(context)[1:]
-        mode, without, fraction = self._step_mode(context)
-        if u is None:
-            u = self._law_input(context, self._kinematics.Eval(context))
-        return force_law_step(self._law_matrices, law._bound, law.time_step, fraction, law.contact_loss_time, u,
-                              self.integral(context), mode, without, law.reapproach_time)
+            integral = context.get_continuous_state_vector().CopyToVector()
+        mode = context.get_discrete_state(self._mode_group).CopyToVector() if law.has_modes else (0.0, 0.0)
+        return np.concatenate([integral, mode])
 
     def _update(self, context, discrete_state):
-        law = self.force_law
-        integral, mode, without = self.next_law_state(context)
+        law, out = self.force_law, self._packed_tick(context)[self._head:]
+        r = law.num_directions if law.has_integral else 0
         if law.has_integral:
-            discrete_state.get_mutable_vector(self._integral_group).SetFromVector(integral)
+            discrete_state.get_mutable_vector(self._integral_group).SetFromVector(out[:r])
         if law.has_modes:
-            discrete_state.get_mutable_vector(self._mode_group).SetFromVector([float(mode), float(without)])
+            discrete_state.get_mutable_vector(self._mode_group).SetFromVector(out[r:r + 2])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
+        """ξ̇ = C_error u, u the kernel's ``law_input`` (a continuous force integral)."""
         if self.force_law.has_integral and not self.force_law.discrete:
-            u = self._law_input(context, self._kinematics.Eval(context))
+            k, inputs = self._kinematics.Eval(context), self._inputs.Eval(context)
+            u = self.kernel.law_input(k.task_state, inputs[self._slices["desired_force"]],
+                                      inputs[self._slices["measured_force"]], k.S_perp, k.rotation, self.moving,
+                                      self.row.force_path != LAW_THEN_MAPPING)
             derivatives.get_mutable_vector().SetFromVector(self._law_matrices["C_error"] @ u)
 
-    # The whole law.
-    def _position_error(self, context, k):
-        reference = self._reference.Eval(context)
-        if self.row.reference == "joint":
-            return reference - self._state.Eval(context)
-        if self._pose_rows:
-            return pose_error(reference, k.task_state, k.R_WE, self.task_axes)
-        return reference - k.task_state
+    # The whole law: one kernel call (then Drake's inverse dynamics or M(θ) where the row asks for them).
+    def _packed_tick(self, context) -> np.ndarray:
+        """``kernel.packed_tick`` at ``context``: [head; the law's next
+        state], the head τ, [a; τ_rest] (inverse dynamics) or [x_e; ẋ_e; w]
+        (operational space); the kinematics the kernel's own or the cache
+        entry's; the law's state from the held inputs or this system's."""
+        if self._kernel_only:
+            return self.kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty, *self._pack)
+        kinematics = self._empty if self._own_kinematics else self._kinematics.Eval(context).vector
+        return self.kernel.packed_tick(self._inputs.Eval(context), kinematics, self._law_state(context), *self._pack)
+
+    def _torque(self, context, out) -> np.ndarray:
+        """τ from the tick's head: itself, Drake's inverse dynamics
+        τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) plus τ_rest, or the block's
+        operational-space law (plus the gravity compensation)."""
+        n = self.num_joints
+        if not (self.inverse_dynamics or self.osc):
+            return out[:n]
+        k = self._kinematics.Eval(context)
+        if self.inverse_dynamics:
+            forces = MultibodyForces(self._plant)
+            self._plant.CalcForceElementsContribution(k.plant_context, forces)
+            return self._plant.CalcInverseDynamics(k.plant_context, out[:n], forces) + out[n:2 * n]
+        m, law = self.task_size, self.operational_space_law
+        M = self._plant.CalcMassMatrix(k.plant_context)
+        tau = operational_space_torque(M, k.J, k.S, law.K, law.D, out[:2 * m], out[2 * m:3 * m],
+                                       decoupling=law.options.inertial_decoupling, policy=law.inertia_policy,
+                                       posture=law.posture, state=self._state_port.Eval(context),
+                                       posture_gains=law.posture_gains)
+        return tau + k.compensation if self.gravity_compensation else tau
 
     def torque(self, context) -> np.ndarray:
         """τ: the scheme's law at ``context`` (N·m; the ``actuation`` output)."""
-        return self.torque_and_law_input(context)[0]
-
-    def torque_and_law_input(self, context):
-        """(τ, u): the scheme's law at ``context`` and the force law's input
-        u (``_law_input``), which its discrete step reads."""
-        if self.compiled:
-            return self._compiled(context)[0], None
-        k = self._kinematics.Eval(context)
-        n, J, row = self.num_joints, k.J, self.row
-        error = self._position_error(context, k)
-        if row.select_before_mapping:
-            error = apply_stacked(k.S, error, 2)
-        u = self._law_input(context, k)
-        w = self._force_command(context, k, u)
-        if self.osc:
-            law = self.operational_space_law
-            state = self._state.Eval(context)
-            M = self._plant.CalcMassMatrix(k.plant_context)
-            tau = operational_space_torque(M, J, k.S, law.K, law.D, error, w,
-                                           decoupling=law.options.inertial_decoupling, policy=law.inertia_policy,
-                                           posture=law.posture, state=state, posture_gains=law.posture_gains)
-        else:
-            factors = JacobianFactorization(J, self._metric_inverse)
-            mapping = row.position_mapping
-            if mapping == "selected_pseudoinverse":
-                G = factors.selected_inverse(k.E, self.policy)
-            elif mapping == "jacobian_inverse":
-                G = factors.inverse(self.policy)
-            elif mapping == "zhang_paul":
-                G = factors.inverse(self.policy) @ (k.S @ J)
-            else:
-                raise NotImplementedError(f"the fused engine has no position mapping {mapping!r}")
-            selected = apply_stacked(G, error, 2)
-            N = (factors.null_space(self.policy) if (self._null_theta or self._null_tau or self._hold_self_motion)
-                 else None)
-            if self._null_theta:
-                selected = selected + apply_stacked(N, self._z_theta.Eval(context), 2)
-            elif self._hold_self_motion:
-                state = self._state.Eval(context)
-                q, v = state[:self.num_joints], state[self.num_joints:]
-                hold = np.zeros_like(q) if self._hold_posture is None else self._hold_posture - q
-                selected = selected + apply_stacked(N, np.concatenate([hold, -v]), 2)
-            tau = self._inverse_dynamics(k, self.kp @ selected[:n] + self.kv @ selected[n:])
-            if row.force_mapping == "jacobian_transpose":
-                tau = tau + J.T @ w
-            elif row.force_mapping == "force":
-                tau = tau + (k.S_perp @ J).T @ w
-            if self._null_tau:
-                tau = tau + N @ self._z_tau.Eval(context)
-        if k.gravity is not None:
-            tau = tau + k.gravity
-        return tau, u
-
-    def _compiled(self, context):
-        """(τ, ξ⁺, mode⁺, time without contact⁺) through ``_packed_tick``
-        (Drake's inverse dynamics applied to its a where the gains ask for
-        it); ξ⁺ zeros without an integral, the mode CONTACT without modes."""
-        out, n, law = self._packed_tick(context), self.num_joints, self.force_law
-        if self.inverse_dynamics:
-            tau, out = self._inverse_dynamics(self._kinematics.Eval(context), out[:n]) + out[n:2 * n], out[2 * n:]
-        else:
-            tau, out = out[:n], out[n:]
-        r = law.num_directions if law.has_integral else 0
-        integral = out[:r] if law.has_integral else np.zeros(law.num_directions)
-        mode, without = (_mode_of(out[r]), float(out[r + 1])) if law.has_modes else (CONTACT, 0.0)
-        return tau, integral, mode, without
-
-    def _inverse_dynamics(self, k, a):
-        """τ = M(θ) a + C(θ, θ̇)θ̇ − τ_g(θ) (Drake's ``InverseDynamics``) with
-        inverse dynamics, else a itself (the position law's torque)."""
-        if not self.inverse_dynamics:
-            return a
-        forces = MultibodyForces(self._plant)
-        self._plant.CalcForceElementsContribution(k.plant_context, forces)
-        return self._plant.CalcInverseDynamics(k.plant_context, a, forces)
-
-    def _packed_tick(self, context) -> np.ndarray:
-        """``kernel.packed_tick`` at ``context``: [τ (or a, τ_rest); the law's
-        next state]; the kinematics the kernel's own (``chain``) or else
-        Drake's, from the cache entry; the law's state from the held inputs
-        or else from this system's own state."""
-        if self._kernel_only:
-            return kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty, *self._pack)
-        if self.chain is None:
-            k = self._kinematics.Eval(context)
-            kinematics = np.concatenate([k.task_state, k.J.reshape(-1),
-                                         self._no_rotation if k.R_WE is None else k.R_WE,
-                                         self._zeros[:self.num_joints] if k.gravity is None else k.gravity])
-        else:
-            kinematics = self._empty
-        law = self.force_law
-        if self.held_law_state or not (law.has_integral or law.has_modes):
-            law_state = self._empty
-        else:
-            law_state = np.concatenate([self.integral(context),
-                                        self._mode_state(context) if law.has_modes else (0.0, 0.0)])
-        return kernel.packed_tick(self._inputs.Eval(context), kinematics, law_state, *self._pack)
+        return self._torque(context, self._packed_tick(context))
 
     def _calc_actuation(self, context, output):
-        if self._kernel_only and not self.held_law_state:          # a stateless law: the call gives τ alone
-            output.SetFromVector(self._packed_tick(context))
-            return
-        if self.compiled:
-            output.SetFromVector(self._compiled(context)[0])
-            return
-        self._reading = (context, self._inputs.Eval(context))
-        try:
-            output.SetFromVector(self.torque(context))
-        finally:
-            self._reading = None
+        output.SetFromVector(self.torque(context))
 
     def _calc_actuation_and_law_state(self, context, output):
         """[τ; ξ⁺; mode⁺, time without contact⁺]: τ at ``context`` and the
-        force law's state one period on (``next_law_state``), from one
-        evaluation of the law."""
-        if self.compiled and not self.inverse_dynamics:   # one kernel call: τ and the law's next state
-            output.SetFromVector(self._packed_tick(context))
-            return
-        self._reading = (context, self._inputs.Eval(context))
-        try:
-            self._calc_law_outputs(context, output)
-        finally:
-            self._reading = None
-
-    def _calc_law_outputs(self, context, output):
-        """``actuation_and_law_state`` through numpy (or the kernel with
-        Drake's inverse dynamics), the inputs read once."""
-        if self.compiled:           # one kernel call, then Drake's inverse dynamics
-            tau, integral, mode, without = self._compiled(context)
-        else:
-            tau, u = self.torque_and_law_input(context)
-            integral, mode, without = self.next_law_state(context, u)
-        parts = [tau]
-        if self._held_integral is not None:
-            parts.append(integral)
-        if self._held_mode is not None:
-            parts.append((float(mode), float(without)))
-        output.SetFromVector(np.concatenate(parts))
+        force law's state one period on, from one kernel call."""
+        out = self._packed_tick(context)
+        if self.inverse_dynamics or self.osc:
+            out = np.concatenate([self._torque(context, out), out[self._head:]])
+        output.SetFromVector(out)
 
 
 class FusedController(Diagram):

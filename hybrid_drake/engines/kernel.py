@@ -1,37 +1,49 @@
-"""The fused engine's numeric core, compiled by numba when it is installed.
+"""The fused engine's law: one source, compiled by numba where it is installed.
 
-``pip install .[fast]`` adds numba; then the whole tick of a joint-PD
-scheme, ``packed_tick`` — the arm's kinematics from its tree
-(``chain_kinematics``), the pose error, the force law and its step, and
-``joint_law``: the position mapping, the null-space projector, the PD law
-and the force mapping, from one factorisation of J — is compiled on first
-use (``cache=True``: later processes load it from numba's cache), one call
-per tick from one input vector and two constant arrays (``pack``).  Without
-numba the same functions run as plain Python (slow: the engine then uses
-numpy's SVD and Drake's kinematics instead,
-``hybrid_drake.engines.fused.JacobianFactorization``); both give the block
-diagram's law (tests/test_engines.py).
+Every fused controller ticks through ``packed_tick``: the arm's kinematics
+from its tree (``chain_kinematics``) or the caller's (Drake's), the pose
+error, the force law's command and its step (``law_terms``,
+``force_law_step``), and ``joint_law``: the position mapping, the
+null-space projector, the PD law and the force mapping, from one
+factorisation of B = J R⁻¹ — one call per tick from one input vector and
+two constant arrays (``pack``).  The functions exist once and run two ways
+(``variant``):
 
-The SVD is a one-sided (Hestenes) Jacobi SVD written for the kernel: for the
-small matrices of a Jacobian (m ≤ 6 rows) it costs a few µs compiled,
-against ~10–20 µs for a LAPACK call through numba, and it is accurate to
-round-off relative to σ_max (small singular values included).  Set
-``HYBRID_DRAKE_NUMBA=0`` to keep numba out even where it is installed.
+* ``NUMBA``: compiled by numba (``pip install .[fast]``), on first use
+  (``cache=True``: later processes load it from numba's cache); the SVD is
+  a one-sided (Hestenes) Jacobi SVD written for the kernel
+  (``jacobi_svd``): for the small matrices of a Jacobian (m ≤ 6 rows) it
+  costs a few µs compiled, against ~10–20 µs for a LAPACK call through
+  numba, and it is accurate to round-off relative to σ_max (small singular
+  values included);
+* ``PYTHON``: the same functions as plain Python, where the loops written
+  for numba (``jacobi_svd``, the products ``_mm``, ``_mv``, ``_product``)
+  are numpy's equivalents: the same results to round-off, slower.
+
+``COMPILED`` says which the module's own names (and the fused engine, by
+default) use: numba where it is importable, unless the environment sets
+``HYBRID_DRAKE_NUMBA=0`` (then ``PYTHON``, even where numba is installed:
+how the tests and benchmarks run the plain path).  Both give the block
+diagram's law (tests/test_engines.py, each case with each variant).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import types
 
 import numpy as np
 
+NO_NUMBA = None
+"""Why the kernel is not compiled (None where it is)."""
 try:
     if os.environ.get("HYBRID_DRAKE_NUMBA", "1") == "0":
         raise ImportError("numba disabled by HYBRID_DRAKE_NUMBA=0")
     import numba
-except ImportError:          # the optional [fast] extra is not installed
+except ImportError as error:          # the optional [fast] extra is not installed
     numba = None
+    NO_NUMBA = str(error)
 
 COMPILED = numba is not None
 """Whether the kernel is compiled (numba importable and not disabled)."""
@@ -103,8 +115,9 @@ def _jacobi_tall(A):
     return U, s, Vs
 
 
-def svd(A):
-    """(U, s, Vt), A = U diag(s) Vt, the thin SVD (k = min(m, n)), s descending."""
+def jacobi_svd(A):
+    """(U, s, Vt), A = U diag(s) Vt, the thin SVD (k = min(m, n)), s
+    descending (the kernel's ``svd`` where it is compiled)."""
     m, n = A.shape
     if m >= n:
         U, s, V = _jacobi_tall(A)
@@ -358,15 +371,13 @@ def force_law_step(u, integral, mode, without, C_contact, C_error, bound, h, fra
     return np.minimum(np.maximum(xi, -bound), bound), mode, without
 
 
-def joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, use_z_tau,
-               integral, mode, rotation, moving, S, S_perp, E, axes, rotational, joint_reference,
-               select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed,
-               metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping, threshold):
-    """(a, τ_rest, u) of one tick of a joint-PD scheme: the position error,
-    S where it comes first, the force law's input u = [f_d; f_d − f; −ẋ]
-    (after S⊥ where the row selects first; in the constraint frame's axes
-    for a moving frame: Rᵀ u) and its command w (rotated back), then
-    ``joint_law``; u for the force law's discrete update."""
+def law_terms(task_state, R_WE, reference, state, f_d, f, integral, mode, rotation, moving, S, S_perp, axes,
+              rotational, joint_reference, select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired,
+              C_velocity, speed):
+    """(error, u, w) of one tick: the position path's error (after S where
+    it comes first), the force law's input u = [f_d; f_d − f; −ẋ] (after
+    S⊥ where the row selects first; in the constraint frame's axes for a
+    moving frame: Rᵀ u) and its command w (rotated back)."""
     m = S.shape[0]
     if joint_reference:
         error = reference - state
@@ -379,29 +390,32 @@ def joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_the
     w = force_command(u, integral, mode, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed)
     if moving:
         w = _mv(rotation, w)
-    a, rest = joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_theta, use_z_theta,
-                        z_tau, use_z_tau, w, position_code, force_code, rcond, damping, threshold)
-    return a, rest, u
+    return error, u, w
 
 
-
-def joint_tick_step(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, use_z_tau,
-                    integral, mode, rotation, moving, S, S_perp, E, axes, rotational, joint_reference,
-                    select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity, speed,
-                    metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping, threshold,
-                    without, C_contact, C_error, bound, h, fraction, loss_time, reapproach_time):
-    """(a, τ_rest, ξ⁺, mode⁺, time without contact⁺): ``joint_tick`` and
-    the force law's ``force_law_step`` from its u, in one call (the fused
-    engine's tick with its law state held outside)."""
-    a, rest, u = joint_tick(J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, use_z_tau,
-                            integral, mode, rotation, moving, S, S_perp, E, axes, rotational, joint_reference,
-                            select_first, force_select_first, W_u, W_xi, W_lost, E_law, kd, C_desired, C_velocity,
-                            speed, metric_inverse, has_metric, kp, kv, position_code, force_code, rcond, damping,
-                            threshold)
-    xi, mode_next, without_next = force_law_step(u, integral, mode, without, C_contact, C_error, bound, h, fraction,
-                                                 loss_time, reapproach_time)
-    return a, rest, xi, mode_next, without_next
-
+def tool_frame(R_WE, axes, S, E):
+    """(R, S_W, S⊥_W, E_W) of a tool-fixed constraint frame: R the task
+    rows' block of blockdiag(R_WE, R_WE) (``hybrid_drake.blocks.selection.task_rotation``),
+    S_W = R S_E Rᵀ, S⊥_W = I − S_W, E_W = R E_E (``ToolFrameSelection``);
+    RuntimeError where R is not orthonormal (the tool turns the rows out
+    of themselves)."""
+    m = axes.shape[0]
+    R = R_WE.reshape((3, 3))
+    rotation = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            same = (axes[i] < 3) == (axes[j] < 3)
+            rotation[i, j] = R[axes[i] % 3, axes[j] % 3] if same else 0.0
+    worst = 0.0
+    RtR = _mm(rotation.T, rotation)
+    for i in range(m):
+        for j in range(m):
+            worst = max(worst, abs(RtR[i, j] - (1.0 if i == j else 0.0)))
+    if worst > 1e-6:
+        raise RuntimeError("the tool frame turns the task rows out of themselves; a tool-fixed constraint "
+                           "frame needs rows it maps onto themselves")
+    S_W = _mm(_mm(rotation, S), rotation.T)
+    return rotation, S_W, np.eye(m) - S_W, _mm(rotation, E)
 
 
 # The arm's kinematic tree for ``chain_kinematics`` (``hybrid_drake.engines.chain``
@@ -546,8 +560,8 @@ F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desir
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
 I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "hold_self_motion", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
-              "force_code", "moving", "gravity_compensation", "end_body", "has_chain", "has_modes", "has_integral",
-              "split")
+              "force_code", "moving", "gravity_compensation", "end_body", "own_kinematics", "has_modes",
+              "has_integral", "split", "law_only")
 _F = {name: i for i, name in enumerate(F_FIELDS)}
 _A = {name: 3 * len(F_FIELDS) + 2 * i for i, name in enumerate(I_ARRAYS)}
 _S = {name: 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i, name in enumerate(I_SETTINGS)}
@@ -561,7 +575,7 @@ REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time",
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
 (_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HOLD_SELF_MOTION, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL,
  _JOINT_REFERENCE, _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
- _END_BODY, _HAS_CHAIN, _HAS_MODES, _HAS_INTEGRAL, _SPLIT) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
+ _END_BODY, _OWN_KINEMATICS, _HAS_MODES, _HAS_INTEGRAL, _SPLIT, _LAW_ONLY) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
                                                              for i in range(len(I_SETTINGS)))
 
 
@@ -628,21 +642,22 @@ def packed_kinematics(state, F, I):
 
 
 def packed_tick(inputs, kinematics, law_state, F, I):
-    """One tick of a joint-PD scheme from the packed inputs [θ; θ̇, the
-    reference, f_d, f_m, (z_θ), (z_τ), (ξ), (mode, time without contact)]:
+    """One tick of a scheme from the packed inputs [θ; θ̇, the reference,
+    f_d, f_m, (z_θ), (z_τ), (ξ), (mode, time without contact)]:
     [τ; (ξ⁺); (mode⁺, time without contact⁺)] (ξ⁺ where the law has an
     integral, the mode where it has contact modes), the fused engine's
     ``actuation_and_law_state``; with ``split`` (Drake's inverse dynamics
-    to follow) [a; τ_rest; ...] instead of τ.  The kinematics come from the
-    packed tree (``packed_kinematics``) or, without one, from ``kinematics``
-    = [task_state; J; R_WE; gravity compensation] (Drake's, computed by the
-    caller).  The law's state comes from the inputs where they hold it,
-    else from ``law_state`` = [ξ; mode; time without contact] (the system's
-    own state).  A moving constraint frame's S_W = R S_E Rᵀ, E_W = R E_E
-    with R the task rows' block of blockdiag(R_WE, R_WE) (``task_rotation``)."""
+    to follow) [a; τ_rest; ...] instead of τ; with ``law_only`` (the
+    operational-space law to follow) [x_e; ẋ_e; w; ...] instead of τ.  The
+    kinematics come from the packed tree (``packed_kinematics``) with
+    ``own_kinematics``, else from ``kinematics`` = [task_state; J; R_WE;
+    gravity compensation] (the caller's: the packed tree's or Drake's).
+    The law's state comes from the inputs where they hold it, else from
+    ``law_state`` = [ξ; mode; time without contact] (the system's own
+    state).  A moving constraint frame: ``tool_frame``."""
     n, m = I[_N], I[_M]
     state = inputs[:2 * n]
-    if I[_HAS_CHAIN] == 1:
+    if I[_OWN_KINEMATICS] == 1:
         task_state, J, R_WE, gravity = packed_kinematics(state, F, I)
     else:
         task_state = kinematics[:2 * m].copy()
@@ -686,42 +701,33 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     rotation = np.eye(m)
     moving = I[_MOVING] == 1
     axes = _ints(I, _IAXES)
-    if moving:
-        R = R_WE.reshape((3, 3))
-        for i in range(m):
-            for j in range(m):
-                same = (axes[i] < 3) == (axes[j] < 3)
-                rotation[i, j] = R[axes[i] % 3, axes[j] % 3] if same else 0.0
-        worst = 0.0
-        RtR = _mm(rotation.T, rotation)
-        for i in range(m):
-            for j in range(m):
-                worst = max(worst, abs(RtR[i, j] - (1.0 if i == j else 0.0)))
-        if worst > 1e-6:
-            raise RuntimeError("the tool frame turns the task rows out of themselves; a tool-fixed constraint "
-                               "frame needs rows it maps onto themselves")
-        S = _mm(_mm(rotation, S), rotation.T)        # S and E are then the tool frame's S_E, E_E
-        S_perp = np.eye(m) - S
-        E = _mm(rotation, E)
-    a, rest, xi, mode_next, without_next = joint_tick_step(
-        J, task_state, R_WE, reference, state, f_d, f, z_theta, use_z_theta, z_tau, I[_USE_Z_TAU] == 1,
-        integral, mode, rotation, moving, S, S_perp, E, axes, I[_ROTATIONAL] == 1, I[_JOINT_REFERENCE] == 1,
-        I[_SELECT_FIRST] == 1, I[_FORCE_SELECT_FIRST] == 1, _field(F, I, _FW_U), _field(F, I, _FW_XI),
-        _field(F, I, _FW_LOST), _field(F, I, _FE_LAW), _field(F, I, _FKD)[0], _field(F, I, _FC_DESIRED),
-        _field(F, I, _FC_VELOCITY), real[_SPEED], _field(F, I, _FMETRIC), I[_HAS_METRIC] == 1,
-        _field(F, I, _FKP), _field(F, I, _FKV), I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING],
-        real[_THRESHOLD], without, _field(F, I, _FC_CONTACT), _field(F, I, _FC_ERROR), _field(F, I, _FBOUND)[0],
-        real[_H], fraction, real[_LOSS_TIME], real[_REAPPROACH_TIME])
-    split = I[_SPLIT] == 1
-    o = 2 * n if split else n
+    if moving:                                   # S and E are then the tool frame's S_E, E_E
+        rotation, S, S_perp, E = tool_frame(R_WE, axes, S, E)
+    error, u, w = law_terms(task_state, R_WE, reference, state, f_d, f, integral, mode, rotation, moving, S, S_perp,
+                            axes, I[_ROTATIONAL] == 1, I[_JOINT_REFERENCE] == 1, I[_SELECT_FIRST] == 1,
+                            I[_FORCE_SELECT_FIRST] == 1, _field(F, I, _FW_U), _field(F, I, _FW_XI),
+                            _field(F, I, _FW_LOST), _field(F, I, _FE_LAW), _field(F, I, _FKD)[0],
+                            _field(F, I, _FC_DESIRED), _field(F, I, _FC_VELOCITY), real[_SPEED])
+    xi, mode_next, without_next = force_law_step(u, integral, mode, without, _field(F, I, _FC_CONTACT),
+                                                 _field(F, I, _FC_ERROR), _field(F, I, _FBOUND)[0], real[_H],
+                                                 fraction, real[_LOSS_TIME], real[_REAPPROACH_TIME])
+    law_only, split = I[_LAW_ONLY] == 1, I[_SPLIT] == 1
+    o = 3 * m if law_only else (2 * n if split else n)
     out = np.empty(o + (r if I[_HAS_INTEGRAL] == 1 else 0) + (2 if I[_HAS_MODES] == 1 else 0))
-    if split:
-        out[:n] = a
-        out[n:2 * n] = rest
+    if law_only:
+        out[:2 * m] = error
+        out[2 * m:3 * m] = w
     else:
-        out[:n] = a + rest
-    if I[_GRAVITY_COMPENSATION] == 1 and not split:     # (inverse dynamics holds gravity itself)
-        out[:n] += gravity
+        a, rest = joint_law(J, _field(F, I, _FMETRIC), I[_HAS_METRIC] == 1, E, S, S_perp, error, _field(F, I, _FKP),
+                            _field(F, I, _FKV), z_theta, use_z_theta, z_tau, I[_USE_Z_TAU] == 1, w,
+                            I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING], real[_THRESHOLD])
+        if split:
+            out[:n] = a
+            out[n:2 * n] = rest
+        else:
+            out[:n] = a + rest
+            if I[_GRAVITY_COMPENSATION] == 1:     # (inverse dynamics holds gravity itself)
+                out[:n] += gravity
     if I[_HAS_INTEGRAL] == 1:
         out[o:o + r] = xi
         o += r
@@ -730,29 +736,96 @@ def packed_tick(inputs, kinematics, law_state, F, I):
         out[o + 1] = without_next
     return out
 
-if COMPILED:
-    _jit = numba.njit(cache=True)
-    _jacobi_tall = _jit(_jacobi_tall)
-    svd = _jit(svd)
-    singular_gains = _jit(singular_gains)
-    _mm = _jit(_mm)
-    _mv = _jit(_mv)
-    _product = _jit(_product)
-    joint_law = _jit(joint_law)
-    rotation_matrix = _jit(rotation_matrix)
-    rotation_vector = _jit(rotation_vector)
-    task_error = _jit(task_error)
-    force_command = _jit(force_command)
-    law_input = _jit(law_input)
-    force_law_step = _jit(force_law_step)
-    joint_tick = _jit(joint_tick)
-    joint_tick_step = _jit(joint_tick_step)
-    _axis_rotation = _jit(_axis_rotation)
-    _compose = _jit(_compose)
-    chain_kinematics = _jit(chain_kinematics)
-    task_state_of = _jit(task_state_of)
-    _field = _jit(_field)
-    _stack = _jit(_stack)
-    _ints = _jit(_ints)
-    packed_kinematics = _jit(packed_kinematics)
-    packed_tick = _jit(packed_tick)
+
+# Plain Python's equivalents of the loops written for numba (numba's own
+# matmul and SVD need scipy's BLAS and LAPACK): the same products and
+# factorisation to round-off, at numpy's speed instead of the interpreter's;
+# and the pack's fields unpacked once per pack instead of once per tick
+# (``_Ints``: the integer array as a Python list, whose scalar reads are
+# several times cheaper than an array's, with its unpacked fields).
+def _numpy_svd(A):
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    return U, s, Vt
+
+
+def _numpy_product(Vt, g, U):
+    return (Vt.T * g) @ U.T
+
+
+class _Ints(list):
+    """The pack's I for the plain-Python kernel: a list of its entries,
+    and each field of (F, I) once unpacked (``cached``)."""
+
+    __slots__ = ("fields",)
+
+    def __init__(self, I):
+        super().__init__(int(i) for i in I)
+        self.fields = {}
+
+
+def _cached(unpack):
+    def cached(*args):
+        I = args[1] if len(args) > 2 else args[0]
+        if not isinstance(I, _Ints):
+            return unpack(*args)
+        key = (unpack.__name__,) + args[2 if len(args) > 2 else 1:]
+        value = I.fields.get(key)
+        if value is None:                 # (a list's slice, for ``_ints``, made an array again)
+            value = unpack(*args)
+            value = I.fields[key] = np.array(value, dtype=np.int64) if isinstance(value, list) else value
+        return value
+    return cached
+
+
+def _plain_pack(F, I):
+    """(F, I) as the plain-Python kernel reads them fastest."""
+    return F, _Ints(I)
+
+
+_NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_product": _numpy_product}
+# The kernel's functions: each calls the others by these names.
+_FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_product", "joint_law",
+              "rotation_matrix", "rotation_vector", "task_error", "force_command", "law_input", "force_law_step",
+              "law_terms", "tool_frame", "_axis_rotation", "_compose", "chain_kinematics", "task_state_of", "_field",
+              "_stack", "_ints", "packed_kinematics", "packed_tick")
+
+
+def _variant(compiled: bool):
+    """The kernel's functions as one namespace, each calling the others in
+    it: compiled by numba (``cache=True``) or plain Python, where ``svd``,
+    ``_mm``, ``_mv`` and ``_product`` are numpy's (``jacobi_svd`` stays the
+    kernel's own, for its tests); ``prepare(F, I)``: the pack as the
+    variant's ``packed_tick`` and ``packed_kinematics`` take it."""
+    space = dict(globals())
+    functions = {}
+    for name in _FUNCTIONS:
+        original = jacobi_svd if name == "svd" else globals()[name]
+        copy = types.FunctionType(original.__code__, space, original.__name__, original.__defaults__,
+                                  original.__closure__)
+        copy.__doc__, copy.__qualname__ = original.__doc__, original.__qualname__
+        functions[name] = numba.njit(cache=True)(copy) if compiled else copy
+    if not compiled:
+        functions.update(_NUMPY)
+        for name in ("_field", "_stack", "_ints"):
+            functions[name] = _cached(functions[name])
+    space.update(functions)
+    return types.SimpleNamespace(compiled=compiled, prepare=(lambda F, I: (F, I)) if compiled else _plain_pack,
+                                 **functions)
+
+
+PYTHON = _variant(False)
+"""The kernel as plain Python (numpy's SVD and products)."""
+NUMBA = _variant(True) if numba is not None else None
+"""The kernel compiled by numba (None without it)."""
+
+
+def variant(compiled: bool):
+    """The kernel's namespace: ``NUMBA`` (compiled) or ``PYTHON``;
+    ValueError for ``compiled`` without numba."""
+    if compiled and NUMBA is None:
+        raise ValueError(f"the compiled kernel needs numba ({NO_NUMBA}); pip install '.[fast]'")
+    return NUMBA if compiled else PYTHON
+
+
+# The module's own names: the default variant's (compiled where numba is).
+globals().update({name: getattr(variant(COMPILED), name) for name in _FUNCTIONS})
