@@ -171,6 +171,14 @@ def _mv(A, x):
     return y
 
 
+def _dot(a, b):
+    """a · b by a loop."""
+    total = 0.0
+    for i in range(a.shape[0]):
+        total += a[i] * b[i]
+    return total
+
+
 def _product(Vt, g, U):
     """V diag(g) Uᵀ (n x m) from the thin SVD's Vt (k x n), g (k), U (m x k)."""
     k, n = Vt.shape
@@ -202,10 +210,7 @@ def joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_thet
         r = E.shape[1]
         G = np.zeros((n, m))
         if r > 0:
-            C = _mm(E.T, U)                    # EᵀB = (EᵀUΣ) Vᵀ
-            for j in range(C.shape[1]):
-                for i in range(r):
-                    C[i, j] *= s[j]
+            C = _mm(E.T, U) * s                # EᵀB = (EᵀUΣ) Vᵀ
             U2, s2, W2t = svd(C)
             g2 = singular_gains(s2, rcond, damping, threshold, scale, True)
             X = _product(_mm(W2t, Vt), g2, U2)     # (EᵀB)⁺ = (V W2) g2 U2ᵀ
@@ -314,7 +319,7 @@ def force_command(u, integral, mode, W_u, W_xi, W_lost, E, kd, C_desired, C_velo
     (W_lost u), ``reapproach_command`` while re-approaching (modes 2, 3)."""
     if mode == 3:
         desired = _mv(C_desired, u)
-        norm = math.sqrt(np.sum(desired * desired))
+        norm = math.sqrt(_dot(desired, desired))
         d = desired / norm if norm > 0 else 0.0 * desired
         return _mv(E, kd * (speed * d + _mv(C_velocity, u)))
     if mode == 2:
@@ -328,10 +333,9 @@ def law_input(task_state, f_d, f, S_perp, rotation, moving, force_select_first):
     axes (Rᵀ u) for a moving frame (``ForceControlLaw.law_input``)."""
     m = S_perp.shape[0]
     u = np.empty(3 * m)
-    for i in range(m):
-        u[i] = f_d[i]
-        u[m + i] = f_d[i] - f[i]
-        u[2 * m + i] = -task_state[m + i]
+    u[:m] = f_d
+    u[m:2 * m] = f_d - f
+    u[2 * m:] = -task_state[m:2 * m]
     if force_select_first:
         for k in range(3):
             u[k * m:(k + 1) * m] = _mv(S_perp, u[k * m:(k + 1) * m])
@@ -352,11 +356,11 @@ def force_law_step(u, integral, mode, without, C_contact, C_error, bound, h, fra
     forces = _mv(C_contact, u)
     r = forces.shape[0] // 2
     measured, desired = forces[:r], forces[r:]
-    desired2 = np.sum(desired * desired)
+    desired2 = _dot(desired, desired)
     if desired2 == 0.0:
-        touching = np.sum(measured * measured) > 0.0
+        touching = _dot(measured, measured) > 0.0
     else:
-        along = np.sum(measured * desired)
+        along = _dot(measured, desired)
         touching = along > 0.0 and along >= fraction * desired2
     without = 0.0 if touching else without + h
     if touching:
@@ -744,6 +748,9 @@ def packed_tick(inputs, kinematics, law_state, F, I):
 # (``_Ints``: the integer array as a Python list, whose scalar reads are
 # several times cheaper than an array's, with its unpacked fields).
 def _numpy_svd(A):
+    if A.shape[0] == 1:                  # one row a: U = [1], σ = ‖a‖, Vᵀ = a/‖a‖ (LAPACK's call costs more)
+        norm = math.hypot(*A[0])
+        return np.ones((1, 1)), np.array([norm]), A / norm if norm > 0 else np.eye(1, A.shape[1])
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     return U, s, Vt
 
@@ -754,37 +761,33 @@ def _numpy_product(Vt, g, U):
 
 class _Ints(list):
     """The pack's I for the plain-Python kernel: a list of its entries,
-    and each field of (F, I) once unpacked (``cached``)."""
+    and (``fields``) each field of F and each integer array unpacked once,
+    keyed as ``_field``, ``_stack`` and ``_ints`` read them."""
 
     __slots__ = ("fields",)
 
-    def __init__(self, I):
+    def __init__(self, F, I, unpack):
         super().__init__(int(i) for i in I)
-        self.fields = {}
+        self.fields = {("f", k): unpack["_field"](F, I, k) for k in range(len(F_FIELDS))}
+        self.fields.update({("s", k): unpack["_stack"](F, I, k, 3, 3) for k in (_FR_PF, _FR_MB)})
+        self.fields.update({("i", k): unpack["_ints"](I, k) for k in _A.values()})
 
 
-def _cached(unpack):
-    def cached(*args):
-        I = args[1] if len(args) > 2 else args[0]
-        if not isinstance(I, _Ints):
+def _unpacked(kind, unpack):
+    """``unpack`` (``_field``, ``_stack`` or ``_ints``) read from a prepared
+    pack's ``fields`` (``_Ints``), or computed where I is a plain array."""
+    def read(*args):
+        I = args[0] if kind == "i" else args[1]
+        try:
+            return I.fields[(kind, args[1] if kind == "i" else args[2])]
+        except AttributeError:
             return unpack(*args)
-        key = (unpack.__name__,) + args[2 if len(args) > 2 else 1:]
-        value = I.fields.get(key)
-        if value is None:                 # (a list's slice, for ``_ints``, made an array again)
-            value = unpack(*args)
-            value = I.fields[key] = np.array(value, dtype=np.int64) if isinstance(value, list) else value
-        return value
-    return cached
+    return read
 
 
-def _plain_pack(F, I):
-    """(F, I) as the plain-Python kernel reads them fastest."""
-    return F, _Ints(I)
-
-
-_NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_product": _numpy_product}
+_NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_dot": np.dot, "_product": _numpy_product}
 # The kernel's functions: each calls the others by these names.
-_FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_product", "joint_law",
+_FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_dot", "_product", "joint_law",
               "rotation_matrix", "rotation_vector", "task_error", "force_command", "law_input", "force_law_step",
               "law_terms", "tool_frame", "_axis_rotation", "_compose", "chain_kinematics", "task_state_of", "_field",
               "_stack", "_ints", "packed_kinematics", "packed_tick")
@@ -804,13 +807,20 @@ def _variant(compiled: bool):
                                   original.__closure__)
         copy.__doc__, copy.__qualname__ = original.__doc__, original.__qualname__
         functions[name] = numba.njit(cache=True)(copy) if compiled else copy
-    if not compiled:
+    if compiled:
+        def prepare(F, I):
+            return F, I
+    else:
         functions.update(_NUMPY)
-        for name in ("_field", "_stack", "_ints"):
-            functions[name] = _cached(functions[name])
+        unpack = {name: functions[name] for name in ("_field", "_stack", "_ints")}
+
+        def prepare(F, I):
+            return F, _Ints(F, I, unpack)
+
+        for kind, name in (("f", "_field"), ("s", "_stack"), ("i", "_ints")):
+            functions[name] = _unpacked(kind, functions[name])
     space.update(functions)
-    return types.SimpleNamespace(compiled=compiled, prepare=(lambda F, I: (F, I)) if compiled else _plain_pack,
-                                 **functions)
+    return types.SimpleNamespace(compiled=compiled, prepare=prepare, **functions)
 
 
 PYTHON = _variant(False)
