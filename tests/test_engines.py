@@ -591,3 +591,27 @@ def test_the_kernels_jacobi_svd_is_lapacks(variant, monkeypatch):
         assert np.max(np.abs((U * s) @ Vt - A)) < 1e-14 * max(scale, 1.0)
         retained = s > 1e-12 * scale
         assert np.allclose(U[:, retained].T @ U[:, retained], np.eye(retained.sum()), atol=1e-12)
+
+
+def test_without_numba_the_kernel_is_plain_python_and_the_compiled_one_is_refused_in_one_line(monkeypatch):
+    """``HYBRID_DRAKE_NUMBA=0`` keeps numba out (a fresh interpreter: the
+    module decides at import); asking for the compiled kernel without it is
+    one line naming the reason and the extra."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("from hybrid_drake.engines import kernel; "
+             "print(kernel.COMPILED, kernel.NUMBA is None, kernel.packed_tick is kernel.PYTHON.packed_tick, "
+             "kernel.NO_NUMBA)")
+    out = subprocess.run([sys.executable, "-c", probe], env={**os.environ, "HYBRID_DRAKE_NUMBA": "0"},
+                         capture_output=True, text=True, timeout=120, check=True).stdout.strip()
+    assert out == "False True True numba disabled by HYBRID_DRAKE_NUMBA=0"
+    from hybrid_drake.engines.fused import FusedHybridController
+
+    monkeypatch.setattr(kernel, "NUMBA", None)
+    monkeypatch.setattr(kernel, "NO_NUMBA", "No module named 'numba'")
+    with pytest.raises(ValueError) as refused:
+        FusedHybridController(MakeArmPlant("two-link"), "stable", np.diag([1.0, 0.0]), HybridGains(), compiled=True)
+    assert str(refused.value) == ("the compiled kernel needs numba (No module named 'numba'); "
+                                  "pip install '.[fast]'")

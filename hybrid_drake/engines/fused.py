@@ -137,7 +137,6 @@ class FusedHybridController(LeafSystem):
         S_perp = complement(self.selection)
         self.kp, self.kv = gain_matrix("kp", gains.kp, n), gain_matrix("kv", gains.kv, n)
         self._metric = joint_metric_factor(gains.metric_matrix(n))
-        self._metric_inverse = None if self._metric is None else self._metric[1]
         self._frame_E = plant.GetFrameByName(end_effector_frame)
         self._rows = task_rows(self.task_axes)
         self._pose_rows = bool(rotational_rows(self.task_axes))

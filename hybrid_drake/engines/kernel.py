@@ -552,7 +552,7 @@ def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
 
 
 # The packed tick: the fused engine's whole tick from one input vector and two
-# constant arrays (``hybrid_drake.engines.fused.TickPack`` lays them out), so a
+# constant arrays (``pack``; ``FusedHybridController._tick_pack`` fills them), so a
 # tick is one call with three arguments instead of forty-odd (numba checks the
 # type of every argument of every call: ~60 ns each).  F holds the float
 # constants, each field a matrix at F[o:o + rows·cols]; I holds each field's
