@@ -17,8 +17,9 @@ two constant arrays (``pack``).  The functions exist once and run two ways
   numba, and it is accurate to round-off relative to σ_max (small singular
   values included);
 * ``PYTHON``: the same functions as plain Python, where the loops written
-  for numba (``jacobi_svd``, the products ``_mm``, ``_mv``, ``_product``)
-  are numpy's equivalents: the same results to round-off, slower.
+  for numba (``jacobi_svd``, the products ``_mm``, ``_mv``, ``_dot``,
+  ``_product``) are numpy's equivalents, and the pack's fields are unpacked
+  once (``prepare``): the same results to round-off, slower.
 
 ``COMPILED`` says which the module's own names (and the fused engine, by
 default) use: numba where it is importable, unless the environment sets
@@ -796,7 +797,7 @@ _FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv
 def _variant(compiled: bool):
     """The kernel's functions as one namespace, each calling the others in
     it: compiled by numba (``cache=True``) or plain Python, where ``svd``,
-    ``_mm``, ``_mv`` and ``_product`` are numpy's (``jacobi_svd`` stays the
+    ``_mm``, ``_mv``, ``_dot`` and ``_product`` are numpy's (``jacobi_svd`` stays the
     kernel's own, for its tests); ``prepare(F, I)``: the pack as the
     variant's ``packed_tick`` and ``packed_kinematics`` take it."""
     space = dict(globals())
