@@ -1026,6 +1026,10 @@ def _add_simulate(subparsers):
                    help="how the controller runs: fused (default; the whole law in one system per tick) or blocks "
                         "(the figure's block diagram, the one stability and root-locus linearize); the same law, "
                         "tested equal")
+    p.add_argument("--truth", default="auto", choices=("auto", "contact-results"),
+                   help="the true force's route: auto (from the logged joint contact torques on an arm of 6 or "
+                        "more joints, else Drake's contact results) or contact-results (read every step: the "
+                        "validation path); the JSON's truth names it")
     p.set_defaults(run=run_simulate)
 
 
@@ -1238,7 +1242,7 @@ def run_simulate(args) -> int:
     results = []
     try:
         _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta, args.constraint_frame,
-                          args.z_tau, gains, results=results, engine=args.engine)
+                          args.z_tau, gains, results=results, engine=args.engine, truth=args.truth)
     except KeyboardInterrupt:           # the schemes finished are shown and written (not the plot: be quick)
         if results:
             print(file=sys.stderr)
@@ -1268,12 +1272,12 @@ def camera_pose(task) -> tuple[np.ndarray, np.ndarray]:
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
                       z_theta: str = "posture", constraint_frame: str = "world",
                       z_tau: str = "none", gains: dict | None = None,
-                      results: list | None = None, engine: str = "fused") -> tuple[list, list]:
+                      results: list | None = None, engine: str = "fused", truth: str = "auto") -> tuple[list, list]:
     """(results, HTML pages written): the task run with each scheme, each
     run recorded to its own page if ``html_paths`` (``wrote PATH`` as each
     is written).  ``results``: the list each result is appended to as it
-    finishes (an interrupt leaves there the schemes already run); ``engine``:
-    the controller's (``build_task_simulation``)."""
+    finishes (an interrupt leaves there the schemes already run); ``engine``,
+    ``truth``: the controller's and the true force's (``build_task_simulation``)."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     meshcat = None
@@ -1291,7 +1295,7 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
         simulation = build_task_simulation(task, scheme, (gains or {}).get(scheme), time_step=time_step,
                                            meshcat=meshcat, policy=policy,
                                            z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau,
-                                           engine=engine)
+                                           engine=engine, truth=truth)
         progress = Progress(f"simulate {task.name} {scheme}")
         progress.start(task.duration)
         results.append(run_task(simulation, progress=progress, chunks=chunks))

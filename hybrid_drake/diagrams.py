@@ -620,6 +620,9 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
                 builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)
     if environment is not None:       # the truth the figures of merit read (ContactResults)
         builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+        if "tool_body" in extras:     # τ_c of the tool's model instance (the truth from the joints, n ≥ 6)
+            builder.ExportOutput(plant.get_generalized_contact_forces_output_port(
+                extras["tool_body"].model_instance()), "generalized_contact_forces")
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")
     builder.ExportOutput(system.GetOutputPort("actuation"), "actuation")

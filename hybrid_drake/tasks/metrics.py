@@ -22,8 +22,10 @@ from hybrid_drake.tasks.simulation import MAX_FORCE_FACTOR, MAX_JOINT_SPEED, Tas
 @dataclass
 class TaskResult:
     """Series and figures of merit of one run.  Every force figure is the
-    true force, from Drake's contact results (``normal_force``: the force
-    on the surfaces along the task's press direction, N); what the
+    true force, from Drake's contact results or, equal to them to round-off,
+    from the logged joint contact torques (``truth``, the route;
+    ``normal_force``: the force on the surfaces along the task's press
+    direction, N); what the
     controller's sensor measured (its filtered output) is
     ``measured_normal_force``, beside it.  ``contact_episodes``: each loss
     of contact after the first touch, (lost, regained or None) times (s),
@@ -74,6 +76,7 @@ class TaskResult:
     limit_use: dict = field(default_factory=dict)        # {kind: {"peak", "joint", "time"}}
     limits_exceeded: list = field(default_factory=list)  # [{"joint", "kind", "first_time", "peak"}]
     problems: list = field(default_factory=list)         # [{"kind", "text"}]
+    truth: str = "contact-results"     # the true force's route (``hybrid_drake.tasks.simulation.truth_route``)
 
     @property
     def ends_in_contact(self) -> bool:
@@ -123,7 +126,7 @@ class TaskResult:
             return None if x is None or not math.isfinite(x) else float(x)
 
         return {
-            "robot": self.robot, "scheme": self.scheme, "task": self.task,
+            "robot": self.robot, "scheme": self.scheme, "task": self.task, "truth": self.truth,
             "diverged": self.diverged, "divergence_reason": self.reason,
             "force_desired": self.force, **self.surface,
             "force_error_steady_rel": clean(self.force_error_steady_rel),
@@ -229,8 +232,8 @@ def run_task(simulation: TaskSimulation, duration: float | None = None, progress
 
 
 def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskResult:
-    """Figures of merit from the loggers: forces from Drake's contact
-    results (the truth), the measured force beside them."""
+    """Figures of merit from the loggers: the true forces (by the run's
+    route, ``simulation.truth``), the measured force beside them."""
     task = simulation.task
     context = simulation.simulator.get_context()
     logs = {name: logger.FindLog(context) for name, logger in simulation.loggers.items()}
@@ -298,7 +301,8 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
                       margin_log.sample_times()[keep], margin_log.data()[:, keep].T, effort_ratio,
                       peak_applied, velocity_ratio, joint_names, effort_limits, velocity_limits,
                       task.scenario.describe(task.force), measured, float(measured_error), touched,
-                      episodes, surface_path, desired_surface_path, path_error, limit_use, exceeded, problems)
+                      episodes, surface_path, desired_surface_path, path_error, limit_use, exceeded, problems,
+                      truth=simulation.truth)
 
 
 def _what_happened(task: Task, plant, time: np.ndarray, q: np.ndarray, torque: np.ndarray, normal_force: np.ndarray,

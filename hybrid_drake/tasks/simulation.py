@@ -1,5 +1,22 @@
 """A contact task's closed loop as simulated: the loop, its reference
-sources, the one logger and the true force (``build_task_simulation``)."""
+sources, the one logger and the true force (``build_task_simulation``).
+
+The true force (the force the tool exerts on the surfaces, N, world) comes
+by one of two routes (``truth_route``; a run's JSON names it, ``truth``):
+
+* ``contact-results``: Drake's contact results, read every step by a
+  Python system (``SurfaceContactForce``) — the validation path, and the
+  route wherever the other is not exact;
+* ``joint-torques`` (arms of n ≥ 6 joints): from the logged generalized
+  contact forces of the tool's model instance (a C++ vector port, no
+  Python per step), after the run: τ_c = J₆ᵀ F with J₆ the tool's spatial
+  Jacobian, so the force on the surfaces is f = −[(J₆ᵀ)⁺ τ_c]_v
+  (``JointTorqueTruthLog``), exact for any contact on the tool (the arm's
+  own links are filtered out of contact with the tool and the surfaces,
+  ``ContactScenario.add_geometry``) where J₆ has rank 6.  With fewer joints
+  τ_c does not determine the force without the contact point, so the
+  contact results stay.
+"""
 
 from __future__ import annotations
 
@@ -26,6 +43,32 @@ from hybrid_drake.blocks.sensing import seed_sensor_noise
 from hybrid_drake.tasks.definitions import Task
 from hybrid_drake.tasks.gains import task_gains
 
+TRUTHS = ("auto", "contact-results")
+"""``build_task_simulation``'s ``truth``: the route chosen by the arm, or
+Drake's contact results every step (``truth_route``)."""
+
+
+def truth_route(truth: str, num_joints: int) -> str:
+    """``joint-torques`` for ``truth`` auto on an arm of ≥ 6 joints, else
+    ``contact-results`` (module doc); ValueError (one line) for another
+    ``truth``."""
+    if truth not in TRUTHS:
+        raise ValueError(f"unknown truth {truth!r}; choose {' or '.join(TRUTHS)}")
+    return "joint-torques" if truth == "auto" and num_joints >= 6 else "contact-results"
+
+
+def joint_torque_contact_force(plant, context, frame, tau_c) -> np.ndarray:
+    """f = −[(J₆ᵀ)⁺ τ_c]_v: the force (N, world) the tool exerts on the
+    surfaces from the generalized contact forces τ_c, J₆ the spatial
+    Jacobian ([ω; v], world) of ``frame`` (on the tool's rigid body) at
+    ``context``'s positions (module doc)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    world = plant.world_frame()
+    J6 = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)
+    return -np.linalg.lstsq(J6.T, tau_c, rcond=None)[0][3:]
+
+
 # Divergence bounds: beyond these a run counts as diverged.
 MAX_JOINT_SPEED = 50.0          # rad/s
 MONITOR_PERIOD = 0.02           # s: how often the kinematic stability margins are logged
@@ -43,15 +86,22 @@ class TaskSimulation:
     simulator: Simulator
     loggers: dict
     meshcat: object = None
-    true_force: object = None       # the SurfaceContactForce system (N, world, on the surfaces)
+    true_force: object = None       # the SurfaceContactForce system (N, world, on the surfaces), or None
+    truth: str = "contact-results"  # the true force's route (``truth_route``)
 
     @property
     def loop_context(self):
         return self.closed_loop.diagram.GetMyMutableContextFromRoot(self.simulator.get_mutable_context())
 
     def true_contact_force(self) -> np.ndarray:
-        """The force (N, world) the tool exerts on the surfaces now, from
-        Drake's contact results."""
+        """The force (N, world) the tool exerts on the surfaces now, by the
+        run's route (``truth``)."""
+        if self.truth == "joint-torques":
+            loop = self.closed_loop
+            plant_context = loop.plant.GetMyContextFromRoot(self.simulator.get_context())
+            tau_c = loop.diagram.GetOutputPort("generalized_contact_forces").Eval(self.loop_context)
+            return joint_torque_contact_force(loop.plant, plant_context,
+                                              loop.plant.GetFrameByName(self.task.scenario.tool.frame), tau_c)
         context = self.true_force.GetMyContextFromRoot(self.simulator.get_context())
         return self.true_force.get_output_port().Eval(context)
 
@@ -106,16 +156,19 @@ def tool_frame_selection(task: Task) -> np.ndarray:
 LOGGED = ("state", "measured_force", "contact_force", "actuation", "applied_actuation")
 
 
-def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: Robot) -> dict:
+def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: Robot, tool_frame: str) -> dict:
     """One ``VectorLogSink`` every ``period`` s (every step: the overshoot
     and the contact episodes are read from 1 ms samples) of a C++
-    ``Multiplexer`` of the loop's ``LOGGED`` outputs and the true force;
-    returns each signal's log by name (``LogRows``), with ``task_state``
-    computed from the logged state after the run (``TaskStateLog``: the same
-    kinematics as the controller's output, without a Python output
-    calculation per step)."""
+    ``Multiplexer`` of the loop's ``LOGGED`` outputs and the true force
+    (``truth``'s output), or without ``truth`` the tool's generalized
+    contact forces; returns each signal's log by name (``LogRows``), with
+    ``task_state`` computed from the logged state after the run
+    (``TaskStateLog``: the same kinematics as the controller's output,
+    without a Python output calculation per step) and so, without
+    ``truth``, ``true_force`` (``JointTorqueTruthLog``)."""
     ports = [(name, loop.diagram.GetOutputPort(name)) for name in LOGGED if loop.diagram.HasOutputPort(name)]
-    ports.append(("true_force", truth.get_output_port()))
+    ports.append(("true_force", truth.get_output_port()) if truth is not None
+                 else ("contact_torques", loop.diagram.GetOutputPort("generalized_contact_forces")))
     signals = builder.AddSystem(Multiplexer([port.size() for _, port in ports]))
     signals.set_name("logged_signals")
     for i, (_, port) in enumerate(ports):
@@ -124,6 +177,8 @@ def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: R
     offsets = np.cumsum([0] + [port.size() for _, port in ports])
     loggers = {name: LogRows(logger, slice(start, end)) for (name, _), start, end in zip(ports, offsets, offsets[1:])}
     loggers["task_state"] = TaskStateLog(loggers["state"], loop.controller.task_axes, arm)
+    if truth is None:
+        loggers["true_force"] = JointTorqueTruthLog(loggers["state"], loggers["contact_torques"], arm, tool_frame)
     return loggers
 
 
@@ -158,6 +213,26 @@ class TaskStateLog:
         for i, state in enumerate(log.data().T):
             data[:, i] = task_kinematics(plant, plant_context, frame, self.rows, state, n)[0]
         return _Log(log.sample_times(), data)
+
+
+class JointTorqueTruthLog:
+    """The true force (N, world, on the surfaces) at each sample of the
+    logged state and generalized contact forces, computed when read
+    (``joint_torque_contact_force``, the ``joint-torques`` route)."""
+
+    def __init__(self, state_log: LogRows, torque_log: LogRows, robot: Robot, tool_frame: str):
+        self.state_log, self.torque_log, self.robot, self.tool_frame = state_log, torque_log, robot, tool_frame
+
+    def FindLog(self, context) -> "_Log":
+        states, torques = self.state_log.FindLog(context), self.torque_log.FindLog(context)
+        plant = MakeArmPlant(self.robot)
+        plant_context, frame = plant.CreateDefaultContext(), plant.GetFrameByName(self.tool_frame)
+        n = plant.num_positions()
+        data = np.zeros((3, states.sample_times().size))
+        for i, (state, tau_c) in enumerate(zip(states.data().T, torques.data().T)):
+            plant.SetPositions(plant_context, state[:n])
+            data[:, i] = joint_torque_contact_force(plant, plant_context, frame, tau_c)
+        return _Log(states.sample_times(), data)
 
 
 class MarginLog:
@@ -208,7 +283,8 @@ class _Log:
 def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = None, time_step: float = 1e-3,
                           meshcat=None, policy: SingularityPolicy | None = None,
                           z_theta: str = "posture", z_tau: str = "none",
-                          constraint_frame: str = "world", engine: str = "fused") -> TaskSimulation:
+                          constraint_frame: str = "world", engine: str = "fused",
+                          truth: str = "auto") -> TaskSimulation:
     """The task's closed loop (discrete plant, controller and sensor at
     1/time_step Hz, one discrete update per period: the loop that
     ``stability --time-step`` linearizes) with its reference sources and
@@ -219,9 +295,12 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     ``end_effector`` (``tool_frame_selection``: S turns with the tool).
     engine: the controller's engine, ``fused`` (one system per tick: the
     same law as the block diagram, tested equal in tests/test_engines.py)
-    or ``blocks`` (the figure's diagram, the one the analyses linearize)."""
+    or ``blocks`` (the figure's diagram, the one the analyses linearize).
+    truth: the true force's route (``truth_route``: ``auto``, or
+    ``contact-results`` to read Drake's contact results every step)."""
     check_scheme(scheme)
     check_engine(engine)
+    truth_route(truth, 0)                                 # a bad truth refused before anything is built
     if z_tau not in Z_TAU_SOURCES:
         raise ValueError(f"unknown z_tau source {z_tau!r}; choose one of {', '.join(Z_TAU_SOURCES)}")
     if not (math.isfinite(time_step) and time_step > 0):
@@ -255,13 +334,16 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
         if loop.diagram.HasInputPort(name) and not (name == "z_tau" and z_tau == "effort"):
             port = loop.diagram.GetInputPort(name)
             builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(port.size()))).get_output_port(), port)
-    # The truth for the figures of merit: the force on the surfaces from
-    # Drake's contact results, beside (never instead of) what the controller
-    # measured.
-    truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
-    truth.set_name("true_contact_force")
-    builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
-    loggers = _add_loop_logger(builder, loop, truth, time_step, task.arm)
+    # The truth for the figures of merit: the force on the surfaces, beside
+    # (never instead of) what the controller measured — from Drake's contact
+    # results every step, or from the logged τ_c after the run (``truth_route``).
+    route = truth_route(truth, loop.controller.num_joints)
+    truth = None
+    if route == "contact-results":
+        truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
+        truth.set_name("true_contact_force")
+        builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
+    loggers = _add_loop_logger(builder, loop, truth, time_step, task.arm, task.scenario.tool.frame)
     # Conditions I and II along the run, every MONITOR_PERIOD s: the monitor
     # block's output at the logged state, computed when read.
     gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
@@ -273,6 +355,6 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     diagram.set_name(f"{task.name}_{scheme}")
     simulator = Simulator(diagram)
     seed_sensor_noise(diagram, simulator.get_mutable_context(), task.scenario.sensor.seed)
-    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat, truth)
+    simulation = TaskSimulation(task, scheme, diagram, loop, simulator, loggers, meshcat, truth, route)
     loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), task.q0)
     return simulation

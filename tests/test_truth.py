@@ -1,0 +1,83 @@
+"""The true force by either route (``hybrid_drake.tasks.simulation.truth_route``):
+from the logged joint contact torques after the run, equal to Drake's
+contact results read every step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+
+@pytest.fixture(scope="module")
+def panda_runs():
+    """The Panda's table circle (0.4 s, stable scheme), the truth chosen by
+    the arm and forced to Drake's contact results."""
+    results = {}
+    for truth in ("auto", "contact-results"):
+        simulation = build_task_simulation(make_task("table-circle", "panda", duration=0.4), "stable", truth=truth)
+        results[truth] = (simulation, run_task(simulation))
+    return results
+
+
+def test_an_arm_of_six_or_more_joints_takes_the_truth_from_its_joints(panda_runs):
+    (auto, run), (validation, checked) = panda_runs["auto"], panda_runs["contact-results"]
+    assert auto.truth == run.truth == run.to_json()["truth"] == "joint-torques" and auto.true_force is None
+    assert validation.truth == checked.truth == checked.to_json()["truth"] == "contact-results"
+    assert not auto.diagram.HasSubsystemNamed("true_contact_force")
+
+
+def test_the_truth_from_the_joints_is_drakes_contact_results(panda_runs):
+    """f = −[(J₆ᵀ)⁺ τ_c]_v from the logged τ_c, sample by sample and at the
+    end of the run, against the contact results of the same loop (the
+    route changes no step of the run: the joint angles are bit for bit)."""
+    (auto, run), (validation, checked) = panda_runs["auto"], panda_runs["contact-results"]
+    assert np.array_equal(run.joint_angles, checked.joint_angles)
+    f = auto.loggers["true_force"].FindLog(auto.simulator.get_context()).data()
+    truth = validation.loggers["true_force"].FindLog(validation.simulator.get_context()).data()
+    assert f.shape == truth.shape and np.max(np.abs(truth)) > 0.5 * checked.force      # it pressed
+    assert np.max(np.abs(f - truth)) < 1e-9                                              # N
+    assert np.max(np.abs(run.normal_force - checked.normal_force)) < 1e-9
+    assert np.max(np.abs(auto.true_contact_force() - validation.true_contact_force())) < 1e-9
+    figures = {k: v for k, v in run.to_json().items() if isinstance(v, float)}
+    for name, value in figures.items():
+        assert checked.to_json()[name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
+
+
+def test_a_planar_arm_keeps_drakes_contact_results_and_a_bad_truth_is_one_line():
+    simulation = build_task_simulation(make_task("wall-slide", "two-link", duration=0.1), "stable")
+    assert simulation.truth == "contact-results" and simulation.true_force is not None
+    with pytest.raises(ValueError) as refused:
+        build_task_simulation(make_task("wall-slide", "two-link", duration=0.1), "stable", truth="psychic")
+    assert str(refused.value) == "unknown truth 'psychic'; choose auto or contact-results"
+
+
+def test_simulate_names_the_route_and_forces_the_validation_path(tmp_path, capsys):
+    """``simulate --truth``: the JSON's ``truth`` names the route (the
+    command's own scheme loop, ``_simulate_schemes``, on the Panda: the same
+    figures of merit either way; the command line on the two-link, whose
+    route is the contact results either way); a bad route is one line."""
+    import json
+
+    from hybrid_drake.cli import _simulate_schemes, main
+
+    records = {}
+    task = make_task("table-circle", "panda", duration=0.2)
+    for truth in ("auto", "contact-results"):
+        records[truth] = _simulate_schemes(task, ["stable"], 1e-3, None, [], truth=truth)[0][0].to_json()
+    assert records["auto"]["truth"] == "joint-torques" and records["contact-results"]["truth"] == "contact-results"
+    numbers = {k: v for k, v in records["contact-results"].items() if isinstance(v, float)}
+    assert numbers
+    for name, value in numbers.items():
+        assert records["auto"][name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
+    assert np.max(np.abs(np.subtract(records["auto"]["normal_force"], records["contact-results"]["normal_force"]))) \
+        < 1e-9
+    path = tmp_path / "run.json"
+    assert main(["simulate", "--duration", "0.1", "--truth", "contact-results", "--json", str(path)]) == 0
+    result = json.loads(path.read_text())
+    assert (result[0] if isinstance(result, list) else result)["truth"] == "contact-results"
+    capsys.readouterr()
+    assert main(["simulate", "--truth", "psychic"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "argument --truth: invalid choice: 'psychic'" in lines[0]
