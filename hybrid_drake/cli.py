@@ -1027,9 +1027,9 @@ def _add_simulate(subparsers):
                         "(the figure's block diagram, the one stability and root-locus linearize); the same law, "
                         "tested equal")
     p.add_argument("--truth", default="auto", choices=("auto", "contact-results"),
-                   help="the true force's route: auto (from the logged joint contact torques on an arm of 6 or "
-                        "more joints, else Drake's contact results) or contact-results (read every step: the "
-                        "validation path); the JSON's truth names it")
+                   help="the true force's route: auto (from the logged joint contact torques where the tool's "
+                        "spatial Jacobian has rank 6, else Drake's contact results) or contact-results (read "
+                        "every step: the validation path); the JSON's truth names it")
     p.set_defaults(run=run_simulate)
 
 

@@ -46,6 +46,14 @@ def test_the_truth_from_the_joints_is_drakes_contact_results(panda_runs):
 
 
 def test_a_planar_arm_keeps_drakes_contact_results_and_a_bad_truth_is_one_line():
+    """The route follows the rank of the tool's J₆ (τ_c determines the
+    force only where it is 6), not the number of joints."""
+    from hybrid_drake.tasks.simulation import spatial_rank, truth_route
+
+    assert [spatial_rank(make_task(t, r, duration=0.1)) for r, t in
+            (("panda", "table-circle"), ("three-link", "wall-slide"), ("two-link", "wall-slide"))] == [6, 3, 2]
+    assert truth_route("auto", 5) == truth_route("contact-results", 6) == "contact-results"
+    assert truth_route("auto", 6) == "joint-torques"
     simulation = build_task_simulation(make_task("wall-slide", "two-link", duration=0.1), "stable")
     assert simulation.truth == "contact-results" and simulation.true_force is not None
     with pytest.raises(ValueError) as refused:

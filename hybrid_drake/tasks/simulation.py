@@ -7,15 +7,18 @@ by one of two routes (``truth_route``; a run's JSON names it, ``truth``):
 * ``contact-results``: Drake's contact results, read every step by a
   Python system (``SurfaceContactForce``) — the validation path, and the
   route wherever the other is not exact;
-* ``joint-torques`` (arms of n ≥ 6 joints): from the logged generalized
+* ``joint-torques`` (arms whose tool Jacobian J₆ has rank 6 at the start:
+  n ≥ 6 joints moving the tool in space): from the logged generalized
   contact forces of the tool's model instance (a C++ vector port, no
   Python per step), after the run: τ_c = J₆ᵀ F with J₆ the tool's spatial
   Jacobian, so the force on the surfaces is f = −[(J₆ᵀ)⁺ τ_c]_v
   (``JointTorqueTruthLog``), exact for any contact on the tool (the arm's
   own links are filtered out of contact with the tool and the surfaces,
-  ``ContactScenario.add_geometry``) where J₆ has rank 6.  With fewer joints
-  τ_c does not determine the force without the contact point, so the
-  contact results stay.
+  ``ContactScenario.add_geometry``) where J₆ keeps rank 6 (a run through a
+  singular configuration would lose the force's component along the lost
+  direction there: use ``contact-results``).  With fewer joints, or a
+  planar arm, τ_c does not determine the force without the contact point,
+  so the contact results stay.
 """
 
 from __future__ import annotations
@@ -48,13 +51,28 @@ TRUTHS = ("auto", "contact-results")
 Drake's contact results every step (``truth_route``)."""
 
 
-def truth_route(truth: str, num_joints: int) -> str:
-    """``joint-torques`` for ``truth`` auto on an arm of ≥ 6 joints, else
-    ``contact-results`` (module doc); ValueError (one line) for another
-    ``truth``."""
+def truth_route(truth: str, spatial_rank: int) -> str:
+    """``joint-torques`` for ``truth`` auto where the tool's spatial
+    Jacobian J₆ has rank 6 (``spatial_rank``, at the task's start: an arm of
+    ≥ 6 joints that moves the tool in space), else ``contact-results``
+    (module doc); ValueError (one line) for another ``truth``."""
     if truth not in TRUTHS:
         raise ValueError(f"unknown truth {truth!r}; choose {' or '.join(TRUTHS)}")
-    return "joint-torques" if truth == "auto" and num_joints >= 6 else "contact-results"
+    return "joint-torques" if truth == "auto" and spatial_rank == 6 else "contact-results"
+
+
+def spatial_rank(task: Task) -> int:
+    """The rank of the tool frame's spatial Jacobian J₆ at the task's start
+    (rank threshold 1e-9 σ_max)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant = MakeArmPlant(task.arm)
+    context, world = plant.CreateDefaultContext(), plant.world_frame()
+    plant.SetPositions(context, task.q0)
+    J6 = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(task.scenario.tool.frame),
+                                           np.zeros(3), world, world)
+    s = np.linalg.svd(J6, compute_uv=False)
+    return int(np.sum(s > 1e-9 * s[0])) if s.size and s[0] > 0 else 0
 
 
 def joint_torque_contact_force(plant, context, frame, tau_c) -> np.ndarray:
@@ -337,7 +355,7 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     # The truth for the figures of merit: the force on the surfaces, beside
     # (never instead of) what the controller measured — from Drake's contact
     # results every step, or from the logged τ_c after the run (``truth_route``).
-    route = truth_route(truth, loop.controller.num_joints)
+    route = truth_route(truth, spatial_rank(task) if truth == "auto" else 0)
     truth = None
     if route == "contact-results":
         truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
