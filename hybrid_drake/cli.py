@@ -915,6 +915,10 @@ def _add_simulate(subparsers):
                    help="how the controller runs: fused (default; the whole law in one system per tick) or blocks "
                         "(the figure's block diagram, the one stability and root-locus linearize); the same law, "
                         "tested equal")
+    p.add_argument("--truth", default="auto", choices=("auto", "contact-results"),
+                   help="the true force's route: auto (from the logged joint contact torques where the tool's "
+                        "spatial Jacobian has rank 6, else Drake's contact results) or contact-results (read "
+                        "every step: the validation path); the JSON's truth names it")
     p.set_defaults(run=run_simulate)
 
 
@@ -1041,17 +1045,20 @@ def check_null_space_options(args, schemes: Sequence[str]) -> list[str]:
     do not."""
     notes = []
     z_tau = getattr(args, "z_tau", "none")          # simulate's only
-    chosen = [(f"--z-tau {z_tau}", z_tau != "none", "null-space torque z_τ"),
-              (f"--z-theta {args.z_theta}", args.z_theta in ("joint-error", "damping"), "null-space objective z_θ")]
-    for option, given, what in chosen:
+    chosen = [(f"--z-tau {z_tau}", z_tau != "none", "null-space torque z_τ", "has_z_tau"),
+              (f"--z-theta {args.z_theta}", args.z_theta in ("joint-error", "damping"), "null-space objective z_θ",
+               "has_z_theta")]
+    for option, given, what, has in chosen:
         if not given:
             continue
-        if "generalized" not in schemes:
-            raise InputError(f"{option}: only the generalized scheme has a {what}; --scheme {','.join(schemes)} "
-                             "has none (add generalized, or drop the option)")
-        if len(schemes) > 1:
-            others = ", ".join(s for s in schemes if s != "generalized")
-            notes.append(f"hybrid-drake: note: {option} acts on generalized only, not on {others}")
+        having = [s for s in SCHEMES if getattr(SCHEMES[s], has)]
+        if not any(s in having for s in schemes):
+            raise InputError(f"{option}: only the {' and '.join(having)} scheme has a {what}; --scheme "
+                             f"{','.join(schemes)} has none (add {having[0]}, or drop the option)")
+        others = [s for s in schemes if s not in having]
+        if others:
+            notes.append(f"hybrid-drake: note: {option} acts on {', '.join(s for s in schemes if s in having)} "
+                         f"only, not on {', '.join(others)}")
     return notes
 
 
@@ -1127,7 +1134,7 @@ def run_simulate(args) -> int:
     results = []
     try:
         _simulate_schemes(task, schemes, time_step, policy, html_paths, args.z_theta, args.constraint_frame,
-                          args.z_tau, gains, results=results, engine=args.engine)
+                          args.z_tau, gains, results=results, engine=args.engine, truth=args.truth)
     except KeyboardInterrupt:           # the schemes finished are shown and written (not the plot: be quick)
         if results:
             print(file=sys.stderr)
@@ -1157,12 +1164,12 @@ def camera_pose(task) -> tuple[np.ndarray, np.ndarray]:
 def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
                       z_theta: str = "posture", constraint_frame: str = "world",
                       z_tau: str = "none", gains: dict | None = None,
-                      results: list | None = None, engine: str = "fused") -> tuple[list, list]:
+                      results: list | None = None, engine: str = "fused", truth: str = "auto") -> tuple[list, list]:
     """(results, HTML pages written): the task run with each scheme, each
     run recorded to its own page if ``html_paths`` (``wrote PATH`` as each
     is written).  ``results``: the list each result is appended to as it
-    finishes (an interrupt leaves there the schemes already run); ``engine``:
-    the controller's (``build_task_simulation``)."""
+    finishes (an interrupt leaves there the schemes already run); ``engine``,
+    ``truth``: the controller's and the true force's (``build_task_simulation``)."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 
     meshcat = None
@@ -1180,7 +1187,7 @@ def _simulate_schemes(task, schemes, time_step: float, policy, html_paths,
         simulation = build_task_simulation(task, scheme, (gains or {}).get(scheme), time_step=time_step,
                                            meshcat=meshcat, policy=policy,
                                            z_theta=z_theta, constraint_frame=constraint_frame, z_tau=z_tau,
-                                           engine=engine)
+                                           engine=engine, truth=truth)
         progress = Progress(f"simulate {task.name} {scheme}")
         progress.start(task.duration)
         results.append(run_task(simulation, progress=progress, chunks=chunks))
@@ -1799,6 +1806,7 @@ def _add_sweep(subparsers):
     p.add_argument("--engine", default="fused", choices=("blocks", "fused"),
                    help="how each run's controller runs, as simulate's (the same law)")
     _add_sensor_argument(p, seed=False)
+    _add_payload_argument(p, "every run's: ")
     p.add_argument("--out", default="sweep-output", metavar="DIR",
                    help="records.jsonl, summary.json, success.png and (two or more --vary) pairs.png go here")
     p.set_defaults(run=run_sweep_command)
@@ -1863,15 +1871,15 @@ def run_sweep_command(args) -> int:
     out, = reserve(Output("--out", args.out, names=("records.jsonl", "summary.json", "success.png", "pairs.png")))
     # The base gains, once per scheme here (a robot file's tuned here, never in the workers): the task with its
     # default parameters and the sweep's 1 ms step.
-    sensor, faults = sensor_kind(args), sensor_faults(args)
-    nominal = make_task(args.task, robot, duration=args.duration, **sensor_keywords(args))
+    sensor, faults, payload = sensor_kind(args), sensor_faults(args), _payload(args)
+    nominal = make_task(args.task, robot, duration=args.duration, payload=payload, **sensor_keywords(args))
     with_sensor_faults(nominal, faults, SWEEP_TIME_STEP)
     check_placement(nominal)
     gains, sources = {}, {}
     for scheme in schemes:
         gains[scheme], sources[scheme] = resolve_gains(args, nominal, scheme, SWEEP_TIME_STEP)
     points = sweep_points(args.task, robot, schemes, ranges, args.samples, args.seed, args.duration, gains,
-                          args.engine, sensor, faults=faults if faults.present else None)
+                          args.engine, sensor, faults=faults if faults.present else None, payload=payload)
     check_records(points, out / "records.jsonl", resume=args.resume, overwrite=args.overwrite)
     client = dask_client(args.scheduler) if args.scheduler else None
     progress = Progress(f"sweep {args.task}")
