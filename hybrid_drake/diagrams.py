@@ -159,6 +159,38 @@ class HybridController:
         return self.blocks["force_control_law"] if self.engine == "blocks" else self.diagram.force_law
 
     @property
+    def forward_kinematics(self):
+        """The forward-kinematics block (x, ẋ, J from the estimated state):
+        the blocks engine's; the fused engine has none (its kinematics are
+        inside its one tick), so what reads the block — the linearizer —
+        needs the blocks engine."""
+        if self.engine != "blocks":
+            raise ValueError(f"the {self.engine} engine has no forward_kinematics block; build the blocks engine")
+        return self.blocks["forward_kinematics"]
+
+    def get_input_port_estimated_state(self):
+        """[θ; θ̇], the arm's state."""
+        return self.diagram.GetInputPort("estimated_state")
+
+    def get_input_port_position_reference(self):
+        """``desired_task_state`` [x_d; ẋ_d], or ``desired_joint_state`` for a joint reference."""
+        return self.diagram.GetInputPort(self.position_reference)
+
+    def get_input_port_desired_force(self):
+        return self.diagram.GetInputPort("desired_force")
+
+    def get_input_port_measured_force(self):
+        return self.diagram.GetInputPort("measured_force")
+
+    def get_output_port_actuation(self):
+        """τ, the joint torques the controller commands."""
+        return self.diagram.GetOutputPort("actuation")
+
+    def get_output_port_task_state(self):
+        """[x; ẋ] of the tool in the task rows."""
+        return self.diagram.GetOutputPort("task_state")
+
+    @property
     def operational_space_law(self):
         """The system whose ``mass_matrix``, ``options`` and
         ``inertia_policy`` are the operational-space law's (the block, or
@@ -497,8 +529,8 @@ def AddHybridController(builder: DiagramBuilder, plant: MultibodyPlant, controll
     plant state → estimated_state, actuation → plant actuation.  Returns the
     controller's system in the builder."""
     system = builder.AddSystem(controller.diagram)
-    builder.Connect(plant.get_state_output_port(), system.GetInputPort("estimated_state"))
-    builder.Connect(system.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    builder.Connect(plant.get_state_output_port(), controller.get_input_port_estimated_state())
+    builder.Connect(controller.get_output_port_actuation(), plant.get_actuation_input_port())
     return system
 
 
@@ -607,7 +639,7 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     for name in exported:
         builder.ExportInput(system.GetInputPort(name), name)
     if "force_sensor" not in extras:
-        builder.ExportInput(system.GetInputPort("measured_force"), "measured_force")
+        builder.ExportInput(controller.get_input_port_measured_force(), "measured_force")
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 
@@ -624,8 +656,8 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
             builder.ExportOutput(plant.get_generalized_contact_forces_output_port(
                 extras["tool_body"].model_instance()), "generalized_contact_forces")
     builder.ExportOutput(plant.get_state_output_port(), "state")
-    builder.ExportOutput(system.GetOutputPort("task_state"), "task_state")
-    builder.ExportOutput(system.GetOutputPort("actuation"), "actuation")
+    builder.ExportOutput(controller.get_output_port_task_state(), "task_state")
+    builder.ExportOutput(controller.get_output_port_actuation(), "actuation")
     # What the plant applies: the command clamped to the actuators' effort limits.
     builder.ExportOutput(plant.get_net_actuation_output_port(), "applied_actuation")
     builder.ExportOutput(system.GetOutputPort("jacobian"), "jacobian")

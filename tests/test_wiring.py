@@ -218,3 +218,28 @@ def test_gravity_compensation_holds_the_panda_against_gravity():
                                gains=HybridGains(kp=[100.0] * 7, kv=[10.0] * 7), gravity_compensation=False)
     assert "gravity_compensation" not in off.blocks
     assert "gravity_compensation" in controller.blocks                  # chosen by default: gravity acts
+
+
+def test_the_controller_handle_names_its_blocks_and_ports_as_drake_does():
+    """``HybridController``'s typed handles: the ports are the controller
+    diagram's own (same system, same index as by name), the kinematics block
+    is the one the linearizer reads, and the fused engine, which has none,
+    says so in one line."""
+    from hybrid_drake.diagrams import BuildClosedLoop
+
+    loop = BuildClosedLoop("stable")
+    controller = loop.controller
+    diagram = controller.diagram
+    for port, name in ((controller.get_input_port_estimated_state(), "estimated_state"),
+                       (controller.get_input_port_position_reference(), "desired_task_state"),
+                       (controller.get_input_port_desired_force(), "desired_force"),
+                       (controller.get_input_port_measured_force(), "measured_force")):
+        assert port.get_system() is diagram and port.get_index() == diagram.GetInputPort(name).get_index()
+    assert controller.get_output_port_actuation().get_index() == diagram.GetOutputPort("actuation").get_index()
+    assert controller.get_output_port_task_state().get_index() == diagram.GetOutputPort("task_state").get_index()
+    assert controller.forward_kinematics is controller.blocks["forward_kinematics"]
+    assert BuildClosedLoop("zhang-paul").controller.get_input_port_position_reference().get_name() == \
+        "desired_joint_state"
+    fused = BuildClosedLoop("stable", engine="fused").controller
+    with pytest.raises(ValueError, match="the fused engine has no forward_kinematics block; build the blocks engine"):
+        fused.forward_kinematics

@@ -401,7 +401,7 @@ class ClosedLoopLinearizer:
             self._undriven = np.searchsorted(self.kept, self._layout["integral"])
             self._keep_out_of_contact = np.setdiff1d(np.arange(self.num_states), self._undriven)
         self._mappings: dict = {}       # {(id J, id S): (J, S, G)} of the last analyses: root_locus's Conditions reuse G
-        kinematics = controller.blocks["forward_kinematics"]
+        kinematics = controller.forward_kinematics
         self._kinematics = kinematics
         self._kinematics_context = kinematics.CreateDefaultContext()
         controller_ad = self.diagram_ad.GetSubsystemByName(closed_loop.controller_system.get_name())
@@ -418,7 +418,7 @@ class ClosedLoopLinearizer:
     # State layout.
     def _find_layout(self) -> dict:
         plant = self.closed_loop.plant
-        law = self.closed_loop.controller.blocks["force_control_law"]
+        law = self.closed_loop.controller.force_law
         n = plant.num_positions()
         law_system = self.closed_loop.controller_system
 
@@ -597,7 +597,7 @@ class ClosedLoopLinearizer:
         ``candidate_subspace`` at J, S (their null spaces are the candidates)."""
         controller = self.closed_loop.controller
         G = self.joint_mapping(J, S)
-        law = controller.blocks["force_control_law"]
+        law = controller.force_law
         contact_rows = (np.eye(S.shape[0]) - S) @ J
         position_rows, velocity_rows = [G], [G]
         posture = self.closed_loop.extras.get("posture") if controller.null_space_inputs else None
