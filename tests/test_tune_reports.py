@@ -187,8 +187,10 @@ def test_a_refused_search_names_the_closest_candidates_rule(three_link_task, mon
     runs through both families forward and ends at 100 %."""
     import hybrid_drake.studies.tuning as tuning
 
-    monkeypatch.setattr(tuning, "BANDWIDTH_RATIOS", (1.0,))          # one bandwidth, two force gains a family
-    monkeypatch.setattr(tuning, "SCREEN_FORCE_GRID", ((10.0, 100.0), (2.0, 400.0)))
+    monkeypatch.setattr(tuning, "QUICK_BANDWIDTH_RATIOS", (1.0,))    # one bandwidth, two force gains a family
+    grid = ((10.0, 100.0), (2.0, 400.0))
+    monkeypatch.setattr(tuning, "SCREEN_FORCE_GRID", grid)
+    monkeypatch.setattr(tuning, "FORCE_GRID", grid)                  # (nothing more to refine a passing one with)
     values = []
     with pytest.raises(tuning.TuneRefusal) as refused:
         tuning.tune(three_link_task, "stable", quick=True, min_decay=5.0,
