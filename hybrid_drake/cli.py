@@ -862,6 +862,12 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
                 gain_matrix(f"--{name}", overrides[name], MakeArmPlant(arm).num_velocities())
             except ValueError as error:
                 raise InputError(str(error)) from None
+    if getattr(args, "_replay_gains", None) is not None:       # --config: the gains the run ran with
+        from hybrid_drake.studies.tuning import gains_from_json
+
+        if scheme not in args._replay_gains:
+            raise InputError(f"--config {args._replay_path}: no gains for {scheme} in it")
+        return gains_from_json(args._replay_gains[scheme]), f"from --config {args._replay_path}"
     if getattr(args, "gains", None):
         gains, notes = load_gains_file(args.gains, scheme, task, time_step if task is not None else None, arm)
         source = f"from {args.gains}"
@@ -919,7 +925,12 @@ def _add_simulate(subparsers):
                    help="the true force's route: auto (from the logged joint contact torques where the tool's "
                         "spatial Jacobian has rank 6, else Drake's contact results) or contact-results (read "
                         "every step: the validation path); the JSON's truth names it")
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="replay the run a simulate JSON describes (its config: every option that decides the run "
+                        "and the gains each scheme ran with); only --json, --plot and --html may be given beside "
+                        "it")
     p.set_defaults(run=run_simulate)
+    _SIMULATE_DEFAULTS.update({action.dest: action.default for action in p._actions if action.dest != "help"})
 
 
 def _duration(duration: float | None, task: str, time_step: float) -> float:
@@ -1075,9 +1086,49 @@ def skipped_schemes_note(path, skipped: dict, kept: Sequence[str]) -> str:
             f"in --gains {path}; running {', '.join(kept)}")
 
 
+# What a simulate JSON's ``config`` leaves out: where the outputs go, not what the run is.
+OUTPUT_OPTIONS = ("json", "plot", "html", "config")
+CONFIG_FORMAT = "hybrid-drake-run/1"
+
+
+def run_config(args, gains: dict) -> dict:
+    """A simulate run as one value: every option that decides it (not where
+    its outputs go) and the gains each scheme ran with (``gains_to_json``);
+    ``simulate --config FILE`` replays it."""
+    arguments = {name: value for name, value in sorted(vars(args).items())
+                 if name not in OUTPUT_OPTIONS and name not in ("run", "command") and not name.startswith("_")}
+    return {"format": CONFIG_FORMAT, "command": "simulate", "arguments": arguments, "gains": gains}
+
+
+def apply_config(args, parser_defaults: dict) -> None:
+    """--config FILE: ``args`` set from the config a simulate JSON holds
+    (refused in one line: an unreadable file, another format, a run option
+    given beside it)."""
+    path = args.config
+    given = [name for name, value in vars(args).items() if name not in OUTPUT_OPTIONS and name in parser_defaults
+             and value != parser_defaults[name]]
+    if given:
+        raise InputError(f"--config {path}: replays the run it describes; --{given[0].replace('_', '-')} cannot "
+                         "change it (only --json, --plot and --html may be given)")
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as error:
+        raise InputError(f"--config {path}: cannot read a simulate JSON ({error})") from None
+    config = (data[0] if isinstance(data, list) and data else data).get("config") if isinstance(
+        data, (list, dict)) else None
+    if not isinstance(config, dict) or config.get("format") != CONFIG_FORMAT:
+        raise InputError(f"--config {path}: no {CONFIG_FORMAT} config in it (simulate --json writes one)")
+    for name, value in config["arguments"].items():
+        setattr(args, name, value)
+    args._replay_gains = config["gains"]
+    args._replay_path = path
+
+
 def run_simulate(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 
+    if args.config:
+        apply_config(args, _SIMULATE_DEFAULTS)
     schemes = _schemes(args.scheme)
     notes = check_null_space_options(args, schemes)
     time_step = _time_step(args.time_step, allow_zero=False)
@@ -1123,8 +1174,9 @@ def run_simulate(args) -> int:
                                            if scheme in {r.scheme for r in results}]:
             print(line)
         if json_paths:
+            config = run_config(args, {scheme: gains_to_json(g) for scheme, g in gains.items()})
             data = [{**r.to_json(), "gains": gains_to_json(gains[r.scheme]),
-                     "sensor_faults": {**faults.to_json(), "seed": args.seed}} for r in results]
+                     "sensor_faults": {**faults.to_json(), "seed": args.seed}, "config": config} for r in results]
             wrote(write_json(json_paths[0], data[0] if len(requested) == 1 else data))
         if plot_paths and plot:
             from hybrid_drake.plotting import plot_task_results
@@ -1949,6 +2001,9 @@ def make_parser() -> argparse.ArgumentParser:
     _add_stability_map(subparsers)
     _add_sweep(subparsers)
     return parser
+
+
+_SIMULATE_DEFAULTS: dict = {}       # simulate's options at their defaults (make_parser fills it): what --config refuses
 
 
 def _run(argv: Sequence[str] | None) -> int:
