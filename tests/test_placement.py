@@ -268,12 +268,11 @@ JACO = str(Path(__file__).parent / "data" / "jaco" / "j2s7s300_arm.urdf")
 JACO_TOOL = "j2s7s300_link_7"
 
 
-def resolved_rate_run(task, metric: str, step: float = 0.01, held: bool = False):
+def resolved_rate_run(task, metric: str, step: float = 0.01):
     """A second method for the speed demand: the joint path in time, each
     sample solved by Newton steps in metric W from the previous one, its
     speed by central finite differences of θ(t) (not J⁺_W ẋ), divided by the
-    limits: the largest ratio and its joint index.  ``held``: the arm's
-    self-motion pulled back to the start at every sample (the posture hold)."""
+    limits: the largest ratio and its joint index."""
     plant = MakeArmPlant(task.arm)
     context = plant.CreateDefaultContext()
     frame = plant.GetFrameByName(task.arm.end_effector)
@@ -285,19 +284,17 @@ def resolved_rate_run(task, metric: str, step: float = 0.01, held: bool = False)
     path = []
     for t in np.arange(0.0, task.duration_of_timeline, step):
         target = task.desired_position(t)[0]
-        for _ in range(60 if held else 20):
+        for _ in range(20):
             plant.SetPositions(context, q)
             X = frame.CalcPoseInWorld(context)
             x = np.concatenate([rotation_vector(X.rotation().matrix()), X.translation()])[axes]
             error = task_error(target, x, X.rotation().matrix(), axes)
+            if np.linalg.norm(error) < 1e-12:
+                break
             J = spatial_jacobian_rows(plant, context, frame, axes)
             M = plant.CalcMassMatrix(context)
             W = {"Euclidean": np.eye(len(q)), "diag M": np.diag(np.diag(M)), "M": M}[metric]
-            inverse = np.linalg.solve(W, J.T) @ np.linalg.inv(J @ np.linalg.solve(W, J.T))
-            pull = (np.eye(len(q)) - inverse @ J) @ (task.q0 - q) if held else 0 * q
-            if np.linalg.norm(error) < 1e-12 and np.linalg.norm(pull) < 1e-10:
-                break
-            q = q + inverse @ error + pull
+            q = q + np.linalg.solve(W, J.T) @ np.linalg.solve(J @ np.linalg.solve(W, J.T), error)
         path.append(q.copy())
     speeds = np.abs(np.gradient(np.array(path), step, axis=0)) / plant.GetVelocityUpperLimits()
     return float(speeds.max()), int(np.unravel_index(np.argmax(speeds), speeds.shape)[1])
@@ -308,26 +305,18 @@ def jaco_slide():
     return make_task("wall-slide", JACO, end_effector=JACO_TOOL)
 
 
-def test_the_path_speed_demand_matches_finite_differences_of_the_resolved_rate_path(jaco_slide, monkeypatch):
+def test_the_path_speed_demand_matches_finite_differences_of_the_resolved_rate_path(jaco_slide):
     """The JACO2's wall-slide: its timeline was stretched, so the demand at
     the stretched timeline is exactly PATH_SPEED_FRACTION; the worst metric
-    is the mass matrix (the operational-space scheme's) with the self-motion
-    held at the start (Figure 4's hold, the generalized scheme's posture),
-    and a time-domain continuation differentiated numerically finds the
-    same peak and joint; each metric's own path matches too."""
+    is the mass matrix (the operational-space scheme's), and a time-domain
+    continuation differentiated numerically finds the same peak and joint."""
     from hybrid_drake.tasks.placement import PATH_SPEED_FRACTION, path_speed_demand
 
     demand = path_speed_demand(jaco_slide)
     assert demand.ratio == pytest.approx(PATH_SPEED_FRACTION, rel=1e-9)
-    assert demand.metric == "M, self-motion held at the start" and demand.joint == "j2s7s300_joint_3"
-    peak, joint = resolved_rate_run(jaco_slide, "M", held=True)
+    assert demand.metric == "M" and demand.joint == "j2s7s300_joint_3"
+    peak, joint = resolved_rate_run(jaco_slide, "M")
     assert joint == 2 and peak == pytest.approx(demand.ratio, rel=0.03)
-    import hybrid_drake.tasks.placement as placement
-
-    monkeypatch.setattr(placement, "SPEED_METRICS", ("Euclidean",))
-    euclidean_held, _ = resolved_rate_run(jaco_slide, "Euclidean", held=True)
-    assert path_speed_demand(jaco_slide).ratio == pytest.approx(
-        max(euclidean_held, resolved_rate_run(jaco_slide, "Euclidean")[0]), rel=0.03)
     euclidean, _ = resolved_rate_run(jaco_slide, "Euclidean")
     assert euclidean < 0.6 * peak            # J⁺'s own path is far slower: the metric matters
 
@@ -363,6 +352,5 @@ def test_the_shipped_tasks_keep_their_timeline(robot, name):
     if robot == "two-link":                   # no velocity limits: nothing to demand
         assert task.speed_demand.ratio == 0.0
     else:
-        metric, _, held = task.speed_demand.metric.partition(", ")
-        peak, _ = resolved_rate_run(task, metric, step=0.02, held=bool(held))
+        peak, _ = resolved_rate_run(task, task.speed_demand.metric, step=0.02)
         assert peak == pytest.approx(task.speed_demand.ratio, rel=0.05)

@@ -104,7 +104,6 @@ PLACEMENT_SEED = 0
 SPEED_POINTS = 48                # arc-length points the timeline check resolves the path's joint rates at
 PATH_SPEED_FRACTION = 0.8        # of each joint's velocity limit: the most the path's speed demand may use
 SPEED_METRICS = ("Euclidean", "diag M", "M")     # the joint metrics the schemes invert J in
-POSTURE_ITERATIONS = 30          # Newton steps per point of the path with the self-motion held at the start
 
 
 @dataclass
@@ -533,31 +532,23 @@ def path_speed_demand(task, plant=None, points: int = SPEED_POINTS, start=None) 
     names, _ = joint_table(plant)
     inverse_limits = np.where(np.isfinite(limits) & (limits > 0), 1.0 / np.where(limits > 0, limits, 1.0), 0.0)
     worst = SpeedDemand(0.0)
-    posture = np.array(task.q0 if start is None else start, dtype=float)
-    redundant = plant.num_positions() > len(axes)
-    for metric, held in [(m, h) for m in SPEED_METRICS for h in ((False, True) if redundant else (False,))]:
-        q = posture.copy()
-        rates, path = [], []
+    for metric in SPEED_METRICS:
+        q = np.array(task.q0 if start is None else start, dtype=float)
+        rates = []
         for si in s:
             offset, slope = task.path_offset(si)
             target = task.origin + offset
-            for _ in range(POSTURE_ITERATIONS if held else 4):
+            for _ in range(4):
                 plant.SetPositions(context, q)
                 R, x, J = _pose(plant, context, frame, axes)
                 W_inv = np.linalg.inv(_metric(metric, plant.CalcMassMatrix(context)))
                 inverse = W_inv @ J.T @ np.linalg.pinv(J @ W_inv @ J.T)
                 error = task_error(target, x, R, axes)
-                # held: the self-motion pulled to the start as a posture hold does, [I − J⁺_W J](θ_ref − θ)
-                pull = (np.eye(q.size) - inverse @ J) @ (posture - q) if held else 0.0 * q
-                if np.linalg.norm(error) < 1e-10 and np.linalg.norm(pull) < 1e-8:
+                if np.linalg.norm(error) < 1e-10:
                     break
-                q = q + inverse @ error + pull
+                q = q + inverse @ error
             rates.append(np.abs(inverse @ slope) * inverse_limits)
-            path.append(q.copy())
         rates = np.array(rates)                           # points x joints, per unit ṡ
-        if held:        # the posture's path θ(s) is not J⁺_W's integral: its own slope, by differences
-            rates = np.abs(np.gradient(np.array(path), s, axis=0)) * inverse_limits
-        metric = f"{metric}, self-motion held at the start" if held else metric
         along = np.column_stack([np.interp(np.abs(s_t), s, rates[:, j]) for j in range(rates.shape[1])])
         ratio = along * np.abs(speed_t)[:, None]
         k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
