@@ -693,7 +693,7 @@ def _add_box_arguments(p) -> None:
 
 def _box(args):
     """The ``WorldBox`` of the range options (None without any); InputError for a bad one."""
-    from hybrid_drake.studies.tuning import WorldBox
+    from hybrid_drake.studies.world_box import WorldBox
 
     ranges = {}
     for name in WorldBox.NAMES:
@@ -1394,8 +1394,8 @@ def _add_tune(subparsers):
 
 def run_tune(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.studies.tuning import (GAINS_FORMAT, TuneRefusal, box_cost, gains_summary, tune, tune_box,
-                                           write_gains_file)
+    from hybrid_drake.studies.tuning import GAINS_FORMAT, TuneRefusal, gains_summary, tune, write_gains_file
+    from hybrid_drake.studies.world_box import box_cost, tune_box
 
     schemes = _schemes(args.scheme)
     time_step = _time_step(args.time_step, allow_zero=False)
@@ -1568,7 +1568,7 @@ def _stability_corners(args, surface, box, scheme, gains, time_step, policy, fau
     from hybrid_drake.analysis.stability import contact_stability_regimes
     from hybrid_drake.tasks.contact_tasks import make_task
     from hybrid_drake.tasks.scenarios import Payload
-    from hybrid_drake.studies.tuning import describe_world
+    from hybrid_drake.studies.world_box import describe_world
 
     records = []
     for world in box.corners():

@@ -59,7 +59,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.primitives import Adder, MatrixGain
 
-from hybrid_drake.blocks.control_laws import (APPROACH_SPEED, REAPPROACH_DISTANCE, ForceControlLaw, PositionControlLaw,
+from hybrid_drake.blocks.control_laws import (ForceControlLaw, PositionControlLaw,
                                               gain_matrix)
 from hybrid_drake.blocks.junctions import ErrorJunction, ForceErrorJunction, PoseErrorJunction
 from hybrid_drake.blocks.kinematics import TaskKinematics, rotational_rows
@@ -72,68 +72,12 @@ from hybrid_drake.blocks.pseudoinverse import DEFAULT_POLICY, SingularityPolicy,
 from hybrid_drake.blocks.selection import (SelectionProjection, ToolFrameSelection, complement, task_rotation,
                                            validate_projection)
 from hybrid_drake.engines import check_engine
+from hybrid_drake.gains import CASE2_KP, CASE2_KV, HybridGains  # noqa: F401  (their home: hybrid_drake.gains)
 from hybrid_drake.schemes import (CONSTRAINT_FRAMES, LAW_THEN_MAPPING, SCHEMES, Scheme,  # noqa: F401
                                   check_constraint_frame, check_scheme)
 
-# An & Hollerbach's Case 2 (paper Appendix B).
+# An & Hollerbach's Case 2 (paper Appendix B): its selection; its gains are hybrid_drake.gains'.
 CASE2_SELECTION = np.diag([0.0, 1.0])
-CASE2_KP = (2500.0, 400.0)
-CASE2_KV = (300.0, 30.0)
-
-
-@dataclass
-class HybridGains:
-    """Gains of the two control laws.
-
-    kp, kv: position law, N·m/rad and N·m·s/rad, one per joint (diagonal) or
-    symmetric positive semidefinite n x n matrices.  force_kf,
-    force_ki, force_kd: force law's proportional (N/N), integral (1/s) and
-    active damping (N·s/m) gains in the force-controlled task directions;
-    scalars or one per direction.  force_integral_limit (N) clamps the
-    discrete force integrator (anti-windup), and with
-    force_integral_contact_fraction > 0 it integrates only in contact, and
-    once contact has been lost for force_contact_loss_time (s) it
-    re-approaches at force_approach_speed (m/s) along f_d for at most
-    force_reapproach_distance (m), then stops pushing (``ForceControlLaw``).
-    inverse_dynamics: the position law's output is a joint acceleration
-    (kp, kv in 1/s², 1/s) that Drake's ``InverseDynamics`` turns into
-    τ = M(θ)(Kp θ_es + Kv θ̇_es) + C(θ, θ̇)θ̇ − τ_g(θ) (computed torque; it
-    includes the gravity compensation).  At an equilibrium Eq. 57 becomes
-    [[0, I], [−Kp G, −Kv G]]: the same G, joint gains that need not know the
-    arm's inertias.
-    operational_space: the operational-space scheme's options (task-space
-    gains, decoupling, null-space posture; None: the defaults); kp and kv
-    are not used by that scheme.
-    joint_metric: the joint metric W of every inverse in the mappings
-    ((SJ)⁺_W, J⁺_W, I − J⁺_W J; ``hybrid_drake.blocks.mappings``): None for
-    the paper's Euclidean inverse, ``"stiffness"`` for W = Kp (which keeps
-    Kp G symmetric for per-joint gains), or a symmetric positive definite
-    n x n matrix (a vector: its diagonal).
-    """
-
-    kp: Sequence[float] = CASE2_KP
-    kv: Sequence[float] = CASE2_KV
-    force_kf: float | Sequence[float] = 0.0
-    force_ki: float | Sequence[float] = 0.0
-    force_kd: float | Sequence[float] = 0.0
-    force_integral_limit: float = float("inf")
-    force_integral_contact_fraction: float = 0.0
-    force_contact_loss_time: float = 0.05
-    force_approach_speed: float = APPROACH_SPEED
-    force_reapproach_distance: float = REAPPROACH_DISTANCE
-    inverse_dynamics: bool = False
-    operational_space: OperationalSpaceOptions | None = None
-    joint_metric: str | Sequence[float] | None = None
-
-    def metric_matrix(self, num_joints: int):
-        """W as an n x n matrix (None: Euclidean)."""
-        if self.joint_metric is None:
-            return None
-        if isinstance(self.joint_metric, str):
-            if self.joint_metric != "stiffness":
-                raise ValueError(f"unknown joint metric {self.joint_metric!r}; choose stiffness, a matrix or None")
-            return gain_matrix("kp", self.kp, num_joints)
-        return gain_matrix("joint_metric", self.joint_metric, num_joints)
 
 
 @dataclass

@@ -151,7 +151,7 @@ LAYERS = (
     ("hybrid_drake.text", "hybrid_drake.progress", "hybrid_drake.runs", "hybrid_drake.drake_messages",
      "hybrid_drake.schemes"),
     ("hybrid_drake.blocks",),
-    ("hybrid_drake.models",),
+    ("hybrid_drake.models", "hybrid_drake.gains"),
     ("hybrid_drake.engines", "hybrid_drake.diagrams"),
     ("hybrid_drake.tasks",),
     ("hybrid_drake.analysis",),

@@ -7,7 +7,8 @@ import pytest
 
 from hybrid_drake.cli import main
 from hybrid_drake.studies import tuning
-from hybrid_drake.studies.tuning import Certificate, TuneResult, WorldBox, box_cost, tune_box
+from hybrid_drake.studies.tuning import Certificate, TuneResult
+from hybrid_drake.studies.world_box import WorldBox, box_cost, tune_box
 
 
 def test_a_box_has_every_corner_and_seeded_points_inside():

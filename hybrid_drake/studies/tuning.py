@@ -99,7 +99,9 @@ import numpy as np
 
 from hybrid_drake.blocks.axes import TRANSLATIONAL_AXES
 from hybrid_drake.blocks.kinematics import task_jacobian
-from hybrid_drake.diagrams import HybridGains, MakeArmPlant
+from hybrid_drake.diagrams import MakeArmPlant
+from hybrid_drake.gains import (HybridGains, gains_from_json, gains_summary,  # noqa: F401  (their home: gains)
+                                gains_to_json)
 from hybrid_drake.schemes import SCHEMES
 from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
 from hybrid_drake.progress import ForwardProgress
@@ -670,63 +672,7 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
 
 
 # ---------------------------------------------------------------- gains files
-
-def gains_to_json(gains: HybridGains) -> dict:
-    """A JSON-able description of ``gains`` (``gains_from_json`` inverts it)."""
-    data = {}
-    for f in dataclasses.fields(HybridGains):
-        value = getattr(gains, f.name)
-        if f.name == "operational_space":
-            value = None if value is None else {k: _listify(v) for k, v in dataclasses.asdict(value).items()}
-        data[f.name] = _listify(value)
-    return _finite(data)
-
-
-def _listify(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, tuple):
-        return [_listify(v) for v in value]
-    return value
-
-
-def gains_from_json(data: dict) -> HybridGains:
-    """``HybridGains`` from ``gains_to_json``'s dict; ValueError on unknown
-    fields."""
-    names = {f.name for f in dataclasses.fields(HybridGains)}
-    unknown = set(data) - names
-    if unknown:
-        raise ValueError(f"unknown gain field(s) {', '.join(sorted(unknown))}")
-    values = dict(data)
-    if values.get("force_integral_limit") is None and "force_integral_limit" in values:
-        values["force_integral_limit"] = float("inf")
-    for name, value in values.items():
-        if isinstance(value, list):
-            values[name] = np.array(value, dtype=float) if value and isinstance(value[0], list) else tuple(value)
-    if values.get("operational_space") is not None:
-        options = {k: tuple(v) if isinstance(v, list) else v for k, v in values["operational_space"].items()}
-        values["operational_space"] = OperationalSpaceOptions(**options)
-    return HybridGains(**values)
-
-
-def gains_summary(gains: HybridGains, scheme: str, source: str) -> str:
-    """One line: the gains used and where they came from."""
-    def fmt(v):
-        a = np.atleast_1d(np.asarray(v, dtype=float))
-        if a.ndim > 1:
-            return f"{a.shape[0]}x{a.shape[1]} matrix, diagonal " + "/".join(f"{x:.4g}" for x in np.diag(a))
-        return "/".join(f"{x:.4g}" for x in a)
-
-    force = f"force k_f {fmt(gains.force_kf)}, k_i {fmt(gains.force_ki)} 1/s, k_d {fmt(gains.force_kd)} N·s/m"
-    if SCHEMES[scheme].operational_space:
-        o = gains.operational_space or OperationalSpaceOptions()
-        position = f"K_x {fmt(o.stiffness)} 1/s², ζ {o.damping_ratio:g}"
-    else:
-        position = f"kp {fmt(gains.kp)} N·m/rad, kv {fmt(gains.kv)} N·m·s/rad"
-        if gains.joint_metric is not None:
-            position += f", joint metric {gains.joint_metric if isinstance(gains.joint_metric, str) else 'given'}"
-    return f"gains of {scheme} ({source}): {position}; {force}"
-
+# (HybridGains and its JSON form: hybrid_drake.gains; here, the file a tune writes)
 
 def model_sha256(robot) -> str:
     """sha256 of the bytes of ``robot``'s description file (a named robot's:
@@ -949,128 +895,3 @@ def start_check(task: Task, scheme: str, gains: HybridGains, time_step: float, z
     if rate > -1e-6:
         return f"the loop linearized at the start is marginal: largest |z| {worst:.9f}{named}"
     return f"the loop is stable at the start{named}" if named else ""
-
-
-# ---------------------------------------------------------------- a box of worlds
-
-BOX_INTERIOR = 2          # seeded points inside the box certified beside its corners
-BOX_ROUNDS = 3            # re-tunes at a failing world before the box is given up
-BOX_SEED = 20261223
-
-
-@dataclass(frozen=True)
-class WorldBox:
-    """The worlds a set of gains must hold: each given range (lo, hi) of
-    the contact stiffness at f_d (N/m), the wall's friction μ and the
-    tool's unknown payload (kg, at the tool frame's origin); None: the
-    task's own value."""
-
-    stiffness: tuple | None = None
-    friction: tuple | None = None
-    payload: tuple | None = None
-
-    NAMES = ("stiffness", "friction", "payload")
-
-    def __post_init__(self):
-        for name in self.NAMES:
-            bounds = getattr(self, name)
-            if bounds is None:
-                continue
-            lo, hi = (float(b) for b in bounds)
-            positive = name == "stiffness"
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi and (lo > 0 if positive else lo >= 0)):
-                raise ValueError(f"--{name}-range {lo:g}:{hi:g}: give LO:HI with "
-                                 f"{'0 < ' if positive else '0 <= '}LO <= HI")
-            object.__setattr__(self, name, (lo, hi))
-
-    @property
-    def ranges(self) -> dict:
-        return {name: getattr(self, name) for name in self.NAMES if getattr(self, name) is not None}
-
-    def corners(self) -> list[dict]:
-        """Every corner of the box: one value per given range."""
-        import itertools
-
-        ranges = self.ranges
-        return [dict(zip(ranges, values)) for values in itertools.product(*ranges.values())]
-
-    def interior(self, count: int = BOX_INTERIOR, seed: int = BOX_SEED) -> list[dict]:
-        """``count`` seeded points inside the box (the stiffness log-uniform)."""
-        rng = np.random.default_rng(seed)
-        points = []
-        for _ in range(count):
-            point = {}
-            for name, (lo, hi) in self.ranges.items():
-                point[name] = float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) if name == "stiffness" \
-                    else float(rng.uniform(lo, hi))
-            points.append(point)
-        return points
-
-    def to_json(self) -> dict:
-        return {name: list(bounds) for name, bounds in self.ranges.items()}
-
-
-def describe_world(world: dict) -> str:
-    """``2450 N/m, μ 0.8, 2 kg``: a world of a box."""
-    parts = {"stiffness": lambda v: f"{v:g} N/m", "friction": lambda v: f"μ {v:g}",
-             "payload": lambda v: f"{v:g} kg"}
-    return ", ".join(parts[name](value) for name, value in world.items())
-
-
-def tune_box(make_world: Callable[[dict], Task], nominal: Task, box: WorldBox, scheme: str,
-             time_step: float = 1e-3, z_theta: str = "posture", min_decay: float = MIN_DECAY,
-             max_overshoot: float = MAX_OVERSHOOT, max_effort_ratio: float = MAX_EFFORT_RATIO,
-             progress: Callable | None = None, workers: int = 1, quick: bool = False) -> TuneResult:
-    """Gains certified over a box of worlds: ``tune`` on the nominal task,
-    then ``certify`` at every corner of ``box`` and at BOX_INTERIOR seeded
-    points inside it (``make_world(world)`` builds the task of a world);
-    where one fails, tune again at the worst failing world and check the
-    whole box again (at most BOX_ROUNDS times).  The result's certificate is
-    the worst world's; ``design["box"]`` holds the box, every world's
-    largest |z|, the worst world and the bandwidth against the nominal
-    world's.  ValueError naming the world that stays uncertified."""
-    worlds = box.corners() + box.interior()
-    nominal_result = tune(nominal, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio,
-                          progress, quick, workers)
-    result, tuned_at = nominal_result, None
-    for _ in range(BOX_ROUNDS):
-        checked = []
-        for world in worlds:
-            c = certify(make_world(world), scheme, result.gains, time_step, samples=11,
-                        z_theta=z_theta).judged(min_decay, max_overshoot, max_effort_ratio)
-            checked.append((world, c, c.certified))
-        failing = [entry for entry in checked if not entry[2]]
-        if not failing:
-            break
-        world, c, _ = max(failing, key=lambda entry: entry[1].max_abs_z)
-        tuned_at = world
-        try:
-            result = tune(make_world(world), scheme, time_step, z_theta, min_decay, max_overshoot,
-                          max_effort_ratio, progress, quick, workers)
-        except ValueError as error:
-            raise ValueError(f"the box is not certified for {scheme}: at ({describe_world(world)}) {error}") \
-                from None
-    else:
-        world, c, _ = max(failing, key=lambda entry: entry[1].max_abs_z)
-        raise ValueError(f"the box is not certified for {scheme}: at ({describe_world(world)}) "
-                         f"{c.summary()}")
-    world, worst, _ = max(checked, key=lambda entry: entry[1].max_abs_z)
-    omega, nominal_omega = result.design.get("omega"), nominal_result.design.get("omega")
-    design = dict(result.design, box={
-        "box": box.to_json(), "corners": len(box.corners()), "interior": len(worlds) - len(box.corners()),
-        "worst": world, "worst_max_abs_z": _finite(worst.max_abs_z),
-        "worlds": [{"world": w, "max_abs_z": _finite(c.max_abs_z), "slowest_decay": _finite(c.slowest_decay)}
-                   for w, c, _ in checked],
-        "tuned_at": tuned_at, "omega": omega, "nominal_omega": nominal_omega})
-    return dataclasses.replace(result, certificate=worst, design=design)
-
-
-def box_cost(design: dict) -> str:
-    """One line: what the box cost in bandwidth against the nominal world."""
-    box = design["box"]
-    omega, nominal = box["omega"], box["nominal_omega"]
-    cost = "" if not (omega and nominal) else (
-        f"; bandwidth ω {omega:.1f} rad/s against {nominal:.1f} nominal ({100 * (omega / nominal - 1):+.0f} %)")
-    where = "" if box["tuned_at"] is None else f", tuned at ({describe_world(box['tuned_at'])})"
-    return (f"box certified at {box['corners']} corners and {box['interior']} points inside{where}: worst "
-            f"({describe_world(box['worst'])}), largest |z| {box['worst_max_abs_z']:.6f}{cost}")
