@@ -100,7 +100,7 @@ import numpy as np
 from hybrid_drake.blocks.axes import TRANSLATIONAL_AXES
 from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.diagrams import MakeArmPlant
-from hybrid_drake.gains import (HybridGains, gains_from_json, gains_summary,  # noqa: F401  (their home: gains)
+from hybrid_drake.gains import (HybridGains, _finite, gains_from_json, gains_summary,  # noqa: F401  (home: gains)
                                 gains_to_json)
 from hybrid_drake.schemes import SCHEMES
 from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
@@ -351,16 +351,6 @@ def closeness(certificate: Certificate) -> tuple:
     m = certificate.measured
     excess = math.inf if m is None or not math.isfinite(m) else (-m if certificate.failed_rule == "min-decay" else m)
     return (order.index(certificate.failed_rule), -excess)
-
-
-def _finite(x):
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def _undriven(task: Task, scheme: str) -> tuple[int, str]:
