@@ -681,3 +681,30 @@ def test_tune_certifies_at_the_period_the_arm_runs_at(time_step, monkeypatch):
     assert abs(largest(1e-3) - result.certificate.max_abs_z) > 1e-5
     run = run_task(build_task_simulation(task, "stable", result.gains, time_step=time_step))
     assert run.problems == [] and not run.diverged
+
+
+def test_the_quick_search_refines_a_passing_bandwidths_force_gains(monkeypatch):
+    """Screened certificates (stand-ins for the loop's) where every screened
+    force gain is stable but too slow and only k_i 20, k_d 400 — outside the
+    screening grid — decays fast enough: the quick search, like the full
+    one, tries the rest of the grid at that bandwidth and certifies it (the
+    Gen3's table-circle case); without the refinement it would refuse."""
+    import math
+
+    from hybrid_drake.studies import tuning
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    def certificate(ki, kd):
+        decay = 0.5 if (ki, kd) == (20.0, 400.0) else 0.01
+        z = math.exp(-decay * 1e-3)
+        return tuning.Certificate("stable", 1e-3, 11, z, decay, [z], [0.0], effort_ratio=0.1, press_overshoot=0.1,
+                                  press_limit_ratio=0.1)
+
+    assert (20.0, 400.0) not in tuning.SCREEN_FORCE_GRID and (20.0, 400.0) in tuning.FORCE_GRID
+    monkeypatch.setattr(tuning, "_screen_all", lambda screening, candidates, workers, done:
+                        [done() or certificate(ki, kd) for _, ki, kd, _ in candidates])
+    monkeypatch.setattr(tuning, "certify", lambda task, scheme, gains, *a, **k:
+                        certificate(float(gains.force_ki), float(gains.force_kd)).judged(
+                            **{key: k[key] for key in ("min_decay", "max_overshoot", "max_effort_ratio")}))
+    result = tuning.tune(make_task("wall-slide", "three-link"), "stable", quick=True)
+    assert (result.design["force_ki"], result.design["force_kd"]) == (20.0, 400.0)
