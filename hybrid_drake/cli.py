@@ -47,8 +47,9 @@ from hybrid_drake.drake_messages import drake_failure, drake_messages
 from hybrid_drake.progress import Progress
 from hybrid_drake.runs import (EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, capped_workers, sigterm_raises,
                                start_method)
-from hybrid_drake.analysis.linearization import (PARALLEL_LOCUS_MIN, NoEquilibriumError, damping_summary,
-                                              deflation_summary)
+from hybrid_drake.analysis.linearization import PARALLEL_LOCUS_MIN
+from hybrid_drake.analysis.equilibrium import NoEquilibriumError
+from hybrid_drake.analysis.eigenanalysis import damping_summary, deflation_summary
 from hybrid_drake.analysis.reproduce import root_locus_sweep, sweep_configurations, theta2_sweep
 from hybrid_drake.models import robot_label
 from hybrid_drake.outputs import Output, release, reserve
@@ -415,7 +416,7 @@ def verdict_counts(analyses) -> str:
 def format_abs_z(value: float) -> str:
     """A largest |z|: '1.028457', or, within MARGINAL_ABS_Z of 1, its
     distance from 1 ('1 + 5.4e-10'), which six decimals would hide."""
-    from hybrid_drake.analysis.linearization import MARGINAL_ABS_Z
+    from hybrid_drake.analysis.eigenanalysis import MARGINAL_ABS_Z
 
     if math.isfinite(value) and 0 < abs(value - 1.0) <= MARGINAL_ABS_Z:
         return f"1 {'+' if value > 1 else '−'} {abs(value - 1.0):.2g}"
@@ -851,7 +852,7 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
     from hybrid_drake.tasks.contact_tasks import ROBOT_TASK_GAINS, task_gains
-    from hybrid_drake.studies.tuning import default_tuned_gains, load_gains_file
+    from hybrid_drake.studies.gains_files import default_tuned_gains, load_gains_file
 
     arm = task.arm if task is not None else get_robot(robot)
     overrides = {}
@@ -863,7 +864,7 @@ def resolve_gains(args, task, scheme: str, time_step: float, robot=None) -> tupl
             except ValueError as error:
                 raise InputError(str(error)) from None
     if getattr(args, "_replay_gains", None) is not None:       # --config: the gains the run ran with
-        from hybrid_drake.studies.tuning import gains_from_json
+        from hybrid_drake.gains import gains_from_json
 
         if scheme not in args._replay_gains:
             raise InputError(f"--config {args._replay_path}: no gains for {scheme} in it")
@@ -1077,7 +1078,7 @@ def skipped_schemes_note(path, skipped: dict, kept: Sequence[str]) -> str:
     """One line: the schemes ``simulate --gains FILE`` skips (their gains
     not in the file: ``skipped`` maps each to the error reading them), and
     why where the file says (``tune`` did not certify them: the rule)."""
-    from hybrid_drake.studies.tuning import gains_file_refusals
+    from hybrid_drake.studies.gains_files import gains_file_refusals
 
     refused = gains_file_refusals(path)
     named = [f"{scheme} (not certified by tune: {refused[scheme]})" if scheme in refused else scheme
@@ -1143,7 +1144,8 @@ def run_simulate(args) -> int:
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
-    from hybrid_drake.studies.tuning import gains_summary, gains_to_json, start_check
+    from hybrid_drake.gains import gains_summary, gains_to_json
+    from hybrid_drake.studies.tuning import start_check
 
     requested = schemes
     gains, gain_lines, skipped = {}, [], {}
@@ -1394,7 +1396,9 @@ def _add_tune(subparsers):
 
 def run_tune(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.studies.tuning import GAINS_FORMAT, TuneRefusal, gains_summary, tune, write_gains_file
+    from hybrid_drake.studies.gains_files import GAINS_FORMAT, write_gains_file
+    from hybrid_drake.studies.tuning import TuneRefusal, tune
+    from hybrid_drake.gains import gains_summary
     from hybrid_drake.studies.world_box import box_cost, tune_box
 
     schemes = _schemes(args.scheme)
@@ -1509,7 +1513,7 @@ def run_stability(args) -> int:
     box = _box(args)
     for note in notes:
         print(note, file=sys.stderr)
-    from hybrid_drake.studies.tuning import gains_summary, gains_to_json
+    from hybrid_drake.gains import gains_summary, gains_to_json
 
     results, used, sources, gain_lines, failed = [], {}, {}, [], []
     for scheme in schemes:              # every scheme's gains (and refusals) before any analysis
@@ -1696,7 +1700,7 @@ def run_stability_map(args) -> int:
                                             stability_map)
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
-    from hybrid_drake.studies.tuning import gains_summary
+    from hybrid_drake.gains import gains_summary
 
     schemes = _schemes(args.scheme)
     robot = get_robot(args.robot, args.end_effector, args.package_path, args.lock)
@@ -1894,7 +1898,7 @@ def run_sweep_command(args) -> int:
     from hybrid_drake.studies.run_description import check_parameters, check_task_parameters
     from hybrid_drake.studies.sweeps import (check_records, parse_parameter_range, read_records, run_sweep, summarize,
                                            sweep_points)
-    from hybrid_drake.studies.tuning import gains_summary, gains_to_json
+    from hybrid_drake.gains import gains_summary, gains_to_json
 
     schemes = _schemes(args.scheme)
     robot = get_robot(args.robot, args.end_effector, args.package_path, args.lock)

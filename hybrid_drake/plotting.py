@@ -236,7 +236,7 @@ def _draw_worst(ax, parameter, worst, discrete: bool, parameter_name: str, schem
     largest Re λ, with the boundary at 0, the marginal band (round-off,
     ``stability_verdict``) grey and the unstable side shaded beyond it; the
     axis spans at least MARGINAL_VIEW tolerances, so round-off stays flat."""
-    from hybrid_drake.analysis.linearization import MARGINAL_ABS_Z, MARGINAL_RATE
+    from hybrid_drake.analysis.eigenanalysis import MARGINAL_ABS_Z, MARGINAL_RATE
 
     style = scheme_style(scheme)
     marker = "o" if parameter.size <= MAX_MARKED_SAMPLES else None

@@ -15,7 +15,7 @@ from matplotlib.colors import to_hex
 
 from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake import cli, outputs, plotting
-from hybrid_drake.analysis.linearization import Eigenanalysis
+from hybrid_drake.analysis.eigenanalysis import Eigenanalysis
 from hybrid_drake.cli import format_contact_loss, format_fixed, format_percent, main, task_table
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, SCHEMES
 from hybrid_drake.progress import Progress

@@ -209,7 +209,7 @@ def central_differences(linearizer, state, inputs, h=1e-6):
         if not linearizer.discrete:
             context.SetContinuousState(x)
             return diagram.EvalTimeDerivatives(context).CopyToVector()
-        full, offsets = linearizer.full_state(x), linearizer._group_offsets
+        full, offsets = linearizer.full_state(x), linearizer.layout.group_offsets
         for i in range(len(offsets) - 1):
             context.SetDiscreteState(i, full[offsets[i]:offsets[i + 1]])
         values = diagram.EvalUniquePeriodicDiscreteUpdate(context)
@@ -264,7 +264,7 @@ def test_moving_frame_discrete_update_matches_finite_differences():
     A = linearizer.state_matrix(state, inputs)
     np.testing.assert_allclose(A, central_differences(linearizer, state, inputs), rtol=1e-6, atol=1e-6)
     # The integral's step in the frame's coordinates: h E_Cᵀ Rᵀ (f_d − f).
-    integral = np.searchsorted(linearizer.kept, linearizer._layout["integral"])
+    integral = np.searchsorted(linearizer.kept, linearizer.layout.markers["integral"])
     R = rot_z(state[linearizer.position_indices].sum())[:2, :2]
     E_C = linearizer.closed_loop.controller.blocks["force_control_law"].E
     f_e = inputs["desired_force"] - inputs["measured_force"]

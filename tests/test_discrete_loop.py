@@ -34,7 +34,7 @@ def test_a_perturbed_equilibrium_decays_at_the_rate_of_the_largest_z():
     analysis = ContactLinearizer(task, "stable", time_step=1e-3)
     linearizer = analysis.linearizer
     inputs = analysis.references(0.0)
-    from hybrid_drake.analysis.linearization import solve_equilibrium
+    from hybrid_drake.analysis.equilibrium import solve_equilibrium
 
     x_star = solve_equilibrium(linearizer, analysis.initial_guess(0.0, task.q0), inputs)
     A = linearizer.state_matrix(x_star, inputs)

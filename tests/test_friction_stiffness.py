@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from hybrid_drake.analysis.linearization import stacked_state
+from hybrid_drake.analysis.state_layout import stacked_state
 from hybrid_drake.analysis.stability import ContactLinearizer, contact_stability, one_step_drift
 from hybrid_drake.blocks.kinematics import task_jacobian
 from hybrid_drake.cli import main

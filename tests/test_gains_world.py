@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from hybrid_drake.cli import main
-from hybrid_drake.studies import tuning
+from hybrid_drake.studies import gains_files, tuning
 from hybrid_drake.tasks.contact_tasks import make_task, task_gains
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -23,7 +23,7 @@ CERTIFICATE = tuning.Certificate("stable", 1e-3, 2, 0.99, 10.0, [0.99, 0.98], [0
 
 def _gains_file(path, task, scheme="stable", time_step=1e-3) -> dict:
     result = tuning.TuneResult(task_gains(task.arm), CERTIFICATE, {"omega": 1.0}, [], 0.5)
-    return tuning.write_gains_file(path, task, scheme, result, time_step)
+    return gains_files.write_gains_file(path, task, scheme, result, time_step)
 
 
 @pytest.fixture
@@ -126,7 +126,7 @@ def test_the_previous_format_is_still_read(two_link_file, capsys):
 def test_a_tune_file_for_several_schemes_keeps_each_world(tmp_path, capsys):
     task = make_task("wall-slide", "two-link")
     path = tmp_path / "all.json"
-    path.write_text(json.dumps({"format": tuning.GAINS_FORMAT,
+    path.write_text(json.dumps({"format": gains_files.GAINS_FORMAT,
                                 "schemes": {s: _gains_file(tmp_path / f"{s}.json", task, s)
                                             for s in ("stable", "generalized")}}))
     assert main(["stability", "--scheme", "stable,generalized", "--samples", "1", "--gains", str(path)]) == 0
@@ -164,10 +164,10 @@ def test_the_map_resolves_the_gains_simulate_resolves(monkeypatch, tmp_path):
     asked = []
 
     def fake(task, scheme, time_step, z_theta="posture", progress=None, workers=1):
-        asked.append(tuning._task_key(task, scheme, time_step, z_theta))
+        asked.append(gains_files._task_key(task, scheme, time_step, z_theta))
         return task_gains(task.arm), CERTIFICATE, True
 
-    monkeypatch.setattr(tuning, "default_tuned_gains", fake)
+    monkeypatch.setattr(gains_files, "default_tuned_gains", fake)
     assert main(["simulate", "--robot", "panda", "--task", "table-circle", "--duration", "0.01",
                  "--json", str(tmp_path / "s.json")]) == 0
     assert main(["stability-map", "--robot", "panda", "--task", "table-circle", "--scheme", "stable", "--grid", "2",

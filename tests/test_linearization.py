@@ -158,7 +158,7 @@ def test_directions_the_loop_reaches_are_not_deflated_and_said_so(linearizers):
     direction reaches the rate too (q̇ = v): nothing is deflated.  Either way
     roots and structural roots are every eigenvalue of the perturbed A
     (numpy, on the whole matrix), and the residual is at round-off."""
-    from hybrid_drake.analysis.linearization import analyses_json, deflation_summary
+    from hybrid_drake.analysis.eigenanalysis import analyses_json, deflation_summary
 
     linearizer = linearizers["zhang-paul"]
     q = np.radians([20.0, 60.0])
@@ -191,7 +191,7 @@ def test_directions_the_loop_reaches_are_not_deflated_and_said_so(linearizers):
 @pytest.mark.parametrize("scheme, robot", [("stable", "two-link"), ("zhang-paul", "two-link"),
                                            ("generalized", "three-link")])
 def test_batched_analysis_equals_the_general_one(scheme, robot):
-    """``analyse_many`` (the batched common case) against ``_analyse_one``
+    """``analyse_many`` (the batched common case) against ``analyse_one``
     (the general algorithm: largest_invariant_part's iteration, deflate's
     own W) at seeded configurations, the singular θ2 = 0 and damped ones
     among them: the same roots, structural roots, deflation and damping."""
@@ -205,7 +205,7 @@ def test_batched_analysis_equals_the_general_one(scheme, robot):
     batched = linearizer.analyse_many(matrices, jacobians, False, qs)
     controller, S = linearizer.closed_loop.controller, linearizer.world_selection()
     for A, J, q, fast in zip(matrices, jacobians, qs, batched):
-        general = linearizer._analyse_one(A, J, False, q, controller.singularity_damping(J, S, q))
+        general = linearizer.deflation.analyse_one(A, J, S, False, q, controller.singularity_damping(J, S, q))
         np.testing.assert_allclose(np.sort_complex(fast.roots), np.sort_complex(general.roots), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.sort_complex(fast.structural), np.sort_complex(general.structural), atol=1e-12)
         assert (fast.deflation, fast.coupled_directions, fast.damping_lambda) == \

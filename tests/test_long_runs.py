@@ -249,7 +249,7 @@ def test_records_of_the_earlier_version_keep_their_keys():
 
 def test_stability_reports_each_scheme_and_writes_those_that_succeed(tmp_path, monkeypatch, capsys):
     import hybrid_drake.analysis.stability as stability
-    from hybrid_drake.analysis.linearization import NoEquilibriumError
+    from hybrid_drake.analysis.equilibrium import NoEquilibriumError
 
     real = stability.contact_stability
 

@@ -14,7 +14,8 @@ import pytest
 
 from hybrid_drake.cli import main
 from hybrid_drake.diagrams import HybridGains
-from hybrid_drake.studies.tuning import gains_to_json, read_gains_file
+from hybrid_drake.gains import gains_to_json
+from hybrid_drake.studies.gains_files import read_gains_file
 from test_user_robot import spatial_arm
 
 # Inertia-shaped per-joint gains in the metric W = Kp, as tune designs them
@@ -109,7 +110,7 @@ def test_pooled_points_of_a_user_arm_equal_serial_ones(arm, tmp_path):
 def test_a_robot_file_without_gains_is_tuned_once_in_the_parent(arm, tmp_path, capsys, monkeypatch):
     """Tuned gains (default_tuned_gains) once per scheme, before the points
     run; every point simulates them, --kp on top."""
-    from hybrid_drake.studies import tuning
+    from hybrid_drake.studies import gains_files
 
     calls = []
 
@@ -117,7 +118,7 @@ def test_a_robot_file_without_gains_is_tuned_once_in_the_parent(arm, tmp_path, c
         calls.append((scheme, time_step))
         return dataclasses.replace(FILE_GAINS, force_ki=len(calls)), None, False      # each scheme its own
 
-    monkeypatch.setattr(tuning, "default_tuned_gains", tuned)
+    monkeypatch.setattr(gains_files, "default_tuned_gains", tuned)
     out = tmp_path / "sweep"
     assert main(["sweep", "--robot", arm[0], "--end-effector", "tip", "--scheme", "stable,generalized",
                  "--vary", "force=4:6:2", "--duration", "0.2", "--workers", "1", "--kp", "900", "--out",

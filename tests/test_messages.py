@@ -126,7 +126,7 @@ def test_no_equilibrium_is_one_line_that_says_so(capsys):
     """A wall slide started where the pressed tip is out of reach: one line
     naming the absence of an equilibrium and why (NoEquilibriumError, which
     maps count as "no equilibrium", not as an error)."""
-    from hybrid_drake.analysis.linearization import NoEquilibriumError
+    from hybrid_drake.analysis.equilibrium import NoEquilibriumError
     from hybrid_drake.analysis.stability import contact_stability
     from hybrid_drake.cli import main
     from hybrid_drake.tasks.contact_tasks import make_task

@@ -8,7 +8,9 @@ matrix, and the physics of the contact (the self-motion drift ∝ θ_e)."""
 import numpy as np
 import pytest
 
-from hybrid_drake.analysis.linearization import kinematic_stability_conditions, largest_invariant_part, theorem_residuals
+from hybrid_drake.blocks.stability_monitor import kinematic_stability_conditions
+from hybrid_drake.analysis.deflation import largest_invariant_part
+from hybrid_drake.analysis.linearization import theorem_residuals
 from hybrid_drake.analysis.monitor import KinematicStabilityMonitor, kinematic_margins
 from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, jacobian_inverse, joint_metric_factor,
                                           mapping_damping, range_projector, selected_pseudoinverse)
@@ -180,7 +182,7 @@ def test_largest_invariant_part_keeps_exactly_the_invariant_directions():
 
 
 def _in_contact(robot, task_name, scheme, gains=None, **task_options):
-    from hybrid_drake.analysis.linearization import solve_equilibrium
+    from hybrid_drake.analysis.equilibrium import solve_equilibrium
     from hybrid_drake.analysis.stability import ContactLinearizer
     from hybrid_drake.tasks.contact_tasks import make_task
 

@@ -7,7 +7,7 @@ import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
-from hybrid_drake.analysis.linearization import kinematic_stability_conditions
+from hybrid_drake.blocks.stability_monitor import kinematic_stability_conditions
 from hybrid_drake.blocks.stability_monitor import kinematic_margins
 from hybrid_drake.blocks.null_space import JointErrorObjective, null_space_conditions
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task

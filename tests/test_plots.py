@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hybrid_drake import cli, plotting
-from hybrid_drake.analysis.linearization import MARGINAL_ABS_Z, Eigenanalysis, stability_verdict
+from hybrid_drake.analysis.eigenanalysis import MARGINAL_ABS_Z, Eigenanalysis, stability_verdict
 from hybrid_drake.studies.maps import StabilityMap
 from hybrid_drake.cli import main, task_table
 from hybrid_drake.progress import Progress

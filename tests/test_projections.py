@@ -5,7 +5,8 @@ import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
 from hybrid_drake.analysis import an_hollerbach as ah
-from hybrid_drake.analysis.linearization import kinematic_stability_conditions, theorem_residuals
+from hybrid_drake.blocks.stability_monitor import kinematic_stability_conditions
+from hybrid_drake.analysis.linearization import theorem_residuals
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
 from hybrid_drake.blocks.mappings import (closed_loop_joint_mapping, null_space_projector, pseudoinverse,
                                    selected_pseudoinverse)

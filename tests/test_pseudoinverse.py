@@ -106,7 +106,7 @@ def test_none_is_the_default_policy_everywhere():
     """None given as a policy is DEFAULT_POLICY in every function that takes
     one; a function's own default is in its signature (the plain
     pseudoinverse: Moore–Penrose, numpy's)."""
-    from hybrid_drake.analysis.linearization import kinematic_stability_conditions
+    from hybrid_drake.blocks.stability_monitor import kinematic_stability_conditions
     from hybrid_drake.blocks.mappings import JacobianMapping, closed_loop_joint_mapping, zhang_paul
     from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions
     from hybrid_drake.blocks.pseudoinverse import as_policy
@@ -144,7 +144,7 @@ def test_conditions_and_monitor_drop_the_direction_the_controller_drops(rcond, t
     too (a threshold relative to σ_max(SJ), the row's own norm, never would).
     With G = I, Condition I's margins are then min eig sym(P) = 0 and
     min eig sym(I − P) = 1 (P = 0), where a kept direction gives 0, 0."""
-    from hybrid_drake.analysis.linearization import kinematic_stability_conditions
+    from hybrid_drake.blocks.stability_monitor import kinematic_stability_conditions
     from hybrid_drake.blocks.stability_monitor import kinematic_margins
     from hybrid_drake.blocks.mappings import JacobianMapping
 

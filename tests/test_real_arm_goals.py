@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
-from hybrid_drake.studies.tuning import default_tuned_gains
+from hybrid_drake.studies.gains_files import default_tuned_gains
 
 DATA = Path(__file__).parent / "data"
 CASES = [

@@ -88,7 +88,7 @@ def test_locus_json_columns_equal_each_analysis_json():
     the CLI writes parses back to the same data."""
     import json
 
-    from hybrid_drake.analysis.linearization import analyses_json
+    from hybrid_drake.analysis.eigenanalysis import analyses_json
     from hybrid_drake.analysis.reproduce import theta2_sweep
     from hybrid_drake.cli import json_text
     from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION

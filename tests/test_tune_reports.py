@@ -232,6 +232,7 @@ def test_tune_writes_the_certified_schemes_and_simulate_skips_the_others(three_l
     unstable certificate): the file has stable only and says why not
     craig-raibert; simulate --gains runs stable and skips craig-raibert in
     one line; with neither certified tune exits 3 and writes nothing."""
+    import hybrid_drake.studies.gains_files as gains_files
     import hybrid_drake.studies.tuning as tuning
 
     result, _ = quick_tune
@@ -281,7 +282,7 @@ def test_tune_writes_the_certified_schemes_and_simulate_skips_the_others(three_l
     code, _, stderr = _main(capsys, "tune", "--robot", "three-link", "--task", "wall-slide", "--scheme", "stable",
                             "--out", str(one))
     assert code == 0 and stderr.count("not certified") == 0
-    assert tuning.read_gains_file(one, "stable") == result.gains
+    assert gains_files.read_gains_file(one, "stable") == result.gains
 
     def plain(task, scheme, *args, **kwargs):      # a search that refuses with a bare ValueError
         if scheme == "stable":
@@ -293,7 +294,7 @@ def test_tune_writes_the_certified_schemes_and_simulate_skips_the_others(three_l
     code, _, stderr = _main(capsys, "tune", "--robot", "three-link", "--task", "wall-slide", "--scheme",
                             "stable,craig-raibert", "--out", str(other))
     assert code == 0 and "hybrid-drake: not certified: the box is not certified for craig-raibert" in stderr
-    assert tuning.gains_file_refusals(other) == {
+    assert gains_files.gains_file_refusals(other) == {
         "craig-raibert": "the box is not certified for craig-raibert: at (1e3 N/m) unstable"}
     monkeypatch.setattr(tuning, "tune", search)
 

@@ -100,7 +100,8 @@ def test_tune_certifies_and_the_simulation_agrees(iiwa_task, tmp_path):
     """tune on the iiwa14 table-circle: certified; the simulated task with those
     gains keeps the table, with the figures read from the run."""
     from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
-    from hybrid_drake.studies.tuning import read_gains_file, tune, write_gains_file
+    from hybrid_drake.studies.gains_files import read_gains_file, write_gains_file
+    from hybrid_drake.studies.tuning import tune
 
     result = tune(iiwa_task, "stable")
     c = result.certificate
@@ -124,7 +125,7 @@ def test_start_check_names_an_unstable_loop(three_link_task):
 
 
 def test_gains_file_errors_are_one_line(tmp_path):
-    from hybrid_drake.studies.tuning import read_gains_file
+    from hybrid_drake.studies.gains_files import read_gains_file
 
     bad = tmp_path / "bad.json"
     bad.write_text("{")
@@ -304,7 +305,7 @@ def test_certificate_verdicts_margins_and_json():
 def test_gains_round_trip_through_json_with_matrices_options_and_infinities():
     from hybrid_drake.blocks.operational_space import OperationalSpaceOptions
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.studies.tuning import gains_from_json, gains_summary, gains_to_json
+    from hybrid_drake.gains import gains_from_json, gains_summary, gains_to_json
 
     kp = np.array([[4.0, 1.0], [1.0, 3.0]])
     gains = HybridGains(kp=kp, kv=(2.0, 1.0), force_ki=(3.0, 4.0), force_integral_limit=12.5,
@@ -334,7 +335,8 @@ def test_gains_round_trip_through_json_with_matrices_options_and_infinities():
 
 def test_gains_file_with_several_schemes(tmp_path):
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.studies.tuning import gains_to_json, read_gains_file
+    from hybrid_drake.gains import gains_to_json
+    from hybrid_drake.studies.gains_files import read_gains_file
 
     path = tmp_path / "all.json"
     path.write_text(json.dumps({"format": "hybrid-drake-gains/1", "schemes": {name: {
@@ -355,21 +357,21 @@ def test_the_default_gains_come_from_a_cache_keyed_by_every_setting(three_link_t
     import dataclasses as dc
 
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.studies import tuning
+    from hybrid_drake.studies import gains_files, tuning
 
     monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
-    assert tuning.cache_directory() == tmp_path
-    key = tuning._task_key(three_link_task, "stable", 1e-3, "posture")
-    assert key == tuning._task_key(three_link_task, "stable", 1e-3, "posture") and len(key) == 20
-    others = {tuning._task_key(three_link_task, "generalized", 1e-3, "posture"),
-              tuning._task_key(three_link_task, "stable", 2e-3, "posture"),
-              tuning._task_key(three_link_task, "stable", 1e-3, "none"),
-              tuning._task_key(dc.replace(three_link_task, force=11.0), "stable", 1e-3, "posture")}
+    assert gains_files.cache_directory() == tmp_path
+    key = gains_files._task_key(three_link_task, "stable", 1e-3, "posture")
+    assert key == gains_files._task_key(three_link_task, "stable", 1e-3, "posture") and len(key) == 20
+    others = {gains_files._task_key(three_link_task, "generalized", 1e-3, "posture"),
+              gains_files._task_key(three_link_task, "stable", 2e-3, "posture"),
+              gains_files._task_key(three_link_task, "stable", 1e-3, "none"),
+              gains_files._task_key(dc.replace(three_link_task, force=11.0), "stable", 1e-3, "posture")}
     assert key not in others and len(others) == 4
     certificate = tuning.Certificate("stable", 1e-3, 2, 0.99, 10.0, [0.99, 0.98], [0.0, 0.1])
     result = tuning.TuneResult(HybridGains(kp=(9.0, 8.0, 7.0)), certificate, {})
-    tuning.write_gains_file(tmp_path / f"gains-{key}.json", three_link_task, "stable", result, 1e-3)
-    gains, cached, from_cache = tuning.default_tuned_gains(three_link_task, "stable", 1e-3)
+    gains_files.write_gains_file(tmp_path / f"gains-{key}.json", three_link_task, "stable", result, 1e-3)
+    gains, cached, from_cache = gains_files.default_tuned_gains(three_link_task, "stable", 1e-3)
     assert from_cache and gains.kp == (9.0, 8.0, 7.0) and cached == certificate
 
 
@@ -405,7 +407,7 @@ def test_needed_bandwidth_on_a_spatial_arm_takes_the_selected_translational_rows
 def _independent_abs_z(task, scheme, gains, positions, time_step=1e-3):
     """|z| of numpy's eigenvalues of Drake's discrete A at each equilibrium
     (Newton from the pressed pose, as simulate's loop), largest first."""
-    from hybrid_drake.analysis.linearization import solve_equilibrium
+    from hybrid_drake.analysis.equilibrium import solve_equilibrium
     from hybrid_drake.analysis.stability import ContactLinearizer
 
     analysis = ContactLinearizer(task, scheme, gains, time_step)
@@ -452,7 +454,7 @@ def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
     from hybrid_drake.tasks.contact_tasks import task_gains
     from hybrid_drake.studies.tuning import Certificate, certify
 
-    from hybrid_drake.analysis.linearization import NoEquilibriumError
+    from hybrid_drake.analysis.equilibrium import NoEquilibriumError
 
     def refuse(*args, **kwargs):
         raise NoEquilibriumError("no equilibrium found near the start (residual 1.07e+06)", residual=1.07e6)
@@ -515,7 +517,7 @@ def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypat
 def test_cache_directory_follows_the_environment(monkeypatch, tmp_path):
     from pathlib import Path as P
 
-    from hybrid_drake.studies.tuning import cache_directory
+    from hybrid_drake.studies.gains_files import cache_directory
 
     monkeypatch.delenv("HYBRID_DRAKE_CACHE", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
@@ -531,7 +533,7 @@ def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, 
     """A cache miss tunes (quick) and writes the file; the next call reads it;
     a corrupt file is tuned again; an unwritable cache still returns gains."""
     from hybrid_drake.diagrams import HybridGains
-    from hybrid_drake.studies import tuning
+    from hybrid_drake.studies import gains_files, tuning
 
     calls = []
     certificate = tuning.Certificate("stable", 1e-3, 2, 0.99, 10.0, [0.99, 0.98], [0.0, 0.1])
@@ -542,29 +544,29 @@ def test_default_gains_tune_once_then_read_the_cache(three_link_task, tmp_path, 
 
     monkeypatch.setattr(tuning, "tune", fake_tune)
     monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
-    gains, cert, cached = tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")
+    gains, cert, cached = gains_files.default_tuned_gains(three_link_task, "stable", 1e-3, "none")
     assert calls == [("stable", 1e-3, "none", True)] and not cached and gains.kp == (5.0, 4.0, 3.0)
-    path = tmp_path / f"gains-{tuning._task_key(three_link_task, 'stable', 1e-3, 'none')}.json"
+    path = tmp_path / f"gains-{gains_files._task_key(three_link_task, 'stable', 1e-3, 'none')}.json"
     data = json.loads(path.read_text())
-    assert data["format"] == tuning.GAINS_FORMAT and data["scheme"] == "stable" and data["task"] == "wall-slide"
+    assert data["format"] == gains_files.GAINS_FORMAT and data["scheme"] == "stable" and data["task"] == "wall-slide"
     assert data["robot"] == "three-link" and data["end_effector"] == three_link_task.arm.end_effector
     assert data["time_step"] == 1e-3 and data["force"] == three_link_task.force and data["tune_seconds"] == 0.5
     assert data["friction"] == pytest.approx(three_link_task.scenario.friction()) and data["box"] is None
     assert data["design"] == {"omega": 1.0} and data["certificate"]["verdict"] == "stable"
-    gains, cert, cached = tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")
+    gains, cert, cached = gains_files.default_tuned_gains(three_link_task, "stable", 1e-3, "none")
     assert cached and len(calls) == 1 and gains.kp == (5.0, 4.0, 3.0) and cert == certificate
     path.write_text("{")
-    assert not tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")[2] and len(calls) == 2
+    assert not gains_files.default_tuned_gains(three_link_task, "stable", 1e-3, "none")[2] and len(calls) == 2
     blocked = tmp_path / "file"
     blocked.write_text("")
     monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(blocked / "sub"))
-    assert tuning.default_tuned_gains(three_link_task, "stable", 1e-3, "none")[0].kp == (5.0, 4.0, 3.0)
+    assert gains_files.default_tuned_gains(three_link_task, "stable", 1e-3, "none")[0].kp == (5.0, 4.0, 3.0)
 
 
 def test_a_refused_search_is_cached_too(monkeypatch, tmp_path):
     """default_tuned_gains caches a search that certified nothing: the same
     one-line refusal again without searching."""
-    from hybrid_drake.studies import tuning
+    from hybrid_drake.studies import gains_files, tuning
     from hybrid_drake.tasks.contact_tasks import make_task
 
     monkeypatch.setenv("HYBRID_DRAKE_CACHE", str(tmp_path))
@@ -578,7 +580,7 @@ def test_a_refused_search_is_cached_too(monkeypatch, tmp_path):
     task = make_task("wall-slide", robot="two-link", duration=0.1)
     for _ in range(2):
         with pytest.raises(ValueError, match="no gains certified for zhang-paul"):
-            tuning.default_tuned_gains(task, "zhang-paul", 1e-3)
+            gains_files.default_tuned_gains(task, "zhang-paul", 1e-3)
     assert calls == [1]
 
 

@@ -18,7 +18,8 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, RootLocus, instability_onset, root_locus
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, instability_onset, root_locus
+from hybrid_drake.analysis.eigenanalysis import RootLocus
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, BuildClosedLoop, HybridGains
 
 

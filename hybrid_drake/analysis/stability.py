@@ -36,8 +36,9 @@ from typing import Callable
 
 import numpy as np
 
-from hybrid_drake.analysis.linearization import (ClosedLoopLinearizer, Eigenanalysis, NoEquilibriumError, analyses_json,
-                                                 solve_equilibrium)
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
+from hybrid_drake.analysis.eigenanalysis import Eigenanalysis, analyses_json
+from hybrid_drake.analysis.equilibrium import NoEquilibriumError, solve_equilibrium
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant, check_constraint_frame
 from hybrid_drake.blocks.axes import TRANSLATIONAL_AXES
 from hybrid_drake.blocks.kinematics import UnreachableError, forward_kinematics, inverse_kinematics, task_jacobian
@@ -342,7 +343,7 @@ class ContactLinearizer:
                     np.tile(f, delay.A().shape[0] // f.size))
         else:
             filter_context.SetContinuousState(f)
-        from hybrid_drake.analysis.linearization import stacked_state
+        from hybrid_drake.analysis.state_layout import stacked_state
 
         return stacked_state(context, linearizer.discrete)[linearizer.kept]
 

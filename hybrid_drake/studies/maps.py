@@ -38,8 +38,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from hybrid_drake.analysis.linearization import (ClosedLoopLinearizer, NoEquilibriumError, damping_summary,
-                                                 stability_verdict)
+from hybrid_drake.analysis.linearization import ClosedLoopLinearizer
+from hybrid_drake.analysis.equilibrium import NoEquilibriumError
+from hybrid_drake.analysis.eigenanalysis import damping_summary, stability_verdict
 from hybrid_drake.analysis.stability import ContactLinearizer
 from hybrid_drake.text import counted
 from hybrid_drake.diagrams import CASE2_SELECTION, BuildClosedLoop, HybridGains, MakeArmPlant, damping_units
@@ -48,7 +49,7 @@ from hybrid_drake.runs import available_cores, one_line_error, run_all
 from hybrid_drake.tasks.contact_tasks import task_gains
 from hybrid_drake.studies.run_description import RunDescription
 from hybrid_drake.tasks.scenarios import check_contact_time_step
-from hybrid_drake.studies.tuning import gains_to_json
+from hybrid_drake.gains import gains_to_json
 
 MAX_GRID = 301
 

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybrid_drake.blocks.sensing import SensorFaults, SensorOptions
-from hybrid_drake.diagrams import HybridGains, MakeArmPlant
+from hybrid_drake.diagrams import MakeArmPlant
+from hybrid_drake.gains import HybridGains, gains_from_json
 from hybrid_drake.models import robot_label
 from hybrid_drake.tasks.contact_tasks import make_task, task_gains
 from hybrid_drake.tasks.scenarios import Payload, ToolTip
-from hybrid_drake.studies.tuning import gains_from_json
 
 
 @dataclass(frozen=True)
@@ -140,8 +140,7 @@ class RunDescription:
     def key(self) -> str:
         """A hash of ``description``: the same for the same run, whatever
         sweep or map it belongs to."""
-        text = json.dumps(self.description(), sort_keys=True, default=_jsonable)
-        return hashlib.sha256(text.encode()).hexdigest()[:20]
+        return content_key(self.description())
 
     def setup(self):
         """(task, gains, time step): the task with its defaults (None in free
@@ -186,6 +185,14 @@ class RunDescription:
                 tuple(scale * k for k in position[key])
         gains = dataclasses.replace(gains, **position, **settings["gains"])
         return task, gains, settings["simulation"].get("time_step", DEFAULT_TIME_STEP)
+
+
+def content_key(description: dict) -> str:
+    """The hash a run's description is known by (20 hex digits of the
+    sha256 of its sorted JSON): what a sweep resumes by, a worker's cache of
+    built loops and the cache of default gains are keyed by."""
+    text = json.dumps(description, sort_keys=True, default=_jsonable)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
 def _jsonable(value):

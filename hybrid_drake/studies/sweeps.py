@@ -41,7 +41,7 @@ import numpy as np
 from hybrid_drake.runs import one_line_error, run_all
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, run_task
 from hybrid_drake.studies.run_description import PARAMETERS, RunDescription, as_json, robot_name
-from hybrid_drake.studies.tuning import gains_to_json
+from hybrid_drake.gains import gains_to_json
 
 
 

@@ -15,7 +15,8 @@ from typing import Callable
 import numpy as np
 
 from hybrid_drake.studies import tuning
-from hybrid_drake.studies.tuning import MAX_EFFORT_RATIO, MAX_OVERSHOOT, MIN_DECAY, TuneResult, _finite
+from hybrid_drake.studies.tuning import MAX_EFFORT_RATIO, MAX_OVERSHOOT, MIN_DECAY, TuneResult
+from hybrid_drake.gains import _finite
 from hybrid_drake.tasks.contact_tasks import Task
 
 BOX_INTERIOR = 2          # seeded points inside the box certified beside its corners
