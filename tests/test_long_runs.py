@@ -251,14 +251,14 @@ def test_stability_reports_each_scheme_and_writes_those_that_succeed(tmp_path, m
     import hybrid_drake.analysis.stability as stability
     from hybrid_drake.analysis.equilibrium import NoEquilibriumError
 
-    real = stability.contact_stability
+    real = stability.PathWalk.equilibrium
 
-    def fails_for_zhang_paul(task, scheme, *args, **kwargs):
-        if scheme == "zhang-paul":
+    def fails_for_zhang_paul(walk, i):
+        if walk.scheme == "zhang-paul":
             raise NoEquilibriumError("no equilibrium found near the start (residual 3.1e-02)")
-        return real(task, scheme, *args, **kwargs)
+        return real(walk, i)
 
-    monkeypatch.setattr(stability, "contact_stability", fails_for_zhang_paul)
+    monkeypatch.setattr(stability.PathWalk, "equilibrium", fails_for_zhang_paul)
     out = tmp_path / "stability.json"
     assert main(["stability", "--scheme", "zhang-paul,stable", "--samples", "1", "--json", str(out)]) == 3
     captured = capsys.readouterr()

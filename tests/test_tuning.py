@@ -459,7 +459,7 @@ def test_certify_without_an_equilibrium_says_so(three_link_task, monkeypatch):
     def refuse(*args, **kwargs):
         raise NoEquilibriumError("no equilibrium found near the start (residual 1.07e+06)", residual=1.07e6)
 
-    monkeypatch.setattr(stability, "contact_stability", refuse)
+    monkeypatch.setattr(stability.PathWalk, "equilibrium", refuse)
     c = certify(three_link_task, "craig-raibert", task_gains(three_link_task.arm), 2e-3, samples=4)
     expected = Certificate("craig-raibert", 2e-3, 4, float("inf"), float("-inf"), [], [], 1,
                            "the arm's self-motion (1 direction), which the craig-raibert scheme does not drive",
@@ -509,7 +509,7 @@ def test_start_check_texts_from_the_loops_eigenvalues(three_link_task, monkeypat
     def refuse(*args, **kwargs):
         raise RuntimeError("first line\nsecond line")
 
-    monkeypatch.setattr(stability, "contact_stability", refuse)
+    monkeypatch.setattr(stability.PathWalk, "equilibrium", refuse)
     assert start_check(frictionless, "stable", gains, 1e-3) == (
         "the loop could not be linearized at the start (first line)")
 

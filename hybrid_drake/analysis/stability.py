@@ -41,7 +41,7 @@ from hybrid_drake.analysis.eigenanalysis import Eigenanalysis, analyses_json
 from hybrid_drake.analysis.equilibrium import NoEquilibriumError, solve_equilibrium
 from hybrid_drake.diagrams import BuildClosedLoop, HybridGains, MakeArmPlant, check_constraint_frame
 from hybrid_drake.blocks.axes import TRANSLATIONAL_AXES
-from hybrid_drake.blocks.kinematics import UnreachableError, forward_kinematics, inverse_kinematics, task_jacobian
+from hybrid_drake.blocks.kinematics import (UnreachableError, forward_kinematics, inverse_kinematics, task_pose_and_jacobian)
 from hybrid_drake.blocks.mappings import pseudoinverse
 from hybrid_drake.blocks.null_space import posture_matrices
 from hybrid_drake.blocks.pseudoinverse import SingularityPolicy
@@ -50,6 +50,7 @@ from hybrid_drake.tasks.contact_tasks import Task, loop_options, task_gains, too
 
 # How many instants of the task's timeline the drift check visits.
 RESOLUTION_INSTANTS = 200
+GUESS_REACH = 1e-2           # rad: an equilibrium found from a guess is its own only this close to it
 
 
 @dataclass
@@ -95,16 +96,19 @@ class ContactResolution:
                 f"(point contact: above k = {self.stiffness_limit:.2g} N/m)")
 
 
-def one_step_drift(plant, frame: str, task_axes, q, task_velocity, press, time_step: float) -> float:
+def one_step_drift(plant, frame: str, task_axes, q, task_velocity, press, time_step: float,
+                   context=None) -> float:
     """δ (m): how much deeper along ``press`` (the world direction into the
     wall) the tool centre is after one step q + h v of the joints, v = J⁺ẋ
     for the task velocity ``task_velocity``, than the first-order prediction
-    h J_p v the contact solver uses (module doc); negative: out of the wall."""
+    h J_p v the contact solver uses (module doc); negative: out of the wall.
+    ``context``: a context of ``plant`` to evaluate in (default: a new one)."""
+    context = plant.CreateDefaultContext() if context is None else context
     q = np.asarray(q, dtype=float)
-    v = pseudoinverse(task_jacobian(plant, q, frame, task_axes)) @ np.asarray(task_velocity, dtype=float)
-    p = forward_kinematics(plant, q, frame, TRANSLATIONAL_AXES)
-    p_next = forward_kinematics(plant, q + time_step * v, frame, TRANSLATIONAL_AXES)
-    J_p = task_jacobian(plant, q, frame, TRANSLATIONAL_AXES)
+    v = pseudoinverse(task_pose_and_jacobian(plant, context, q, frame, task_axes)[1]) @ np.asarray(task_velocity,
+                                                                                                   dtype=float)
+    p, J_p = task_pose_and_jacobian(plant, context, q, frame, TRANSLATIONAL_AXES)
+    p_next = task_pose_and_jacobian(plant, context, q + time_step * v, frame, TRANSLATIONAL_AXES)[0]
     return float(np.asarray(press) @ (p_next - p - time_step * J_p @ v))
 
 
@@ -123,13 +127,14 @@ def contact_resolution(task: Task, path_positions, configurations, time_step: fl
     positions = np.asarray(path_positions, dtype=float)
     Q = np.asarray(configurations, dtype=float).reshape(positions.size, -1)
     press = task.scenario.surfaces[0].inward_normal
+    context = plant.CreateDefaultContext()
     for t in np.linspace(0.0, task.duration, instants):
         s, s_dot = task.tangential_path(t)
         if s_dot == 0.0:
             continue
         q = np.array([np.interp(s, positions, Q[:, j]) for j in range(Q.shape[1])]) if positions.size > 1 else Q[0]
         drift = -one_step_drift(plant, task.arm.end_effector, task.arm.task_axes, q, s_dot * task.path_offset(s)[1],
-                                press, time_step)
+                                press, time_step, context)
         if drift > worst.drift:
             speed = abs(s_dot) * float(np.linalg.norm(task.path_offset(s)[1]))
             worst = dataclasses.replace(worst, drift=drift, speed=speed, path_position=float(s), time=float(t))
@@ -347,21 +352,34 @@ class ContactLinearizer:
 
         return stacked_state(context, linearizer.discrete)[linearizer.kept]
 
-    def analyse(self, s: float, q_start, previous=None) -> tuple[np.ndarray, Eigenanalysis]:
+    def analyse(self, s: float, q_start, previous=None, guess=None) -> tuple[np.ndarray, Eigenanalysis]:
         """(equilibrium state, eigenanalysis) at arc length s, Newton's method
         started from the pressed pose nearest ``q_start``.  With ``previous``
         = (s₀, equilibrium state at s₀), a continuation: Newton starts from
         that state with its joints moved by inverse kinematics to s (the force
         integral, the sensor and a redundant arm's self-motion kept, which the
         pressed-pose guess resets), and where it fails the step from s₀ is
-        halved (up to three times).  Raises ``NoEquilibriumError`` where there
-        is none: Newton's method fails, or the pressed tip (or x_d) is out of
-        the arm's reach."""
+        halved (up to three times).  ``guess``: a state to start Newton from
+        first (the other friction regime's equilibrium there:
+        ``contact_stability_regimes``), the above where it fails or the
+        joints end more than ``GUESS_REACH`` from the guess's.  Raises
+        ``NoEquilibriumError`` where there is none: Newton's method fails, or
+        the pressed tip (or x_d) is out of the arm's reach."""
         try:
             inputs = self.references(s)
-            if previous is None:
-                guess = self.initial_guess(s, q_start)
-                state, A = solve_equilibrium(self.linearizer, guess, inputs, with_matrix=True)
+            state = None
+            if guess is not None:           # an equilibrium of the same path known another way
+                try:
+                    state, A = solve_equilibrium(self.linearizer, guess, inputs, with_matrix=True)
+                except NoEquilibriumError:
+                    state = None
+                q = self.linearizer.position_indices
+                if state is not None and np.max(np.abs(state[q] - np.asarray(guess)[q])) > GUESS_REACH:
+                    state = None            # Newton went elsewhere (another branch): not the guess's equilibrium
+            if state is not None:
+                pass
+            elif previous is None:
+                state, A = solve_equilibrium(self.linearizer, self.initial_guess(s, q_start), inputs, with_matrix=True)
             else:
                 state, A = self._continue(previous, s, depth=3)
         except UnreachableError as error:
@@ -388,13 +406,61 @@ def contact_stability_regimes(task: Task, scheme: str, samples: int = 11, gains:
     that slides on a surface with friction is analysed both ways: sticking
     (the task's friction) and sliding (frictionless), and passes only if both
     do.  ``options``: ``contact_stability``'s (with ``stop``, a sticking
-    analysis that stopped skips the sliding one)."""
-    sticking = contact_stability(task, scheme, samples, gains, **options)
-    sliding = None
-    if slides(task) and not sticking.stopped:
-        options = {k: v for k, v in options.items() if k != "progress"}
-        sliding = contact_stability(sliding_counterpart(task), scheme, samples, gains, **options)
-    return RegimeStability(sticking, sliding)
+    analysis that stopped skips the sliding one).
+
+    Both regimes have the same equilibria — at rest the regularized friction
+    force is zero; only its damping differs (measured: the Panda's
+    table-circle states agree to Newton's tolerance, 2e-9) — so the smooth
+    frictionless walk is the one continued along the path, and each sticking
+    equilibrium starts from it (one evaluation where it is already one; the
+    sticking walk's own continuation where not).  The sliding results are the
+    ones the frictionless walk alone gives."""
+    progress, stop = options.pop("progress", None), options.pop("stop", None)
+    return RegimeWalks(task, scheme, samples, gains, **options).result(progress, stop)
+
+
+def path_equilibria(task: Task, scheme: str, gains: HybridGains | None = None, samples: int = 11,
+                    **options) -> list | None:
+    """The equilibrium states of the walk ``RegimeWalks`` continues along the
+    path (the frictionless one of a sliding task), one per sample, with
+    ``gains``; None where it finds none.  They hold for other gains of the
+    scheme too — at rest the tool presses f_d at the reference, whatever the
+    gains (measured: the Panda's table-circle, three gain sets, 1e-10) — so
+    ``tune`` walks the path once and starts every candidate's Newton there."""
+    try:
+        walks = RegimeWalks(task, scheme, samples, gains, **options)
+        walk = walks.sliding or walks.sticking
+        return [walk.state(i) for i in range(walk.positions.size)]
+    except (ValueError, RuntimeError):      # no equilibrium (NoEquilibriumError), or no loop: each candidate says
+        return None
+
+
+class RegimeWalks:
+    """The walks along a task's path in its friction regimes
+    (``contact_stability_regimes``): ``sliding`` the frictionless one (None
+    where the task does not slide on a surface with friction), ``sticking``
+    the task's own, each of its equilibria started from the sliding one's.
+    ``guesses(i)``: states to start the first walk's Newton from (another
+    loop's equilibria of the same path: ``path_equilibria``).  ``options``:
+    ``PathWalk``'s."""
+
+    def __init__(self, task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
+                 guesses: Callable | None = None, **options):
+        self.sliding = (PathWalk(sliding_counterpart(task), scheme, samples, gains, guesses=guesses, **options)
+                        if slides(task) else None)
+        self.sticking = PathWalk(task, scheme, samples, gains, **options,
+                                 guesses=guesses if self.sliding is None else self.sliding.state)
+
+    def at(self, i: int) -> list[Eigenanalysis]:
+        """The eigenanalyses at sample i, one per regime (sticking first)."""
+        return [walk.equilibrium(i)[1] for walk in (self.sticking, self.sliding) if walk is not None]
+
+    def result(self, progress=None, stop: Callable | None = None) -> RegimeStability:
+        """Both walks as a ``RegimeStability`` (``PathWalk.result``; a sticking
+        walk that stopped skips the sliding one)."""
+        sticking = self.sticking.result(progress, stop)
+        sliding = None if self.sliding is None or sticking.stopped else self.sliding.result(None, stop)
+        return RegimeStability(sticking, sliding)
 
 
 def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
@@ -408,26 +474,75 @@ def contact_stability(task: Task, scheme: str, samples: int = 11, gains: HybridG
     (``constraint_frame``, as ``build_task_simulation``).  ``stop(analysis)``
     True ends the walk along the path at that equilibrium (``stopped``: a
     search that only needs to know the path fails somewhere)."""
-    if samples < 1:
-        raise ValueError(f"--samples must be at least 1, got {samples}")
-    analysis = ContactLinearizer(task, scheme, gains, time_step, policy, z_theta=z_theta, constraint_frame=constraint_frame)
-    slide = task.slide if slide is None else slide
-    positions = np.linspace(0.0, slide, samples) if slide > 0 else np.zeros(1)
-    samples = positions.size
-    result = ContactStability(task, scheme, positions, time_step=time_step,
-                              damping_units=analysis.loop.controller.damping_units)
-    q, previous = task.q0, None
-    for i, s in enumerate(positions):
-        state, eigen = analysis.analyse(s, q, previous)
-        q, previous = state[analysis.linearizer.position_indices], (s, state)
-        result.configurations.append(q.copy())
-        result.states.append(state)
-        result.analyses.append(eigen)
-        if progress is not None:
-            progress(i + 1, samples)
-        if stop is not None and i + 1 < samples and stop(eigen):
-            result.stopped = True
-            result.path_positions = positions = positions[:i + 1]
-            break
-    result.resolution = contact_resolution(task, positions, result.configurations, time_step, analysis.arm)
-    return result
+    walk = PathWalk(task, scheme, samples, gains, slide, time_step, policy, z_theta, constraint_frame)
+    return walk.result(progress, stop)
+
+
+class PathWalk:
+    """The equilibria along a task's path, found one after the other
+    (``ContactLinearizer.analyse``: the first from the pressed pose, each next
+    one continued from the one before) and kept, as far as they were asked
+    for (``equilibrium``).  ``guesses(i)``: a state Newton starts from first
+    at sample i (an exception there: the continuation alone)."""
+
+    def __init__(self, task: Task, scheme: str, samples: int = 11, gains: HybridGains | None = None,
+                 slide: float | None = None, time_step: float = 1e-3, policy: SingularityPolicy | None = None,
+                 z_theta: str = "posture", constraint_frame: str = "world", guesses: Callable | None = None):
+        if samples < 1:
+            raise ValueError(f"--samples must be at least 1, got {samples}")
+        self.task, self.scheme, self.time_step, self.guesses = task, scheme, time_step, guesses
+        self.analysis = ContactLinearizer(task, scheme, gains, time_step, policy, z_theta=z_theta,
+                                          constraint_frame=constraint_frame)
+        slide = task.slide if slide is None else slide
+        self.positions = np.linspace(0.0, slide, samples) if slide > 0 else np.zeros(1)
+        self.found: list = []           # (state, eigenanalysis) per sample, in order
+        self.failure: NoEquilibriumError | None = None      # where the walk ended, raised again past it
+
+    def equilibrium(self, i: int) -> tuple[np.ndarray, Eigenanalysis]:
+        """(state, eigenanalysis) at sample i (and every one before it)."""
+        indices = self.analysis.linearizer.position_indices
+        while len(self.found) <= i:
+            if self.failure is not None:
+                raise self.failure
+            k = len(self.found)
+            previous = (self.positions[k - 1], self.found[-1][0]) if k else None
+            q = self.found[-1][0][indices] if k else self.task.q0
+            guess = None
+            if self.guesses is not None:
+                try:
+                    guess = self.guesses(k)
+                except (NoEquilibriumError, ValueError, RuntimeError, IndexError):
+                    guess = None
+                if guess is not None and np.shape(guess) != (self.analysis.linearizer.num_states,):
+                    guess = None        # another loop's state layout
+            try:
+                self.found.append(self.analysis.analyse(self.positions[k], q, previous, guess))
+            except NoEquilibriumError as error:
+                self.failure = error
+                raise
+        return self.found[i]
+
+    def state(self, i: int) -> np.ndarray:
+        return self.equilibrium(i)[0]
+
+    def result(self, progress=None, stop: Callable | None = None) -> ContactStability:
+        """The walk as a ``ContactStability``: ``progress(done, samples)``
+        after each equilibrium, ``stop(analysis)`` True ends it there."""
+        positions = self.positions
+        samples = positions.size
+        result = ContactStability(self.task, self.scheme, positions, time_step=self.time_step,
+                                  damping_units=self.analysis.loop.controller.damping_units)
+        for i in range(samples):
+            state, eigen = self.equilibrium(i)
+            result.configurations.append(state[self.analysis.linearizer.position_indices].copy())
+            result.states.append(state)
+            result.analyses.append(eigen)
+            if progress is not None:
+                progress(i + 1, samples)
+            if stop is not None and i + 1 < samples and stop(eigen):
+                result.stopped = True
+                result.path_positions = positions = positions[:i + 1]
+                break
+        result.resolution = contact_resolution(self.task, positions, result.configurations, self.time_step,
+                                               self.analysis.arm)
+        return result

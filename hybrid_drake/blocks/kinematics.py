@@ -14,7 +14,6 @@ R_WE (``hybrid_drake.blocks.orientation``), and J the matching rows of
 
 from __future__ import annotations
 
-from typing import Sequence
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -226,6 +225,15 @@ def inverse_kinematics(plant, targets, q_start, end_effector_frame: str = "end_e
                 raise UnreachableError(f"inverse kinematics did not reach {target} (left {np.linalg.norm(error):.2e})")
         solutions.append(q.copy())
     return np.array(solutions)
+
+
+def task_pose_and_jacobian(plant, context, q, end_effector_frame: str = "end_effector",
+                           task_axes=("x", "y")) -> tuple[np.ndarray, np.ndarray]:
+    """(x(θ), J(θ)) of ``forward_kinematics`` and ``task_jacobian`` at q, in
+    ``context`` (a context of ``plant``, reused: its positions are set to q)."""
+    plant.SetPositions(context, q)
+    return _pose_and_jacobian(plant, context, plant.GetFrameByName(end_effector_frame),
+                              list(task_axis_indices(task_axes)))[1:]
 
 
 def forward_kinematics(plant, q, end_effector_frame: str = "end_effector", task_axes=("x", "y")) -> np.ndarray:

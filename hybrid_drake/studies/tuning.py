@@ -361,12 +361,16 @@ def _undriven(task: Task, scheme: str) -> tuple[int, str]:
 
 def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3, samples: int = 11,
             z_theta: str = "posture", press: bool = True, effort: bool = True, min_decay: float = MIN_DECAY,
-            max_overshoot: float = MAX_OVERSHOOT, max_effort_ratio: float = MAX_EFFORT_RATIO) -> Certificate:
+            max_overshoot: float = MAX_OVERSHOOT, max_effort_ratio: float = MAX_EFFORT_RATIO,
+            guesses=None) -> Certificate:
     """The certificate of ``gains`` on ``task`` (see the module doc),
     ``judged`` by ``min_decay`` (1/s), ``max_overshoot`` (of f_d) and
     ``max_effort_ratio`` (of each effort limit): its ``failed_rule``, if any,
-    with the value measured and the bound."""
-    from hybrid_drake.analysis.stability import contact_stability_regimes
+    with the value measured and the bound.  ``guesses``: equilibrium states
+    along the path, one per sample, Newton starts from (``path_equilibria``:
+    the same for any gains of a scheme; the walk's own continuation where
+    they are not one)."""
+    from hybrid_drake.analysis.stability import RegimeWalks
 
     start = _time.perf_counter()
     undriven, reason = _undriven(task, scheme)
@@ -377,16 +381,16 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
                 for analyses in zip(*(r.analyses for r in regimes.results))]
 
     try:
+        walks = RegimeWalks(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta,
+                            guesses=None if guesses is None else guesses.__getitem__)
         # The first contact point alone first: a candidate unstable there is refused without walking the path.
-        first = worst_along(contact_stability_regimes(task, scheme, 1, gains, slide=0.0, time_step=time_step,
-                                                      z_theta=z_theta))[0]
+        first = max(_certified_abs_z(a, undriven, time_step) for a in walks.at(0))
         if first >= 1.0:
             return Certificate(scheme, time_step, 1, first, -math.log(first) / time_step, [first], [0.0],
                                undriven, reason, seconds=_time.perf_counter() - start).judged()
         # Along the path, a candidate is refused at the first equilibrium where it is not stable
         # (its certificate then holds the equilibria up to there).
-        regimes = contact_stability_regimes(task, scheme, samples, gains, time_step=time_step, z_theta=z_theta,
-                                            stop=lambda a: _certified_abs_z(a, undriven, time_step) >= 1.0)
+        regimes = walks.result(stop=lambda a: _certified_abs_z(a, undriven, time_step) >= 1.0)
     except (ValueError, RuntimeError) as error:
         return Certificate(scheme, time_step, samples, float("inf"), float("-inf"), [], [], undriven, reason,
                            seconds=_time.perf_counter() - start, failed_rule="no-equilibrium",
@@ -473,11 +477,11 @@ class TuneResult:
 
 def _screen(screening: tuple, candidate) -> Certificate:
     """The screening certificate of one (ω, k_i, k_d, family) on the
-    (task, scheme, time step, z_θ) of ``screening``."""
-    task, scheme, time_step, z_theta = screening
+    (task, scheme, time step, z_θ, the path's equilibria) of ``screening``."""
+    task, scheme, time_step, z_theta, guesses = screening
     omega, ki, kd, family = candidate
     return certify(task, scheme, designed_gains(task, scheme, omega, 1.0, ki, kd, family), time_step,
-                   samples=SCREEN_SAMPLES, z_theta=z_theta, press=False, effort=False)
+                   samples=SCREEN_SAMPLES, z_theta=z_theta, press=False, effort=False, guesses=guesses)
 
 
 def _screen_all(screening: tuple, candidates, workers: int, done: Callable[[], None]) -> list:
@@ -606,6 +610,13 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
         omega_needed = min(max(needed_bandwidth(task, family=family), MIN_BANDWIDTH), omega_max)
         plans.append((family, omega_max, omega_needed, bandwidths(omega_needed, omega_max, quick)))
     full_grid = [g for g in FORCE_GRID if g not in screen]
+    # The path's equilibria, walked once (with the softest candidate's gains, whose Newton converges
+    # soonest): every candidate starts there.
+    from hybrid_drake.analysis.stability import path_equilibria
+
+    family, _, _, steps = plans[0]
+    guesses = path_equilibria(task, scheme, designed_gains(task, scheme, min(steps), 1.0, *screen[0], family),
+                              SCREEN_SAMPLES, time_step=time_step, z_theta=z_theta)
     bar.extend(sum(len(steps) * len(screen) + len(full_grid) for *_, steps in plans))
     for family, omega_max, omega_needed, steps in plans:
         refine = list(full_grid)
@@ -614,7 +625,7 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
             grid = list(screen)
             while grid:
                 batch, grid = grid, []
-                certificates = _screen_all((task, scheme, time_step, z_theta),
+                certificates = _screen_all((task, scheme, time_step, z_theta, guesses),
                                            [(omega, ki, kd, family) for ki, kd in batch], workers, bar.step)
                 for (ki, kd), c in zip(batch, certificates):
                     c = c.judged(**judge)
@@ -636,7 +647,8 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
             bar.extend(len(ranked))
             for decay, ki, kd in ranked:
                 gains = designed_gains(task, scheme, omega, 1.0, ki, kd, family)
-                c = certify(task, scheme, gains, time_step, samples=11, z_theta=z_theta, **judge)
+                c = certify(task, scheme, gains, time_step, samples=SCREEN_SAMPLES, z_theta=z_theta, guesses=guesses,
+                            **judge)
                 bar.step()
                 judged((family, omega, ki, kd), c)
                 trial = next(t for t in reversed(trials) if (t["family"], t["omega"], t["force_ki"],
