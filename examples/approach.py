@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import argparse
 
-from hybrid_drake.cli import task_table, wrote
+from hybrid_drake.application.formatting import wrote
+from hybrid_drake.application.tables import task_table
 from hybrid_drake.drake_messages import drake_messages
 
 from hybrid_drake.plotting import plot_task_results

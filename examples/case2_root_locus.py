@@ -17,7 +17,7 @@ import argparse
 
 import numpy as np
 
-from hybrid_drake.cli import wrote
+from hybrid_drake.application.formatting import wrote
 from hybrid_drake.drake_messages import drake_messages
 from hybrid_drake.analysis.linearization import ClosedLoopLinearizer, instability_onset, root_locus
 from hybrid_drake.diagrams import CASE2_SELECTION, BuildClosedLoop, HybridGains

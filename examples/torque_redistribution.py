@@ -16,7 +16,7 @@ import argparse
 import dataclasses
 import math
 
-from hybrid_drake.cli import format_percent, wrote
+from hybrid_drake.application.formatting import format_percent, wrote
 from hybrid_drake.drake_messages import drake_messages
 
 from hybrid_drake.plotting import plot_effort_ratios

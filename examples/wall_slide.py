@@ -16,7 +16,8 @@ import argparse
 import json
 from pathlib import Path
 
-from hybrid_drake.cli import task_table, wrote
+from hybrid_drake.application.formatting import wrote
+from hybrid_drake.application.tables import task_table
 from hybrid_drake.drake_messages import drake_messages
 from hybrid_drake.diagrams import SCHEMES
 from hybrid_drake.plotting import plot_task_results

@@ -15,8 +15,11 @@ from matplotlib.colors import to_hex
 
 from hybrid_drake.analysis import an_hollerbach as ah
 from hybrid_drake import cli, outputs, plotting
+from hybrid_drake.application import locus
+from hybrid_drake.application.formatting import format_contact_loss, format_fixed, format_percent
+from hybrid_drake.application.tables import task_table
 from hybrid_drake.analysis.linearization import Eigenanalysis
-from hybrid_drake.cli import format_contact_loss, format_fixed, format_percent, main, task_table
+from hybrid_drake.cli import main
 from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION, SCHEMES
 from hybrid_drake.progress import Progress
 from hybrid_drake.tasks.contact_tasks import TaskResult
@@ -185,8 +188,8 @@ def no_computation(monkeypatch):
     import hybrid_drake.analysis.stability
     import hybrid_drake.tasks.contact_tasks
 
-    monkeypatch.setattr(cli, "theta2_sweep", refuse)
-    monkeypatch.setattr(cli, "root_locus_sweep", refuse)
+    monkeypatch.setattr(locus, "theta2_sweep", refuse)
+    monkeypatch.setattr(locus, "root_locus_sweep", refuse)
     monkeypatch.setattr(hybrid_drake.analysis.reproduce, "root_locus_sweep", refuse)
     monkeypatch.setattr(hybrid_drake.tasks.contact_tasks, "make_task", refuse)
     monkeypatch.setattr(hybrid_drake.analysis.stability, "contact_stability", refuse)

@@ -11,7 +11,7 @@ import pytest
 
 from hybrid_drake.blocks.control_laws import APPROACH_SPEED, REAPPROACH_DISTANCE
 from hybrid_drake.blocks.kinematics import forward_kinematics
-from hybrid_drake.cli import task_table
+from hybrid_drake.application.tables import task_table
 from hybrid_drake.diagrams import MakeArmPlant
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task, task_gains, world_direction
 

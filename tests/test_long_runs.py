@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from hybrid_drake import cli
+from hybrid_drake.application import locus
 from hybrid_drake.cli import main
 from hybrid_drake.runs import available_cores, capped_workers
 from hybrid_drake.studies.run_description import robot_name
@@ -300,8 +300,8 @@ def nothing_runs(monkeypatch):
     monkeypatch.setattr(sweeps, "run_point", refuse)
     monkeypatch.setattr(hybrid_drake.tasks.contact_tasks, "build_task_simulation", refuse)
     monkeypatch.setattr(hybrid_drake.analysis.stability, "contact_stability", refuse)
-    monkeypatch.setattr(cli, "theta2_sweep", refuse)
-    monkeypatch.setattr(cli, "root_locus_sweep", refuse)
+    monkeypatch.setattr(locus, "theta2_sweep", refuse)
+    monkeypatch.setattr(locus, "root_locus_sweep", refuse)
     monkeypatch.setattr(hybrid_drake.analysis.reproduce, "root_locus_sweep", refuse)
 
 

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid_drake.cli import check_placement, main
+from hybrid_drake.application.world import check_placement
+from hybrid_drake.cli import main
 from hybrid_drake.diagrams import MakeArmPlant
 from hybrid_drake.models import ROBOTS
 from hybrid_drake.tasks.contact_tasks import make_task

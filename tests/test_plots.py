@@ -11,10 +11,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from hybrid_drake import cli, plotting
+from hybrid_drake import plotting
+from hybrid_drake.application.locus import locus_summary
+from hybrid_drake.application.simulate import camera_pose
+from hybrid_drake.application.tables import task_table
 from hybrid_drake.analysis.linearization import MARGINAL_ABS_Z, Eigenanalysis, stability_verdict
 from hybrid_drake.studies.maps import StabilityMap
-from hybrid_drake.cli import main, task_table
+from hybrid_drake.cli import main
 from hybrid_drake.progress import Progress
 from hybrid_drake.tasks.contact_tasks import TaskResult
 from hybrid_drake.text import counted
@@ -258,7 +261,7 @@ def test_plural_forms():
     assert counted(1, "configuration") == "1 configuration" and counted(3, "configuration") == "3 configurations"
     assert counted(1, "equilibrium") == "1 equilibrium" and counted(0, "equilibrium") == "0 equilibria"
     locus = SimpleNamespace(analyses=_discrete([0.99]))
-    assert cli._locus_summary("stable", locus, np.zeros(1), 1e-3).startswith("stable: 1 configuration, ")
+    assert locus_summary("stable", locus, np.zeros(1), 1e-3).startswith("stable: 1 configuration, ")
 
 
 def test_root_locus_default_range_stops_short_of_the_joint_limits(tmp_path, capsys):
@@ -350,7 +353,7 @@ def test_the_camera_frames_the_arm_and_its_contact():
     from hybrid_drake.tasks.contact_tasks import make_task
 
     task = make_task("table-circle", "panda")
-    camera, target = cli.camera_pose(task)
+    camera, target = camera_pose(task)
     contact = task.scenario.surfaces[0].point
     # base (origin) and contact both in front of the camera, the target between them
     np.testing.assert_allclose(target, 0.5 * contact)

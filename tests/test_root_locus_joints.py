@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from hybrid_drake import cli
+from hybrid_drake.application import locus
 from hybrid_drake.cli import main
 from hybrid_drake.diagrams import MakeArmPlant
 from hybrid_drake.models import ROBOTS
@@ -83,9 +83,9 @@ def test_panda_joint4_sweep_gives_finite_roots(tmp_path):
 
 
 def test_default_selection_leaves_one_row_force_controlled():
-    assert cli._default_selection(("x", "y")) == [0.0, 1.0]                  # Case 2
-    assert cli._default_selection(ROBOTS["panda"].task_axes) == [1.0, 1.0, 1.0, 1.0, 1.0, 0.0]
-    assert cli._default_selection(("x", "z")) == [1.0, 0.0]
+    assert locus.default_selection(("x", "y")) == [0.0, 1.0]                  # Case 2
+    assert locus.default_selection(ROBOTS["panda"].task_axes) == [1.0, 1.0, 1.0, 1.0, 1.0, 0.0]
+    assert locus.default_selection(("x", "z")) == [1.0, 0.0]
 
 
 def test_theta_sweep_equals_the_joint_sweep_bit_for_bit(tmp_path, capsys):
@@ -129,8 +129,8 @@ REFUSALS = [
 
 @pytest.mark.parametrize("argv, message", REFUSALS, ids=[m[:40] for _, m in REFUSALS])
 def test_refusals_are_one_line(argv, message, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "root_locus_sweep", None)   # refused before any sweep
-    monkeypatch.setattr(cli, "theta2_sweep", None)
+    monkeypatch.setattr(locus, "root_locus_sweep", None)   # refused before any sweep
+    monkeypatch.setattr(locus, "theta2_sweep", None)
     assert main(["root-locus", *argv]) == 2
     captured = capsys.readouterr()
     assert captured.err == f"hybrid-drake: error: {message}\n" and captured.out == ""

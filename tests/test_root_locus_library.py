@@ -90,7 +90,7 @@ def test_locus_json_columns_equal_each_analysis_json():
 
     from hybrid_drake.analysis.linearization import analyses_json
     from hybrid_drake.analysis.reproduce import theta2_sweep
-    from hybrid_drake.cli import json_text
+    from hybrid_drake.application.formatting import json_text
     from hybrid_drake.diagrams import CASE2_KP, CASE2_KV, CASE2_SELECTION
 
     for time_step in (0.0, 1e-3):

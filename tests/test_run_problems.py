@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybrid_drake.cli import main, task_table
+from hybrid_drake.application.tables import task_table
+from hybrid_drake.cli import main
 from hybrid_drake.tasks import problems
 from hybrid_drake.tasks.contact_tasks import TaskResult, build_task_simulation, make_task, run_task, task_gains
 from hybrid_drake.tasks.problems import (find_oscillation, limit_use, limits_exceeded, never_moving_joints,

@@ -63,17 +63,18 @@ def test_a_planar_arm_keeps_drakes_contact_results_and_a_bad_truth_is_one_line()
 
 def test_simulate_names_the_route_and_forces_the_validation_path(tmp_path, capsys):
     """``simulate --truth``: the JSON's ``truth`` names the route (the
-    command's own scheme loop, ``_simulate_schemes``, on the Panda: the same
+    command's own scheme loop, ``simulate_schemes``, on the Panda: the same
     figures of merit either way; the command line on the two-link, whose
     route is the contact results either way); a bad route is one line."""
     import json
 
-    from hybrid_drake.cli import _simulate_schemes, main
+    from hybrid_drake.application.simulate import simulate_schemes
+    from hybrid_drake.cli import main
 
     records = {}
     task = make_task("table-circle", "panda", duration=0.2)
     for truth in ("auto", "contact-results"):
-        records[truth] = _simulate_schemes(task, ["stable"], 1e-3, None, [], truth=truth)[0][0].to_json()
+        records[truth] = simulate_schemes(task, ["stable"], 1e-3, None, [], truth=truth)[0][0].to_json()
     assert records["auto"]["truth"] == "joint-torques" and records["contact-results"]["truth"] == "contact-results"
     numbers = {k: v for k, v in records["contact-results"].items() if isinstance(v, float)}
     assert numbers

@@ -107,6 +107,11 @@ def package_version() -> str:
 SCHEME_HELP = f"one of {', '.join(SCHEMES)}; a comma list of them; or all"
 
 
+def add_scheme_argument(p, default: str, more: str = "") -> None:
+    """--scheme NAME[,NAME...]|all (``more``: what several do, said after SCHEME_HELP)."""
+    p.add_argument("--scheme", default=default, help=SCHEME_HELP + more)
+
+
 def add_policy_arguments(p) -> None:
     """The singularity policy of every mapping (hybrid_drake.blocks.pseudoinverse)."""
     from hybrid_drake.blocks.pseudoinverse import DEFAULT_DAMPING, DEFAULT_DAMPING_THRESHOLD, DEFAULT_RCOND
@@ -173,6 +178,25 @@ def add_payload_argument(p, when: str = "") -> None:
 
 
 
+TOOL_FRAME_HELP = ("the frame the spherical tool is welded to (required with a robot file; default: the named "
+                   "robot's own)")
+
+
+def add_arm_arguments(p, end_effector: str = TOOL_FRAME_HELP, default: str = "two-link") -> None:
+    """--robot NAME|FILE and --end-effector FRAME (``end_effector``: what the frame is, its help)."""
+    from hybrid_drake.models import ROBOTS
+
+    p.add_argument("--robot", default=default,
+                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
+    p.add_argument("--end-effector", metavar="FRAME", default=None, help=end_effector)
+
+
+def add_robot_arguments(p, end_effector: str = TOOL_FRAME_HELP) -> None:
+    """The arm (``add_arm_arguments``) and where its file's packages resolve (``add_package_path_argument``)."""
+    add_arm_arguments(p, end_effector)
+    add_package_path_argument(p)
+
+
 def add_package_path_argument(p) -> None:
     """--package-path DIR (repeatable): where a robot file's package:// URIs resolve."""
     p.add_argument("--package-path", metavar="DIR", action="append", default=None,
@@ -186,19 +210,13 @@ def add_package_path_argument(p) -> None:
 
 def add_task_arguments(p, json_help: str, plot_help: str) -> None:
     """The arguments that simulate and stability share."""
-    from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS, Z_THETA_SOURCES
 
-    p.add_argument("--robot", default="two-link",
-                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
-    p.add_argument("--end-effector", metavar="FRAME", default=None,
-                   help="the frame the spherical tool is welded to (required with a robot file; default: the "
-                        "named robot's own)")
-    add_package_path_argument(p)
+    add_robot_arguments(p)
     p.add_argument("--start", metavar="DEG,...", default=None,
                    help="start configuration, one angle per joint (deg; default: the task's for the robot, else "
                         "the robot's start)")
-    p.add_argument("--scheme", default="stable", help=SCHEME_HELP)
+    add_scheme_argument(p, "stable")
     p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)} (see the README)")
     add_surface_arguments(p)
     add_payload_argument(p)

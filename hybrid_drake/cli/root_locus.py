@@ -13,14 +13,14 @@ from hybrid_drake.application.inputs import MAX_POINTS, schemes, time_step, work
 from hybrid_drake.application.locus import (JOINT_LIMIT_MARGIN_DEG, JOINT_RANGE_POINTS, THETA2_DEFAULT,
                                             free_space_selection, locus_gains, locus_plan, locus_summary,
                                             sweep_locus)
-from hybrid_drake.cli.parser import SCHEME_HELP, add_package_path_argument, add_policy_arguments, policy_of
+from hybrid_drake.cli.parser import (add_policy_arguments, add_robot_arguments, add_scheme_argument,
+                                     policy_of)
 from hybrid_drake.gains import CASE2_KP, CASE2_KV
 from hybrid_drake.outputs import Output, reserve
 from hybrid_drake.progress import Progress
 
 
 def add_root_locus(subparsers):
-    from hybrid_drake.models import ROBOTS
 
     p = subparsers.add_parser(
         "root-locus", help="closed-loop eigenvalues over a sweep of one joint (free space)",
@@ -28,14 +28,9 @@ def add_root_locus(subparsers):
                     "joint, the others held (x_d = the tip, at rest), and reports the eigenvalues.  Defaults are "
                     "An & Hollerbach's Case 2: the two-link arm's θ2 sweep (--theta1, --theta2); any arm's joint "
                     "with --robot, --joint, --range and --at.")
-    p.add_argument("--robot", default="two-link",
-                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
-    p.add_argument("--end-effector", metavar="FRAME", default=None,
-                   help="the end-effector frame whose task rows are controlled (required with a robot file; "
-                        "default: the named robot's own)")
-    add_package_path_argument(p)
-    p.add_argument("--scheme", default="zhang-paul",
-                   help=SCHEME_HELP + " (several: --json/--plot write PATH_<scheme>.EXT per scheme)")
+    add_robot_arguments(p, "the end-effector frame whose task rows are controlled (required with a robot file; "
+                           "default: the named robot's own)")
+    add_scheme_argument(p, "zhang-paul", " (several: --json/--plot write PATH_<scheme>.EXT per scheme)")
     p.add_argument("--theta1", type=float, default=None, metavar="DEG",
                    help="two-link arm: the fixed angle θ1 (degrees) of the θ2 sweep (default: 0)")
     p.add_argument("--theta2", default=None, metavar="START:STOP:STEPS",

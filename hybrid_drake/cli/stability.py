@@ -18,10 +18,10 @@ from hybrid_drake.application.simulate import check_null_space_options
 from hybrid_drake.application.stability import stability_corners, stability_summary
 from hybrid_drake.application.world import (SURFACE_OPTIONS, check_placement, surface_header, with_sensor_faults,
                                             world_task)
-from hybrid_drake.cli.parser import (EXIT_COMPUTATION_FAILED, SCHEME_HELP, add_box_arguments, add_gain_arguments,
-                                     add_package_path_argument, add_policy_arguments, add_surface_arguments,
-                                     add_task_arguments, box_of, faults_of, gains_of, policy_of, robot_of, sensor_of,
-                                     surface_of)
+from hybrid_drake.cli.parser import (EXIT_COMPUTATION_FAILED, add_box_arguments, add_gain_arguments,
+                                     add_policy_arguments, add_robot_arguments, add_scheme_argument,
+                                     add_surface_arguments, add_task_arguments, box_of, faults_of, gains_of, policy_of,
+                                     robot_of, sensor_of, surface_of)
 from hybrid_drake.models import robot_label
 from hybrid_drake.outputs import Output, reserve
 from hybrid_drake.progress import Progress
@@ -129,7 +129,6 @@ def run_stability(args) -> int:
 
 def add_stability_map(subparsers):
     from hybrid_drake.studies.maps import MAX_GRID
-    from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS
 
     p = subparsers.add_parser(
@@ -141,14 +140,9 @@ def add_stability_map(subparsers):
                     "pressing f_d is brought to equilibrium and linearized (cells without an equilibrium are "
                     "NaN, grey in the plot; a cell whose analysis fails with any other error is green, counted "
                     "apart, its message in the JSON, and the command exits 3).")
-    p.add_argument("--robot", default="two-link",
-                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
-    p.add_argument("--end-effector", metavar="FRAME", default=None,
-                   help="the end-effector frame (with --task: the frame the spherical tool is welded to); required "
-                        "with a robot file (default: the named robot's own)")
-    add_package_path_argument(p)
-    p.add_argument("--scheme", default="all",
-                   help=SCHEME_HELP + " (several: one heat map each, --json a list)")
+    add_robot_arguments(p, "the end-effector frame (with --task: the frame the spherical tool is welded to); "
+                           "required with a robot file (default: the named robot's own)")
+    add_scheme_argument(p, "all", " (several: one heat map each, --json a list)")
     p.add_argument("--joints", default="1,2", metavar="J1,J2",
                    help="the two joints swept: 1-based numbers or names (e.g. joint1,joint2)")
     p.add_argument("--grid", type=int, default=41, metavar="N", help=f"points per joint, at most {MAX_GRID}")

@@ -11,9 +11,9 @@ from hybrid_drake.application.gains import resolve_gains
 from hybrid_drake.application.inputs import schemes, workers
 from hybrid_drake.application.sweep import SWEEP_TIME_STEP, check_sweep_size, dask_client, sweep_ranges
 from hybrid_drake.application.world import check_placement, payload, sensor_kind, with_sensor_faults
-from hybrid_drake.cli.parser import (EXIT_COMPUTATION_FAILED, SCHEME_HELP, TableEpilogFormatter, add_gain_arguments,
-                                     add_package_path_argument, add_payload_argument, add_sensor_argument, faults_of,
-                                     gains_of, sensor_of)
+from hybrid_drake.cli.parser import (EXIT_COMPUTATION_FAILED, TableEpilogFormatter, add_gain_arguments,
+                                     add_payload_argument, add_robot_arguments, add_scheme_argument,
+                                     add_sensor_argument, faults_of, gains_of, sensor_of)
 from hybrid_drake.models import robot_label
 from hybrid_drake.outputs import Output, reserve
 from hybrid_drake.progress import Progress
@@ -21,7 +21,6 @@ from hybrid_drake.text import counted
 
 
 def add_sweep(subparsers):
-    from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS
     from hybrid_drake.studies.run_description import PARAMETERS
 
@@ -36,14 +35,9 @@ def add_sweep(subparsers):
         epilog="parameters --vary takes (a joint's gain replaces that joint's base gain — --gains, --kp/--kv or "
                "the default —, then the scales multiply; the rest keep the task's defaults):\n"
                + "\n".join(f"  {name:<{width}}  {parameter.description}" for name, parameter in PARAMETERS.items()))
-    p.add_argument("--robot", default="two-link",
-                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
-    p.add_argument("--end-effector", metavar="FRAME", default=None,
-                   help="the frame the spherical tool is welded to (required with a robot file; default: the "
-                        "named robot's own)")
-    add_package_path_argument(p)
+    add_robot_arguments(p)
     p.add_argument("--task", default="wall-slide", help=f"one of {', '.join(TASKS)}")
-    p.add_argument("--scheme", default="all", help=SCHEME_HELP)
+    add_scheme_argument(p, "all")
     add_gain_arguments(p, "as simulate's, for the task with its default parameters at 1 ms, chosen once and "
                            "the base of every run; a varied gain applies on top")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP[:log]:COUNT",

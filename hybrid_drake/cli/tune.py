@@ -10,14 +10,14 @@ from hybrid_drake.application.formatting import wrote
 from hybrid_drake.application.inputs import schemes, time_step, workers
 from hybrid_drake.application.tune import check_rules, tune_scheme, write_tune_file
 from hybrid_drake.application.world import check_friction, payload, world_task
-from hybrid_drake.cli.parser import (EXIT_COMPUTATION_FAILED, SCHEME_HELP, add_box_arguments,
-                                     add_package_path_argument, add_payload_argument, box_of, robot_of)
+from hybrid_drake.cli.parser import (EXIT_COMPUTATION_FAILED, add_arm_arguments, add_box_arguments,
+                                     add_package_path_argument, add_payload_argument, add_scheme_argument, box_of,
+                                     robot_of)
 from hybrid_drake.outputs import Output, reserve
 from hybrid_drake.progress import Progress
 
 
 def add_tune(subparsers):
-    from hybrid_drake.models import ROBOTS
     from hybrid_drake.tasks.contact_tasks import TASKS, Z_THETA_SOURCES
     from hybrid_drake.tasks.scenarios import DEFAULT_CONTACT
     from hybrid_drake.studies.tuning import FRICTION_ERROR, MAX_EFFORT_RATIO, MAX_OVERSHOOT, MIN_DECAY
@@ -36,16 +36,12 @@ def add_tune(subparsers):
                     "is named on stderr in one line with the rule its closest candidate failed (no-equilibrium, "
                     "unstable, min-decay, max-overshoot, press-limits, max-effort), the value measured and the "
                     "bound.  See hybrid_drake.studies.tuning for what is optimised.")
-    p.add_argument("--robot", default="panda",
-                   help=f"the arm: {', '.join(ROBOTS)}, or a .urdf/.sdf file of your own (with --end-effector)")
-    p.add_argument("--end-effector", metavar="FRAME", default=None,
-                   help="the frame the spherical tool is welded to (required with a robot file)")
+    add_arm_arguments(p, "the frame the spherical tool is welded to (required with a robot file)", "panda")
     p.add_argument("--start", metavar="DEG,...", default=None, help="start configuration (deg), as simulate's")
     add_package_path_argument(p)
     p.add_argument("--task", default="table-circle", help=f"one of {', '.join(TASKS)}")
-    p.add_argument("--scheme", default="stable",
-                   help=SCHEME_HELP + " (several: one file with every scheme certified; exit 0 if any is, 3 if "
-                                       "none)")
+    add_scheme_argument(p, "stable", " (several: one file with every scheme certified; exit 0 if any is, 3 if "
+                                     "none)")
     p.add_argument("--force", type=float, default=None, metavar="N", help="desired normal force f_d (N)")
     p.add_argument("--stiffness", type=float, default=None, metavar="N_PER_M",
                    help="contact stiffness at f_d (N/m; default: the material's)")
