@@ -130,7 +130,6 @@ def add_policy_arguments(p) -> None:
                         "constant damping λ")
 
 
-
 def add_surface_arguments(p, when: str = "") -> None:
     """The wall's options, the same for every command that builds one
     (simulate, stability, stability-map --task): --force, --stiffness,
@@ -166,7 +165,6 @@ def add_box_arguments(p) -> None:
                         "gains are certified at every corner of the box and at seeded points inside it")
 
 
-
 def add_payload_argument(p, when: str = "") -> None:
     """--payload KG[@X,Y,Z]: a mass on the tool the controller is not told of."""
     p.add_argument("--payload", default=None, metavar="KG[@X,Y,Z]",
@@ -175,7 +173,6 @@ def add_payload_argument(p, when: str = "") -> None:
                         "centre of mass at rest before contact (the wrist reading, or the joint torques) and "
                         "uses them in its gravity term and tare; a load that changes during the task is not "
                         "followed (default: none)")
-
 
 
 TOOL_FRAME_HELP = ("the frame the spherical tool is welded to (required with a robot file; default: the named "
@@ -248,7 +245,6 @@ def add_gain_arguments(p, default: str | None = None) -> None:
                    help="velocity gains Kv (N·m·s/rad), as --kp")
 
 
-
 def add_sensor_argument(p, seed: bool = True) -> None:
     """--sensor wrist|joint-torque and the sensor's faults (--sensor-bias,
     --sensor-noise, --sensor-dropout, --sensor-delay, and --seed unless the
@@ -271,7 +267,6 @@ def add_sensor_argument(p, seed: bool = True) -> None:
                         "STEPS x rows discrete states, which stability analyses)")
     if seed:
         p.add_argument("--seed", type=int, default=0, help="the sensor noise's seed")
-
 
 
 # The values an option group gives the application.

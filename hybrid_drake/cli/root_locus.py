@@ -74,7 +74,6 @@ def add_root_locus(subparsers):
     p.set_defaults(run=run_root_locus)
 
 
-
 def run_root_locus(args) -> int:
     names = schemes(args.scheme)
     plan = locus_plan(args.robot, args.end_effector, args.package_path, args.lock, theta1=args.theta1,
@@ -147,4 +146,3 @@ def run_reproduce(args) -> int:
               f"{verdict:<14} {format_percent(r.conditions_met_fraction):>6}")
     wrote(write_json(out / "summary.json", [r.summary() for r in results]))
     return 0
-

@@ -56,7 +56,6 @@ def add_simulate(subparsers):
     SIMULATE_DEFAULTS.update({action.dest: action.default for action in p._actions if action.dest != "help"})
 
 
-
 def run_simulate(args) -> int:
     from hybrid_drake.tasks.contact_tasks import make_task
 

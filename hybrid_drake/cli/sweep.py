@@ -140,4 +140,3 @@ def run_sweep_command(args) -> int:
               f"{failed[0]['index']}: {failed[0]['error']}); their records hold the error", file=sys.stderr)
         return EXIT_COMPUTATION_FAILED
     return 0
-
