@@ -30,6 +30,7 @@ slide starts (0.61 s); up to k ≈ 3e8 it holds.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -152,9 +153,18 @@ class ContactStability:
     states: list = field(default_factory=list)           # full equilibrium states
     analyses: list = field(default_factory=list)
     damping_units: str | None = None       # of each analysis' damping_lambda
-    resolution: ContactResolution | None = None
     time_step: float = 0.0
     stopped: bool = False                  # the walk along the path ended early (``contact_stability``'s stop)
+    resolve: Callable | None = field(default=None, repr=False, compare=False)   # gives ``resolution``, when asked
+    _resolution: ContactResolution | None = field(default=None, repr=False)
+
+    @property
+    def resolution(self) -> ContactResolution | None:
+        """The drift check along the path (``contact_resolution``), made when
+        first asked for (a search that only reads the roots never asks)."""
+        if self._resolution is None and self.resolve is not None:
+            self._resolution, self.resolve = self.resolve(), None
+        return self._resolution
 
     @property
     def verdict(self) -> str:
@@ -543,6 +553,6 @@ class PathWalk:
                 result.stopped = True
                 result.path_positions = positions = positions[:i + 1]
                 break
-        result.resolution = contact_resolution(self.task, positions, result.configurations, self.time_step,
-                                               self.analysis.arm)
+        result.resolve = functools.partial(contact_resolution, self.task, positions, result.configurations,
+                                           self.time_step, self.analysis.arm)
         return result
