@@ -13,15 +13,13 @@ from hybrid_drake.application.inputs import MAX_POINTS, schemes, time_step, work
 from hybrid_drake.application.locus import (JOINT_LIMIT_MARGIN_DEG, JOINT_RANGE_POINTS, THETA2_DEFAULT,
                                             free_space_selection, locus_gains, locus_plan, locus_summary,
                                             sweep_locus)
-from hybrid_drake.cli.parser import (add_policy_arguments, add_robot_arguments, add_scheme_argument,
-                                     policy_of)
+from hybrid_drake.cli.parser import add_policy_arguments, add_robot_arguments, add_scheme_argument, policy_of
 from hybrid_drake.gains import CASE2_KP, CASE2_KV
 from hybrid_drake.outputs import Output, reserve
 from hybrid_drake.progress import Progress
 
 
 def add_root_locus(subparsers):
-
     p = subparsers.add_parser(
         "root-locus", help="closed-loop eigenvalues over a sweep of one joint (free space)",
         description="Builds each scheme's free-space closed loop, linearizes it at equilibria along a sweep of one "
