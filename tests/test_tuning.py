@@ -267,17 +267,17 @@ def test_undriven_directions_are_the_self_motion_of_the_schemes_without_a_null_s
     from hybrid_drake.blocks.kinematics import task_jacobian
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.tasks.contact_tasks import make_task
-    from hybrid_drake.studies.tuning import _undriven
+    from hybrid_drake.studies.tuning import undriven_directions
 
     task = three_link_task
     J = task_jacobian(MakeArmPlant(task.arm), task.q0, task.arm.end_effector, task.arm.task_axes)
     extra = J.shape[1] - np.linalg.matrix_rank(J)
     assert extra == 1
-    count, reason = _undriven(task, "craig-raibert")
+    count, reason = undriven_directions(task, "craig-raibert")
     assert count == extra and reason == "the arm's self-motion (1 direction), which the craig-raibert scheme does not drive"
     for scheme in ("stable", "generalized", "zhang-paul", "operational-space"):
-        assert _undriven(task, scheme) == (0, "")
-    assert _undriven(make_task("wall-slide", robot="two-link"), "stable") == (0, "")
+        assert undriven_directions(task, scheme) == (0, "")
+    assert undriven_directions(make_task("wall-slide", robot="two-link"), "stable") == (0, "")
 
 
 def test_certificate_verdicts_margins_and_json():

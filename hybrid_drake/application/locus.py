@@ -104,7 +104,7 @@ def locus_plan(robot_name: str, end_effector=None, package_paths=None, locks=Non
     degrees, ``theta2`` START:STOP:STEPS), or ``joint`` (a name or 1-based
     index) over ``joint_range`` (START:STOP:STEPS; default its limits) with
     the others ``at`` (DEG,...); InputError for a mixed or incomplete one."""
-    from hybrid_drake.studies.maps import _joint_names
+    from hybrid_drake.studies.maps import joint_names
     from hybrid_drake.diagrams import MakeArmPlant
     from hybrid_drake.models import get_robot
 
@@ -118,7 +118,7 @@ def locus_plan(robot_name: str, end_effector=None, package_paths=None, locks=Non
         raise InputError(f"--theta1/--theta2 are the two-link arm's θ2 sweep; for {robot_name} use --joint NAME "
                          "--range=START:STOP:STEPS --at DEG,...")
     plant = MakeArmPlant(robot)
-    names = _joint_names(plant)
+    names = joint_names(plant)
     if joint is None:
         if not two_link:
             raise InputError(f"--joint: say which joint of {robot_name} to sweep, 1..{len(names)} or a name: "

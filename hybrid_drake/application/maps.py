@@ -35,13 +35,13 @@ def map_grids(robot, joints: str, sweep_range: str, grid: int, at: str | None) -
     DEG,... or each joint's mid-range, 0 without limits) and the two joints'
     ``grid`` angles (radians) over ``sweep_range`` START:STOP (degrees)
     clipped to each joint's limits less the margin (``short_of_limits``)."""
-    from hybrid_drake.studies.maps import MAX_GRID, _joint_names
+    from hybrid_drake.studies.maps import MAX_GRID, joint_names
     from hybrid_drake.diagrams import MakeArmPlant
 
     if not 2 <= grid <= MAX_GRID:
         raise InputError(f"--grid must be between 2 and {MAX_GRID}, got {grid}")
     plant = MakeArmPlant(robot)
-    names = _joint_names(plant)
+    names = joint_names(plant)
     swept = joint_indices(joints, names)
     bounds = parse_numbers(sweep_range.replace(":", ","), "--range")
     if len(bounds) != 2 or bounds[0] >= bounds[1]:

@@ -59,9 +59,9 @@ def stability_summary(result, time_step: float, regime: str = "") -> str:
         line = f"{head}, continuous loop, largest real part {analysis.max_real_part:+.4g} 1/s {where}"
     if result.verdict == "unresolved":        # stable at rest, the contact missed while sliding
         line += f"; {result.resolution.describe()}: verdict unresolved"
-    from hybrid_drake.studies.tuning import _undriven
+    from hybrid_drake.studies.tuning import undriven_directions
 
-    undriven, reason = _undriven(result.task, result.scheme)
+    undriven, reason = undriven_directions(result.task, result.scheme)
     if undriven:        # the verdict excludes them: say what they are and what they do
         line += (f"; besides {counted(2 * undriven, 'root')} at |z| = 1 from {reason}: it does not come back "
                  "after a disturbance and can drift")

@@ -311,7 +311,7 @@ def stability_map(scheme: str, joints: Sequence[int], grid_a, grid_b, at, *, rob
                                              else free_space_gains(gains or HybridGains())),
                          selection=tuple(map(tuple, S.tolist())) if task is None else None)
     nominal = run.setup()[0]                    # checks the task, robot, force, stiffness and contact
-    names = tuple(_joint_names(MakeArmPlant(robot))[j] for j in joints)
+    names = tuple(joint_names(MakeArmPlant(robot))[j] for j in joints)
     a, b = (int(j) for j in joints)
     grid_a, grid_b = np.asarray(grid_a, dtype=float), np.asarray(grid_b, dtype=float)
     result = StabilityMap(robot.name, scheme, (a, b), names, grid_a, grid_b, np.asarray(at, dtype=float), time_step,
@@ -339,7 +339,7 @@ def default_workers() -> int:
     return available_cores()
 
 
-def _joint_names(plant) -> list[str]:
+def joint_names(plant) -> list[str]:
     """The names of the arm's one-degree-of-freedom joints, in state order."""
     joints = [plant.get_joint(index) for index in plant.GetJointIndices() if plant.get_joint(index).num_positions() == 1]
     return [joint.name() for joint in sorted(joints, key=lambda joint: joint.position_start())]

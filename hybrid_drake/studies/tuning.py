@@ -347,7 +347,7 @@ def closeness(certificate: Certificate) -> tuple:
     return (order.index(certificate.failed_rule), -excess)
 
 
-def _undriven(task: Task, scheme: str) -> tuple[int, str]:
+def undriven_directions(task: Task, scheme: str) -> tuple[int, str]:
     """How many roots at |z| = 1 the scheme leaves undriven on this arm: the
     self-motion (n − rows) of a redundant arm in a scheme whose row leaves
     it ``undriven`` (``Scheme.self_motion``)."""
@@ -373,7 +373,7 @@ def certify(task: Task, scheme: str, gains: HybridGains, time_step: float = 1e-3
     from hybrid_drake.analysis.stability import RegimeWalks
 
     start = _time.perf_counter()
-    undriven, reason = _undriven(task, scheme)
+    undriven, reason = undriven_directions(task, scheme)
 
     def worst_along(regimes) -> list:
         """Per equilibrium, the worse of the friction regimes (sticking, sliding)."""
@@ -681,7 +681,7 @@ def start_check(task: Task, scheme: str, gains: HybridGains, time_step: float, z
                                             z_theta=z_theta)
     except (ValueError, RuntimeError) as error:
         return f"the loop could not be linearized at the start ({str(error).splitlines()[0]})"
-    undriven, reason = _undriven(task, scheme)
+    undriven, reason = undriven_directions(task, scheme)
     worst = max(_certified_abs_z(r.analyses[0], undriven, time_step) for r in regimes.results)
     z = np.abs(np.asarray(regimes.sticking.analyses[0].eigenvalues, dtype=complex))
     on_circle = int(min(np.count_nonzero(np.abs(z - 1.0) <= UNDRIVEN_TOLERANCE), 2 * undriven))
