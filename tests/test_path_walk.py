@@ -113,3 +113,42 @@ def test_a_guess_that_is_no_equilibrium_falls_back_to_the_continuation(task):
         walk = stability.PathWalk(stability.sliding_counterpart(task), "stable", 3, gains,
                                   guesses=guesses.__getitem__)
         np.testing.assert_allclose(walk.result().max_abs_z, alone.max_abs_z, rtol=0, atol=1e-9)
+
+
+def test_softened_gains_keep_their_shape():
+    from hybrid_drake.gains import HybridGains
+
+    gains = HybridGains(kp=(400.0, 100.0), kv=(40.0, 20.0), force_ki=7.0)
+    soft = stability.softened(gains, 0.5)
+    assert soft.kp == (100.0, 25.0) and soft.kv == (20.0, 10.0) and soft.force_ki == 7.0
+    matrix = stability.softened(HybridGains(kp=np.diag([4.0, 1.0]), kv=np.eye(2)), 0.25)
+    np.testing.assert_array_equal(matrix.kp, np.diag([0.25, 0.0625]))
+    np.testing.assert_array_equal(matrix.kv, 0.25 * np.eye(2))
+
+
+def test_a_loop_whose_own_walk_fails_starts_from_its_softened_walk(task, monkeypatch):
+    """Newton lost along the path for the given gains (made to fail here
+    past the first point wherever it starts from anything but a guess): the
+    walk of the same gains at half their bandwidth gives the starting
+    points, and the roots are the ones the loop's own walk gives where it
+    does not fail."""
+    gains = _gains(task)
+    own = stability.contact_stability_regimes(task, "stable", 4, gains)
+    real_init, real_analyse = stability.ContactLinearizer.__init__, stability.ContactLinearizer.analyse
+
+    def init(self, task, scheme, walked=None, *args, **kwargs):
+        real_init(self, task, scheme, walked, *args, **kwargs)
+        self.stiff = walked is not None and walked.kp == gains.kp
+
+    def lost_unless_guessed(self, s, q_start, previous=None, guess=None):
+        if self.stiff and guess is None and s > 0:
+            raise stability.NoEquilibriumError("lost along the path")
+        return real_analyse(self, s, q_start, previous, guess)
+
+    monkeypatch.setattr(stability.ContactLinearizer, "__init__", init)
+    monkeypatch.setattr(stability.ContactLinearizer, "analyse", lost_unless_guessed)
+    with pytest.raises(stability.NoEquilibriumError):
+        stability.RegimeWalks(task, "stable", 4, gains).result()
+    rescued = stability.contact_stability_regimes(task, "stable", 4, gains)
+    np.testing.assert_allclose(rescued.sticking.max_abs_z, own.sticking.max_abs_z, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rescued.sliding.max_abs_z, own.sliding.max_abs_z, rtol=0, atol=1e-9)

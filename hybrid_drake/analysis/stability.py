@@ -426,7 +426,43 @@ def contact_stability_regimes(task: Task, scheme: str, samples: int = 11, gains:
     sticking walk's own continuation where not).  The sliding results are the
     ones the frictionless walk alone gives."""
     progress, stop = options.pop("progress", None), options.pop("stop", None)
-    return RegimeWalks(task, scheme, samples, gains, **options).result(progress, stop)
+    reached = [0]
+
+    def forward(done, total):           # a second walk reports only past where the first one got
+        if progress is not None and done > reached[0]:
+            reached[0] = done
+            progress(done, total)
+
+    try:
+        return RegimeWalks(task, scheme, samples, gains, **options).result(forward, stop)
+    except NoEquilibriumError as error:
+        failure = error
+    # Stiff gains can lose Newton along the path where softer ones of the same shape do not, with the
+    # same equilibria (``path_equilibria``): walk with those and start there.
+    gains = gains or task_gains(task.arm)
+    for scale in SOFTER_GAINS:
+        reference = path_equilibria(task, scheme, softened(gains, scale), samples, **options)
+        if reference is not None:
+            try:
+                return RegimeWalks(task, scheme, samples, gains, guesses=reference.__getitem__,
+                                   **options).result(forward, stop)
+            except NoEquilibriumError:
+                pass
+    raise failure
+
+
+SOFTER_GAINS = (0.5, 0.25)      # the bandwidths (of the given gains') whose walks start a stiff loop's Newton
+
+
+def softened(gains: HybridGains, scale: float) -> HybridGains:
+    """``gains`` with their position bandwidth times ``scale``: Kp × scale²,
+    Kv × scale (the same shape, so the same equilibria at rest)."""
+    def times(value, factor):
+        value_array = np.asarray(value, dtype=float) * factor
+        return tuple(value_array.tolist()) if isinstance(value, (tuple, list)) else \
+            value_array if isinstance(value, np.ndarray) else float(value_array)
+
+    return dataclasses.replace(gains, kp=times(gains.kp, scale ** 2), kv=times(gains.kv, scale))
 
 
 def path_equilibria(task: Task, scheme: str, gains: HybridGains | None = None, samples: int = 11,
