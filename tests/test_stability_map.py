@@ -221,7 +221,7 @@ def test_an_error_in_a_cell_is_counted_apart_from_no_equilibrium(tmp_path, capsy
     import matplotlib.image
 
     from hybrid_drake.analysis.stability import ContactLinearizer
-    from hybrid_drake.plotting import ERROR_COLOUR, plot_stability_maps
+    from hybrid_drake.plotting import ERROR_COLOUR
 
     touch_at = ContactLinearizer.touch_at
 

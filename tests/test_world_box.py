@@ -1,7 +1,6 @@
 """tune over a box of worlds: the corners and seeded inside points, the
 re-tune at the worst failing world, the certificate of the worst world."""
 
-import dataclasses
 
 import pytest
 
