@@ -209,7 +209,8 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
                          policy: SingularityPolicy | None = None,
                          gravity_compensation: bool | None = None,
                          posture: Sequence[float] | None = None,
-                         constraint_frame: str = "world", engine: str = "blocks") -> HybridController:
+                         constraint_frame: str = "world", engine: str = "blocks",
+                         sensing=None) -> HybridController:
     """Builds the controller diagram of ``scheme`` for ``plant`` (the arm alone,
     finalized; the controller keeps its own model of it).
 
@@ -260,13 +261,15 @@ def MakeHybridController(plant: MultibodyPlant, scheme: str, selection,
     S = validate_projection(selection, m)
     S_perp = complement(S)
     moving = check_constraint_frame(constraint_frame) == "end_effector"
+    if sensing is not None and check_engine(engine) != "fused":
+        raise ValueError("sensing inside the tick is the fused engine's; the blocks engine wires the sensor's systems")
     if check_engine(engine) == "fused":
         from hybrid_drake.engines.fused import FusedController
 
         fused = FusedController(plant, scheme, S, gains, end_effector_frame=end_effector_frame,
                                 task_axes=task_axes, time_step=time_step, policy=policy,
                                 gravity_compensation=gravity_compensation, posture=posture,
-                                constraint_frame=constraint_frame)
+                                constraint_frame=constraint_frame, sensing=sensing)
         fused.set_name(f"{scheme}_controller")
         return HybridController(fused, scheme, S, n, m, {}, policy, "end_effector" if moving else "world",
                                 tuple(task_axes), None if SCHEMES[scheme].operational_space
@@ -555,10 +558,13 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     # The controller's model carries the tool's mass (gravity compensation,
     # the operational-space inertia), as the robot's firmware is told its load.
     load = getattr(environment, "add_tool_load", None)
+    # The fused engine senses inside its tick where the environment's sensor allows it (``tick_sensing``).
+    sensing = environment.tick_sensing(plant, len(task_axes)) if engine == "fused" and hasattr(
+        environment, "tick_sensing") else None
     controller = MakeHybridController(MakeArmPlant(robot, load=load), scheme, selection, gains,
                                       end_effector_frame=robot.end_effector,
                                       task_axes=task_axes, time_step=time_step, policy=policy, posture=posture,
-                                      constraint_frame=constraint_frame, engine=engine)
+                                      constraint_frame=constraint_frame, engine=engine, sensing=sensing)
     system = AddHybridController(builder, plant, controller)
     if environment is not None:
         extras.update(environment.add_systems(builder, plant, scene_graph, controller, system, extras))
@@ -582,17 +588,16 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
         exported.remove("z_theta")
     for name in exported:
         builder.ExportInput(system.GetInputPort(name), name)
-    if "force_sensor" not in extras:
+    if "measured_force" not in extras:
         builder.ExportInput(controller.get_input_port_measured_force(), "measured_force")
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 
         extras["visualizer"] = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
-    if "force_sensor" in extras:
-        builder.ExportOutput(extras.get("measured_force", extras["sensor_filter"].get_output_port()),
-                             "measured_force")       # what the controller reads (after any delay)
+    if "measured_force" in extras:
+        builder.ExportOutput(extras["measured_force"], "measured_force")    # what the controller reads (after any delay)
         for name in ("contact_force", "wrench"):       # the joint-torque sensor has no full wrench
-            if extras["force_sensor"].HasOutputPort(name):
+            if extras.get("force_sensor") is not None and extras["force_sensor"].HasOutputPort(name):
                 builder.ExportOutput(extras["force_sensor"].GetOutputPort(name), name)
     if environment is not None:       # the truth the figures of merit read (ContactResults)
         builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")

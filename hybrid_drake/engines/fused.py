@@ -42,6 +42,12 @@ itself reads them as slices of its one ``inputs`` port, plus
 ``desired_task_state`` or ``desired_joint_state``, ``desired_force``,
 ``measured_force``, the row's null-space inputs; ``actuation``,
 ``task_state``, ``jacobian`` (and ``selection`` for a tool-fixed frame).
+With ``sensing`` (``hybrid_drake.engines.tick_sensing``: a sampled
+joint-torque sensor) the tick also senses: ``measured_force`` is then no
+input but the tick's own reading (an output), from the plant's
+``generalized_contact_forces`` (and ``sensor_noise``) latched by C++ holds
+and the sensor's state held beside the force law's (``kernel.sensor_tick``;
+tests/test_tick_sensing.py checks the loop equals the sensor's systems').
 ``tests/test_engines.py`` checks it equals the block diagram per tick and
 over closed-loop runs, with either variant of the kernel; that equality is
 what lets the analysis of the diagram certify the fused loop.
@@ -59,6 +65,7 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, ZeroOrderHold
 
 from hybrid_drake.engines import kernel
 from hybrid_drake.engines.chain import chain_model
+from hybrid_drake.engines.tick_sensing import TickSensing
 from hybrid_drake.blocks.control_laws import ForceControlLaw, gain_matrix
 from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, task_kinematics, task_rows
 from hybrid_drake.blocks.mappings import joint_metric_factor
@@ -123,7 +130,7 @@ class FusedHybridController(LeafSystem):
                  task_axes: Sequence = ("x", "y"), time_step: float = 0.0,
                  policy: SingularityPolicy | None = None, gravity_compensation: bool | None = None,
                  posture: Sequence[float] | None = None, constraint_frame: str = "world",
-                 compiled: bool | None = None, held_law_state: bool = False):
+                 compiled: bool | None = None, held_law_state: bool = False, sensing: TickSensing | None = None):
         super().__init__()
         self.row = SCHEMES[check_scheme(scheme)]
         self.policy = as_policy(policy)
@@ -194,10 +201,17 @@ class FusedHybridController(LeafSystem):
         # multiplexes the named ports into it in C++): one evaluation per tick.
         reference_size = 2 * n if self.row.reference == "joint" else 2 * m
         held = self.held_law_state
+        # Joint-torque sensing inside the tick (``tick_sensing``): τ_c, the
+        # noise sample and the sensor's state come in held instead of f_m.
+        if sensing is not None and not time_step > 0:
+            raise ValueError("sensing inside the tick needs a sampled controller (time_step > 0)")
+        self.sensing = sensing
+        sensor_size = self.kernel.sensor_size(m, n, sensing.delay_steps) if sensing else 0
         layout = [("estimated_state", 2 * n), (self.row.position_reference, reference_size), ("desired_force", m),
-                  ("measured_force", m), ("z_theta", 2 * n if self._null_theta else 0),
+                  ("measured_force", 0 if sensing else m), ("z_theta", 2 * n if self._null_theta else 0),
                   ("z_tau", n if self._null_tau else 0), ("force_law_integral", r if held and law.has_integral else 0),
-                  ("force_law_mode", 2 if held and law.has_modes else 0)]
+                  ("force_law_mode", 2 if held and law.has_modes else 0), ("contact_torques", n if sensing else 0),
+                  ("sensor_noise", m if sensing and sensing.noise_std > 0 else 0), ("sensor_state", sensor_size)]
         self.input_layout = [(name, size) for name, size in layout if size]
         self._inputs = self.DeclareVectorInputPort("inputs", sum(size for _, size in self.input_layout))
         self._slices, start = {}, 0
@@ -230,9 +244,12 @@ class FusedHybridController(LeafSystem):
                                         calc=self._calc_kinematics),
             {self._state_port.ticket()})
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
-        if self.held_law_state:
-            self.law_state_sizes = [size for size, present in ((r, law.has_integral), (2, law.has_modes)) if present]
-            self.DeclareVectorOutputPort("actuation_and_law_state", n + sum(self.law_state_sizes),
+        # The held states, in the order the tick gives them after τ (then f_m, with sensing).
+        self.held_sizes = [(name, size) for name, size in self.input_layout
+                           if name in ("force_law_integral", "force_law_mode", "sensor_state")]
+        if self.held_sizes:
+            self.DeclareVectorOutputPort("actuation_and_law_state",
+                                         n + sum(size for _, size in self.held_sizes) + (m if sensing else 0),
                                          self._calc_actuation_and_law_state)
         self.DeclareVectorOutputPort("task_state", 2 * m, self._calc_task_state, {self._kinematics.ticket()})
         self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian, {self._kinematics.ticket()})
@@ -244,7 +261,7 @@ class FusedHybridController(LeafSystem):
         kernel's arguments, the arm's tree (``chain``) and the input layout."""
         n, m, law = self.num_joints, self.task_size, self.force_law
         matrices, r = self._law_matrices, law.num_directions
-        chain = self.chain
+        chain, sensing = self.chain, self.sensing
         floats = {
             "S": self.selection, "S_perp": law.force_projection, "E": self._E, "W_u": matrices["W_u"],
             "W_xi": matrices["W_xi"], "W_lost": matrices["W_lost"], "E_law": matrices["E"],
@@ -255,7 +272,13 @@ class FusedHybridController(LeafSystem):
             "bound": np.broadcast_to(np.asarray(law._bound, dtype=float), (r,)),
             "real": [law.approach_speed, self.policy.rcond, self.policy.damping, self.policy.damping_threshold,
                      law.time_step, law.contact_fraction if law.has_modes else 0.0, law.contact_loss_time,
-                     law.reapproach_time]}
+                     law.reapproach_time, sensing.pole if sensing else 0.0, sensing.noise_std if sensing else 0.0,
+                     sensing.rcond if sensing else 0.0]}
+        sensing = self.sensing
+        if sensing is not None:
+            floats["sensor_bias"] = np.asarray(sensing.bias, dtype=float)
+            if sensing.dropouts:
+                floats["dropouts"] = np.asarray(sensing.dropouts, dtype=float).reshape(-1, 2)
         if chain is not None:
             count = len(chain.parent)
             floats.update({"R_PF": chain.R_PF.reshape(count, 9), "p_PF": chain.p_PF,
@@ -281,7 +304,8 @@ class FusedHybridController(LeafSystem):
             "moving": self.moving, "gravity_compensation": self.gravity_compensation,
             "end_body": 0 if chain is None else chain.end_body, "own_kinematics": self._own_kinematics,
             "has_modes": law.has_modes, "has_integral": law.has_integral, "split": self.inverse_dynamics,
-            "law_only": self.osc}
+            "law_only": self.osc, "sensing": sensing is not None, "sensor_noise": "sensor_noise" in sizes,
+            "delay_steps": sensing.delay_steps if sensing else 0}
         return self.kernel.prepare(*kernel.pack(floats, arrays, settings))
 
     # One kinematics pass per context and state.
@@ -360,9 +384,11 @@ class FusedHybridController(LeafSystem):
         (operational space); the kinematics the kernel's own or the cache
         entry's; the law's state from the held inputs or this system's."""
         if self._kernel_only:
-            return self.kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty, *self._pack)
+            return self.kernel.packed_tick(self._inputs.Eval(context), self._empty, self._empty, context.get_time(),
+                                           *self._pack)
         kinematics = self._empty if self._own_kinematics else self._kinematics.Eval(context).vector
-        return self.kernel.packed_tick(self._inputs.Eval(context), kinematics, self._law_state(context), *self._pack)
+        return self.kernel.packed_tick(self._inputs.Eval(context), kinematics, self._law_state(context),
+                                       context.get_time(), *self._pack)
 
     def _torque(self, context, out) -> np.ndarray:
         """τ from the tick's head: itself, Drake's inverse dynamics
@@ -432,23 +458,34 @@ class FusedController(Diagram):
         inputs.set_name("inputs")
         builder.Connect(inputs.get_output_port(), controller.GetInputPort("inputs"))
         port_of = {name: inputs.get_input_port(i) for i, (name, _) in enumerate(controller.input_layout)}
-        if controller.held_law_state:
+        h, sensing = controller.force_law.time_step, controller.sensing
+        if controller.held_sizes:
             n = controller.num_joints
-            split = builder.AddSystem(Demultiplexer([n, *controller.law_state_sizes]))
+            sizes = [n, *(size for _, size in controller.held_sizes)] + ([controller.task_size] if sensing else [])
+            split = builder.AddSystem(Demultiplexer(sizes))
             split.set_name("law_state_split")
             builder.Connect(controller.GetOutputPort("actuation_and_law_state"), split.get_input_port())
-            held = [name for name in ("force_law_integral", "force_law_mode") if name in port_of]
-            for i, name in enumerate(held):
-                hold = builder.AddSystem(ZeroOrderHold(controller.force_law.time_step, port_of[name].size()))
+            for i, (name, size) in enumerate(controller.held_sizes):
+                hold = builder.AddSystem(ZeroOrderHold(h, size))
                 hold.set_name(f"{name}_hold")
                 builder.Connect(split.get_output_port(i + 1), hold.get_input_port())
                 builder.Connect(hold.get_output_port(), port_of[name])
                 self._holds.append(hold)
             builder.ExportOutput(split.get_output_port(0), "actuation")
+            if sensing:                       # the tick's reading f_m: what the controller read
+                builder.ExportOutput(split.get_output_port(len(sizes) - 1), "measured_force")
         else:
             builder.ExportOutput(controller.GetOutputPort("actuation"), "actuation")
+        # Joint-torque sensing's inputs, latched at each tick by C++ holds (read by the next tick).
+        for name, exported in (("contact_torques", "generalized_contact_forces"), ("sensor_noise", "sensor_noise")):
+            if name in port_of:
+                hold = builder.AddSystem(ZeroOrderHold(h, port_of[name].size()))
+                hold.set_name(f"{name}_hold")
+                builder.Connect(hold.get_output_port(), port_of.pop(name))
+                builder.ExportInput(hold.get_input_port(), exported)
+                self._holds.append(hold)
         for name, port in port_of.items():
-            if name not in ("force_law_integral", "force_law_mode"):
+            if name not in ("force_law_integral", "force_law_mode", "sensor_state"):
                 builder.ExportInput(port, name)
         builder.ConnectInput("estimated_state", controller.GetInputPort("estimated_state"))
         for name in ("task_state", "jacobian", "selection"):

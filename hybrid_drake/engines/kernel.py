@@ -561,26 +561,30 @@ def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
 # settings, at the indices below.
 F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desired", "C_velocity",
             "metric_inverse", "kp", "kv", "C_contact", "C_error", "bound", "R_PF", "p_PF", "R_MB", "p_MB",
-            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "posture", "real")
+            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "posture", "real", "sensor_bias",
+            "dropouts")
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
 I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "hold_self_motion", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
               "force_code", "moving", "gravity_compensation", "end_body", "own_kinematics", "has_modes",
-              "has_integral", "split", "law_only")
+              "has_integral", "split", "law_only", "sensing", "sensor_noise", "delay_steps")
 _F = {name: i for i, name in enumerate(F_FIELDS)}
 _A = {name: 3 * len(F_FIELDS) + 2 * i for i, name in enumerate(I_ARRAYS)}
 _S = {name: 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i, name in enumerate(I_SETTINGS)}
 I_HEADER = 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + len(I_SETTINGS)
 # The real settings, in F's ``real`` field.
-REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time", "reapproach_time")
-(_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME) = range(len(REALS))
+REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time", "reapproach_time", "pole",
+         "noise_std", "sensor_rcond")
+(_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME, _POLE, _NOISE_STD,
+ _SENSOR_RCOND) = range(len(REALS))
 (_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
  _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
- _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL) = range(len(F_FIELDS))
+ _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL, _FSENSOR_BIAS, _FDROPOUTS) = range(len(F_FIELDS))
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
 (_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HOLD_SELF_MOTION, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL,
  _JOINT_REFERENCE, _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
- _END_BODY, _OWN_KINEMATICS, _HAS_MODES, _HAS_INTEGRAL, _SPLIT, _LAW_ONLY) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
+ _END_BODY, _OWN_KINEMATICS, _HAS_MODES, _HAS_INTEGRAL, _SPLIT, _LAW_ONLY, _SENSING, _SENSOR_NOISE,
+ _DELAY_STEPS) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
                                                              for i in range(len(I_SETTINGS)))
 
 
@@ -646,7 +650,65 @@ def packed_kinematics(state, F, I):
     return task_state, J, R_WE.copy().reshape(9), compensation
 
 
-def packed_tick(inputs, kinematics, law_state, F, I):
+def joint_torque_projection(J, rcond):
+    """P = (Jᵀ)⁺ (m x n), the Moore–Penrose pseudoinverse (rank threshold
+    ``rcond`` σ_max, undamped): joint-torque sensing's f = −P τ_c
+    (``hybrid_drake.blocks.sensing.joint_torque_wrench``), from the SVD
+    J = U Σ Vᵀ as U Σ⁺ Vᵀ."""
+    U, s, Vt = svd(J)
+    scale = s[0] if s.shape[0] > 0 else 0.0
+    g = singular_gains(s, rcond, 0.0, 0.0, scale, False)
+    return _product(Vt, g, U).T.copy()
+
+
+def sensor_size(m, n, delay):
+    """The length of joint-torque sensing's held state (``sensor_tick``)."""
+    return m * n + (delay if delay > 0 else 1) * m + 2
+
+
+def sensor_tick(held, tau_c, noise, J, time, pole, bias, noise_std, dropouts, rcond, delay):
+    """(f, held⁺): joint-torque sensing inside the tick at time t_k, the
+    same discrete systems as ``hybrid_drake.blocks.sensing``'s estimator,
+    filter, faults and delay.  ``held`` = [P; x_{k−q}, …, x_{k−1}; started;
+    dropped] as this function gave it at t_{k−1} (q = max(d, 1) filter
+    outputs, d = ``delay``), ``tau_c`` and ``noise`` the generalized contact
+    forces and the noise sample latched at t_{k−1}: the sample at t_{k−1}
+    u = −P τ_c + bias + σ noise (the filter's own output x_{k−1} during a
+    dropout), the filter x_k = a x_{k−1} + (1 − a) u (x_0 = 0), the reading
+    f = x_k, or x_{k−d} with a delay; held⁺ with P = (J(q_k)ᵀ)⁺, the
+    register shifted, and whether t_k lies in a dropout [start, end)."""
+    m, n = J.shape
+    q = delay if delay > 0 else 1
+    o = m * n
+    P = held[:o].copy().reshape((m, n))
+    last = held[o + (q - 1) * m:o + q * m].copy()
+    x = last
+    if held[o + q * m] > 0.5:                    # started: a sample was latched at t_{k−1}
+        if held[o + q * m + 1] > 0.5:            # a dropout then: the filter holds
+            sample = last
+        else:
+            sample = -_mv(P, tau_c) + bias
+            if noise_std > 0.0:
+                sample = sample + noise_std * noise
+        x = pole * last + (1.0 - pole) * sample
+    out = np.empty(o + q * m + 2)
+    out[:o] = joint_torque_projection(J, rcond).reshape(o)
+    if delay > 0:
+        f = held[o:o + m].copy()
+        out[o:o + (q - 1) * m] = held[o + m:o + q * m]
+    else:
+        f = x.copy()
+    out[o + (q - 1) * m:o + q * m] = x
+    out[o + q * m] = 1.0
+    dropped = 0.0
+    for i in range(dropouts.shape[0]):
+        if dropouts[i, 0] <= time < dropouts[i, 1]:
+            dropped = 1.0
+    out[o + q * m + 1] = dropped
+    return f, out
+
+
+def packed_tick(inputs, kinematics, law_state, time, F, I):
     """One tick of a scheme from the packed inputs [θ; θ̇, the reference,
     f_d, f_m, (z_θ), (z_τ), (ξ), (mode, time without contact)]:
     [τ; (ξ⁺); (mode⁺, time without contact⁺)] (ξ⁺ where the law has an
@@ -659,7 +721,11 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     gravity compensation] (the caller's: the packed tree's or Drake's).
     The law's state comes from the inputs where they hold it, else from
     ``law_state`` = [ξ; mode; time without contact] (the system's own
-    state).  A moving constraint frame: ``tool_frame``."""
+    state).  A moving constraint frame: ``tool_frame``.  With ``sensing``
+    the inputs hold, instead of f_m, the latched generalized contact forces
+    τ_c, (the noise sample) and the sensor's held state after the law's
+    state, and f_m is ``sensor_tick``'s reading at ``time``; the output then
+    ends [...; the sensor's held state⁺; f_m]."""
     n, m = I[_N], I[_M]
     state = inputs[:2 * n]
     if I[_OWN_KINEMATICS] == 1:
@@ -672,9 +738,11 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     o = 2 * n
     reference = inputs[o:o + I[_REFERENCE_SIZE]]
     o += I[_REFERENCE_SIZE]
-    f_d = inputs[o:o + m]
-    f = inputs[o + m:o + 2 * m]
-    o += 2 * m
+    sensing = I[_SENSING] == 1
+    f_d = inputs[o:o + m].copy()
+    f = inputs[o + m:o + 2 * m].copy()
+    held_sensor = np.zeros(0)
+    o += m if sensing else 2 * m
     z_theta = np.zeros(2 * n)
     if I[_USE_Z_THETA] == 1:
         z_theta = inputs[o:o + 2 * n]
@@ -698,9 +766,21 @@ def packed_tick(inputs, kinematics, law_state, F, I):
         integral = law_state[:r].copy()
     if I[_HELD_MODE] == 1:
         mode, without = int(inputs[o] + 0.5), inputs[o + 1]
+        o += 2
     elif I[_HAS_MODES] == 1:
         mode, without = int(law_state[r] + 0.5), law_state[r + 1]
     real = _field(F, I, _FREAL)[0]
+    if sensing:                                  # joint-torque sensing inside the tick (``sensor_tick``)
+        tau_c = inputs[o:o + n]
+        o += n
+        noise = np.zeros(m)
+        if I[_SENSOR_NOISE] == 1:
+            noise = inputs[o:o + m]
+            o += m
+        size = sensor_size(m, n, I[_DELAY_STEPS])
+        f, held_sensor = sensor_tick(inputs[o:o + size], tau_c, noise, J, time, real[_POLE],
+                                     _field(F, I, _FSENSOR_BIAS)[0], real[_NOISE_STD], _field(F, I, _FDROPOUTS),
+                                     real[_SENSOR_RCOND], I[_DELAY_STEPS])
     fraction = real[_FRACTION] if I[_HAS_MODES] == 1 else 0.0
     S, S_perp, E = _field(F, I, _FS), _field(F, I, _FS_PERP), _field(F, I, _FE)
     rotation = np.eye(m)
@@ -718,7 +798,10 @@ def packed_tick(inputs, kinematics, law_state, F, I):
                                                  fraction, real[_LOSS_TIME], real[_REAPPROACH_TIME])
     law_only, split = I[_LAW_ONLY] == 1, I[_SPLIT] == 1
     o = 3 * m if law_only else (2 * n if split else n)
-    out = np.empty(o + (r if I[_HAS_INTEGRAL] == 1 else 0) + (2 if I[_HAS_MODES] == 1 else 0))
+    extra = 0
+    if sensing:                                  # the sensor's held state and its reading
+        extra = held_sensor.shape[0] + m
+    out = np.empty(o + (r if I[_HAS_INTEGRAL] == 1 else 0) + (2 if I[_HAS_MODES] == 1 else 0) + extra)
     if law_only:
         out[:2 * m] = error
         out[2 * m:3 * m] = w
@@ -739,6 +822,10 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     if I[_HAS_MODES] == 1:
         out[o] = float(mode_next)
         out[o + 1] = without_next
+        o += 2
+    if sensing:
+        out[o:o + held_sensor.shape[0]] = held_sensor
+        out[o + held_sensor.shape[0]:] = f
     return out
 
 
@@ -791,7 +878,8 @@ _NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_dot": np.dot, "_pro
 _FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_dot", "_product", "joint_law",
               "rotation_matrix", "rotation_vector", "task_error", "force_command", "law_input", "force_law_step",
               "law_terms", "tool_frame", "_axis_rotation", "_compose", "chain_kinematics", "task_state_of", "_field",
-              "_stack", "_ints", "packed_kinematics", "packed_tick")
+              "_stack", "_ints", "packed_kinematics", "joint_torque_projection", "sensor_size", "sensor_tick",
+              "packed_tick")
 
 
 def _variant(compiled: bool):

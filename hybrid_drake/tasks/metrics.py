@@ -77,6 +77,7 @@ class TaskResult:
     limits_exceeded: list = field(default_factory=list)  # [{"joint", "kind", "first_time", "peak"}]
     problems: list = field(default_factory=list)         # [{"kind", "text"}]
     truth: str = "contact-results"     # the true force's route (``hybrid_drake.tasks.simulation.truth_route``)
+    sensing: str = "systems"           # the force sensor's route: Drake systems, or inside the fused tick
 
     @property
     def ends_in_contact(self) -> bool:
@@ -127,6 +128,7 @@ class TaskResult:
 
         return {
             "robot": self.robot, "scheme": self.scheme, "task": self.task, "truth": self.truth,
+            "sensing": self.sensing,
             "diverged": self.diverged, "divergence_reason": self.reason,
             "force_desired": self.force, **self.surface,
             "force_error_steady_rel": clean(self.force_error_steady_rel),
@@ -302,7 +304,7 @@ def evaluate(simulation: TaskSimulation, reason: str = "", events=None) -> TaskR
                       peak_applied, velocity_ratio, joint_names, effort_limits, velocity_limits,
                       task.scenario.describe(task.force), measured, float(measured_error), touched,
                       episodes, surface_path, desired_surface_path, path_error, limit_use, exceeded, problems,
-                      truth=simulation.truth)
+                      truth=simulation.truth, sensing=simulation.sensing)
 
 
 def _what_happened(task: Task, plant, time: np.ndarray, q: np.ndarray, torque: np.ndarray, normal_force: np.ndarray,

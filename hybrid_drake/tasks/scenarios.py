@@ -45,10 +45,13 @@ from pydrake.multibody.plant import (CalcContactFrictionFromSurfaceProperties, C
                                      CoulombFriction, DiscreteContactApproximation, MultibodyPlant)
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 from pydrake.systems.framework import LeafSystem
+from pydrake.common import RandomDistribution
+from pydrake.systems.primitives import LinearSystem, RandomSource
 
 from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.kinematics import task_axis_indices
 from hybrid_drake.blocks.sensing import AddForceSensor, AddJointTorqueSensor, AddSensorDelay, SensorOptions
+from hybrid_drake.engines.tick_sensing import TickSensing
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
 _DRAKE = "{http://drake.mit.edu}"
@@ -422,6 +425,7 @@ class ContactScenario:
     movable_surfaces: bool = False
     payload: Payload | None = None             # on the tool, in the plant only: the controller is not told
     payload_estimate: Payload | None = None    # what the controller identified (its model and its tare)
+    sensing_in_tick: bool = True               # the fused engine senses inside its tick where it can
 
     def friction(self, surface: int = 0) -> float:
         """μ of the tool on surface ``surface`` as the plant computes it: Drake
@@ -544,9 +548,37 @@ class ContactScenario:
         the arm carries (``MakeArmPlant(robot, load=...)``)."""
         return ToolLoad(self.tool.frame, self.tool.radius, self.payload_estimate)
 
+    def tick_sensing(self, plant, task_size: int):
+        """The fused engine's sensing inside its tick for this scenario's
+        sensor (``hybrid_drake.engines.tick_sensing``), or None where the
+        tick does not model it and the sensor's systems stay: the wrist
+        sensor, a continuous or differently sampled one, ``tick_sensing``
+        False."""
+        if not self.sensing_in_tick:
+            return None
+        period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
+        return TickSensing.of(self.sensor, period, plant.time_step(), task_size)
+
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
         task_axes = task_axis_indices(controller.task_axes)
+        if controller_system.HasInputPort("generalized_contact_forces"):     # sensing inside the fused tick
+            builder.Connect(plant.get_generalized_contact_forces_output_port(extras["tool_body"].model_instance()),
+                            controller_system.GetInputPort("generalized_contact_forces"))
+            if controller_system.HasInputPort("sensor_noise"):               # the same C++ source, seeded alike
+                m = len(task_axes)
+                # Drake's affine systems draw their random initial state from the
+                # diagram's generator (SetRandomContext), so the systems route's
+                # filter draws m normals before its noise source takes its seed:
+                # a C++ system of m states that does the same (and nothing else:
+                # its one update at t = 0) keeps one seed one noise by either route.
+                stream = builder.AddSystem(LinearSystem(np.zeros((m, m)), np.zeros((m, 0)), np.zeros((0, m)),
+                                                        np.zeros((0, 0)), 1e9))
+                stream.set_name("sensor_noise_seed")
+                noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, m, period))
+                noise.set_name("sensor_noise")
+                builder.Connect(noise.get_output_port(), controller_system.GetInputPort("sensor_noise"))
+            return {"sensing": "tick", "measured_force": controller_system.GetOutputPort("measured_force")}
         if self.sensor.kind == "joint-torque":      # the arm's joints, J from the controller
             sensor, sensor_filter = AddJointTorqueSensor(builder, plant, extras["tool_body"].model_instance(),
                                                          controller_system.GetOutputPort("jacobian"), task_axes,
@@ -559,7 +591,7 @@ class ContactScenario:
         reading, delay = AddSensorDelay(builder, sensor_filter.get_output_port(), self.sensor, period)
         builder.Connect(reading, controller_system.GetInputPort("measured_force"))
         return {"force_sensor": sensor, "sensor_filter": sensor_filter, "sensor_delay": delay,
-                "measured_force": reading}
+                "measured_force": reading, "sensing": "systems"}
 
     def place_surface(self, plant, plant_context, surface: Surface) -> None:
         """Moves the movable surface of ``surface``'s name to ``surface``'s

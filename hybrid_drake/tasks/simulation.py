@@ -108,6 +108,13 @@ class TaskSimulation:
     truth: str = "contact-results"  # the true force's route (``truth_route``)
 
     @property
+    def sensing(self) -> str:
+        """The force sensor's route: ``tick`` (joint-torque sensing inside
+        the fused engine's tick, ``hybrid_drake.engines.tick_sensing``) or
+        ``systems`` (the sensor's Drake systems)."""
+        return self.closed_loop.extras.get("sensing", "systems")
+
+    @property
     def loop_context(self):
         return self.closed_loop.diagram.GetMyMutableContextFromRoot(self.simulator.get_mutable_context())
 
@@ -185,8 +192,11 @@ def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: R
     without a Python output calculation per step) and so, without
     ``truth``, ``true_force`` (``JointTorqueTruthLog``)."""
     ports = [(name, loop.diagram.GetOutputPort(name)) for name in LOGGED if loop.diagram.HasOutputPort(name)]
-    ports.append(("true_force", truth.get_output_port()) if truth is not None
-                 else ("contact_torques", loop.diagram.GetOutputPort("generalized_contact_forces")))
+    tick = loop.extras.get("sensing") == "tick"
+    if truth is not None:
+        ports.append(("true_force", truth.get_output_port()))
+    if truth is None or tick:
+        ports.append(("contact_torques", loop.diagram.GetOutputPort("generalized_contact_forces")))
     signals = builder.AddSystem(Multiplexer([port.size() for _, port in ports]))
     signals.set_name("logged_signals")
     for i, (_, port) in enumerate(ports):
@@ -197,6 +207,9 @@ def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: R
     loggers["task_state"] = TaskStateLog(loggers["state"], loop.controller.task_axes, arm)
     if truth is None:
         loggers["true_force"] = JointTorqueTruthLog(loggers["state"], loggers["contact_torques"], arm, tool_frame)
+    if tick:        # the sensor's unfiltered estimate, which the tick forms a step later
+        loggers["contact_force"] = JointTorqueEstimateLog(loggers["state"], loggers["contact_torques"],
+                                                          loop.controller.task_axes, arm)
     return loggers
 
 
@@ -250,6 +263,30 @@ class JointTorqueTruthLog:
         for i, (state, tau_c) in enumerate(zip(states.data().T, torques.data().T)):
             plant.SetPositions(plant_context, state[:n])
             data[:, i] = joint_torque_contact_force(plant, plant_context, frame, tau_c)
+        return _Log(states.sample_times(), data)
+
+
+class JointTorqueEstimateLog:
+    """Joint-torque sensing's estimate f = −(J(q)ᵀ)⁺ τ_c (the task rows,
+    the ``JointTorqueForceEstimator``'s ``contact_force``, before the
+    filter) at each sample of the logged state and generalized contact
+    forces, computed when read with Drake's task Jacobian: the log of a
+    loop whose fused tick senses itself (its ``contact_force`` output
+    would cost a Python calculation per step)."""
+
+    def __init__(self, state_log: LogRows, torque_log: LogRows, task_axes, robot: Robot):
+        self.state_log, self.torque_log, self.task_axes, self.robot = state_log, torque_log, task_axes, robot
+
+    def FindLog(self, context) -> "_Log":
+        from hybrid_drake.blocks.sensing import joint_torque_wrench
+
+        states, torques = self.state_log.FindLog(context), self.torque_log.FindLog(context)
+        plant = MakeArmPlant(self.robot)
+        n = plant.num_positions()
+        data = np.zeros((len(self.task_axes), states.sample_times().size))
+        for i, (state, tau_c) in enumerate(zip(states.data().T, torques.data().T)):
+            J = task_jacobian(plant, state[:n], self.robot.end_effector, self.task_axes)
+            data[:, i] = -joint_torque_wrench(J, tau_c)
         return _Log(states.sample_times(), data)
 
 

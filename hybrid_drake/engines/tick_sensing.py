@@ -1,0 +1,56 @@
+"""Joint-torque force sensing inside the fused engine's tick.
+
+``hybrid_drake.blocks.sensing`` wires a sensor as Drake systems: the
+estimator f = −(Jᵀ)⁺ τ_c (a Python system), its filter, noise source,
+dropouts and delay (C++).  The fused engine can instead compute the same
+discrete signals in its one kernel call per tick (``kernel.sensor_tick``):
+the plant's generalized contact forces τ_c (a C++ vector port) and the
+noise sample are latched by C++ ``ZeroOrderHold``s at t_{k−1}; the tick at
+t_k forms the sample at t_{k−1} from them and from P = (J(q_{k−1})ᵀ)⁺,
+computed by the tick at t_{k−1} and held by another C++ hold with the
+filter's outputs (and a delay's register), and steps the filter
+f_m[k] = a f_m[k−1] + (1 − a) u[k−1] — the ``SensorFilter``'s own update,
+which latches the estimator's output at t_{k−1} — so the controller reads
+what it reads through the systems, to round-off.
+
+``TickSensing.of`` gives the description for a sampled joint-torque
+sensor (its period the controller's), None for what this route does not
+model (the wrist sensor, a continuous or differently sampled sensor): the
+loop then keeps the Python systems (``ContactScenario.tick_sensing``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND
+from hybrid_drake.blocks.sensing import SensorOptions, filter_pole
+
+
+@dataclass(frozen=True)
+class TickSensing:
+    """Joint-torque sensing for ``FusedHybridController(sensing=...)``:
+    the filter's pole a = e^(−h/τ_s), the bias (N, per task row), the noise's
+    σ (N; the sample comes in on ``sensor_noise``), the dropouts ((start,
+    end), s), the delay (periods) and the pseudoinverse's rank threshold."""
+
+    pole: float
+    bias: tuple
+    noise_std: float = 0.0
+    dropouts: tuple = ()
+    delay_steps: int = 0
+    rcond: float = DEFAULT_RCOND
+
+    @classmethod
+    def of(cls, options: SensorOptions, period: float, controller_period: float, task_size: int):
+        """The tick's sensing for ``options`` sampled every ``period`` s, or
+        None where the tick does not model it (module doc)."""
+        if options.kind != "joint-torque" or not (period > 0 and period == controller_period):
+            return None
+        options.validate(True)
+        bias = np.broadcast_to(np.asarray(options.bias, dtype=float), (task_size,))
+        return cls(filter_pole(period, options.time_constant), tuple(float(b) for b in bias),
+                   float(options.noise_std), tuple((float(a), float(b)) for a, b in options.dropouts),
+                   int(options.delay_steps))

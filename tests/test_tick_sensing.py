@@ -1,0 +1,131 @@
+"""Joint-torque sensing inside the fused engine's tick
+(``hybrid_drake.engines.tick_sensing``): the same closed loop as the
+blocks engine's sensor systems (estimator, filter, bias, noise, dropouts,
+delay), one Python calculation per step, and the sensor's systems kept
+where the tick does not model them.
+
+The reference is never the tick's formula: it is the blocks engine's loop,
+whose sensor is a Drake system reading the plant's τ_c and the
+controller's J, filtered by a C++ ``LinearSystem``, and Drake's contact
+results (the true force).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import LeafSystem
+
+from hybrid_drake.blocks.sensing import SensorOptions, filter_pole
+from hybrid_drake.engines import kernel
+from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
+
+FAULTS = {"noise_std": 0.3, "bias": 0.5, "dropouts": ((0.1, 0.15),), "delay_steps": 2}
+CASES = [("two-link", "wall-slide", 0.4, {}), ("two-link", "wall-slide", 0.4, FAULTS),
+         ("panda", "table-circle", 0.25, {}), ("panda", "table-circle", 0.25, FAULTS)]
+
+
+def simulate(robot, task_name, duration, faults, engine, in_tick=True):
+    task = make_task(task_name, robot, duration=duration,
+                     sensor=SensorOptions(kind="joint-torque", seed=7, **faults))
+    task.scenario.sensing_in_tick = in_tick
+    simulation = build_task_simulation(task, "stable", engine=engine)
+    return simulation, run_task(simulation)
+
+
+def logged(simulation, name):
+    return simulation.loggers[name].FindLog(simulation.simulator.get_context()).data()
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[f"{r}-{'faults' if f else 'clean'}" for r, _, _, f in CASES])
+def pair(request):
+    robot, task_name, duration, faults = request.param
+    return {engine: simulate(robot, task_name, duration, faults, engine) for engine in ("blocks", "fused")}
+
+
+def test_the_tick_senses_as_the_sensor_systems(pair):
+    """Joint angles (rad), the true force from Drake's contact results (N),
+    what the controller read (N) and the unfiltered estimate, over the run."""
+    (blocks, b), (fused, f) = pair["blocks"], pair["fused"]
+    assert (blocks.sensing, fused.sensing, f.to_json()["sensing"]) == ("systems", "tick", "tick")
+    assert not fused.closed_loop.diagram.HasSubsystemNamed("force_sensor")
+    assert b.time.shape == f.time.shape
+    assert np.max(np.abs(b.joint_angles - f.joint_angles)) < 1e-9
+    assert np.max(np.abs(b.normal_force - f.normal_force)) < 1e-9
+    assert np.max(np.abs(b.normal_force)) > 0.5 * b.force                       # it pressed
+    measured = logged(blocks, "measured_force")
+    assert np.max(np.abs(measured - logged(fused, "measured_force"))) < 1e-9
+    assert np.max(np.abs(logged(blocks, "contact_force") - logged(fused, "contact_force"))) < 1e-9
+    figures = {k: v for k, v in b.to_json().items() if isinstance(v, float)}
+    for name, value in figures.items():
+        assert f.to_json()[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
+
+
+def test_the_faults_reach_the_tick(pair):
+    """With faults the reading is not the clean filter's: the noise is
+    there (and the same draws as the systems'), the dropout holds it, the
+    delay shifts it."""
+    fused, _ = pair["fused"]
+    options = fused.task.scenario.sensor
+    measured, force = logged(fused, "measured_force"), logged(fused, "contact_force")
+    a, d = filter_pole(1e-3, options.time_constant), options.delay_steps
+    clean = np.zeros_like(force)
+    for k in range(force.shape[1] - 1):
+        clean[:, k + 1] = a * clean[:, k] + (1 - a) * force[:, k]
+    if not options.has_faults:
+        assert np.max(np.abs(measured - clean)) < 1e-9
+        return
+    times = fused.loggers["measured_force"].FindLog(fused.simulator.get_context()).sample_times()
+    held = np.flatnonzero((times > 0.1 + (d + 1.5) * 1e-3) & (times < 0.15 + (d - 0.5) * 1e-3))
+    assert np.max(np.abs(np.diff(measured[:, held], axis=1))) == 0.0            # the dropout holds
+    assert np.max(np.abs(measured[:, d + 5:] - clean[:, 5:clean.shape[1] - d])) > 0.05
+    np.testing.assert_array_equal(measured[:, :d + 1], 0.0)
+
+
+def _python_systems(diagram):
+    """The leaf systems of ``diagram`` written in Python (not Drake's C++)."""
+    found = []
+    for system in diagram.GetSystems():
+        if hasattr(system, "GetSystems"):
+            found += _python_systems(system)
+        elif isinstance(system, LeafSystem) and not type(system).__module__.startswith("pydrake"):
+            found.append(system)
+    return found
+
+
+@pytest.mark.parametrize("variant", ["python", "numba"])
+def test_one_python_calculation_per_step(monkeypatch, variant):
+    """The Panda with joint-torque sensing (its truth from the logged τ_c):
+    the controller is the diagram's only Python system, and its kernel runs
+    once per step."""
+    if variant == "numba" and kernel.NUMBA is None:
+        pytest.skip(f"the numba kernel: {kernel.NO_NUMBA}")
+    monkeypatch.setattr(kernel, "COMPILED", variant == "numba")
+    task = make_task("table-circle", "panda", duration=0.05, sensor=SensorOptions(kind="joint-torque"))
+    simulation = build_task_simulation(task, "stable", engine="fused")
+    assert (simulation.sensing, simulation.truth) == ("tick", "joint-torques")
+    controller = simulation.closed_loop.controller_system.controller
+    assert [type(s).__name__ for s in _python_systems(simulation.diagram)] == ["FusedHybridController"]
+    calls, tick = [], controller.kernel.packed_tick
+
+    def counted(*args):
+        calls.append(args[3])
+        return tick(*args)
+
+    monkeypatch.setattr(controller.kernel, "packed_tick", counted)
+    simulation.simulator.AdvanceTo(0.05)
+    steps = round(0.05 / 1e-3)
+    assert len(calls) in (steps, steps + 1) and len(set(calls)) == len(calls)
+
+
+def test_where_the_tick_does_not_model_the_sensor_the_systems_stay():
+    """The wrist sensor, the blocks engine, a sensor sampled at another
+    period, or ``sensing_in_tick`` off: the sensor's systems, said so."""
+    wrist = build_task_simulation(make_task("wall-slide", duration=0.1), "stable", engine="fused")
+    assert wrist.sensing == "systems" and wrist.closed_loop.diagram.HasSubsystemNamed("force_sensor")
+    task = make_task("wall-slide", duration=0.1, sensor=SensorOptions(kind="joint-torque"))
+    task.scenario.sensor_period = 2e-3
+    assert build_task_simulation(task, "stable", engine="fused").sensing == "systems"
+    off, _ = simulate("two-link", "wall-slide", 0.1, {}, "fused", in_tick=False)
+    assert off.sensing == "systems"
+    assert simulate("two-link", "wall-slide", 0.1, {}, "blocks")[0].sensing == "systems"
