@@ -533,7 +533,7 @@ def test_the_fused_tick_is_one_packed_kernel_call(monkeypatch, core, scheme, opt
     ``packed_tick`` (the law's one source: breaking it breaks τ), and the
     compiled kernel, on an arm its tree models, reads no Drake kinematics
     (the plain-Python kernel takes Drake's, faster than the tree's loops)."""
-    import hybrid_drake.engines.fused as fused
+    import hybrid_drake.engines.fused_parts as fused_parts
 
     robot = ROBOTS["panda"]
     loop = BuildClosedLoop(scheme, selection(6), gains(robot, **options), robot=robot, time_step=1e-3,
@@ -554,7 +554,7 @@ def test_the_fused_tick_is_one_packed_kernel_call(monkeypatch, core, scheme, opt
         def refused(*args, **kwargs):
             raise AssertionError("the packed tick called Drake's kinematics")
 
-        monkeypatch.setattr(fused, "task_kinematics", refused)
+        monkeypatch.setattr(fused_parts, "task_kinematics", refused)
     def torque():
         context = loop.diagram.CreateDefaultContext()
         loop.plant.SetPositions(loop.plant.GetMyMutableContextFromRoot(context), robot.start)

@@ -65,9 +65,10 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, ZeroOrderHold
 
 from hybrid_drake.engines import kernel
 from hybrid_drake.engines.chain import chain_model
+from hybrid_drake.engines.fused_parts import InputLayout, Kinematics, LawConstants
 from hybrid_drake.engines.tick_sensing import TickSensing
 from hybrid_drake.blocks.control_laws import ForceControlLaw, gain_matrix
-from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, task_kinematics, task_rows
+from hybrid_drake.blocks.kinematics import rotational_rows, task_axis_indices, task_rows
 from hybrid_drake.blocks.mappings import joint_metric_factor
 from hybrid_drake.blocks.operational_space import OperationalSpaceControlLaw, OperationalSpaceOptions, \
     operational_space_torque
@@ -75,20 +76,6 @@ from hybrid_drake.blocks.pseudoinverse import SingularityPolicy, as_policy
 from hybrid_drake.blocks.selection import complement, orthonormal_range, validate_projection
 from hybrid_drake.models import gravity_acts_on, joint_damping
 from hybrid_drake.schemes import LAW_THEN_MAPPING, SCHEMES, check_constraint_frame, check_scheme
-
-
-class _Kinematics:
-    """One context's kinematics pass (the value of the cache entry), with
-    that context's own plant context: ``vector`` = [task_state; J; R_WE;
-    gravity compensation] as ``kernel.packed_tick`` reads it, and the
-    constraint frame's R, S_W, S⊥_W (``kernel.tool_frame``)."""
-
-    __slots__ = ("plant_context", "vector", "task_state", "J", "compensation", "rotation", "S", "S_perp")
-
-    def __init__(self, plant_context):
-        self.plant_context = plant_context
-        self.vector = self.task_state = self.J = self.compensation = None
-        self.rotation = self.S = self.S_perp = None
 
 
 class FusedHybridController(LeafSystem):
@@ -199,25 +186,17 @@ class FusedHybridController(LeafSystem):
                 self.DeclarePeriodicDiscreteUpdateEvent(law.time_step, 0.0, self._update)
         # Every input is a slice of one vector port, ``inputs`` (FusedController
         # multiplexes the named ports into it in C++): one evaluation per tick.
-        reference_size = 2 * n if self.row.reference == "joint" else 2 * m
-        held = self.held_law_state
         # Joint-torque sensing inside the tick (``tick_sensing``): τ_c, the
         # noise sample and the sensor's state come in held instead of f_m.
         if sensing is not None and not time_step > 0:
             raise ValueError("sensing inside the tick needs a sampled controller (time_step > 0)")
         self.sensing = sensing
-        sensor_size = self.kernel.sensor_size(m, n, sensing.delay_steps) if sensing else 0
-        layout = [("estimated_state", 2 * n), (self.row.position_reference, reference_size), ("desired_force", m),
-                  ("measured_force", 0 if sensing else m), ("z_theta", 2 * n if self._null_theta else 0),
-                  ("z_tau", n if self._null_tau else 0), ("force_law_integral", r if held and law.has_integral else 0),
-                  ("force_law_mode", 2 if held and law.has_modes else 0), ("contact_torques", n if sensing else 0),
-                  ("sensor_noise", m if sensing and sensing.noise_std > 0 else 0), ("sensor_state", sensor_size)]
-        self.input_layout = [(name, size) for name, size in layout if size]
-        self._inputs = self.DeclareVectorInputPort("inputs", sum(size for _, size in self.input_layout))
-        self._slices, start = {}, 0
-        for name, size in self.input_layout:
-            self._slices[name] = slice(start, start + size)
-            start += size
+        # Every input is a slice of one vector port, ``inputs`` (FusedController
+        # multiplexes the named ports into it in C++): one evaluation per tick.
+        self.layout = InputLayout.of(self.row, n, m, law, self.held_law_state, sensing,
+                                     self.kernel.sensor_size(m, n, sensing.delay_steps) if sensing else 0)
+        self.input_layout, self._slices = self.layout.entries, self.layout.slices
+        self._inputs = self.DeclareVectorInputPort("inputs", self.layout.size)
         # The state also on its own port: the kinematics (task_state, jacobian)
         # depend on it alone, as the block diagram's do.
         self._state_port = self.DeclareVectorInputPort("estimated_state", 2 * n)
@@ -232,7 +211,7 @@ class FusedHybridController(LeafSystem):
         self._own_kinematics = self.chain is not None and not self._needs_plant
         # The tick's constants (``kernel.packed_tick``) and the length of its
         # output's head (τ; a and τ_rest; or [x_e; ẋ_e; w]) before the law's state.
-        self._pack = self._tick_pack()
+        self._pack = LawConstants(self).packed(self.kernel)
         self._head = 3 * m if self.osc else (2 * n if self.inverse_dynamics else n)
         # The common case — the kernel's own kinematics, the law's state held
         # outside (or none), τ straight from the call — reads nothing else.
@@ -240,13 +219,13 @@ class FusedHybridController(LeafSystem):
         self._empty = np.zeros(0)
 
         self._kinematics = self.DeclareCacheEntry(
-            "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(_Kinematics(plant.CreateDefaultContext())),
-                                        calc=self._calc_kinematics),
+            "kinematics", ValueProducer(allocate=lambda: AbstractValue.Make(Kinematics(plant.CreateDefaultContext())),
+                                        calc=lambda context, value: value.get_mutable_value().update(
+                                            self, self._state_port.Eval(context))),
             {self._state_port.ticket()})
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
         # The held states, in the order the tick gives them after τ (then f_m, with sensing).
-        self.held_sizes = [(name, size) for name, size in self.input_layout
-                           if name in ("force_law_integral", "force_law_mode", "sensor_state")]
+        self.held_sizes = self.layout.held
         if self.held_sizes:
             self.DeclareVectorOutputPort("actuation_and_law_state",
                                          n + sum(size for _, size in self.held_sizes) + (m if sensing else 0),
@@ -255,85 +234,6 @@ class FusedHybridController(LeafSystem):
         self.DeclareVectorOutputPort("jacobian", m * n, self._calc_jacobian, {self._kinematics.ticket()})
         if self.moving:
             self.DeclareVectorOutputPort("selection", m * m, self._calc_selection, {self._kinematics.ticket()})
-
-    def _tick_pack(self):
-        """(F, I): the packed tick's constants (``kernel.packed_tick``): the
-        kernel's arguments, the arm's tree (``chain``) and the input layout."""
-        n, m, law = self.num_joints, self.task_size, self.force_law
-        matrices, r = self._law_matrices, law.num_directions
-        chain, sensing = self.chain, self.sensing
-        floats = {
-            "S": self.selection, "S_perp": law.force_projection, "E": self._E, "W_u": matrices["W_u"],
-            "W_xi": matrices["W_xi"], "W_lost": matrices["W_lost"], "E_law": matrices["E"],
-            "kd": np.broadcast_to(np.asarray(matrices["kd"], dtype=float), (r,)),
-            "C_desired": matrices["C_contact"][r:], "C_velocity": matrices["C_velocity"],
-            "metric_inverse": np.eye(n) if self._metric is None else self._metric[1], "kp": self.kp, "kv": self.kv,
-            "C_contact": matrices["C_contact"], "C_error": matrices["C_error"],
-            "bound": np.broadcast_to(np.asarray(law._bound, dtype=float), (r,)),
-            "real": [law.approach_speed, self.policy.rcond, self.policy.damping, self.policy.damping_threshold,
-                     law.time_step, law.contact_fraction if law.has_modes else 0.0, law.contact_loss_time,
-                     law.reapproach_time, sensing.pole if sensing else 0.0, sensing.noise_std if sensing else 0.0,
-                     sensing.rcond if sensing else 0.0]}
-        sensing = self.sensing
-        if sensing is not None:
-            floats["sensor_bias"] = np.asarray(sensing.bias, dtype=float)
-            if sensing.dropouts:
-                floats["dropouts"] = np.asarray(sensing.dropouts, dtype=float).reshape(-1, 2)
-        if chain is not None:
-            count = len(chain.parent)
-            floats.update({"R_PF": chain.R_PF.reshape(count, 9), "p_PF": chain.p_PF,
-                           "R_MB": chain.R_MB.reshape(count, 9), "p_MB": chain.p_MB, "axis": chain.axis,
-                           "mass": chain.mass, "com": chain.com, "R_BE": chain.R_BE, "p_BE": chain.p_BE,
-                           "gravity": chain.gravity})
-        if self.joint_damping is not None:
-            floats["joint_damping"] = self.joint_damping
-        if self._hold_posture is not None:
-            floats["posture"] = self._hold_posture
-        arrays = {"axes": self.task_axes}
-        if chain is not None:
-            arrays.update(parent=chain.parent, joint_type=chain.joint_type, coordinate=chain.coordinate)
-        sizes = dict(self.input_layout)
-        position_code = kernel.SELECTED_PSEUDOINVERSE if self.osc else kernel.POSITION_CODES[self.row.position_mapping]
-        settings = {
-            "n": n, "m": m, "reference_size": sizes[self.row.position_reference], "use_z_theta": self._null_theta,
-            "use_z_tau": self._null_tau, "hold_self_motion": self._hold_self_motion, "held_integral": "force_law_integral" in sizes,
-            "held_mode": "force_law_mode" in sizes, "rotational": self._pose_rows,
-            "joint_reference": self.row.reference == "joint", "select_first": self.row.select_before_mapping,
-            "force_select_first": self.row.force_path != LAW_THEN_MAPPING, "has_metric": self._metric is not None,
-            "position_code": position_code, "force_code": kernel.FORCE_CODES[self.row.force_mapping],
-            "moving": self.moving, "gravity_compensation": self.gravity_compensation,
-            "end_body": 0 if chain is None else chain.end_body, "own_kinematics": self._own_kinematics,
-            "has_modes": law.has_modes, "has_integral": law.has_integral, "split": self.inverse_dynamics,
-            "law_only": self.osc, "sensing": sensing is not None, "sensor_noise": "sensor_noise" in sizes,
-            "delay_steps": sensing.delay_steps if sensing else 0}
-        return self.kernel.prepare(*kernel.pack(floats, arrays, settings))
-
-    # One kinematics pass per context and state.
-    def _calc_kinematics(self, context, value):
-        k = value.get_mutable_value()
-        state = self._state_port.Eval(context)
-        n = self.num_joints
-        if self.chain is not None:                                 # the kernel's kinematics (one call)
-            k.task_state, k.J, R_WE, compensation = self.kernel.packed_kinematics(state, *self._pack)
-            if self._needs_plant:                                  # Drake's inverse dynamics or M(θ) read the context
-                self._plant.SetPositionsAndVelocities(k.plant_context, state)
-        else:
-            k.task_state, k.J, R_WE = task_kinematics(self._plant, k.plant_context, self._frame_E, self._rows,
-                                                      state, n)
-            if R_WE is None:
-                R_WE = (self._plant.CalcRelativeRotationMatrix(k.plant_context, self._plant.world_frame(),
-                                                               self._frame_E).matrix().reshape(-1)
-                        if self.moving else np.zeros(9))
-            compensation = (-self._plant.CalcGravityGeneralizedForces(k.plant_context) if self.gravity_compensation
-                            else np.zeros(n))
-            if self.joint_damping is not None:
-                compensation = compensation + self.joint_damping * state[n:]
-        k.compensation = compensation
-        k.vector = np.concatenate([k.task_state, k.J.reshape(-1), R_WE, compensation])
-        if self.moving:                      # ToolFrameSelection's S_W = R S_E Rᵀ (the kernel's own)
-            k.rotation, k.S, k.S_perp, _ = self.kernel.tool_frame(R_WE, self._axes, self.selection, self._E)
-        else:
-            k.rotation, k.S, k.S_perp = self._identity, self.selection, self.force_law.force_projection
 
     def _calc_task_state(self, context, output):
         output.SetFromVector(self._kinematics.Eval(context).task_state)

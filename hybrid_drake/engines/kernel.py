@@ -1,5 +1,12 @@
 """The fused engine's law: one source, compiled by numba where it is installed.
 
+The functions live in three modules: this one (the force law, joint-torque
+sensing, the packed tick and the variants), ``kernel_linalg`` (the SVD,
+the products, the singular gains, the joint-PD law) and
+``kernel_kinematics`` (rotations, the tool frame, the arm's tree); this
+module imports them all, and ``variant`` binds every one of them into one
+namespace, so each calls the others by name in either variant.
+
 Every fused controller ticks through ``packed_tick``: the arm's kinematics
 from its tree (``chain_kinematics``) or the caller's (Drake's), the pose
 error, the force law's command and its step (``law_terms``,
@@ -36,6 +43,14 @@ import types
 
 import numpy as np
 
+from hybrid_drake.engines.kernel_kinematics import (  # noqa: F401  (the kernel's functions, one namespace)
+    PRISMATIC, REVOLUTE, WELD, _axis_rotation, _compose, chain_kinematics, rotation_matrix, rotation_vector,
+    task_state_of, tool_frame)
+from hybrid_drake.engines.kernel_linalg import (  # noqa: F401
+    _SWEEPS, FORCE, FORCE_CODES, JACOBIAN_INVERSE, JACOBIAN_TRANSPOSE, NO_FORCE_MAPPING, POSITION_CODES,
+    SELECTED_PSEUDOINVERSE, ZHANG_PAUL, _dot, _jacobi_tall, _mm, _mv, _product, jacobi_svd, joint_law,
+    joint_torque_projection, singular_gains)
+
 NO_NUMBA = None
 """Why the kernel is not compiled (None where it is)."""
 try:
@@ -49,246 +64,6 @@ except ImportError as error:          # the optional [fast] extra is not install
 COMPILED = numba is not None
 """Whether the kernel is compiled (numba importable and not disabled)."""
 
-# Position mappings and force mappings the kernel knows, by code.
-JACOBIAN_INVERSE, ZHANG_PAUL, SELECTED_PSEUDOINVERSE = 0, 1, 2
-POSITION_CODES = {"jacobian_inverse": JACOBIAN_INVERSE, "zhang_paul": ZHANG_PAUL,
-                  "selected_pseudoinverse": SELECTED_PSEUDOINVERSE}
-NO_FORCE_MAPPING, JACOBIAN_TRANSPOSE, FORCE = 0, 1, 2
-FORCE_CODES = {None: NO_FORCE_MAPPING, "jacobian_transpose": JACOBIAN_TRANSPOSE, "force": FORCE}
-
-_SWEEPS = 60
-
-
-def _jacobi_tall(A):
-    """(U, s, V) of a tall or square A (m ≥ n) by one-sided Jacobi rotations
-    of its columns: A V = U diag(s), s descending; U's columns of zero
-    singular values are zero."""
-    m, n = A.shape
-    W = A.copy()
-    V = np.eye(n)
-    tolerance = m * 2.220446049250313e-16      # columns orthogonal to round-off (LAPACK's criterion)
-    for _ in range(_SWEEPS):
-        rotated = False
-        for p in range(n - 1):
-            for q in range(p + 1, n):
-                alpha = 0.0
-                beta = 0.0
-                gamma = 0.0
-                for i in range(m):
-                    alpha += W[i, p] * W[i, p]
-                    beta += W[i, q] * W[i, q]
-                    gamma += W[i, p] * W[i, q]
-                if gamma == 0.0 or abs(gamma) <= tolerance * math.sqrt(alpha * beta):
-                    continue
-                rotated = True
-                zeta = (beta - alpha) / (2.0 * gamma)
-                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
-                c = 1.0 / math.sqrt(1.0 + t * t)
-                s = c * t
-                for i in range(m):
-                    wp, wq = W[i, p], W[i, q]
-                    W[i, p] = c * wp - s * wq
-                    W[i, q] = s * wp + c * wq
-                for i in range(n):
-                    vp, vq = V[i, p], V[i, q]
-                    V[i, p] = c * vp - s * vq
-                    V[i, q] = s * vp + c * vq
-        if not rotated:
-            break
-    sigma = np.zeros(n)
-    for j in range(n):
-        total = 0.0
-        for i in range(m):
-            total += W[i, j] * W[i, j]
-        sigma[j] = math.sqrt(total)
-    order = np.argsort(-sigma)
-    U = np.zeros((m, n))
-    Vs = np.zeros((n, n))
-    s = np.zeros(n)
-    for k in range(n):
-        j = order[k]
-        s[k] = sigma[j]
-        for i in range(n):
-            Vs[i, k] = V[i, j]
-        if sigma[j] > 0.0:
-            for i in range(m):
-                U[i, k] = W[i, j] / sigma[j]
-    return U, s, Vs
-
-
-def jacobi_svd(A):
-    """(U, s, Vt), A = U diag(s) Vt, the thin SVD (k = min(m, n)), s
-    descending (the kernel's ``svd`` where it is compiled)."""
-    m, n = A.shape
-    if m >= n:
-        U, s, V = _jacobi_tall(A)
-        return U, s, V.T.copy()
-    U_t, s, V_t = _jacobi_tall(A.T.copy())     # Aᵀ = U_t Σ V_tᵀ, so A = V_t Σ U_tᵀ
-    return V_t, s, U_t.T.copy()
-
-
-def singular_gains(s, rcond, damping, threshold, scale, damped):
-    """g(σ) of ``hybrid_drake.blocks.pseudoinverse.singular_gains`` (its
-    ``damping_squared`` at σ_min = s[-1]); ``damped`` False: no damping."""
-    k = s.shape[0]
-    lam2 = 0.0
-    if damped and damping > 0.0 and k > 0:
-        sigma_min = s[k - 1]
-        if threshold == 0.0:
-            lam2 = damping * damping
-        elif sigma_min < threshold:
-            lam2 = damping * damping * (1.0 - (sigma_min / threshold) ** 2)
-    g = np.zeros(k)
-    limit = rcond * scale
-    for i in range(k):
-        if s[i] > limit:
-            g[i] = s[i] / (s[i] * s[i] + lam2)
-    return g
-
-
-def _mm(A, B):
-    """A @ B by loops (numba's own matmul needs scipy's BLAS)."""
-    m, k = A.shape
-    n = B.shape[1]
-    C = np.zeros((m, n))
-    for i in range(m):
-        for j in range(n):
-            total = 0.0
-            for l in range(k):
-                total += A[i, l] * B[l, j]
-            C[i, j] = total
-    return C
-
-
-def _mv(A, x):
-    """A @ x by loops."""
-    m, k = A.shape
-    y = np.zeros(m)
-    for i in range(m):
-        total = 0.0
-        for l in range(k):
-            total += A[i, l] * x[l]
-        y[i] = total
-    return y
-
-
-def _dot(a, b):
-    """a · b by a loop."""
-    total = 0.0
-    for i in range(a.shape[0]):
-        total += a[i] * b[i]
-    return total
-
-
-def _product(Vt, g, U):
-    """V diag(g) Uᵀ (n x m) from the thin SVD's Vt (k x n), g (k), U (m x k)."""
-    k, n = Vt.shape
-    m = U.shape[0]
-    P = np.zeros((n, m))
-    for i in range(n):
-        for j in range(m):
-            total = 0.0
-            for l in range(k):
-                total += Vt[l, i] * g[l] * U[j, l]
-            P[i, j] = total
-    return P
-
-
-def joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_theta, use_z_theta, z_tau, use_z_tau,
-              w, position_code, force_code, rcond, damping, threshold):
-    """(a, τ_rest): the joint-PD law's output a = Kp θ_es + Kv θ̇_es (with
-    Figure 3's N z_θ added to [θ_es; θ̇_es]) and the rest of the torque, the
-    force mapping's Jᵀ w or (S⊥J)ᵀ w plus N z_τ (N·m).  ``error``: the
-    position path's stacked error after S where it comes first (task) or
-    [θ_e; θ̇_e] (joint); B = J R⁻¹ factorised once (R⁻¹ = ``metric_inverse``
-    when ``has_metric``), the policy (rcond, damping λ, threshold ε) as
-    ``SingularityPolicy``'s."""
-    m, n = J.shape
-    B = _mm(J, metric_inverse) if has_metric else J.copy()
-    U, s, Vt = svd(B)
-    scale = s[0] if s.shape[0] > 0 else 0.0
-    if position_code == SELECTED_PSEUDOINVERSE:
-        r = E.shape[1]
-        G = np.zeros((n, m))
-        if r > 0:
-            C = _mm(E.T, U) * s                # EᵀB = (EᵀUΣ) Vᵀ
-            U2, s2, W2t = svd(C)
-            g2 = singular_gains(s2, rcond, damping, threshold, scale, True)
-            X = _product(_mm(W2t, Vt), g2, U2)     # (EᵀB)⁺ = (V W2) g2 U2ᵀ
-            if has_metric:
-                X = _mm(metric_inverse, X)
-            G = _mm(X, E.T)
-    else:
-        g = singular_gains(s, rcond, damping, threshold, scale, True)
-        G = _product(Vt, g, U)
-        if has_metric:
-            G = _mm(metric_inverse, G)
-        if position_code == ZHANG_PAUL:
-            G = _mm(G, _mm(S, J))
-    k = G.shape[1]
-    selected = np.empty(2 * n)
-    selected[:n] = _mv(G, error[:k])
-    selected[n:] = _mv(G, error[k:])
-    rest = np.zeros(n)
-    if use_z_theta or use_z_tau:
-        g0 = singular_gains(s, rcond, damping, threshold, scale, False)
-        X0 = _product(Vt, g0, U)
-        if has_metric:
-            X0 = _mm(metric_inverse, X0)
-        N = np.eye(n) - _mm(X0, J)
-        if use_z_theta:
-            selected[:n] += _mv(N, z_theta[:n])
-            selected[n:] += _mv(N, z_theta[n:])
-        if use_z_tau:
-            rest += _mv(N, z_tau)
-    a = _mv(kp, selected[:n]) + _mv(kv, selected[n:])
-    if force_code == JACOBIAN_TRANSPOSE:
-        rest += _mv(J.T, w)
-    elif force_code == FORCE:
-        rest += _mv(_mm(S_perp, J).T, w)
-    return a, rest
-
-
-def rotation_matrix(r):
-    """exp([r]×), Rodrigues' formula in ``hybrid_drake.blocks.orientation``'s
-    float form (the same operations, the same round-off)."""
-    x, y, z = r[0], r[1], r[2]
-    theta2 = x * x + y * y + z * z
-    if theta2 < 1e-8:
-        a, b = 1 - theta2 / 6, 0.5
-    else:
-        theta = math.sqrt(theta2)
-        a, b = math.sin(theta) / theta, (1 - math.cos(theta)) / theta2
-    xx, yy, zz, xy, xz, yz = b * x * x, b * y * y, b * z * z, b * x * y, b * x * z, b * y * z
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1 - yy - zz, xy - a * z, xz + a * y
-    R[1, 0], R[1, 1], R[1, 2] = xy + a * z, 1 - xx - zz, yz - a * x
-    R[2, 0], R[2, 1], R[2, 2] = xz - a * y, yz + a * x, 1 - xx - yy
-    return R
-
-
-def rotation_vector(R):
-    """log(R) as θ a, θ ∈ [0, π] (``hybrid_drake.blocks.orientation``'s float form)."""
-    v0, v1, v2 = 0.5 * (R[2, 1] - R[1, 2]), 0.5 * (R[0, 2] - R[2, 0]), 0.5 * (R[1, 0] - R[0, 1])
-    cosine = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)
-    s2 = v0 * v0 + v1 * v1 + v2 * v2
-    out = np.empty(3)
-    if cosine > 0:
-        f = 1 + s2 / 6 if s2 < 1e-8 else math.asin(math.sqrt(s2)) / math.sqrt(s2)
-    elif s2 < 1e-24:                            # θ = π: the axis from R + I = 2 a aᵀ
-        k = 0
-        for i in range(1, 3):
-            if R[i, i] > R[k, k]:
-                k = i
-        scale = math.pi / math.sqrt(2 * (R[k, k] + 1))
-        for i in range(3):
-            out[i] = scale * (R[i, k] + (1.0 if i == k else 0.0))
-        return out
-    else:
-        sq = math.sqrt(s2)
-        f = math.atan2(sq, cosine) / sq
-    out[0], out[1], out[2] = f * v0, f * v1, f * v2
-    return out
 
 
 def task_error(reference, task_state, R_WE, axes, rotational):
@@ -398,162 +173,10 @@ def law_terms(task_state, R_WE, reference, state, f_d, f, integral, mode, rotati
     return error, u, w
 
 
-def tool_frame(R_WE, axes, S, E):
-    """(R, S_W, S⊥_W, E_W) of a tool-fixed constraint frame: R the task
-    rows' block of blockdiag(R_WE, R_WE) (``hybrid_drake.blocks.selection.task_rotation``),
-    S_W = R S_E Rᵀ, S⊥_W = I − S_W, E_W = R E_E (``ToolFrameSelection``);
-    RuntimeError where R is not orthonormal (the tool turns the rows out
-    of themselves)."""
-    m = axes.shape[0]
-    R = R_WE.reshape((3, 3))
-    rotation = np.empty((m, m))
-    for i in range(m):
-        for j in range(m):
-            same = (axes[i] < 3) == (axes[j] < 3)
-            rotation[i, j] = R[axes[i] % 3, axes[j] % 3] if same else 0.0
-    worst = 0.0
-    RtR = _mm(rotation.T, rotation)
-    for i in range(m):
-        for j in range(m):
-            worst = max(worst, abs(RtR[i, j] - (1.0 if i == j else 0.0)))
-    if worst > 1e-6:
-        raise RuntimeError("the tool frame turns the task rows out of themselves; a tool-fixed constraint "
-                           "frame needs rows it maps onto themselves")
-    S_W = _mm(_mm(rotation, S), rotation.T)
-    return rotation, S_W, np.eye(m) - S_W, _mm(rotation, E)
-
-
-# The arm's kinematic tree for ``chain_kinematics`` (``hybrid_drake.engines.chain``
-# builds it from a MultibodyPlant): per body, in topological order.
-WELD, REVOLUTE, PRISMATIC = 0, 1, 2
-
-
-def _axis_rotation(a, angle, R):
-    """R ← R(â, angle) = I cos + sin [â]× + (1 − cos) â âᵀ (â unit)."""
-    c, s = math.cos(angle), math.sin(angle)
-    t = 1.0 - c
-    x, y, z = a[0], a[1], a[2]
-    R[0, 0], R[0, 1], R[0, 2] = c + t * x * x, t * x * y - s * z, t * x * z + s * y
-    R[1, 0], R[1, 1], R[1, 2] = t * x * y + s * z, c + t * y * y, t * y * z - s * x
-    R[2, 0], R[2, 1], R[2, 2] = t * x * z - s * y, t * y * z + s * x, c + t * z * z
-
-
-def _compose(R_A, p_A, R_B, p_B, R_out, p_out):
-    """X_out ← X_A X_B (R_out = R_A R_B, p_out = p_A + R_A p_B), in place,
-    no temporary arrays (the tick's kinematics run per body, per tick)."""
-    for i in range(3):
-        p_out[i] = p_A[i] + R_A[i, 0] * p_B[0] + R_A[i, 1] * p_B[1] + R_A[i, 2] * p_B[2]
-        for j in range(3):
-            R_out[i, j] = R_A[i, 0] * R_B[0, j] + R_A[i, 1] * R_B[1, j] + R_A[i, 2] * R_B[2, j]
-
-
-def chain_kinematics(q, parent, joint_type, coordinate, R_PF, p_PF, R_MB, p_MB, axis, mass, com, end_body, R_BE,
-                     p_BE, gravity, num_joints):
-    """(R_WE, p_WE, J, τ_g) of a tree of rigid bodies joined by welds,
-    revolute and prismatic joints (``hybrid_drake.engines.chain``: body b's
-    joint from its parent's frame F (X_PF) to its own frame M (X_BM = X_MB⁻¹),
-    X_FM(q) a rotation about or a translation along F's axis â):
-
-    * X_WB = X_WP X_PF X_FM(q) X_MB, body by body in topological order;
-    * J (6 x n, [ω; v], world axes) of E's origin (X_BE on ``end_body``):
-      a revolute joint's column is [â_W; â_W × (p_WE − p_WF)], a prismatic
-      one's [0; â_W], for the joints between E and the world;
-    * τ_g (n): the generalized force of gravity (Drake's
-      ``CalcGravityGeneralizedForces``), â_W · ((c − m p_WF) × g) for a
-      revolute joint and m â_W · g for a prismatic one, with m and c = Σ m p_WScm
-      summed over the joint's subtree.
-
-    tests/test_engines.py checks it against Drake's own kinematics."""
-    count = parent.shape[0]
-    R_W = np.empty((count, 3, 3))
-    p_W = np.empty((count, 3))
-    joint_axis = np.zeros((count, 3))
-    joint_origin = np.empty((count, 3))
-    R_WF = np.empty((3, 3))
-    R_FM = np.empty((3, 3))
-    R_WM = np.empty((3, 3))
-    p_WM = np.empty(3)
-    identity = np.eye(3)
-    origin = np.zeros(3)
-    for b in range(count):
-        P = parent[b]
-        if P < 0:
-            _compose(identity, origin, R_PF[b], p_PF[b], R_WF, joint_origin[b])
-        else:
-            _compose(R_W[P], p_W[P], R_PF[b], p_PF[b], R_WF, joint_origin[b])
-        for i in range(3):
-            joint_axis[b, i] = R_WF[i, 0] * axis[b, 0] + R_WF[i, 1] * axis[b, 1] + R_WF[i, 2] * axis[b, 2]
-        if joint_type[b] == REVOLUTE:
-            _axis_rotation(axis[b], q[coordinate[b]], R_FM)
-            _compose(R_WF, joint_origin[b], R_FM, origin, R_WM, p_WM)
-        else:
-            shift = q[coordinate[b]] if joint_type[b] == PRISMATIC else 0.0
-            for i in range(3):
-                p_WM[i] = joint_origin[b, i] + joint_axis[b, i] * shift
-                for j in range(3):
-                    R_WM[i, j] = R_WF[i, j]
-        _compose(R_WM, p_WM, R_MB[b], p_MB[b], R_W[b], p_W[b])
-    R_WE = np.empty((3, 3))
-    p_WE = np.empty(3)
-    _compose(R_W[end_body], p_W[end_body], R_BE, p_BE, R_WE, p_WE)
-    J = np.zeros((6, num_joints))
-    b = end_body
-    while b >= 0:
-        a = joint_axis[b]
-        j = coordinate[b]
-        if joint_type[b] == REVOLUTE:
-            r0, r1, r2 = p_WE[0] - joint_origin[b, 0], p_WE[1] - joint_origin[b, 1], p_WE[2] - joint_origin[b, 2]
-            J[0, j], J[1, j], J[2, j] = a[0], a[1], a[2]
-            J[3, j], J[4, j], J[5, j] = a[1] * r2 - a[2] * r1, a[2] * r0 - a[0] * r2, a[0] * r1 - a[1] * r0
-        elif joint_type[b] == PRISMATIC:
-            J[3, j], J[4, j], J[5, j] = a[0], a[1], a[2]
-        b = parent[b]
-    subtree_mass = mass.copy()
-    moment = np.empty((count, 3))            # Σ m p_WScm over each body's subtree
-    for b in range(count):
-        for i in range(3):
-            moment[b, i] = mass[b] * (p_W[b, i] + R_W[b, i, 0] * com[b, 0] + R_W[b, i, 1] * com[b, 1]
-                                      + R_W[b, i, 2] * com[b, 2])
-    tau = np.zeros(num_joints)
-    g0, g1, g2 = gravity[0], gravity[1], gravity[2]
-    for b in range(count - 1, -1, -1):
-        a = joint_axis[b]
-        if joint_type[b] == REVOLUTE:
-            c0 = moment[b, 0] - subtree_mass[b] * joint_origin[b, 0]
-            c1 = moment[b, 1] - subtree_mass[b] * joint_origin[b, 1]
-            c2 = moment[b, 2] - subtree_mass[b] * joint_origin[b, 2]
-            tau[coordinate[b]] = a[0] * (c1 * g2 - c2 * g1) + a[1] * (c2 * g0 - c0 * g2) + a[2] * (c0 * g1 - c1 * g0)
-        elif joint_type[b] == PRISMATIC:
-            tau[coordinate[b]] = subtree_mass[b] * (a[0] * g0 + a[1] * g1 + a[2] * g2)
-        P = parent[b]
-        if P >= 0:
-            subtree_mass[P] += subtree_mass[b]
-            for i in range(3):
-                moment[P, i] += moment[b, i]
-    return R_WE, p_WE, J, tau
-
-
-def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
-    """([x; ẋ], J): the task rows ``axes`` (spatial indices: 0–2 rotation,
-    3–5 translation) of [r_WE; p_WE] (r the rotation vector, where a row is
-    rotational) and of J, ẋ = J θ̇ (``hybrid_drake.blocks.kinematics.task_kinematics``)."""
-    m = axes.shape[0]
-    n = J6.shape[1]
-    x6 = np.zeros(6)
-    if rotational:
-        x6[:3] = rotation_vector(R_WE)
-    x6[3:] = p_WE
-    J = np.empty((m, n))
-    task_state = np.empty(2 * m)
-    for i in range(m):
-        J[i] = J6[axes[i]]
-        task_state[i] = x6[axes[i]]
-    task_state[m:] = _mv(J, v)
-    return task_state, J
 
 
 # The packed tick: the fused engine's whole tick from one input vector and two
-# constant arrays (``pack``; ``FusedHybridController._tick_pack`` fills them), so a
+# constant arrays (``pack``; ``fused_parts.LawConstants`` fills them), so a
 # tick is one call with three arguments instead of forty-odd (numba checks the
 # type of every argument of every call: ~60 ns each).  F holds the float
 # constants, each field a matrix at F[o:o + rows·cols]; I holds each field's
@@ -650,15 +273,6 @@ def packed_kinematics(state, F, I):
     return task_state, J, R_WE.copy().reshape(9), compensation
 
 
-def joint_torque_projection(J, rcond):
-    """P = (Jᵀ)⁺ (m x n), the Moore–Penrose pseudoinverse (rank threshold
-    ``rcond`` σ_max, undamped): joint-torque sensing's f = −P τ_c
-    (``hybrid_drake.blocks.sensing.joint_torque_wrench``), from the SVD
-    J = U Σ Vᵀ as U Σ⁺ Vᵀ."""
-    U, s, Vt = svd(J)
-    scale = s[0] if s.shape[0] > 0 else 0.0
-    g = singular_gains(s, rcond, 0.0, 0.0, scale, False)
-    return _product(Vt, g, U).T.copy()
 
 
 def sensor_size(m, n, delay):
