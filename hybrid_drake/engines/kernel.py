@@ -48,7 +48,7 @@ from hybrid_drake.engines.kernel_kinematics import (  # noqa: F401  (the kernel'
     task_state_of, tool_frame)
 from hybrid_drake.engines.kernel_linalg import (  # noqa: F401
     _SWEEPS, FORCE, FORCE_CODES, JACOBIAN_INVERSE, JACOBIAN_TRANSPOSE, NO_FORCE_MAPPING, POSITION_CODES,
-    SELECTED_PSEUDOINVERSE, ZHANG_PAUL, _dot, _jacobi_tall, _mm, _mv, _product, jacobi_svd, joint_law,
+    SELECTED_PSEUDOINVERSE, ZHANG_PAUL, _dot, _jacobi_tall, _mm, _mv, _product, factorised, jacobi_svd, joint_law,
     joint_torque_projection, singular_gains)
 
 NO_NUMBA = None
@@ -280,7 +280,7 @@ def sensor_size(m, n, delay):
     return m * n + (delay if delay > 0 else 1) * m + 2
 
 
-def sensor_tick(held, tau_c, noise, J, time, pole, bias, noise_std, dropouts, rcond, delay):
+def sensor_tick(held, tau_c, noise, projection, time, pole, bias, noise_std, dropouts, delay):
     """(f, held⁺): joint-torque sensing inside the tick at time t_k, the
     same discrete systems as ``hybrid_drake.blocks.sensing``'s estimator,
     filter, faults and delay.  ``held`` = [P; x_{k−q}, …, x_{k−1}; started;
@@ -290,8 +290,9 @@ def sensor_tick(held, tau_c, noise, J, time, pole, bias, noise_std, dropouts, rc
     u = −P τ_c + bias + σ noise (the filter's own output x_{k−1} during a
     dropout), the filter x_k = a x_{k−1} + (1 − a) u (x_0 = 0), the reading
     f = x_k, or x_{k−d} with a delay; held⁺ with P = (J(q_k)ᵀ)⁺, the
-    register shifted, and whether t_k lies in a dropout [start, end)."""
-    m, n = J.shape
+    register shifted, and whether t_k lies in a dropout [start, end);
+    ``projection`` is P(q_k) (``joint_torque_projection``)."""
+    m, n = projection.shape
     q = delay if delay > 0 else 1
     o = m * n
     P = held[:o].copy().reshape((m, n))
@@ -306,7 +307,7 @@ def sensor_tick(held, tau_c, noise, J, time, pole, bias, noise_std, dropouts, rc
                 sample = sample + noise_std * noise
         x = pole * last + (1.0 - pole) * sample
     out = np.empty(o + q * m + 2)
-    out[:o] = joint_torque_projection(J, rcond).reshape(o)
+    out[:o] = projection.reshape(o)
     if delay > 0:
         f = held[o:o + m].copy()
         out[o:o + (q - 1) * m] = held[o + m:o + q * m]
@@ -384,6 +385,11 @@ def packed_tick(inputs, kinematics, law_state, time, F, I):
     elif I[_HAS_MODES] == 1:
         mode, without = int(law_state[r] + 0.5), law_state[r + 1]
     real = _field(F, I, _FREAL)[0]
+    law_only, split = I[_LAW_ONLY] == 1, I[_SPLIT] == 1
+    has_metric = I[_HAS_METRIC] == 1
+    U, s, Vt = np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0))
+    if not law_only:                             # B = J R⁻¹'s one SVD: the joint law's (the sensor's where B = J)
+        U, s, Vt = factorised(J, _field(F, I, _FMETRIC), has_metric)
     if sensing:                                  # joint-torque sensing inside the tick (``sensor_tick``)
         tau_c = inputs[o:o + n]
         o += n
@@ -392,9 +398,14 @@ def packed_tick(inputs, kinematics, law_state, time, F, I):
             noise = inputs[o:o + m]
             o += m
         size = sensor_size(m, n, I[_DELAY_STEPS])
-        f, held_sensor = sensor_tick(inputs[o:o + size], tau_c, noise, J, time, real[_POLE],
+        if law_only or has_metric:               # P from J's own SVD
+            U_J, s_J, Vt_J = factorised(J, _field(F, I, _FMETRIC), False)
+        else:                                    # the joint law's, B = J
+            U_J, s_J, Vt_J = U, s, Vt
+        f, held_sensor = sensor_tick(inputs[o:o + size], tau_c, noise,
+                                     joint_torque_projection(U_J, s_J, Vt_J, real[_SENSOR_RCOND]), time, real[_POLE],
                                      _field(F, I, _FSENSOR_BIAS)[0], real[_NOISE_STD], _field(F, I, _FDROPOUTS),
-                                     real[_SENSOR_RCOND], I[_DELAY_STEPS])
+                                     I[_DELAY_STEPS])
     fraction = real[_FRACTION] if I[_HAS_MODES] == 1 else 0.0
     S, S_perp, E = _field(F, I, _FS), _field(F, I, _FS_PERP), _field(F, I, _FE)
     rotation = np.eye(m)
@@ -410,7 +421,6 @@ def packed_tick(inputs, kinematics, law_state, time, F, I):
     xi, mode_next, without_next = force_law_step(u, integral, mode, without, _field(F, I, _FC_CONTACT),
                                                  _field(F, I, _FC_ERROR), _field(F, I, _FBOUND)[0], real[_H],
                                                  fraction, real[_LOSS_TIME], real[_REAPPROACH_TIME])
-    law_only, split = I[_LAW_ONLY] == 1, I[_SPLIT] == 1
     o = 3 * m if law_only else (2 * n if split else n)
     extra = 0
     if sensing:                                  # the sensor's held state and its reading
@@ -420,9 +430,10 @@ def packed_tick(inputs, kinematics, law_state, time, F, I):
         out[:2 * m] = error
         out[2 * m:3 * m] = w
     else:
-        a, rest = joint_law(J, _field(F, I, _FMETRIC), I[_HAS_METRIC] == 1, E, S, S_perp, error, _field(F, I, _FKP),
+        a, rest = joint_law(J, _field(F, I, _FMETRIC), has_metric, E, S, S_perp, error, _field(F, I, _FKP),
                             _field(F, I, _FKV), z_theta, use_z_theta, z_tau, I[_USE_Z_TAU] == 1, w,
-                            I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING], real[_THRESHOLD])
+                            I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING], real[_THRESHOLD],
+                            U, s, Vt)
         if split:
             out[:n] = a
             out[n:2 * n] = rest
@@ -492,7 +503,7 @@ _NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_dot": np.dot, "_pro
 _FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_dot", "_product", "joint_law",
               "rotation_matrix", "rotation_vector", "task_error", "force_command", "law_input", "force_law_step",
               "law_terms", "tool_frame", "_axis_rotation", "_compose", "chain_kinematics", "task_state_of", "_field",
-              "_stack", "_ints", "packed_kinematics", "joint_torque_projection", "sensor_size", "sensor_tick",
+              "_stack", "_ints", "packed_kinematics", "factorised", "joint_torque_projection", "sensor_size", "sensor_tick",
               "packed_tick")
 
 

@@ -159,18 +159,23 @@ def _product(Vt, g, U):
     return _mm(Vt.T * g, U.T)
 
 
+def factorised(J, metric_inverse, has_metric):
+    """(U, s, Vt): the SVD of B = J R⁻¹ (R⁻¹ = ``metric_inverse`` when
+    ``has_metric``, else B = J), the one factorisation ``joint_law`` uses."""
+    B = _mm(J, metric_inverse) if has_metric else J.copy()
+    return svd(B)
+
+
 def joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_theta, use_z_theta, z_tau, use_z_tau,
-              w, position_code, force_code, rcond, damping, threshold):
+              w, position_code, force_code, rcond, damping, threshold, U, s, Vt):
     """(a, τ_rest): the joint-PD law's output a = Kp θ_es + Kv θ̇_es (with
     Figure 3's N z_θ added to [θ_es; θ̇_es]) and the rest of the torque, the
     force mapping's Jᵀ w or (S⊥J)ᵀ w plus N z_τ (N·m).  ``error``: the
     position path's stacked error after S where it comes first (task) or
     [θ_e; θ̇_e] (joint); B = J R⁻¹ factorised once (R⁻¹ = ``metric_inverse``
     when ``has_metric``), the policy (rcond, damping λ, threshold ε) as
-    ``SingularityPolicy``'s."""
+    ``SingularityPolicy``'s; (U, s, Vt) B's SVD (``factorised``)."""
     m, n = J.shape
-    B = _mm(J, metric_inverse) if has_metric else J.copy()
-    U, s, Vt = svd(B)
     scale = s[0] if s.shape[0] > 0 else 0.0
     if position_code == SELECTED_PSEUDOINVERSE:
         r = E.shape[1]
@@ -214,12 +219,11 @@ def joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_thet
     return a, rest
 
 
-def joint_torque_projection(J, rcond):
+def joint_torque_projection(U, s, Vt, rcond):
     """P = (Jᵀ)⁺ (m x n), the Moore–Penrose pseudoinverse (rank threshold
     ``rcond`` σ_max, undamped): joint-torque sensing's f = −P τ_c
     (``hybrid_drake.blocks.sensing.joint_torque_wrench``), from the SVD
-    J = U Σ Vᵀ as U Σ⁺ Vᵀ."""
-    U, s, Vt = svd(J)
+    J = U Σ Vᵀ (``svd(J)``; ``joint_law``'s own where B = J) as U Σ⁺ Vᵀ."""
     scale = s[0] if s.shape[0] > 0 else 0.0
     g = singular_gains(s, rcond, 0.0, 0.0, scale, False)
     return _product(Vt, g, U).T.copy()
