@@ -25,9 +25,12 @@ Prints {"robot", "task", "scheme", "engine", "sensor", "numba", "duration", "rtf
 * ``idc_tick_us``: Drake's C++ ``InverseDynamicsController`` on the same arm,
   its control output evaluated the same way.
 
-Goals (issue 13): two-link wall-slide stable ≥ 10× real time and
-rtf ≥ plant_rtf / 2.5; Panda table-circle ≥ 5× and rtf ≥ plant_rtf / 3;
-the Panda's tick_us ≤ 3 × idc_tick_us.
+``sensing``: ``tick`` where the loop's joint-torque sensing runs inside the
+fused tick (``hybrid_drake.engines.tick_sensing``; ``tick_us`` then
+includes it), ``systems`` where the sensor is Drake systems.
+
+Goals (issue 21): two-link wall-slide stable rtf ≥ plant_rtf / 3; Panda
+table-circle rtf ≥ plant_rtf / 2.5 and tick_us ≤ 3 × idc_tick_us.
 """
 
 from __future__ import annotations
@@ -173,11 +176,16 @@ class Ticker:
 
 
 def controller_tickers(task, scheme: str, engine: str, states) -> tuple[Ticker, Ticker]:
-    """(actuation, discrete update) tickers of the task's controller."""
+    """(actuation, discrete update) tickers of the task's controller, as
+    the loop has it: the fused engine with joint-torque sensing senses
+    inside its tick (``tick_sensing``), so its tick includes the sensing."""
     arm = task.arm
-    controller = MakeHybridController(MakeArmPlant(arm, load=task.scenario.add_tool_load), scheme, task.selection,
+    plant = MakeArmPlant(arm, load=task.scenario.add_tool_load)
+    sensing = task.scenario.tick_sensing(MakeArmPlant(arm, TIME_STEP), len(arm.task_axes)) if engine == "fused" \
+        else None
+    controller = MakeHybridController(plant, scheme, task.selection,
                                       task_gains(arm), end_effector_frame=arm.end_effector, task_axes=arm.task_axes,
-                                      time_step=TIME_STEP, posture=task.q0, engine=engine)
+                                      time_step=TIME_STEP, posture=task.q0, engine=engine, sensing=sensing)
     system = controller.diagram
     tickers = []
     for evaluate in (system.GetOutputPort("actuation").Eval, system.EvalUniquePeriodicDiscreteUpdate):
@@ -188,7 +196,12 @@ def controller_tickers(task, scheme: str, engine: str, states) -> tuple[Ticker, 
         system.GetInputPort(reference).FixValue(
             ticker.context, task_state if reference == "desired_task_state" else states[0])
         system.GetInputPort("desired_force").FixValue(ticker.context, task.force * task.normal)
-        system.GetInputPort("measured_force").FixValue(ticker.context, 0.9 * task.force * task.normal)
+        if system.HasInputPort("measured_force"):
+            system.GetInputPort("measured_force").FixValue(ticker.context, 0.9 * task.force * task.normal)
+        else:                                   # the joints' contact torques Jᵀ f (the tick's sensing reads them)
+            J = task_jacobian(plant, states[0][:plant.num_positions()], arm.end_effector, arm.task_axes)
+            system.GetInputPort("generalized_contact_forces").FixValue(ticker.context,
+                                                                        -J.T @ (0.9 * task.force * task.normal))
         for name in controller.null_space_inputs:
             port = system.GetInputPort(name)
             port.FixValue(ticker.context, np.zeros(port.size()))
@@ -204,6 +217,12 @@ def drake_ticker(task, states) -> Ticker:
     ticker = Ticker(system, system.get_input_port_estimated_state(), states, system.get_output_port_control().Eval)
     system.get_input_port_desired_state().FixValue(ticker.context, states[0])
     return ticker
+
+
+def sensing_route(task, engine: str) -> str:
+    """``tick`` where the loop senses inside the fused tick, else ``systems``."""
+    return "tick" if engine == "fused" and task.scenario.tick_sensing(MakeArmPlant(task.arm, TIME_STEP), len(
+        task.arm.task_axes)) is not None else "systems"
 
 
 def numba_available() -> bool:
@@ -243,7 +262,7 @@ def main(argv=None) -> None:
         drakes.append(idc.run(args.ticks))
     print(json.dumps({
         "robot": args.robot, "task": args.task, "scheme": args.scheme, "engine": args.engine, "sensor": args.sensor,
-        "numba": numba_available(), "duration": args.duration,
+        "numba": numba_available(), "duration": args.duration, "sensing": sensing_route(task, args.engine),
         "rtf": round(args.duration / min(run for run, _ in loop), 3),
         "rtf_with_margins": round(args.duration / min(run + read for run, read in loop), 3),
         "plant_rtf": round(args.duration / min(plant), 3),
