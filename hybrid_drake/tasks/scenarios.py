@@ -4,8 +4,12 @@ A scenario adds, to a robot's ``MultibodyPlant``, half-space surfaces (a wall
 of any pose and normal, a table, an inclined surface), a spherical tool — its
 own body, welded to the end-effector frame — and a wrist force/torque sensor
 on that weld (``hybrid_drake.blocks.sensing``) that feeds the controller's
-``measured_force``.  The same description builds both plants: discrete for
-simulation and its analysis, continuous for the continuous analysis.
+``measured_force`` — or, with the fused engine and a joint-torque sensor,
+the plant's generalized contact forces that the controller's tick senses
+from itself (``ContactScenario.tick_sensing``,
+``hybrid_drake.engines.tick_sensing``).  The same description builds both
+plants: discrete for simulation and its analysis, continuous for the
+continuous analysis.
 
 Contact is chosen by name (``ContactSettings``, ``CONTACT_SETTINGS``): point
 contact or hydroelastic (compliant half-space, rigid sphere meshed at a
