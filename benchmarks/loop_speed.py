@@ -181,8 +181,7 @@ def controller_tickers(task, scheme: str, engine: str, states) -> tuple[Ticker, 
     inside its tick (``tick_sensing``), so its tick includes the sensing."""
     arm = task.arm
     plant = MakeArmPlant(arm, load=task.scenario.add_tool_load)
-    sensing = task.scenario.tick_sensing(MakeArmPlant(arm, TIME_STEP), len(arm.task_axes)) if engine == "fused" \
-        else None
+    sensing = sensing_of(task) if engine == "fused" else None
     controller = MakeHybridController(plant, scheme, task.selection,
                                       task_gains(arm), end_effector_frame=arm.end_effector, task_axes=arm.task_axes,
                                       time_step=TIME_STEP, posture=task.q0, engine=engine, sensing=sensing)
@@ -221,8 +220,12 @@ def drake_ticker(task, states) -> Ticker:
 
 def sensing_route(task, engine: str) -> str:
     """``tick`` where the loop senses inside the fused tick, else ``systems``."""
-    return "tick" if engine == "fused" and task.scenario.tick_sensing(MakeArmPlant(task.arm, TIME_STEP), len(
-        task.arm.task_axes)) is not None else "systems"
+    return "tick" if engine == "fused" and sensing_of(task) is not None else "systems"
+
+
+def sensing_of(task):
+    """The loop's ``tick_sensing`` (None: the sensor's systems), from the task's own simulation plant."""
+    return build_task_simulation(task, "stable", time_step=TIME_STEP).closed_loop.controller_system.sensing
 
 
 def numba_available() -> bool:

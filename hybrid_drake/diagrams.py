@@ -559,7 +559,7 @@ def BuildClosedLoop(scheme: str, selection=CASE2_SELECTION, gains: HybridGains |
     # the operational-space inertia), as the robot's firmware is told its load.
     load = getattr(environment, "add_tool_load", None)
     # The fused engine senses inside its tick where the environment's sensor allows it (``tick_sensing``).
-    sensing = environment.tick_sensing(plant, len(task_axes)) if engine == "fused" and hasattr(
+    sensing = environment.tick_sensing(plant, len(task_axes), robot.end_effector) if engine == "fused" and hasattr(
         environment, "tick_sensing") else None
     controller = MakeHybridController(MakeArmPlant(robot, load=load), scheme, selection, gains,
                                       end_effector_frame=robot.end_effector,

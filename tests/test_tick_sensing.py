@@ -1,13 +1,15 @@
-"""Joint-torque sensing inside the fused engine's tick
-(``hybrid_drake.engines.tick_sensing``): the same closed loop as the
-blocks engine's sensor systems (estimator, filter, bias, noise, dropouts,
-delay), one Python calculation per step, and the sensor's systems kept
-where the tick does not model them.
+"""Force sensing inside the fused engine's tick
+(``hybrid_drake.engines.tick_sensing``): joint-torque sensing, and the
+Panda's wrist F/T reading from τ_c and three C++ accelerometers, the same
+closed loop as the blocks engine's sensor systems (estimator or wrist
+sensor, filter, bias, noise, dropouts, delay), one Python calculation per
+step, and the sensor's systems kept where the tick does not model them.
 
 The reference is never the tick's formula: it is the blocks engine's loop,
 whose sensor is a Drake system reading the plant's τ_c and the
-controller's J, filtered by a C++ ``LinearSystem``, and Drake's contact
-results (the true force).
+controller's J (joint torques) or the weld's reaction wrench (wrist),
+filtered by a C++ ``LinearSystem``, and Drake's contact results (the true
+force).
 """
 
 from __future__ import annotations
@@ -21,13 +23,13 @@ from hybrid_drake.engines import kernel
 from hybrid_drake.tasks.contact_tasks import build_task_simulation, make_task, run_task
 
 FAULTS = {"noise_std": 0.3, "bias": 0.5, "dropouts": ((0.1, 0.15),), "delay_steps": 2}
-CASES = [("two-link", "wall-slide", 0.4, {}), ("two-link", "wall-slide", 0.4, FAULTS),
-         ("panda", "table-circle", 0.25, {}), ("panda", "table-circle", 0.25, FAULTS)]
+CASES = [("two-link", "wall-slide", 0.4, {}, "joint-torque"), ("two-link", "wall-slide", 0.4, FAULTS, "joint-torque"),
+         ("panda", "table-circle", 0.25, {}, "joint-torque"), ("panda", "table-circle", 0.25, FAULTS, "joint-torque"),
+         ("panda", "table-circle", 0.25, {}, "wrist"), ("panda", "table-circle", 0.25, FAULTS, "wrist")]
 
 
-def simulate(robot, task_name, duration, faults, engine, in_tick=True):
-    task = make_task(task_name, robot, duration=duration,
-                     sensor=SensorOptions(kind="joint-torque", seed=7, **faults))
+def simulate(robot, task_name, duration, faults, engine, in_tick=True, kind="joint-torque"):
+    task = make_task(task_name, robot, duration=duration, sensor=SensorOptions(kind=kind, seed=7, **faults))
     task.scenario.sensing_in_tick = in_tick
     simulation = build_task_simulation(task, "stable", engine=engine)
     return simulation, run_task(simulation)
@@ -37,10 +39,10 @@ def logged(simulation, name):
     return simulation.loggers[name].FindLog(simulation.simulator.get_context()).data()
 
 
-@pytest.fixture(scope="module", params=CASES, ids=[f"{r}-{'faults' if f else 'clean'}" for r, _, _, f in CASES])
+@pytest.fixture(scope="module", params=CASES, ids=[f"{r}-{k}-{'faults' if f else 'clean'}" for r, _, _, f, k in CASES])
 def pair(request):
-    robot, task_name, duration, faults = request.param
-    return {engine: simulate(robot, task_name, duration, faults, engine) for engine in ("blocks", "fused")}
+    robot, task_name, duration, faults, kind = request.param
+    return {engine: simulate(robot, task_name, duration, faults, engine, kind=kind) for engine in ("blocks", "fused")}
 
 
 def test_the_tick_senses_as_the_sensor_systems(pair):
@@ -55,7 +57,8 @@ def test_the_tick_senses_as_the_sensor_systems(pair):
     assert np.max(np.abs(b.normal_force)) > 0.5 * b.force                       # it pressed
     measured = logged(blocks, "measured_force")
     assert np.max(np.abs(measured - logged(fused, "measured_force"))) < 1e-9
-    assert np.max(np.abs(logged(blocks, "contact_force") - logged(fused, "contact_force"))) < 1e-9
+    if "contact_force" in fused.loggers:                  # joint torques: the estimate, from the logged τ_c
+        assert np.max(np.abs(logged(blocks, "contact_force") - logged(fused, "contact_force"))) < 1e-9
     figures = {k: v for k, v in b.to_json().items() if isinstance(v, float)}
     for name, value in figures.items():
         assert f.to_json()[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
@@ -65,9 +68,9 @@ def test_the_faults_reach_the_tick(pair):
     """With faults the reading is not the clean filter's: the noise is
     there (and the same draws as the systems'), the dropout holds it, the
     delay shifts it."""
-    fused, _ = pair["fused"]
+    (blocks, _), (fused, _) = pair["blocks"], pair["fused"]
     options = fused.task.scenario.sensor
-    measured, force = logged(fused, "measured_force"), logged(fused, "contact_force")
+    measured, force = logged(fused, "measured_force"), logged(blocks, "contact_force")     # the sensor system's
     a, d = filter_pole(1e-3, options.time_constant), options.delay_steps
     clean = np.zeros_like(force)
     for k in range(force.shape[1] - 1):
@@ -93,15 +96,16 @@ def _python_systems(diagram):
     return found
 
 
+@pytest.mark.parametrize("kind", ["joint-torque", "wrist"])
 @pytest.mark.parametrize("variant", ["python", "numba"])
-def test_one_python_calculation_per_step(monkeypatch, variant):
-    """The Panda with joint-torque sensing (its truth from the logged τ_c):
-    the controller is the diagram's only Python system, and its kernel runs
+def test_one_python_calculation_per_step(monkeypatch, variant, kind):
+    """The Panda with either sensor (its truth from the logged τ_c): the
+    controller is the diagram's only Python system, and its kernel runs
     once per step."""
     if variant == "numba" and kernel.NUMBA is None:
         pytest.skip(f"the numba kernel: {kernel.NO_NUMBA}")
     monkeypatch.setattr(kernel, "COMPILED", variant == "numba")
-    task = make_task("table-circle", "panda", duration=0.05, sensor=SensorOptions(kind="joint-torque"))
+    task = make_task("table-circle", "panda", duration=0.05, sensor=SensorOptions(kind=kind))
     simulation = build_task_simulation(task, "stable", engine="fused")
     assert (simulation.sensing, simulation.truth) == ("tick", "joint-torques")
     controller = simulation.closed_loop.controller_system.controller
@@ -119,10 +123,19 @@ def test_one_python_calculation_per_step(monkeypatch, variant):
 
 
 def test_where_the_tick_does_not_model_the_sensor_the_systems_stay():
-    """The wrist sensor, the blocks engine, a sensor sampled at another
-    period, or ``sensing_in_tick`` off: the sensor's systems, said so."""
+    """The wrist sensor of a planar arm (τ_c does not determine the
+    contact's moment there) or with a payload, the blocks engine, a sensor
+    sampled at another period, or ``sensing_in_tick`` off: the sensor's
+    systems, said so."""
+    from hybrid_drake.tasks.scenarios import Payload
+
     wrist = build_task_simulation(make_task("wall-slide", duration=0.1), "stable", engine="fused")
     assert wrist.sensing == "systems" and wrist.closed_loop.diagram.HasSubsystemNamed("force_sensor")
+    loaded = make_task("table-circle", "panda", duration=0.1)
+    loaded.scenario.payload = Payload(0.2, (0.0, 0.0, 0.01))
+    assert build_task_simulation(loaded, "stable", engine="fused").sensing == "systems"
+    assert build_task_simulation(make_task("table-circle", "panda", duration=0.1), "stable",
+                                 engine="fused").sensing == "tick"
     task = make_task("wall-slide", duration=0.1, sensor=SensorOptions(kind="joint-torque"))
     task.scenario.sensor_period = 2e-3
     assert build_task_simulation(task, "stable", engine="fused").sensing == "systems"

@@ -194,7 +194,7 @@ class FusedHybridController(LeafSystem):
         # Every input is a slice of one vector port, ``inputs`` (FusedController
         # multiplexes the named ports into it in C++): one evaluation per tick.
         self.layout = InputLayout.of(self.row, n, m, law, self.held_law_state, sensing,
-                                     self.kernel.sensor_size(m, n, sensing.delay_steps) if sensing else 0)
+                                     self.kernel.sensor_size(m, n, sensing.delay_steps, sensing.wrist) if sensing else 0)
         self.input_layout, self._slices = self.layout.entries, self.layout.slices
         self._inputs = self.DeclareVectorInputPort("inputs", self.layout.size)
         # The state also on its own port: the kinematics (task_state, jacobian)
@@ -377,7 +377,8 @@ class FusedController(Diagram):
         else:
             builder.ExportOutput(controller.GetOutputPort("actuation"), "actuation")
         # Joint-torque sensing's inputs, latched at each tick by C++ holds (read by the next tick).
-        for name, exported in (("contact_torques", "generalized_contact_forces"), ("sensor_noise", "sensor_noise")):
+        for name, exported in (("contact_torques", "generalized_contact_forces"), ("tool_accelerations",
+                               "tool_accelerations"), ("sensor_noise", "sensor_noise")):
             if name in port_of:
                 hold = builder.AddSystem(ZeroOrderHold(h, port_of[name].size()))
                 hold.set_name(f"{name}_hold")

@@ -48,6 +48,7 @@ class InputLayout:
                     ("z_tau", n if "z_tau" in row.null_space_inputs else 0),
                     ("force_law_integral", r if held and law.has_integral else 0),
                     ("force_law_mode", 2 if held and law.has_modes else 0), ("contact_torques", n if sensing else 0),
+                    ("tool_accelerations", 9 if sensing and sensing.wrist else 0),
                     ("sensor_noise", m if sensing and sensing.noise_std > 0 else 0), ("sensor_state", sensor_size)])
 
 
@@ -73,9 +74,12 @@ class LawConstants:
             "real": [law.approach_speed, c.policy.rcond, c.policy.damping, c.policy.damping_threshold,
                      law.time_step, law.contact_fraction if law.has_modes else 0.0, law.contact_loss_time,
                      law.reapproach_time, sensing.pole if sensing else 0.0, sensing.noise_std if sensing else 0.0,
-                     sensing.rcond if sensing else 0.0]}
+                     sensing.rcond if sensing else 0.0, sensing.tool_mass if sensing else 0.0,
+                     sensing.lever if sensing else 0.0]}
         if sensing is not None:
             floats["sensor_bias"] = np.asarray(sensing.bias, dtype=float)
+            if sensing.wrist:
+                floats["tool_inertia"] = np.asarray(sensing.tool_inertia, dtype=float).reshape(3, 3)
             if sensing.dropouts:
                 floats["dropouts"] = np.asarray(sensing.dropouts, dtype=float).reshape(-1, 2)
         if chain is not None:
@@ -104,7 +108,8 @@ class LawConstants:
             "gravity_compensation": c.gravity_compensation, "end_body": 0 if chain is None else chain.end_body,
             "own_kinematics": c._own_kinematics, "has_modes": law.has_modes, "has_integral": law.has_integral,
             "split": c.inverse_dynamics, "law_only": c.osc, "sensing": sensing is not None,
-            "sensor_noise": "sensor_noise" in sizes, "delay_steps": sensing.delay_steps if sensing else 0}
+            "sensor_noise": "sensor_noise" in sizes, "delay_steps": sensing.delay_steps if sensing else 0,
+            "wrist": bool(sensing and sensing.wrist)}
         self.floats, self.arrays = floats, arrays
 
     def packed(self, variant):

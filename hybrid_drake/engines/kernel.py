@@ -185,29 +185,29 @@ def law_terms(task_state, R_WE, reference, state, f_d, f, integral, mode, rotati
 F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desired", "C_velocity",
             "metric_inverse", "kp", "kv", "C_contact", "C_error", "bound", "R_PF", "p_PF", "R_MB", "p_MB",
             "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "posture", "real", "sensor_bias",
-            "dropouts")
+            "dropouts", "tool_inertia")
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
 I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "hold_self_motion", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
               "force_code", "moving", "gravity_compensation", "end_body", "own_kinematics", "has_modes",
-              "has_integral", "split", "law_only", "sensing", "sensor_noise", "delay_steps")
+              "has_integral", "split", "law_only", "sensing", "sensor_noise", "delay_steps", "wrist")
 _F = {name: i for i, name in enumerate(F_FIELDS)}
 _A = {name: 3 * len(F_FIELDS) + 2 * i for i, name in enumerate(I_ARRAYS)}
 _S = {name: 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i, name in enumerate(I_SETTINGS)}
 I_HEADER = 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + len(I_SETTINGS)
 # The real settings, in F's ``real`` field.
 REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time", "reapproach_time", "pole",
-         "noise_std", "sensor_rcond")
+         "noise_std", "sensor_rcond", "tool_mass", "lever")
 (_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME, _POLE, _NOISE_STD,
- _SENSOR_RCOND) = range(len(REALS))
+ _SENSOR_RCOND, _TOOL_MASS, _LEVER) = range(len(REALS))
 (_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
  _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
- _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL, _FSENSOR_BIAS, _FDROPOUTS) = range(len(F_FIELDS))
+ _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL, _FSENSOR_BIAS, _FDROPOUTS, _FTOOL_INERTIA) = range(len(F_FIELDS))
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
 (_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HOLD_SELF_MOTION, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL,
  _JOINT_REFERENCE, _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
  _END_BODY, _OWN_KINEMATICS, _HAS_MODES, _HAS_INTEGRAL, _SPLIT, _LAW_ONLY, _SENSING, _SENSOR_NOISE,
- _DELAY_STEPS) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
+ _DELAY_STEPS, _WRIST) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
                                                              for i in range(len(I_SETTINGS)))
 
 
@@ -275,12 +275,50 @@ def packed_kinematics(state, F, I):
 
 
 
-def sensor_size(m, n, delay):
-    """The length of joint-torque sensing's held state (``sensor_tick``)."""
-    return m * n + (delay if delay > 0 else 1) * m + 2
+def sensor_size(m, n, delay, wrist):
+    """The length of the sensing's held state: ``sensor_tick``'s, then
+    the wrist reading's R_WC and ω_C (``wrist_inertial``)."""
+    return m * n + (delay if delay > 0 else 1) * m + 2 + (12 if wrist else 0)
 
 
-def sensor_tick(held, tau_c, noise, projection, time, pole, bias, noise_std, dropouts, delay):
+def _cross(a, b):
+    out = np.empty(3)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+def wrist_inertial(accelerations, R, omega, axes, mass, inertia, lever):
+    """The tool's inertial wrench in the wrist sensor's task rows (world
+    axes, at the tool's centre of mass C): [R (I α + ω × I ω); m R a_C],
+    from three C++ accelerometers on the tool (gravity zero: a_S in C's
+    axes) at C, C + L x̂ and C + L ŷ, latched with τ_c, and the tool's R_WC
+    and ω (C's axes) at that instant: a_i − a_0 = α × r_i + ω × (ω × r_i)
+    gives α."""
+    a0 = accelerations[0:3]
+    d1 = accelerations[3:6] - a0
+    d2 = accelerations[6:9] - a0
+    r1 = np.zeros(3)
+    r1[0] = lever
+    r2 = np.zeros(3)
+    r2[1] = lever
+    c1 = _cross(omega, _cross(omega, r1))
+    c2 = _cross(omega, _cross(omega, r2))
+    alpha = np.empty(3)
+    alpha[0] = (d2[2] - c2[2]) / lever
+    alpha[1] = -(d1[2] - c1[2]) / lever
+    alpha[2] = (d1[1] - c1[1]) / lever
+    moment = _mv(R, _mv(inertia, alpha) + _cross(omega, _mv(inertia, omega)))
+    force = mass * _mv(R, a0)
+    m = axes.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        out[i] = moment[axes[i]] if axes[i] < 3 else force[axes[i] - 3]
+    return out
+
+
+def sensor_tick(held, tau_c, noise, projection, inertial, time, pole, bias, noise_std, dropouts, delay):
     """(f, held⁺): joint-torque sensing inside the tick at time t_k, the
     same discrete systems as ``hybrid_drake.blocks.sensing``'s estimator,
     filter, faults and delay.  ``held`` = [P; x_{k−q}, …, x_{k−1}; started;
@@ -291,7 +329,9 @@ def sensor_tick(held, tau_c, noise, projection, time, pole, bias, noise_std, dro
     dropout), the filter x_k = a x_{k−1} + (1 − a) u (x_0 = 0), the reading
     f = x_k, or x_{k−d} with a delay; held⁺ with P = (J(q_k)ᵀ)⁺, the
     register shifted, and whether t_k lies in a dropout [start, end);
-    ``projection`` is P(q_k) (``joint_torque_projection``)."""
+    ``projection`` is P(q_k) (``joint_torque_projection``); ``inertial``
+    the wrist reading's inertial terms at t_{k−1} (``wrist_inertial``; zero
+    for joint-torque sensing)."""
     m, n = projection.shape
     q = delay if delay > 0 else 1
     o = m * n
@@ -302,7 +342,7 @@ def sensor_tick(held, tau_c, noise, projection, time, pole, bias, noise_std, dro
         if held[o + q * m + 1] > 0.5:            # a dropout then: the filter holds
             sample = last
         else:
-            sample = -_mv(P, tau_c) + bias
+            sample = -_mv(P, tau_c) + inertial + bias
             if noise_std > 0.0:
                 sample = sample + noise_std * noise
         x = pole * last + (1.0 - pole) * sample
@@ -393,19 +433,42 @@ def packed_tick(inputs, kinematics, law_state, time, F, I):
     if sensing:                                  # joint-torque sensing inside the tick (``sensor_tick``)
         tau_c = inputs[o:o + n]
         o += n
+        wrist = I[_WRIST] == 1
+        accelerations = np.zeros(9)
+        if wrist:
+            accelerations = inputs[o:o + 9].copy()
+            o += 9
         noise = np.zeros(m)
         if I[_SENSOR_NOISE] == 1:
             noise = inputs[o:o + m]
             o += m
-        size = sensor_size(m, n, I[_DELAY_STEPS])
+        size = sensor_size(m, n, I[_DELAY_STEPS], False)
+        axes = _ints(I, _IAXES)
+        inertial = np.zeros(m)
+        if wrist:                                # the tool's inertia, from the held R_WC, ω_C
+            held_R = inputs[o + size:o + size + 9].copy().reshape((3, 3))
+            inertial = wrist_inertial(accelerations, held_R, inputs[o + size + 9:o + size + 12].copy(), axes,
+                                      real[_TOOL_MASS], _field(F, I, _FTOOL_INERTIA), real[_LEVER])
         if law_only or has_metric:               # P from J's own SVD
             U_J, s_J, Vt_J = factorised(J, _field(F, I, _FMETRIC), False)
         else:                                    # the joint law's, B = J
             U_J, s_J, Vt_J = U, s, Vt
         f, held_sensor = sensor_tick(inputs[o:o + size], tau_c, noise,
-                                     joint_torque_projection(U_J, s_J, Vt_J, real[_SENSOR_RCOND]), time, real[_POLE],
-                                     _field(F, I, _FSENSOR_BIAS)[0], real[_NOISE_STD], _field(F, I, _FDROPOUTS),
-                                     I[_DELAY_STEPS])
+                                     joint_torque_projection(U_J, s_J, Vt_J, real[_SENSOR_RCOND]), inertial, time,
+                                     real[_POLE], _field(F, I, _FSENSOR_BIAS)[0], real[_NOISE_STD],
+                                     _field(F, I, _FDROPOUTS), I[_DELAY_STEPS])
+        if wrist:                                # R_WC = R_WE and ω_C = R_WCᵀ ω (J's rotational rows) now
+            omega_W = np.zeros(3)
+            Jv = _mv(J, state[n:2 * n])
+            for i in range(m):
+                if axes[i] < 3:
+                    omega_W[axes[i]] = Jv[i]
+            R_now = R_WE.reshape((3, 3))
+            extra = np.empty(held_sensor.shape[0] + 12)
+            extra[:held_sensor.shape[0]] = held_sensor
+            extra[held_sensor.shape[0]:held_sensor.shape[0] + 9] = R_WE
+            extra[held_sensor.shape[0] + 9:] = _mv(R_now.T, omega_W)
+            held_sensor = extra
     fraction = real[_FRACTION] if I[_HAS_MODES] == 1 else 0.0
     S, S_perp, E = _field(F, I, _FS), _field(F, I, _FS_PERP), _field(F, I, _FE)
     rotation = np.eye(m)
@@ -503,7 +566,7 @@ _NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_dot": np.dot, "_pro
 _FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_dot", "_product", "joint_law",
               "rotation_matrix", "rotation_vector", "task_error", "force_command", "law_input", "force_law_step",
               "law_terms", "tool_frame", "_axis_rotation", "_compose", "chain_kinematics", "task_state_of", "_field",
-              "_stack", "_ints", "packed_kinematics", "factorised", "joint_torque_projection", "sensor_size", "sensor_tick",
+              "_stack", "_ints", "packed_kinematics", "factorised", "joint_torque_projection", "sensor_size", "_cross", "wrist_inertial", "sensor_tick",
               "packed_tick")
 
 

@@ -28,6 +28,11 @@ import numpy as np
 from hybrid_drake.blocks.pseudoinverse import DEFAULT_RCOND
 from hybrid_drake.blocks.sensing import SensorOptions, filter_pole
 
+ACCELEROMETER_LEVER = 0.1
+"""m: the wrist route's second and third accelerometers sit this far from
+the tool's centre of mass along its x and y axes (their difference from
+the first gives the tool's angular acceleration)."""
+
 
 @dataclass(frozen=True)
 class TickSensing:
@@ -42,15 +47,26 @@ class TickSensing:
     dropouts: tuple = ()
     delay_steps: int = 0
     rcond: float = DEFAULT_RCOND
+    wrist: bool = False                 # the wrist reading: −(Jᵀ)⁺ τ_c plus the tool's inertial wrench
+    tool_mass: float = 0.0              # kg
+    tool_inertia: tuple = (0.0,) * 9    # kg·m², about the tool's centre of mass, its axes (row-major)
+    lever: float = ACCELEROMETER_LEVER  # m: the accelerometers' offsets from the centre of mass
 
     @classmethod
-    def of(cls, options: SensorOptions, period: float, controller_period: float, task_size: int):
+    def of(cls, options: SensorOptions, period: float, controller_period: float, task_size: int, tool=None):
         """The tick's sensing for ``options`` sampled every ``period`` s, or
-        None where the tick does not model it (module doc)."""
-        if options.kind != "joint-torque" or not (period > 0 and period == controller_period):
+        None where the tick does not model it (module doc); ``tool``: (mass,
+        rotational inertia 3 x 3 about its centre of mass) for the wrist
+        sensor, None where its reading cannot come from vector ports."""
+        if options.kind not in ("joint-torque", "wrist") or not (period > 0 and period == controller_period):
+            return None
+        if options.kind == "wrist" and tool is None:
             return None
         options.validate(True)
         bias = np.broadcast_to(np.asarray(options.bias, dtype=float), (task_size,))
+        wrist = {} if options.kind == "joint-torque" else {
+            "wrist": True, "tool_mass": float(tool[0]),
+            "tool_inertia": tuple(float(x) for x in np.asarray(tool[1], dtype=float).reshape(9))}
         return cls(filter_pole(period, options.time_constant), tuple(float(b) for b in bias),
                    float(options.noise_std), tuple((float(a), float(b)) for a, b in options.dropouts),
-                   int(options.delay_steps))
+                   int(options.delay_steps), **wrist)

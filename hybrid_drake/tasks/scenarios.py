@@ -32,10 +32,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -50,7 +48,8 @@ from pydrake.multibody.plant import (CalcContactFrictionFromSurfaceProperties, C
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 from pydrake.systems.framework import LeafSystem
 from pydrake.common import RandomDistribution
-from pydrake.systems.primitives import LinearSystem, RandomSource
+from pydrake.systems.primitives import LinearSystem, Multiplexer, RandomSource
+from pydrake.systems.sensors import Accelerometer
 
 from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.kinematics import task_axis_indices
@@ -552,16 +551,26 @@ class ContactScenario:
         the arm carries (``MakeArmPlant(robot, load=...)``)."""
         return ToolLoad(self.tool.frame, self.tool.radius, self.payload_estimate)
 
-    def tick_sensing(self, plant, task_size: int):
+    def tick_sensing(self, plant, task_size: int, end_effector: str | None = None):
         """The fused engine's sensing inside its tick for this scenario's
         sensor (``hybrid_drake.engines.tick_sensing``), or None where the
-        tick does not model it and the sensor's systems stay: the wrist
-        sensor, a continuous or differently sampled one, ``tick_sensing``
-        False."""
+        tick does not model it and the sensor's systems stay: a continuous
+        or differently sampled sensor, ``sensing_in_tick`` False, and the
+        wrist sensor unless its reading −(J₆ᵀ)⁺ τ_c plus the tool's inertial
+        wrench is exact — all six task rows on an arm of six or more joints
+        (so J₆ = J determines the contact wrench), the tool welded to the
+        controller's ``end_effector`` frame with its centre of mass there, no
+        payload (nor an estimate of one in the tare)."""
         if not self.sensing_in_tick:
             return None
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
-        return TickSensing.of(self.sensor, period, plant.time_step(), task_size)
+        tool = None
+        if (self.sensor.kind == "wrist" and task_size == 6 and plant.num_velocities() >= 6 and self.payload is None
+                and self.payload_estimate is None and end_effector == self.tool.frame and plant.HasBodyNamed("tool")):
+            body = plant.GetBodyByName("tool")
+            if not np.any(body.default_com()):
+                tool = (body.default_mass(), body.default_rotational_inertia().CopyToFullMatrix3())
+        return TickSensing.of(self.sensor, period, plant.time_step(), task_size, tool)
 
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
@@ -569,6 +578,20 @@ class ContactScenario:
         if controller_system.HasInputPort("generalized_contact_forces"):     # sensing inside the fused tick
             builder.Connect(plant.get_generalized_contact_forces_output_port(extras["tool_body"].model_instance()),
                             controller_system.GetInputPort("generalized_contact_forces"))
+            if controller_system.HasInputPort("tool_accelerations"):        # the wrist: three C++ accelerometers
+                tool, lever = extras["tool_body"], controller_system.sensing.lever
+                readings = builder.AddSystem(Multiplexer([3, 3, 3]))
+                readings.set_name("tool_accelerometers")
+                for i, offset in enumerate(((0.0, 0.0, 0.0), (lever, 0.0, 0.0), (0.0, lever, 0.0))):
+                    meter = builder.AddSystem(Accelerometer(tool, RigidTransform(np.array(offset)), np.zeros(3)))
+                    meter.set_name(f"tool_accelerometer_{i}")
+                    builder.Connect(plant.get_body_poses_output_port(), meter.get_body_poses_input_port())
+                    builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                                    meter.get_body_velocities_input_port())
+                    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                                    meter.get_body_accelerations_input_port())
+                    builder.Connect(meter.get_measurement_output_port(), readings.get_input_port(i))
+                builder.Connect(readings.get_output_port(), controller_system.GetInputPort("tool_accelerations"))
             if controller_system.HasInputPort("sensor_noise"):               # the same C++ source, seeded alike
                 m = len(task_axes)
                 # Drake's affine systems draw their random initial state from the

@@ -207,7 +207,7 @@ def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: R
     loggers["task_state"] = TaskStateLog(loggers["state"], loop.controller.task_axes, arm)
     if truth is None:
         loggers["true_force"] = JointTorqueTruthLog(loggers["state"], loggers["contact_torques"], arm, tool_frame)
-    if tick:        # the sensor's unfiltered estimate, which the tick forms a step later
+    if tick and not loop.controller_system.sensing.wrist:     # the unfiltered estimate, formed a step later
         loggers["contact_force"] = JointTorqueEstimateLog(loggers["state"], loggers["contact_torques"],
                                                           loop.controller.task_axes, arm)
     return loggers
