@@ -204,6 +204,10 @@ def controller_tickers(task, scheme: str, engine: str, states) -> tuple[Ticker, 
         for name in controller.null_space_inputs:
             port = system.GetInputPort(name)
             port.FixValue(ticker.context, np.zeros(port.size()))
+        for i in range(system.num_input_ports()):        # the rest (the tool's accelerations, the noise): zero
+            port = system.get_input_port(i)
+            if not port.HasValue(ticker.context):
+                port.FixValue(ticker.context, np.zeros(port.size()))
         tickers.append(ticker)
     return tickers[0], tickers[1]
 

@@ -43,7 +43,8 @@ itself reads them as slices of its one ``inputs`` port, plus
 ``measured_force``, the row's null-space inputs; ``actuation``,
 ``task_state``, ``jacobian`` (and ``selection`` for a tool-fixed frame).
 With ``sensing`` (``hybrid_drake.engines.tick_sensing``: a sampled
-joint-torque sensor) the tick also senses: ``measured_force`` is then no
+joint-torque sensor, or the wrist sensor where τ_c determines its
+reading, with the tool's ``tool_accelerations``) the tick also senses: ``measured_force`` is then no
 input but the tick's own reading (an output), from the plant's
 ``generalized_contact_forces`` (and ``sensor_noise``) latched by C++ holds
 and the sensor's state held beside the force law's (``kernel.sensor_tick``;

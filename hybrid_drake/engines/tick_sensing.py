@@ -1,4 +1,5 @@
-"""Joint-torque force sensing inside the fused engine's tick.
+"""Force sensing inside the fused engine's tick: joint torques, and the
+wrist F/T reading where the joint torques determine it.
 
 ``hybrid_drake.blocks.sensing`` wires a sensor as Drake systems: the
 estimator f = −(Jᵀ)⁺ τ_c (a Python system), its filter, noise source,
@@ -13,10 +14,18 @@ f_m[k] = a f_m[k−1] + (1 − a) u[k−1] — the ``SensorFilter``'s own update
 which latches the estimator's output at t_{k−1} — so the controller reads
 what it reads through the systems, to round-off.
 
-``TickSensing.of`` gives the description for a sampled joint-torque
-sensor (its period the controller's), None for what this route does not
-model (the wrist sensor, a continuous or differently sampled sensor): the
-loop then keeps the Python systems (``ContactScenario.tick_sensing``).
+The wrist reading (``wrist``) is the contact wrench −(Jᵀ)⁺ τ_c (all six
+task rows on an arm of six or more joints: J = J₆ determines it) plus the
+tool's inertial wrench [R (I α + ω × Iω); m R a], from three C++
+``Accelerometer``s on the tool latched with τ_c (``kernel.wrist_inertial``):
+the ``WristForceTorqueSensor``'s reading of the weld's reaction, to
+round-off.
+
+``TickSensing.of`` gives the description for a sampled sensor (its period
+the controller's), None for what this route does not model (a continuous
+or differently sampled sensor, a wrist sensor whose reading τ_c does not
+determine): the loop then keeps the Python systems
+(``ContactScenario.tick_sensing`` decides).
 """
 
 from __future__ import annotations
