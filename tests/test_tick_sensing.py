@@ -30,7 +30,7 @@ CASES = [("two-link", "wall-slide", 0.4, {}, "joint-torque"), ("two-link", "wall
 
 def simulate(robot, task_name, duration, faults, engine, in_tick=True, kind="joint-torque"):
     task = make_task(task_name, robot, duration=duration, sensor=SensorOptions(kind=kind, seed=7, **faults))
-    task.scenario.sensing_in_tick = in_tick
+    task.scenario.sensing_in_tick = in_tick         # True: also the wrist's with the plain-Python kernel
     simulation = build_task_simulation(task, "stable", engine=engine)
     return simulation, run_task(simulation)
 
@@ -106,6 +106,7 @@ def test_one_python_calculation_per_step(monkeypatch, variant, kind):
         pytest.skip(f"the numba kernel: {kernel.NO_NUMBA}")
     monkeypatch.setattr(kernel, "COMPILED", variant == "numba")
     task = make_task("table-circle", "panda", duration=0.05, sensor=SensorOptions(kind=kind))
+    task.scenario.sensing_in_tick = True
     simulation = build_task_simulation(task, "stable", engine="fused")
     assert (simulation.sensing, simulation.truth) == ("tick", "joint-torques")
     controller = simulation.closed_loop.controller_system.controller
@@ -132,10 +133,11 @@ def test_where_the_tick_does_not_model_the_sensor_the_systems_stay():
     wrist = build_task_simulation(make_task("wall-slide", duration=0.1), "stable", engine="fused")
     assert wrist.sensing == "systems" and wrist.closed_loop.diagram.HasSubsystemNamed("force_sensor")
     loaded = make_task("table-circle", "panda", duration=0.1)
-    loaded.scenario.payload = Payload(0.2, (0.0, 0.0, 0.01))
+    loaded.scenario.payload, loaded.scenario.sensing_in_tick = Payload(0.2, (0.0, 0.0, 0.01)), True
     assert build_task_simulation(loaded, "stable", engine="fused").sensing == "systems"
+    # By default the wrist's tick is the compiled kernel's (as plain Python it costs more than the system).
     assert build_task_simulation(make_task("table-circle", "panda", duration=0.1), "stable",
-                                 engine="fused").sensing == "tick"
+                                 engine="fused").sensing == ("tick" if kernel.COMPILED else "systems")
     task = make_task("wall-slide", duration=0.1, sensor=SensorOptions(kind="joint-torque"))
     task.scenario.sensor_period = 2e-3
     assert build_task_simulation(task, "stable", engine="fused").sensing == "systems"

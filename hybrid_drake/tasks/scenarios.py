@@ -54,6 +54,7 @@ from pydrake.systems.sensors import Accelerometer
 from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.kinematics import task_axis_indices
 from hybrid_drake.blocks.sensing import AddForceSensor, AddJointTorqueSensor, AddSensorDelay, SensorOptions
+from hybrid_drake.engines import kernel
 from hybrid_drake.engines.tick_sensing import TickSensing
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
@@ -428,7 +429,7 @@ class ContactScenario:
     movable_surfaces: bool = False
     payload: Payload | None = None             # on the tool, in the plant only: the controller is not told
     payload_estimate: Payload | None = None    # what the controller identified (its model and its tare)
-    sensing_in_tick: bool = True               # the fused engine senses inside its tick where it can
+    sensing_in_tick: bool | None = None        # the fused engine senses inside its tick (None: where it pays)
 
     def friction(self, surface: int = 0) -> float:
         """μ of the tool on surface ``surface`` as the plant computes it: Drake
@@ -560,8 +561,14 @@ class ContactScenario:
         wrench is exact — all six task rows on an arm of six or more joints
         (so J₆ = J determines the contact wrench), the tool welded to the
         controller's ``end_effector`` frame with its centre of mass there, no
-        payload (nor an estimate of one in the tare)."""
-        if not self.sensing_in_tick:
+        payload (nor an estimate of one in the tare).  ``sensing_in_tick``
+        None chooses the wrist's tick only with the compiled kernel (as plain
+        Python its inertial terms cost more than the sensor system: Panda
+        table circle, plant_rtf / rtf 12.6 against 10.2), True wherever the
+        tick models the sensor, False never."""
+        if self.sensing_in_tick is False:
+            return None
+        if self.sensor.kind == "wrist" and self.sensing_in_tick is None and not kernel.COMPILED:
             return None
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
         tool = None
