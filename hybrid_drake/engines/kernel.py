@@ -1,5 +1,12 @@
 """The fused engine's law: one source, compiled by numba where it is installed.
 
+The functions live in three modules: this one (the force law, joint-torque
+sensing, the packed tick and the variants), ``kernel_linalg`` (the SVD,
+the products, the singular gains, the joint-PD law) and
+``kernel_kinematics`` (rotations, the tool frame, the arm's tree); this
+module imports them all, and ``variant`` binds every one of them into one
+namespace, so each calls the others by name in either variant.
+
 Every fused controller ticks through ``packed_tick``: the arm's kinematics
 from its tree (``chain_kinematics``) or the caller's (Drake's), the pose
 error, the force law's command and its step (``law_terms``,
@@ -36,6 +43,14 @@ import types
 
 import numpy as np
 
+from hybrid_drake.engines.kernel_kinematics import (  # noqa: F401  (the kernel's functions, one namespace)
+    PRISMATIC, REVOLUTE, WELD, _axis_rotation, _compose, chain_kinematics, rotation_matrix, rotation_vector,
+    task_state_of, tool_frame)
+from hybrid_drake.engines.kernel_linalg import (  # noqa: F401
+    _SWEEPS, FORCE, FORCE_CODES, JACOBIAN_INVERSE, JACOBIAN_TRANSPOSE, NO_FORCE_MAPPING, POSITION_CODES,
+    SELECTED_PSEUDOINVERSE, ZHANG_PAUL, _dot, _jacobi_tall, _mm, _mv, _product, factorised, jacobi_svd, joint_law,
+    joint_torque_projection, singular_gains)
+
 NO_NUMBA = None
 """Why the kernel is not compiled (None where it is)."""
 try:
@@ -49,246 +64,6 @@ except ImportError as error:          # the optional [fast] extra is not install
 COMPILED = numba is not None
 """Whether the kernel is compiled (numba importable and not disabled)."""
 
-# Position mappings and force mappings the kernel knows, by code.
-JACOBIAN_INVERSE, ZHANG_PAUL, SELECTED_PSEUDOINVERSE = 0, 1, 2
-POSITION_CODES = {"jacobian_inverse": JACOBIAN_INVERSE, "zhang_paul": ZHANG_PAUL,
-                  "selected_pseudoinverse": SELECTED_PSEUDOINVERSE}
-NO_FORCE_MAPPING, JACOBIAN_TRANSPOSE, FORCE = 0, 1, 2
-FORCE_CODES = {None: NO_FORCE_MAPPING, "jacobian_transpose": JACOBIAN_TRANSPOSE, "force": FORCE}
-
-_SWEEPS = 60
-
-
-def _jacobi_tall(A):
-    """(U, s, V) of a tall or square A (m ≥ n) by one-sided Jacobi rotations
-    of its columns: A V = U diag(s), s descending; U's columns of zero
-    singular values are zero."""
-    m, n = A.shape
-    W = A.copy()
-    V = np.eye(n)
-    tolerance = m * 2.220446049250313e-16      # columns orthogonal to round-off (LAPACK's criterion)
-    for _ in range(_SWEEPS):
-        rotated = False
-        for p in range(n - 1):
-            for q in range(p + 1, n):
-                alpha = 0.0
-                beta = 0.0
-                gamma = 0.0
-                for i in range(m):
-                    alpha += W[i, p] * W[i, p]
-                    beta += W[i, q] * W[i, q]
-                    gamma += W[i, p] * W[i, q]
-                if gamma == 0.0 or abs(gamma) <= tolerance * math.sqrt(alpha * beta):
-                    continue
-                rotated = True
-                zeta = (beta - alpha) / (2.0 * gamma)
-                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
-                c = 1.0 / math.sqrt(1.0 + t * t)
-                s = c * t
-                for i in range(m):
-                    wp, wq = W[i, p], W[i, q]
-                    W[i, p] = c * wp - s * wq
-                    W[i, q] = s * wp + c * wq
-                for i in range(n):
-                    vp, vq = V[i, p], V[i, q]
-                    V[i, p] = c * vp - s * vq
-                    V[i, q] = s * vp + c * vq
-        if not rotated:
-            break
-    sigma = np.zeros(n)
-    for j in range(n):
-        total = 0.0
-        for i in range(m):
-            total += W[i, j] * W[i, j]
-        sigma[j] = math.sqrt(total)
-    order = np.argsort(-sigma)
-    U = np.zeros((m, n))
-    Vs = np.zeros((n, n))
-    s = np.zeros(n)
-    for k in range(n):
-        j = order[k]
-        s[k] = sigma[j]
-        for i in range(n):
-            Vs[i, k] = V[i, j]
-        if sigma[j] > 0.0:
-            for i in range(m):
-                U[i, k] = W[i, j] / sigma[j]
-    return U, s, Vs
-
-
-def jacobi_svd(A):
-    """(U, s, Vt), A = U diag(s) Vt, the thin SVD (k = min(m, n)), s
-    descending (the kernel's ``svd`` where it is compiled)."""
-    m, n = A.shape
-    if m >= n:
-        U, s, V = _jacobi_tall(A)
-        return U, s, V.T.copy()
-    U_t, s, V_t = _jacobi_tall(A.T.copy())     # Aᵀ = U_t Σ V_tᵀ, so A = V_t Σ U_tᵀ
-    return V_t, s, U_t.T.copy()
-
-
-def singular_gains(s, rcond, damping, threshold, scale, damped):
-    """g(σ) of ``hybrid_drake.blocks.pseudoinverse.singular_gains`` (its
-    ``damping_squared`` at σ_min = s[-1]); ``damped`` False: no damping."""
-    k = s.shape[0]
-    lam2 = 0.0
-    if damped and damping > 0.0 and k > 0:
-        sigma_min = s[k - 1]
-        if threshold == 0.0:
-            lam2 = damping * damping
-        elif sigma_min < threshold:
-            lam2 = damping * damping * (1.0 - (sigma_min / threshold) ** 2)
-    g = np.zeros(k)
-    limit = rcond * scale
-    for i in range(k):
-        if s[i] > limit:
-            g[i] = s[i] / (s[i] * s[i] + lam2)
-    return g
-
-
-def _mm(A, B):
-    """A @ B by loops (numba's own matmul needs scipy's BLAS)."""
-    m, k = A.shape
-    n = B.shape[1]
-    C = np.zeros((m, n))
-    for i in range(m):
-        for j in range(n):
-            total = 0.0
-            for l in range(k):
-                total += A[i, l] * B[l, j]
-            C[i, j] = total
-    return C
-
-
-def _mv(A, x):
-    """A @ x by loops."""
-    m, k = A.shape
-    y = np.zeros(m)
-    for i in range(m):
-        total = 0.0
-        for l in range(k):
-            total += A[i, l] * x[l]
-        y[i] = total
-    return y
-
-
-def _dot(a, b):
-    """a · b by a loop."""
-    total = 0.0
-    for i in range(a.shape[0]):
-        total += a[i] * b[i]
-    return total
-
-
-def _product(Vt, g, U):
-    """V diag(g) Uᵀ (n x m) from the thin SVD's Vt (k x n), g (k), U (m x k)."""
-    k, n = Vt.shape
-    m = U.shape[0]
-    P = np.zeros((n, m))
-    for i in range(n):
-        for j in range(m):
-            total = 0.0
-            for l in range(k):
-                total += Vt[l, i] * g[l] * U[j, l]
-            P[i, j] = total
-    return P
-
-
-def joint_law(J, metric_inverse, has_metric, E, S, S_perp, error, kp, kv, z_theta, use_z_theta, z_tau, use_z_tau,
-              w, position_code, force_code, rcond, damping, threshold):
-    """(a, τ_rest): the joint-PD law's output a = Kp θ_es + Kv θ̇_es (with
-    Figure 3's N z_θ added to [θ_es; θ̇_es]) and the rest of the torque, the
-    force mapping's Jᵀ w or (S⊥J)ᵀ w plus N z_τ (N·m).  ``error``: the
-    position path's stacked error after S where it comes first (task) or
-    [θ_e; θ̇_e] (joint); B = J R⁻¹ factorised once (R⁻¹ = ``metric_inverse``
-    when ``has_metric``), the policy (rcond, damping λ, threshold ε) as
-    ``SingularityPolicy``'s."""
-    m, n = J.shape
-    B = _mm(J, metric_inverse) if has_metric else J.copy()
-    U, s, Vt = svd(B)
-    scale = s[0] if s.shape[0] > 0 else 0.0
-    if position_code == SELECTED_PSEUDOINVERSE:
-        r = E.shape[1]
-        G = np.zeros((n, m))
-        if r > 0:
-            C = _mm(E.T, U) * s                # EᵀB = (EᵀUΣ) Vᵀ
-            U2, s2, W2t = svd(C)
-            g2 = singular_gains(s2, rcond, damping, threshold, scale, True)
-            X = _product(_mm(W2t, Vt), g2, U2)     # (EᵀB)⁺ = (V W2) g2 U2ᵀ
-            if has_metric:
-                X = _mm(metric_inverse, X)
-            G = _mm(X, E.T)
-    else:
-        g = singular_gains(s, rcond, damping, threshold, scale, True)
-        G = _product(Vt, g, U)
-        if has_metric:
-            G = _mm(metric_inverse, G)
-        if position_code == ZHANG_PAUL:
-            G = _mm(G, _mm(S, J))
-    k = G.shape[1]
-    selected = np.empty(2 * n)
-    selected[:n] = _mv(G, error[:k])
-    selected[n:] = _mv(G, error[k:])
-    rest = np.zeros(n)
-    if use_z_theta or use_z_tau:
-        g0 = singular_gains(s, rcond, damping, threshold, scale, False)
-        X0 = _product(Vt, g0, U)
-        if has_metric:
-            X0 = _mm(metric_inverse, X0)
-        N = np.eye(n) - _mm(X0, J)
-        if use_z_theta:
-            selected[:n] += _mv(N, z_theta[:n])
-            selected[n:] += _mv(N, z_theta[n:])
-        if use_z_tau:
-            rest += _mv(N, z_tau)
-    a = _mv(kp, selected[:n]) + _mv(kv, selected[n:])
-    if force_code == JACOBIAN_TRANSPOSE:
-        rest += _mv(J.T, w)
-    elif force_code == FORCE:
-        rest += _mv(_mm(S_perp, J).T, w)
-    return a, rest
-
-
-def rotation_matrix(r):
-    """exp([r]×), Rodrigues' formula in ``hybrid_drake.blocks.orientation``'s
-    float form (the same operations, the same round-off)."""
-    x, y, z = r[0], r[1], r[2]
-    theta2 = x * x + y * y + z * z
-    if theta2 < 1e-8:
-        a, b = 1 - theta2 / 6, 0.5
-    else:
-        theta = math.sqrt(theta2)
-        a, b = math.sin(theta) / theta, (1 - math.cos(theta)) / theta2
-    xx, yy, zz, xy, xz, yz = b * x * x, b * y * y, b * z * z, b * x * y, b * x * z, b * y * z
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1 - yy - zz, xy - a * z, xz + a * y
-    R[1, 0], R[1, 1], R[1, 2] = xy + a * z, 1 - xx - zz, yz - a * x
-    R[2, 0], R[2, 1], R[2, 2] = xz - a * y, yz + a * x, 1 - xx - yy
-    return R
-
-
-def rotation_vector(R):
-    """log(R) as θ a, θ ∈ [0, π] (``hybrid_drake.blocks.orientation``'s float form)."""
-    v0, v1, v2 = 0.5 * (R[2, 1] - R[1, 2]), 0.5 * (R[0, 2] - R[2, 0]), 0.5 * (R[1, 0] - R[0, 1])
-    cosine = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1)
-    s2 = v0 * v0 + v1 * v1 + v2 * v2
-    out = np.empty(3)
-    if cosine > 0:
-        f = 1 + s2 / 6 if s2 < 1e-8 else math.asin(math.sqrt(s2)) / math.sqrt(s2)
-    elif s2 < 1e-24:                            # θ = π: the axis from R + I = 2 a aᵀ
-        k = 0
-        for i in range(1, 3):
-            if R[i, i] > R[k, k]:
-                k = i
-        scale = math.pi / math.sqrt(2 * (R[k, k] + 1))
-        for i in range(3):
-            out[i] = scale * (R[i, k] + (1.0 if i == k else 0.0))
-        return out
-    else:
-        sq = math.sqrt(s2)
-        f = math.atan2(sq, cosine) / sq
-    out[0], out[1], out[2] = f * v0, f * v1, f * v2
-    return out
 
 
 def task_error(reference, task_state, R_WE, axes, rotational):
@@ -398,162 +173,10 @@ def law_terms(task_state, R_WE, reference, state, f_d, f, integral, mode, rotati
     return error, u, w
 
 
-def tool_frame(R_WE, axes, S, E):
-    """(R, S_W, S⊥_W, E_W) of a tool-fixed constraint frame: R the task
-    rows' block of blockdiag(R_WE, R_WE) (``hybrid_drake.blocks.selection.task_rotation``),
-    S_W = R S_E Rᵀ, S⊥_W = I − S_W, E_W = R E_E (``ToolFrameSelection``);
-    RuntimeError where R is not orthonormal (the tool turns the rows out
-    of themselves)."""
-    m = axes.shape[0]
-    R = R_WE.reshape((3, 3))
-    rotation = np.empty((m, m))
-    for i in range(m):
-        for j in range(m):
-            same = (axes[i] < 3) == (axes[j] < 3)
-            rotation[i, j] = R[axes[i] % 3, axes[j] % 3] if same else 0.0
-    worst = 0.0
-    RtR = _mm(rotation.T, rotation)
-    for i in range(m):
-        for j in range(m):
-            worst = max(worst, abs(RtR[i, j] - (1.0 if i == j else 0.0)))
-    if worst > 1e-6:
-        raise RuntimeError("the tool frame turns the task rows out of themselves; a tool-fixed constraint "
-                           "frame needs rows it maps onto themselves")
-    S_W = _mm(_mm(rotation, S), rotation.T)
-    return rotation, S_W, np.eye(m) - S_W, _mm(rotation, E)
-
-
-# The arm's kinematic tree for ``chain_kinematics`` (``hybrid_drake.engines.chain``
-# builds it from a MultibodyPlant): per body, in topological order.
-WELD, REVOLUTE, PRISMATIC = 0, 1, 2
-
-
-def _axis_rotation(a, angle, R):
-    """R ← R(â, angle) = I cos + sin [â]× + (1 − cos) â âᵀ (â unit)."""
-    c, s = math.cos(angle), math.sin(angle)
-    t = 1.0 - c
-    x, y, z = a[0], a[1], a[2]
-    R[0, 0], R[0, 1], R[0, 2] = c + t * x * x, t * x * y - s * z, t * x * z + s * y
-    R[1, 0], R[1, 1], R[1, 2] = t * x * y + s * z, c + t * y * y, t * y * z - s * x
-    R[2, 0], R[2, 1], R[2, 2] = t * x * z - s * y, t * y * z + s * x, c + t * z * z
-
-
-def _compose(R_A, p_A, R_B, p_B, R_out, p_out):
-    """X_out ← X_A X_B (R_out = R_A R_B, p_out = p_A + R_A p_B), in place,
-    no temporary arrays (the tick's kinematics run per body, per tick)."""
-    for i in range(3):
-        p_out[i] = p_A[i] + R_A[i, 0] * p_B[0] + R_A[i, 1] * p_B[1] + R_A[i, 2] * p_B[2]
-        for j in range(3):
-            R_out[i, j] = R_A[i, 0] * R_B[0, j] + R_A[i, 1] * R_B[1, j] + R_A[i, 2] * R_B[2, j]
-
-
-def chain_kinematics(q, parent, joint_type, coordinate, R_PF, p_PF, R_MB, p_MB, axis, mass, com, end_body, R_BE,
-                     p_BE, gravity, num_joints):
-    """(R_WE, p_WE, J, τ_g) of a tree of rigid bodies joined by welds,
-    revolute and prismatic joints (``hybrid_drake.engines.chain``: body b's
-    joint from its parent's frame F (X_PF) to its own frame M (X_BM = X_MB⁻¹),
-    X_FM(q) a rotation about or a translation along F's axis â):
-
-    * X_WB = X_WP X_PF X_FM(q) X_MB, body by body in topological order;
-    * J (6 x n, [ω; v], world axes) of E's origin (X_BE on ``end_body``):
-      a revolute joint's column is [â_W; â_W × (p_WE − p_WF)], a prismatic
-      one's [0; â_W], for the joints between E and the world;
-    * τ_g (n): the generalized force of gravity (Drake's
-      ``CalcGravityGeneralizedForces``), â_W · ((c − m p_WF) × g) for a
-      revolute joint and m â_W · g for a prismatic one, with m and c = Σ m p_WScm
-      summed over the joint's subtree.
-
-    tests/test_engines.py checks it against Drake's own kinematics."""
-    count = parent.shape[0]
-    R_W = np.empty((count, 3, 3))
-    p_W = np.empty((count, 3))
-    joint_axis = np.zeros((count, 3))
-    joint_origin = np.empty((count, 3))
-    R_WF = np.empty((3, 3))
-    R_FM = np.empty((3, 3))
-    R_WM = np.empty((3, 3))
-    p_WM = np.empty(3)
-    identity = np.eye(3)
-    origin = np.zeros(3)
-    for b in range(count):
-        P = parent[b]
-        if P < 0:
-            _compose(identity, origin, R_PF[b], p_PF[b], R_WF, joint_origin[b])
-        else:
-            _compose(R_W[P], p_W[P], R_PF[b], p_PF[b], R_WF, joint_origin[b])
-        for i in range(3):
-            joint_axis[b, i] = R_WF[i, 0] * axis[b, 0] + R_WF[i, 1] * axis[b, 1] + R_WF[i, 2] * axis[b, 2]
-        if joint_type[b] == REVOLUTE:
-            _axis_rotation(axis[b], q[coordinate[b]], R_FM)
-            _compose(R_WF, joint_origin[b], R_FM, origin, R_WM, p_WM)
-        else:
-            shift = q[coordinate[b]] if joint_type[b] == PRISMATIC else 0.0
-            for i in range(3):
-                p_WM[i] = joint_origin[b, i] + joint_axis[b, i] * shift
-                for j in range(3):
-                    R_WM[i, j] = R_WF[i, j]
-        _compose(R_WM, p_WM, R_MB[b], p_MB[b], R_W[b], p_W[b])
-    R_WE = np.empty((3, 3))
-    p_WE = np.empty(3)
-    _compose(R_W[end_body], p_W[end_body], R_BE, p_BE, R_WE, p_WE)
-    J = np.zeros((6, num_joints))
-    b = end_body
-    while b >= 0:
-        a = joint_axis[b]
-        j = coordinate[b]
-        if joint_type[b] == REVOLUTE:
-            r0, r1, r2 = p_WE[0] - joint_origin[b, 0], p_WE[1] - joint_origin[b, 1], p_WE[2] - joint_origin[b, 2]
-            J[0, j], J[1, j], J[2, j] = a[0], a[1], a[2]
-            J[3, j], J[4, j], J[5, j] = a[1] * r2 - a[2] * r1, a[2] * r0 - a[0] * r2, a[0] * r1 - a[1] * r0
-        elif joint_type[b] == PRISMATIC:
-            J[3, j], J[4, j], J[5, j] = a[0], a[1], a[2]
-        b = parent[b]
-    subtree_mass = mass.copy()
-    moment = np.empty((count, 3))            # Σ m p_WScm over each body's subtree
-    for b in range(count):
-        for i in range(3):
-            moment[b, i] = mass[b] * (p_W[b, i] + R_W[b, i, 0] * com[b, 0] + R_W[b, i, 1] * com[b, 1]
-                                      + R_W[b, i, 2] * com[b, 2])
-    tau = np.zeros(num_joints)
-    g0, g1, g2 = gravity[0], gravity[1], gravity[2]
-    for b in range(count - 1, -1, -1):
-        a = joint_axis[b]
-        if joint_type[b] == REVOLUTE:
-            c0 = moment[b, 0] - subtree_mass[b] * joint_origin[b, 0]
-            c1 = moment[b, 1] - subtree_mass[b] * joint_origin[b, 1]
-            c2 = moment[b, 2] - subtree_mass[b] * joint_origin[b, 2]
-            tau[coordinate[b]] = a[0] * (c1 * g2 - c2 * g1) + a[1] * (c2 * g0 - c0 * g2) + a[2] * (c0 * g1 - c1 * g0)
-        elif joint_type[b] == PRISMATIC:
-            tau[coordinate[b]] = subtree_mass[b] * (a[0] * g0 + a[1] * g1 + a[2] * g2)
-        P = parent[b]
-        if P >= 0:
-            subtree_mass[P] += subtree_mass[b]
-            for i in range(3):
-                moment[P, i] += moment[b, i]
-    return R_WE, p_WE, J, tau
-
-
-def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
-    """([x; ẋ], J): the task rows ``axes`` (spatial indices: 0–2 rotation,
-    3–5 translation) of [r_WE; p_WE] (r the rotation vector, where a row is
-    rotational) and of J, ẋ = J θ̇ (``hybrid_drake.blocks.kinematics.task_kinematics``)."""
-    m = axes.shape[0]
-    n = J6.shape[1]
-    x6 = np.zeros(6)
-    if rotational:
-        x6[:3] = rotation_vector(R_WE)
-    x6[3:] = p_WE
-    J = np.empty((m, n))
-    task_state = np.empty(2 * m)
-    for i in range(m):
-        J[i] = J6[axes[i]]
-        task_state[i] = x6[axes[i]]
-    task_state[m:] = _mv(J, v)
-    return task_state, J
 
 
 # The packed tick: the fused engine's whole tick from one input vector and two
-# constant arrays (``pack``; ``FusedHybridController._tick_pack`` fills them), so a
+# constant arrays (``pack``; ``fused_parts.LawConstants`` fills them), so a
 # tick is one call with three arguments instead of forty-odd (numba checks the
 # type of every argument of every call: ~60 ns each).  F holds the float
 # constants, each field a matrix at F[o:o + rows·cols]; I holds each field's
@@ -561,26 +184,30 @@ def task_state_of(R_WE, p_WE, J6, v, axes, rotational):
 # settings, at the indices below.
 F_FIELDS = ("S", "S_perp", "E", "W_u", "W_xi", "W_lost", "E_law", "kd", "C_desired", "C_velocity",
             "metric_inverse", "kp", "kv", "C_contact", "C_error", "bound", "R_PF", "p_PF", "R_MB", "p_MB",
-            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "posture", "real")
+            "axis", "mass", "com", "R_BE", "p_BE", "gravity", "joint_damping", "posture", "real", "sensor_bias",
+            "dropouts", "tool_inertia")
 I_ARRAYS = ("axes", "parent", "joint_type", "coordinate")
 I_SETTINGS = ("n", "m", "reference_size", "use_z_theta", "use_z_tau", "hold_self_motion", "held_integral", "held_mode", "rotational",
               "joint_reference", "select_first", "force_select_first", "has_metric", "position_code",
               "force_code", "moving", "gravity_compensation", "end_body", "own_kinematics", "has_modes",
-              "has_integral", "split", "law_only")
+              "has_integral", "split", "law_only", "sensing", "sensor_noise", "delay_steps", "wrist")
 _F = {name: i for i, name in enumerate(F_FIELDS)}
 _A = {name: 3 * len(F_FIELDS) + 2 * i for i, name in enumerate(I_ARRAYS)}
 _S = {name: 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i, name in enumerate(I_SETTINGS)}
 I_HEADER = 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + len(I_SETTINGS)
 # The real settings, in F's ``real`` field.
-REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time", "reapproach_time")
-(_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME) = range(len(REALS))
+REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time", "reapproach_time", "pole",
+         "noise_std", "sensor_rcond", "tool_mass", "lever")
+(_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME, _POLE, _NOISE_STD,
+ _SENSOR_RCOND, _TOOL_MASS, _LEVER) = range(len(REALS))
 (_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
  _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
- _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL) = range(len(F_FIELDS))
+ _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL, _FSENSOR_BIAS, _FDROPOUTS, _FTOOL_INERTIA) = range(len(F_FIELDS))
 _IAXES, _IPARENT, _ITYPE, _ICOORDINATE = (3 * len(F_FIELDS) + 2 * i for i in range(len(I_ARRAYS)))
 (_N, _M, _REFERENCE_SIZE, _USE_Z_THETA, _USE_Z_TAU, _HOLD_SELF_MOTION, _HELD_INTEGRAL, _HELD_MODE, _ROTATIONAL,
  _JOINT_REFERENCE, _SELECT_FIRST, _FORCE_SELECT_FIRST, _HAS_METRIC, _POSITION_CODE, _FORCE_CODE, _MOVING, _GRAVITY_COMPENSATION,
- _END_BODY, _OWN_KINEMATICS, _HAS_MODES, _HAS_INTEGRAL, _SPLIT, _LAW_ONLY) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
+ _END_BODY, _OWN_KINEMATICS, _HAS_MODES, _HAS_INTEGRAL, _SPLIT, _LAW_ONLY, _SENSING, _SENSOR_NOISE,
+ _DELAY_STEPS, _WRIST) = (3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i
                                                              for i in range(len(I_SETTINGS)))
 
 
@@ -646,7 +273,97 @@ def packed_kinematics(state, F, I):
     return task_state, J, R_WE.copy().reshape(9), compensation
 
 
-def packed_tick(inputs, kinematics, law_state, F, I):
+
+
+def sensor_size(m, n, delay, wrist):
+    """The length of the sensing's held state: ``sensor_tick``'s, then
+    the wrist reading's R_WC and ω_C (``wrist_inertial``)."""
+    return m * n + (delay if delay > 0 else 1) * m + 2 + (12 if wrist else 0)
+
+
+def _cross(a, b):
+    out = np.empty(3)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+def wrist_inertial(accelerations, R, omega, axes, mass, inertia, lever):
+    """The tool's inertial wrench in the wrist sensor's task rows (world
+    axes, at the tool's centre of mass C): [R (I α + ω × I ω); m R a_C],
+    from three C++ accelerometers on the tool (gravity zero: a_S in C's
+    axes) at C, C + L x̂ and C + L ŷ, latched with τ_c, and the tool's R_WC
+    and ω (C's axes) at that instant: a_i − a_0 = α × r_i + ω × (ω × r_i)
+    gives α."""
+    a0 = accelerations[0:3]
+    d1 = accelerations[3:6] - a0
+    d2 = accelerations[6:9] - a0
+    r1 = np.zeros(3)
+    r1[0] = lever
+    r2 = np.zeros(3)
+    r2[1] = lever
+    c1 = _cross(omega, _cross(omega, r1))
+    c2 = _cross(omega, _cross(omega, r2))
+    alpha = np.empty(3)
+    alpha[0] = (d2[2] - c2[2]) / lever
+    alpha[1] = -(d1[2] - c1[2]) / lever
+    alpha[2] = (d1[1] - c1[1]) / lever
+    moment = _mv(R, _mv(inertia, alpha) + _cross(omega, _mv(inertia, omega)))
+    force = mass * _mv(R, a0)
+    m = axes.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        out[i] = moment[axes[i]] if axes[i] < 3 else force[axes[i] - 3]
+    return out
+
+
+def sensor_tick(held, tau_c, noise, projection, inertial, time, pole, bias, noise_std, dropouts, delay):
+    """(f, held⁺): joint-torque sensing inside the tick at time t_k, the
+    same discrete systems as ``hybrid_drake.blocks.sensing``'s estimator,
+    filter, faults and delay.  ``held`` = [P; x_{k−q}, …, x_{k−1}; started;
+    dropped] as this function gave it at t_{k−1} (q = max(d, 1) filter
+    outputs, d = ``delay``), ``tau_c`` and ``noise`` the generalized contact
+    forces and the noise sample latched at t_{k−1}: the sample at t_{k−1}
+    u = −P τ_c + bias + σ noise (the filter's own output x_{k−1} during a
+    dropout), the filter x_k = a x_{k−1} + (1 − a) u (x_0 = 0), the reading
+    f = x_k, or x_{k−d} with a delay; held⁺ with P = (J(q_k)ᵀ)⁺, the
+    register shifted, and whether t_k lies in a dropout [start, end);
+    ``projection`` is P(q_k) (``joint_torque_projection``); ``inertial``
+    the wrist reading's inertial terms at t_{k−1} (``wrist_inertial``; zero
+    for joint-torque sensing)."""
+    m, n = projection.shape
+    q = delay if delay > 0 else 1
+    o = m * n
+    P = held[:o].copy().reshape((m, n))
+    last = held[o + (q - 1) * m:o + q * m].copy()
+    x = last
+    if held[o + q * m] > 0.5:                    # started: a sample was latched at t_{k−1}
+        if held[o + q * m + 1] > 0.5:            # a dropout then: the filter holds
+            sample = last
+        else:
+            sample = -_mv(P, tau_c) + inertial + bias
+            if noise_std > 0.0:
+                sample = sample + noise_std * noise
+        x = pole * last + (1.0 - pole) * sample
+    out = np.empty(o + q * m + 2)
+    out[:o] = projection.reshape(o)
+    if delay > 0:
+        f = held[o:o + m].copy()
+        out[o:o + (q - 1) * m] = held[o + m:o + q * m]
+    else:
+        f = x.copy()
+    out[o + (q - 1) * m:o + q * m] = x
+    out[o + q * m] = 1.0
+    dropped = 0.0
+    for i in range(dropouts.shape[0]):
+        if dropouts[i, 0] <= time < dropouts[i, 1]:
+            dropped = 1.0
+    out[o + q * m + 1] = dropped
+    return f, out
+
+
+def packed_tick(inputs, kinematics, law_state, time, F, I):
     """One tick of a scheme from the packed inputs [θ; θ̇, the reference,
     f_d, f_m, (z_θ), (z_τ), (ξ), (mode, time without contact)]:
     [τ; (ξ⁺); (mode⁺, time without contact⁺)] (ξ⁺ where the law has an
@@ -659,7 +376,11 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     gravity compensation] (the caller's: the packed tree's or Drake's).
     The law's state comes from the inputs where they hold it, else from
     ``law_state`` = [ξ; mode; time without contact] (the system's own
-    state).  A moving constraint frame: ``tool_frame``."""
+    state).  A moving constraint frame: ``tool_frame``.  With ``sensing``
+    the inputs hold, instead of f_m, the latched generalized contact forces
+    τ_c, (the noise sample) and the sensor's held state after the law's
+    state, and f_m is ``sensor_tick``'s reading at ``time``; the output then
+    ends [...; the sensor's held state⁺; f_m]."""
     n, m = I[_N], I[_M]
     state = inputs[:2 * n]
     if I[_OWN_KINEMATICS] == 1:
@@ -672,9 +393,11 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     o = 2 * n
     reference = inputs[o:o + I[_REFERENCE_SIZE]]
     o += I[_REFERENCE_SIZE]
-    f_d = inputs[o:o + m]
-    f = inputs[o + m:o + 2 * m]
-    o += 2 * m
+    sensing = I[_SENSING] == 1
+    f_d = inputs[o:o + m].copy()
+    f = inputs[o + m:o + 2 * m].copy()
+    held_sensor = np.zeros(0)
+    o += m if sensing else 2 * m
     z_theta = np.zeros(2 * n)
     if I[_USE_Z_THETA] == 1:
         z_theta = inputs[o:o + 2 * n]
@@ -698,9 +421,54 @@ def packed_tick(inputs, kinematics, law_state, F, I):
         integral = law_state[:r].copy()
     if I[_HELD_MODE] == 1:
         mode, without = int(inputs[o] + 0.5), inputs[o + 1]
+        o += 2
     elif I[_HAS_MODES] == 1:
         mode, without = int(law_state[r] + 0.5), law_state[r + 1]
     real = _field(F, I, _FREAL)[0]
+    law_only, split = I[_LAW_ONLY] == 1, I[_SPLIT] == 1
+    has_metric = I[_HAS_METRIC] == 1
+    U, s, Vt = np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0))
+    if not law_only:                             # B = J R⁻¹'s one SVD: the joint law's (the sensor's where B = J)
+        U, s, Vt = factorised(J, _field(F, I, _FMETRIC), has_metric)
+    if sensing:                                  # joint-torque sensing inside the tick (``sensor_tick``)
+        tau_c = inputs[o:o + n]
+        o += n
+        wrist = I[_WRIST] == 1
+        accelerations = np.zeros(9)
+        if wrist:
+            accelerations = inputs[o:o + 9].copy()
+            o += 9
+        noise = np.zeros(m)
+        if I[_SENSOR_NOISE] == 1:
+            noise = inputs[o:o + m]
+            o += m
+        size = sensor_size(m, n, I[_DELAY_STEPS], False)
+        axes = _ints(I, _IAXES)
+        inertial = np.zeros(m)
+        if wrist:                                # the tool's inertia, from the held R_WC, ω_C
+            held_R = inputs[o + size:o + size + 9].copy().reshape((3, 3))
+            inertial = wrist_inertial(accelerations, held_R, inputs[o + size + 9:o + size + 12].copy(), axes,
+                                      real[_TOOL_MASS], _field(F, I, _FTOOL_INERTIA), real[_LEVER])
+        if law_only or has_metric:               # P from J's own SVD
+            U_J, s_J, Vt_J = factorised(J, _field(F, I, _FMETRIC), False)
+        else:                                    # the joint law's, B = J
+            U_J, s_J, Vt_J = U, s, Vt
+        f, held_sensor = sensor_tick(inputs[o:o + size], tau_c, noise,
+                                     joint_torque_projection(U_J, s_J, Vt_J, real[_SENSOR_RCOND]), inertial, time,
+                                     real[_POLE], _field(F, I, _FSENSOR_BIAS)[0], real[_NOISE_STD],
+                                     _field(F, I, _FDROPOUTS), I[_DELAY_STEPS])
+        if wrist:                                # R_WC = R_WE and ω_C = R_WCᵀ ω (J's rotational rows) now
+            omega_W = np.zeros(3)
+            Jv = _mv(J, state[n:2 * n])
+            for i in range(m):
+                if axes[i] < 3:
+                    omega_W[axes[i]] = Jv[i]
+            R_now = R_WE.reshape((3, 3))
+            extra = np.empty(held_sensor.shape[0] + 12)
+            extra[:held_sensor.shape[0]] = held_sensor
+            extra[held_sensor.shape[0]:held_sensor.shape[0] + 9] = R_WE
+            extra[held_sensor.shape[0] + 9:] = _mv(R_now.T, omega_W)
+            held_sensor = extra
     fraction = real[_FRACTION] if I[_HAS_MODES] == 1 else 0.0
     S, S_perp, E = _field(F, I, _FS), _field(F, I, _FS_PERP), _field(F, I, _FE)
     rotation = np.eye(m)
@@ -716,16 +484,19 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     xi, mode_next, without_next = force_law_step(u, integral, mode, without, _field(F, I, _FC_CONTACT),
                                                  _field(F, I, _FC_ERROR), _field(F, I, _FBOUND)[0], real[_H],
                                                  fraction, real[_LOSS_TIME], real[_REAPPROACH_TIME])
-    law_only, split = I[_LAW_ONLY] == 1, I[_SPLIT] == 1
     o = 3 * m if law_only else (2 * n if split else n)
-    out = np.empty(o + (r if I[_HAS_INTEGRAL] == 1 else 0) + (2 if I[_HAS_MODES] == 1 else 0))
+    extra = 0
+    if sensing:                                  # the sensor's held state and its reading
+        extra = held_sensor.shape[0] + m
+    out = np.empty(o + (r if I[_HAS_INTEGRAL] == 1 else 0) + (2 if I[_HAS_MODES] == 1 else 0) + extra)
     if law_only:
         out[:2 * m] = error
         out[2 * m:3 * m] = w
     else:
-        a, rest = joint_law(J, _field(F, I, _FMETRIC), I[_HAS_METRIC] == 1, E, S, S_perp, error, _field(F, I, _FKP),
+        a, rest = joint_law(J, _field(F, I, _FMETRIC), has_metric, E, S, S_perp, error, _field(F, I, _FKP),
                             _field(F, I, _FKV), z_theta, use_z_theta, z_tau, I[_USE_Z_TAU] == 1, w,
-                            I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING], real[_THRESHOLD])
+                            I[_POSITION_CODE], I[_FORCE_CODE], real[_RCOND], real[_DAMPING], real[_THRESHOLD],
+                            U, s, Vt)
         if split:
             out[:n] = a
             out[n:2 * n] = rest
@@ -739,6 +510,10 @@ def packed_tick(inputs, kinematics, law_state, F, I):
     if I[_HAS_MODES] == 1:
         out[o] = float(mode_next)
         out[o + 1] = without_next
+        o += 2
+    if sensing:
+        out[o:o + held_sensor.shape[0]] = held_sensor
+        out[o + held_sensor.shape[0]:] = f
     return out
 
 
@@ -791,7 +566,8 @@ _NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_dot": np.dot, "_pro
 _FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_dot", "_product", "joint_law",
               "rotation_matrix", "rotation_vector", "task_error", "force_command", "law_input", "force_law_step",
               "law_terms", "tool_frame", "_axis_rotation", "_compose", "chain_kinematics", "task_state_of", "_field",
-              "_stack", "_ints", "packed_kinematics", "packed_tick")
+              "_stack", "_ints", "packed_kinematics", "factorised", "joint_torque_projection", "sensor_size", "_cross", "wrist_inertial", "sensor_tick",
+              "packed_tick")
 
 
 def _variant(compiled: bool):

@@ -4,8 +4,12 @@ A scenario adds, to a robot's ``MultibodyPlant``, half-space surfaces (a wall
 of any pose and normal, a table, an inclined surface), a spherical tool — its
 own body, welded to the end-effector frame — and a wrist force/torque sensor
 on that weld (``hybrid_drake.blocks.sensing``) that feeds the controller's
-``measured_force``.  The same description builds both plants: discrete for
-simulation and its analysis, continuous for the continuous analysis.
+``measured_force`` — or, with the fused engine and a joint-torque sensor,
+the plant's generalized contact forces that the controller's tick senses
+from itself (``ContactScenario.tick_sensing``,
+``hybrid_drake.engines.tick_sensing``).  The same description builds both
+plants: discrete for simulation and its analysis, continuous for the
+continuous analysis.
 
 Contact is chosen by name (``ContactSettings``, ``CONTACT_SETTINGS``): point
 contact or hydroelastic (compliant half-space, rigid sphere meshed at a
@@ -28,10 +32,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -45,10 +47,15 @@ from pydrake.multibody.plant import (CalcContactFrictionFromSurfaceProperties, C
                                      CoulombFriction, DiscreteContactApproximation, MultibodyPlant)
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 from pydrake.systems.framework import LeafSystem
+from pydrake.common import RandomDistribution
+from pydrake.systems.primitives import LinearSystem, Multiplexer, RandomSource
+from pydrake.systems.sensors import Accelerometer
 
 from hybrid_drake.models import collision_geometries, resolve_url
 from hybrid_drake.blocks.kinematics import task_axis_indices
 from hybrid_drake.blocks.sensing import AddForceSensor, AddJointTorqueSensor, AddSensorDelay, SensorOptions
+from hybrid_drake.engines import kernel
+from hybrid_drake.engines.tick_sensing import TickSensing
 
 MATERIALS_URL = "package://hybrid_drake/contact_environment.sdf"
 _DRAKE = "{http://drake.mit.edu}"
@@ -422,6 +429,7 @@ class ContactScenario:
     movable_surfaces: bool = False
     payload: Payload | None = None             # on the tool, in the plant only: the controller is not told
     payload_estimate: Payload | None = None    # what the controller identified (its model and its tare)
+    sensing_in_tick: bool | None = None        # the fused engine senses inside its tick (None: where it pays)
 
     def friction(self, surface: int = 0) -> float:
         """μ of the tool on surface ``surface`` as the plant computes it: Drake
@@ -544,9 +552,67 @@ class ContactScenario:
         the arm carries (``MakeArmPlant(robot, load=...)``)."""
         return ToolLoad(self.tool.frame, self.tool.radius, self.payload_estimate)
 
+    def tick_sensing(self, plant, task_size: int, end_effector: str | None = None):
+        """The fused engine's sensing inside its tick for this scenario's
+        sensor (``hybrid_drake.engines.tick_sensing``), or None where the
+        tick does not model it and the sensor's systems stay: a continuous
+        or differently sampled sensor, ``sensing_in_tick`` False, and the
+        wrist sensor unless its reading −(J₆ᵀ)⁺ τ_c plus the tool's inertial
+        wrench is exact — all six task rows on an arm of six or more joints
+        (so J₆ = J determines the contact wrench), the tool welded to the
+        controller's ``end_effector`` frame with its centre of mass there, no
+        payload (nor an estimate of one in the tare).  ``sensing_in_tick``
+        None chooses the wrist's tick only with the compiled kernel (as plain
+        Python its inertial terms cost more than the sensor system: Panda
+        table circle, plant_rtf / rtf 12.6 against 10.2), True wherever the
+        tick models the sensor, False never."""
+        if self.sensing_in_tick is False:
+            return None
+        if self.sensor.kind == "wrist" and self.sensing_in_tick is None and not kernel.COMPILED:
+            return None
+        period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
+        tool = None
+        if (self.sensor.kind == "wrist" and task_size == 6 and plant.num_velocities() >= 6 and self.payload is None
+                and self.payload_estimate is None and end_effector == self.tool.frame and plant.HasBodyNamed("tool")):
+            body = plant.GetBodyByName("tool")
+            if not np.any(body.default_com()):
+                tool = (body.default_mass(), body.default_rotational_inertia().CopyToFullMatrix3())
+        return TickSensing.of(self.sensor, period, plant.time_step(), task_size, tool)
+
     def add_systems(self, builder, plant, scene_graph, controller, controller_system, extras) -> dict:
         period = plant.time_step() if self.sensor_period is None else float(self.sensor_period)
         task_axes = task_axis_indices(controller.task_axes)
+        if controller_system.HasInputPort("generalized_contact_forces"):     # sensing inside the fused tick
+            builder.Connect(plant.get_generalized_contact_forces_output_port(extras["tool_body"].model_instance()),
+                            controller_system.GetInputPort("generalized_contact_forces"))
+            if controller_system.HasInputPort("tool_accelerations"):        # the wrist: three C++ accelerometers
+                tool, lever = extras["tool_body"], controller_system.sensing.lever
+                readings = builder.AddSystem(Multiplexer([3, 3, 3]))
+                readings.set_name("tool_accelerometers")
+                for i, offset in enumerate(((0.0, 0.0, 0.0), (lever, 0.0, 0.0), (0.0, lever, 0.0))):
+                    meter = builder.AddSystem(Accelerometer(tool, RigidTransform(np.array(offset)), np.zeros(3)))
+                    meter.set_name(f"tool_accelerometer_{i}")
+                    builder.Connect(plant.get_body_poses_output_port(), meter.get_body_poses_input_port())
+                    builder.Connect(plant.get_body_spatial_velocities_output_port(),
+                                    meter.get_body_velocities_input_port())
+                    builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                                    meter.get_body_accelerations_input_port())
+                    builder.Connect(meter.get_measurement_output_port(), readings.get_input_port(i))
+                builder.Connect(readings.get_output_port(), controller_system.GetInputPort("tool_accelerations"))
+            if controller_system.HasInputPort("sensor_noise"):               # the same C++ source, seeded alike
+                m = len(task_axes)
+                # Drake's affine systems draw their random initial state from the
+                # diagram's generator (SetRandomContext), so the systems route's
+                # filter draws m normals before its noise source takes its seed:
+                # a C++ system of m states that does the same (and nothing else:
+                # its one update at t = 0) keeps one seed one noise by either route.
+                stream = builder.AddSystem(LinearSystem(np.zeros((m, m)), np.zeros((m, 0)), np.zeros((0, m)),
+                                                        np.zeros((0, 0)), 1e9))
+                stream.set_name("sensor_noise_seed")
+                noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, m, period))
+                noise.set_name("sensor_noise")
+                builder.Connect(noise.get_output_port(), controller_system.GetInputPort("sensor_noise"))
+            return {"sensing": "tick", "measured_force": controller_system.GetOutputPort("measured_force")}
         if self.sensor.kind == "joint-torque":      # the arm's joints, J from the controller
             sensor, sensor_filter = AddJointTorqueSensor(builder, plant, extras["tool_body"].model_instance(),
                                                          controller_system.GetOutputPort("jacobian"), task_axes,
@@ -559,7 +625,7 @@ class ContactScenario:
         reading, delay = AddSensorDelay(builder, sensor_filter.get_output_port(), self.sensor, period)
         builder.Connect(reading, controller_system.GetInputPort("measured_force"))
         return {"force_sensor": sensor, "sensor_filter": sensor_filter, "sensor_delay": delay,
-                "measured_force": reading}
+                "measured_force": reading, "sensing": "systems"}
 
     def place_surface(self, plant, plant_context, surface: Surface) -> None:
         """Moves the movable surface of ``surface``'s name to ``surface``'s
