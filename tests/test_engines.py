@@ -410,7 +410,7 @@ def test_runs_through_contact_loss_and_reapproach_are_equal(core):
         scenario.place_surface(plant, plant.GetMyMutableContextFromRoot(simulation.simulator.get_mutable_context()),
                                moved)
 
-    results, modes = {}, {}
+    results = {}
     for engine in ("blocks", "fused"):
         task = make_task("wall-slide", duration=1.6)
         task.scenario = dataclasses.replace(task.scenario, movable_surfaces=True)
