@@ -386,11 +386,9 @@ class ContactLinearizer:
                 q = self.linearizer.position_indices
                 if state is not None and np.max(np.abs(state[q] - np.asarray(guess)[q])) > GUESS_REACH:
                     state = None            # Newton went elsewhere (another branch): not the guess's equilibrium
-            if state is not None:
-                pass
-            elif previous is None:
+            if state is None and previous is None:
                 state, A = solve_equilibrium(self.linearizer, self.initial_guess(s, q_start), inputs, with_matrix=True)
-            else:
+            elif state is None:
                 state, A = self._continue(previous, s, depth=3)
         except UnreachableError as error:
             raise NoEquilibriumError(f"no equilibrium: the pressed tip is out of reach ({error})") from error
