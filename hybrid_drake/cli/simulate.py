@@ -45,8 +45,9 @@ def add_simulate(subparsers):
                         "(the figure's block diagram, the one stability and root-locus linearize); the same law, "
                         "tested equal")
     p.add_argument("--truth", default="auto", choices=("auto", "contact-results"),
-                   help="the true force's route: auto (from the logged joint contact torques where the tool's "
-                        "spatial Jacobian has rank 6, else Drake's contact results) or contact-results (read "
+                   help="the true force's route: auto (from the logged joint contact torques after the run: at the "
+                        "tool frame where its spatial Jacobian has rank 6, else at Drake's contact point under "
+                        "point contact with one surface, else Drake's contact results) or contact-results (read "
                         "every step: the validation path); the JSON's truth names it")
     p.add_argument("--config", metavar="FILE", default=None,
                    help="replay the run a simulate JSON describes (its config: every option that decides the run "

@@ -2,11 +2,11 @@
 sources, the one logger and the true force (``build_task_simulation``).
 
 The true force (the force the tool exerts on the surfaces, N, world) comes
-by one of two routes (``truth_route``; a run's JSON names it, ``truth``):
+by one of three routes (``truth_route``; a run's JSON names it, ``truth``):
 
 * ``contact-results``: Drake's contact results, read every step by a
   Python system (``SurfaceContactForce``) — the validation path, and the
-  route wherever the other is not exact;
+  route wherever neither other is exact;
 * ``joint-torques`` (arms whose tool Jacobian J₆ has rank 6 at the start:
   n ≥ 6 joints moving the tool in space): from the logged generalized
   contact forces of the tool's model instance (a C++ vector port, no
@@ -16,9 +16,18 @@ by one of two routes (``truth_route``; a run's JSON names it, ``truth``):
   own links are filtered out of contact with the tool and the surfaces,
   ``ContactScenario.add_geometry``) where J₆ keeps rank 6 (a run through a
   singular configuration would lose the force's component along the lost
-  direction there: use ``contact-results``).  With fewer joints, or a
-  planar arm, τ_c does not determine the force without the contact point,
-  so the contact results stay.
+  direction there: use ``contact-results``);
+* ``contact-point`` (point contact with one surface, any arm whose tool
+  point moves along the surface's normal: the planar arms, the arms of
+  fewer than 6 joints): from the same logged τ_c and Drake's contact point
+  C, found after the run at each logged state by SceneGraph's penetration
+  query and placed as the plant places it (p_WC = w_A p_WCa + w_B p_WCb,
+  w_A = k_A / (k_A + k_B), the pair's point stiffnesses): one point force
+  gives τ_c = J_Cᵀ f_C, so f = −(J_Cᵀ)⁺ τ_c with J_C the translational
+  Jacobian of the tool's point at C (``ContactPointJacobians``): exact
+  where the force lies in J_C's range — always with 3 independent
+  directions, in a planar arm's plane otherwise (the surface's normal and
+  the friction, along the point's velocity, both are).
 """
 
 from __future__ import annotations
@@ -50,41 +59,144 @@ TRUTHS = ("auto", "contact-results")
 """``build_task_simulation``'s ``truth``: the route chosen by the arm, or
 Drake's contact results every step (``truth_route``)."""
 
+NORMAL_IN_RANGE = 1e-9
+"""The contact-point route needs the surface's normal in the range of the
+tool point's translational Jacobian at the start: at most this much of the
+unit normal may lie outside it (``contact_point_exact``)."""
 
-def truth_route(truth: str, spatial_rank: int) -> str:
-    """``joint-torques`` for ``truth`` auto where the tool's spatial
-    Jacobian J₆ has rank 6 (``spatial_rank``, at the task's start: an arm of
-    ≥ 6 joints that moves the tool in space), else ``contact-results``
-    (module doc); ValueError (one line) for another ``truth``."""
+
+def truth_route(truth: str, spatial_rank: int, contact_point: bool = False) -> str:
+    """``truth`` auto: ``joint-torques`` where the tool's spatial Jacobian
+    J₆ has rank 6 (``spatial_rank``, at the task's start: an arm of ≥ 6
+    joints that moves the tool in space), else ``contact-point`` where that
+    route is exact (``contact_point``: ``contact_point_exact``), else
+    ``contact-results`` (module doc); ``contact-results`` for
+    ``contact-results``; ValueError (one line) for another ``truth``."""
     if truth not in TRUTHS:
         raise ValueError(f"unknown truth {truth!r}; choose {' or '.join(TRUTHS)}")
-    return "joint-torques" if truth == "auto" and spatial_rank == 6 else "contact-results"
+    if truth != "auto":
+        return "contact-results"
+    return "joint-torques" if spatial_rank == 6 else "contact-point" if contact_point else "contact-results"
 
 
 def spatial_rank(task: Task) -> int:
     """The rank of the tool frame's spatial Jacobian J₆ at the task's start
     (rank threshold 1e-9 σ_max)."""
+    return _rank(_tool_jacobian(task))
+
+
+def contact_point_exact(task: Task) -> bool:
+    """Whether the ``contact-point`` route is exact for ``task``: point
+    contact, one surface (one contact point on the tool sphere), and the
+    surface's normal in the range of the tool point's translational
+    Jacobian at the start (to NORMAL_IN_RANGE), so that the normal force
+    and the friction (along the point's velocity, always in that range)
+    are both determined by τ_c."""
+    scenario = task.scenario
+    if scenario.contact.model != "point" or len(scenario.surfaces) != 1:
+        return False
+    Jv = _tool_jacobian(task)[3:]
+    if _rank(Jv) == 0:
+        return False
+    U = np.linalg.svd(Jv)[0][:, :_rank(Jv)]
+    normal = np.asarray(scenario.surfaces[0].normal, dtype=float)
+    return bool(np.linalg.norm(normal - U @ (U.T @ normal)) <= NORMAL_IN_RANGE)
+
+
+def _tool_jacobian(task: Task) -> np.ndarray:
     from pydrake.multibody.tree import JacobianWrtVariable
 
     plant = MakeArmPlant(task.arm)
     context, world = plant.CreateDefaultContext(), plant.world_frame()
     plant.SetPositions(context, task.q0)
-    J6 = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(task.scenario.tool.frame),
-                                           np.zeros(3), world, world)
-    s = np.linalg.svd(J6, compute_uv=False)
+    return plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, plant.GetFrameByName(task.scenario.tool.frame),
+                                             np.zeros(3), world, world)
+
+
+def _rank(J: np.ndarray) -> int:
+    s = np.linalg.svd(J, compute_uv=False)
     return int(np.sum(s > 1e-9 * s[0])) if s.size and s[0] > 0 else 0
 
 
-def joint_torque_contact_force(plant, context, frame, tau_c) -> np.ndarray:
-    """f = −[(J₆ᵀ)⁺ τ_c]_v: the force (N, world) the tool exerts on the
-    surfaces from the generalized contact forces τ_c, J₆ the spatial
-    Jacobian ([ω; v], world) of ``frame`` (on the tool's rigid body) at
-    ``context``'s positions (module doc)."""
-    from pydrake.multibody.tree import JacobianWrtVariable
+PSEUDOINVERSE_RCOND = 1e-12
+"""(Jᵀ)⁺'s cut-off, relative to its largest singular value."""
 
-    world = plant.world_frame()
-    J6 = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)
-    return -np.linalg.lstsq(J6.T, tau_c, rcond=None)[0][3:]
+
+def forces_from_joint_torques(jacobians: np.ndarray, torques: np.ndarray) -> np.ndarray:
+    """f = −[(Jᵀ)⁺ τ_c] of each sample, the last three rows (the force;
+    J₆'s are [ω; v]): ``jacobians`` (samples × rows × n) and ``torques``
+    (samples × n) to forces (samples × 3), one batched pseudoinverse."""
+    inverse = np.linalg.pinv(np.transpose(jacobians, (0, 2, 1)), rcond=PSEUDOINVERSE_RCOND)
+    return -np.einsum("kij,kj->ki", inverse, torques)[:, -3:]
+
+
+class ToolFrameJacobians:
+    """The ``joint-torques`` route's J₆: the tool frame's spatial Jacobian
+    ([ω; v], world) at positions q, on the arm's own plant (module doc)."""
+
+    def __init__(self, robot: Robot, tool_frame: str):
+        self.plant = MakeArmPlant(robot)
+        self.context, self.frame = self.plant.CreateDefaultContext(), self.plant.GetFrameByName(tool_frame)
+        self.num_positions = self.plant.num_positions()
+
+    def __call__(self, q: np.ndarray, time: float) -> np.ndarray:
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self.plant.SetPositions(self.context, q[:self.num_positions])
+        world = self.plant.world_frame()
+        return self.plant.CalcJacobianSpatialVelocity(self.context, JacobianWrtVariable.kV, self.frame, np.zeros(3),
+                                                      world, world)
+
+
+class ContactPointJacobians:
+    """The ``contact-point`` route's J_C: the translational Jacobian (world)
+    of the tool's point at Drake's contact point C, at positions q, on the
+    loop's own plant and SceneGraph in a context of the world as built
+    (module doc): C from the penetration query, p_WC = w_A p_WCa +
+    w_B p_WCb with w_A = k_A / (k_A + k_B) (½ each where both are 0), the
+    columns of the tool's model instance (τ_c's)."""
+
+    def __init__(self, loop):
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        self.kV = JacobianWrtVariable.kV
+        self.plant, scene_graph, diagram = loop.plant, loop.scene_graph, loop.diagram
+        self._root = diagram.CreateDefaultContext()
+        self.context = diagram.GetMutableSubsystemContext(self.plant, self._root)
+        self._query, self._query_context = scene_graph.get_query_output_port(), diagram.GetSubsystemContext(
+            scene_graph, self._root)
+        self.tools, self.surfaces = frozenset(loop.extras["tool_ids"]), frozenset(loop.extras["surface_ids"].values())
+        inspector = scene_graph.model_inspector()
+        self.stiffness = {g: inspector.GetProximityProperties(g).GetPropertyOrDefault(
+            "material", "point_contact_stiffness", 0.0) for g in self.tools | self.surfaces}
+        self.body = loop.extras["tool_body"]
+        nv = self.plant.num_velocities()
+        self.columns = self.plant.GetVelocitiesFromArray(self.body.model_instance(), np.arange(nv, dtype=float)
+                                                         ).astype(int)
+        self.num_positions = self.plant.num_positions()
+
+    def contact_point(self, q: np.ndarray, time: float) -> np.ndarray:
+        """p_WC (m, world) of the one tool–surface point pair at q;
+        RuntimeError (one line) where there is not exactly one."""
+        self.plant.SetPositions(self.context, q[:self.num_positions])
+        pairs = [pair for pair in self._query.Eval(self._query_context).ComputePointPairPenetration()
+                 if (pair.id_A in self.tools and pair.id_B in self.surfaces)
+                 or (pair.id_B in self.tools and pair.id_A in self.surfaces)]
+        if len(pairs) != 1:
+            raise RuntimeError(f"the contact-point truth found {len(pairs)} tool contacts at t = {time:.4f} s where "
+                               "the joints felt one; run with --truth contact-results")
+        pair = pairs[0]
+        k_A, k_B = self.stiffness[pair.id_A], self.stiffness[pair.id_B]
+        w_A = 0.5 if k_A + k_B == 0 else k_A / (k_A + k_B)
+        return w_A * pair.p_WCa + (1.0 - w_A) * pair.p_WCb
+
+    def __call__(self, q: np.ndarray, time: float) -> np.ndarray:
+        p_WC = self.contact_point(q, time)
+        p_BC = self.plant.EvalBodyPoseInWorld(self.context, self.body).inverse() @ p_WC
+        world = self.plant.world_frame()
+        J = self.plant.CalcJacobianTranslationalVelocity(self.context, self.kV, self.body.body_frame(), p_BC,
+                                                          world, world)
+        return J[:, self.columns]
 
 
 # Divergence bounds: beyond these a run counts as diverged.
@@ -121,12 +233,15 @@ class TaskSimulation:
     def true_contact_force(self) -> np.ndarray:
         """The force (N, world) the tool exerts on the surfaces now, by the
         run's route (``truth``)."""
-        if self.truth == "joint-torques":
+        if self.truth in ("joint-torques", "contact-point"):
             loop = self.closed_loop
-            plant_context = loop.plant.GetMyContextFromRoot(self.simulator.get_context())
+            q = loop.plant.GetPositions(loop.plant.GetMyContextFromRoot(self.simulator.get_context()))
             tau_c = loop.diagram.GetOutputPort("generalized_contact_forces").Eval(self.loop_context)
-            return joint_torque_contact_force(loop.plant, plant_context,
-                                              loop.plant.GetFrameByName(self.task.scenario.tool.frame), tau_c)
+            if not np.any(tau_c):
+                return np.zeros(3)
+            jacobians = self.loggers["true_force"].jacobians
+            return forces_from_joint_torques(jacobians(q, self.simulator.get_context().get_time())[None],
+                                             tau_c[None])[0]
         context = self.true_force.GetMyContextFromRoot(self.simulator.get_context())
         return self.true_force.get_output_port().Eval(context)
 
@@ -181,7 +296,8 @@ def tool_frame_selection(task: Task) -> np.ndarray:
 LOGGED = ("state", "measured_force", "contact_force", "actuation", "applied_actuation")
 
 
-def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: Robot, tool_frame: str) -> dict:
+def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: Robot, tool_frame: str,
+                     route: str = "joint-torques") -> dict:
     """One ``VectorLogSink`` every ``period`` s (every step: the overshoot
     and the contact episodes are read from 1 ms samples) of a C++
     ``Multiplexer`` of the loop's ``LOGGED`` outputs and the true force
@@ -190,7 +306,7 @@ def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: R
     ``task_state`` computed from the logged state after the run
     (``TaskStateLog``: the same kinematics as the controller's output,
     without a Python output calculation per step) and so, without
-    ``truth``, ``true_force`` (``JointTorqueTruthLog``)."""
+    ``truth``, ``true_force`` (``JointTorqueTruthLog``, by ``route``)."""
     ports = [(name, loop.diagram.GetOutputPort(name)) for name in LOGGED if loop.diagram.HasOutputPort(name)]
     tick = loop.extras.get("sensing") == "tick"
     if truth is not None:
@@ -206,7 +322,8 @@ def _add_loop_logger(builder: DiagramBuilder, loop, truth, period: float, arm: R
     loggers = {name: LogRows(logger, slice(start, end)) for (name, _), start, end in zip(ports, offsets, offsets[1:])}
     loggers["task_state"] = TaskStateLog(loggers["state"], loop.controller.task_axes, arm)
     if truth is None:
-        loggers["true_force"] = JointTorqueTruthLog(loggers["state"], loggers["contact_torques"], arm, tool_frame)
+        jacobians = ContactPointJacobians(loop) if route == "contact-point" else ToolFrameJacobians(arm, tool_frame)
+        loggers["true_force"] = JointTorqueTruthLog(loggers["state"], loggers["contact_torques"], jacobians)
     if tick and not loop.controller_system.sensing.wrist:     # the unfiltered estimate, formed a step later
         loggers["contact_force"] = JointTorqueEstimateLog(loggers["state"], loggers["contact_torques"],
                                                           loop.controller.task_axes, arm)
@@ -248,22 +365,28 @@ class TaskStateLog:
 
 class JointTorqueTruthLog:
     """The true force (N, world, on the surfaces) at each sample of the
-    logged state and generalized contact forces, computed when read
-    (``joint_torque_contact_force``, the ``joint-torques`` route)."""
+    logged state and generalized contact forces, computed when read:
+    f = −[(Jᵀ)⁺ τ_c] with J = ``jacobians(q, t)`` (``ToolFrameJacobians``
+    for the ``joint-torques`` route, ``ContactPointJacobians`` for
+    ``contact-point``), zero where τ_c is; read once per log length."""
 
-    def __init__(self, state_log: LogRows, torque_log: LogRows, robot: Robot, tool_frame: str):
-        self.state_log, self.torque_log, self.robot, self.tool_frame = state_log, torque_log, robot, tool_frame
+    def __init__(self, state_log: LogRows, torque_log: LogRows, jacobians):
+        self.state_log, self.torque_log, self.jacobians = state_log, torque_log, jacobians
+        self._read = (None, None)
 
     def FindLog(self, context) -> "_Log":
         states, torques = self.state_log.FindLog(context), self.torque_log.FindLog(context)
-        plant = MakeArmPlant(self.robot)
-        plant_context, frame = plant.CreateDefaultContext(), plant.GetFrameByName(self.tool_frame)
-        n = plant.num_positions()
-        data = np.zeros((3, states.sample_times().size))
-        for i, (state, tau_c) in enumerate(zip(states.data().T, torques.data().T)):
-            plant.SetPositions(plant_context, state[:n])
-            data[:, i] = joint_torque_contact_force(plant, plant_context, frame, tau_c)
-        return _Log(states.sample_times(), data)
+        times = states.sample_times()
+        key = (times.size, float(times[-1]) if times.size else None)
+        if self._read[0] == key:
+            return self._read[1]
+        data = np.zeros((3, times.size))
+        pressed = np.flatnonzero(np.any(torques.data() != 0, axis=0))
+        if pressed.size:
+            jacobians = np.array([self.jacobians(states.data()[:, i], times[i]) for i in pressed])
+            data[:, pressed] = forces_from_joint_torques(jacobians, torques.data()[:, pressed].T).T
+        self._read = (key, _Log(times, data))
+        return self._read[1]
 
 
 class JointTorqueEstimateLog:
@@ -392,13 +515,14 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     # The truth for the figures of merit: the force on the surfaces, beside
     # (never instead of) what the controller measured — from Drake's contact
     # results every step, or from the logged τ_c after the run (``truth_route``).
-    route = truth_route(truth, spatial_rank(task) if truth == "auto" else 0)
+    route = truth_route(truth, spatial_rank(task) if truth == "auto" else 0,
+                        truth == "auto" and contact_point_exact(task))
     truth = None
     if route == "contact-results":
         truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
         truth.set_name("true_contact_force")
         builder.Connect(loop.diagram.GetOutputPort("contact_results"), truth.get_input_port())
-    loggers = _add_loop_logger(builder, loop, truth, time_step, task.arm, task.scenario.tool.frame)
+    loggers = _add_loop_logger(builder, loop, truth, time_step, task.arm, task.scenario.tool.frame, route)
     # Conditions I and II along the run, every MONITOR_PERIOD s: the monitor
     # block's output at the logged state, computed when read.
     gain = options["joint_error_gain"] if loop.controller.null_space_inputs else None
