@@ -144,3 +144,32 @@ def test_where_the_tick_does_not_model_the_sensor_the_systems_stay():
     off, _ = simulate("two-link", "wall-slide", 0.1, {}, "fused", in_tick=False)
     assert off.sensing == "systems"
     assert simulate("two-link", "wall-slide", 0.1, {}, "blocks")[0].sensing == "systems"
+
+
+def test_simulate_chooses_the_sensing_route(tmp_path, capsys):
+    """``simulate --sensing``: auto and tick sense inside the tick (joint
+    torques on the two-link: the kernel models them with or without numba),
+    systems keeps the sensor's Drake systems; the JSON names the route, the
+    figures agree to round-off, the replayed config keeps the route, and a
+    bad route is one line."""
+    import json
+
+    from hybrid_drake.cli import main
+
+    records = {}
+    for route in ("auto", "tick", "systems"):
+        path = tmp_path / f"{route}.json"
+        assert main(["simulate", "--duration", "0.2", "--sensor", "joint-torque", "--sensing", route,
+                     "--json", str(path)]) == 0
+        records[route] = json.loads(path.read_text())
+    assert [records[r]["sensing"] for r in ("auto", "tick", "systems")] == ["tick", "tick", "systems"]
+    for name, value in records["systems"].items():
+        if isinstance(value, float):
+            assert records["auto"][name] == pytest.approx(value, rel=1e-8, abs=1e-10), name
+    replay = tmp_path / "replay.json"
+    assert main(["simulate", "--config", str(tmp_path / "systems.json"), "--json", str(replay)]) == 0
+    assert json.loads(replay.read_text())["sensing"] == "systems"
+    capsys.readouterr()
+    assert main(["simulate", "--sensing", "telepathy"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "argument --sensing: invalid choice: 'telepathy'" in lines[0]

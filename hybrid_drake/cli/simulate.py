@@ -17,6 +17,8 @@ from hybrid_drake.cli.parser import (add_task_arguments, faults_of, gains_of, po
                                      surface_of)
 from hybrid_drake.outputs import Output, reserve
 
+SENSING_ROUTES = {"auto": None, "tick": True, "systems": False}
+"""``--sensing``: the scenario's ``sensing_in_tick``."""
 SIMULATE_DEFAULTS: dict = {}        # simulate's options at their defaults (make_parser fills it): what --config refuses
 
 
@@ -49,6 +51,11 @@ def add_simulate(subparsers):
                         "tool frame where its spatial Jacobian has rank 6, else at Drake's contact point under "
                         "point contact with one surface, else Drake's contact results) or contact-results (read "
                         "every step: the validation path); the JSON's truth names it")
+    p.add_argument("--sensing", default="auto", choices=SENSING_ROUTES,
+                   help="where the fused engine senses the force: auto (inside its one call per tick where the "
+                        "kernel models the sensor and it pays: joint torques, and the wrist of an arm with six task "
+                        "rows with numba), tick (there also without numba) or systems (the sensor's Drake systems, "
+                        "as the blocks engine); the same readings; the JSON's sensing names the route and why")
     p.add_argument("--config", metavar="FILE", default=None,
                    help="replay the run a simulate JSON describes (its config: every option that decides the run "
                         "and the gains each scheme ran with); only --json, --plot and --html may be given beside "
@@ -76,6 +83,7 @@ def run_simulate(args) -> int:
     task = make_task(args.task, args.robot, duration=None if args.duration is None else seconds,
                      **surface_of(args), **robot_of(args), **sensor_of(args))
     with_sensor_faults(task, faults, step)
+    task.scenario.sensing_in_tick = SENSING_ROUTES[args.sensing]
     check_placement(task)
     for note in notes:
         print(note, file=sys.stderr)
