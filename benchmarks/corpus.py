@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -30,16 +31,56 @@ SCHEMES = ("stable", "generalized", "operational-space")
 
 def hybrid_drake(argv: list[str], timeout: float) -> tuple[int, str, float]:
     """Run ``hybrid-drake ARGV`` in its own process (this checkout's package
-    first on the path): exit status, stderr and wall time."""
+    first on the path): exit status, stderr and wall time (its CPU time in
+    ``LAST_CPU_SECONDS``)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(REPOSITORY), os.environ.get("PYTHONPATH")) if p)}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), _children_cpu()
     try:
         done = subprocess.run([sys.executable, "-m", "hybrid_drake.cli", *argv], env=env, text=True,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=timeout)
         code, err = done.returncode, done.stderr
     except subprocess.TimeoutExpired as expired:
         code, err = -1, f"{expired.stderr or ''}\ntimed out after {timeout:g} s"
+    LAST_CPU_SECONDS[0] = _children_cpu() - cpu
     return code, err, time.perf_counter() - start
+
+
+LAST_CPU_SECONDS = [0.0]
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def tune_one(arm: dict, task: str, scheme: str, folder: Path, args) -> dict:
+    """``hybrid-drake tune`` alone (its default, full search) on a fresh
+    gains cache: wall and CPU seconds, the certificate's largest |z| and
+    verdict, or the refusal's line."""
+    robot = ["--robot", str(DATA / arm["file"]), "--end-effector", arm["end_effector"], "--task", task, "--scheme", scheme]
+    out = folder / f"{arm['name']}_{task}_{scheme}_gains.json"
+    code, err, seconds = hybrid_drake(["tune", *robot, "--out", str(out)], args.timeout)
+    row = {"arm": arm["name"], "maker": arm["maker"], "task": task, "scheme": scheme, "wall_s": seconds,
+           "cpu_s": LAST_CPU_SECONDS[0]}
+    if code != 0 or not out.is_file():
+        row["error"] = error_line(err)
+        return row
+    data = json.loads(out.read_text())
+    entry = data.get(scheme, data) if isinstance(data, dict) else data
+    certificate = entry.get("certificate") or {}
+    row.update(max_abs_z=largest_abs_z(certificate), verdict=certificate.get("verdict"))
+    return row
+
+
+def tune_markdown(rows: list[dict]) -> str:
+    lines = ["| arm | maker | task | scheme | tune CPU s | tune wall s | largest \\|z\\| | note |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        z = "–" if row.get("max_abs_z") is None else f"{row['max_abs_z']:.6f}"
+        note = (row.get("error") or row.get("verdict") or "").replace("|", "/")
+        lines.append(f"| {row['arm']} | {row['maker']} | {row['task']} | {row['scheme']} | {row['cpu_s']:.1f} "
+                     f"| {row['wall_s']:.1f} | {z} | {note} |")
+    return "\n".join(lines) + "\n"
 
 
 def error_line(stderr: str) -> str:
@@ -125,6 +166,8 @@ def main(argv=None) -> None:
     parser.add_argument("--schemes", default=",".join(SCHEMES), help="comma list (default: %(default)s)")
     parser.add_argument("--tune", action="store_true", help="run `hybrid-drake tune` first and simulate with its "
                         "gains (default: simulate's own default gains)")
+    parser.add_argument("--tune-only", action="store_true", help="time `hybrid-drake tune` alone (CPU and wall "
+                        "seconds, each on a fresh gains cache) instead of simulate and stability")
     parser.add_argument("--duration", type=float, default=None, help="seconds of each task to simulate "
                         "(default: the whole task)")
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per command (default: %(default)s)")
@@ -140,12 +183,12 @@ def main(argv=None) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         for count, (arm, task, scheme) in enumerate(runs, 1):
             print(f"[{count}/{len(runs)}] {arm['name']} {task} {scheme} ...", file=sys.stderr, flush=True)
-            row = run_one(arm, task, scheme, folder, args)
+            row = (tune_one if args.tune_only else run_one)(arm, task, scheme, folder, args)
             rows.append(row)
             print(f"[{count}/{len(runs)}] {arm['name']} {task} {scheme}: {row['wall_s']:.0f} s  "
                   f"{row.get('error') or row.get('verdict') or ('diverged' if row.get('diverged') else 'done')}",
                   file=sys.stderr, flush=True)
-            Path(args.out).write_text(markdown(rows))          # as it goes: an interrupted run keeps what finished
+            Path(args.out).write_text((tune_markdown if args.tune_only else markdown)(rows))          # as it goes: an interrupted run keeps what finished
             if args.json:
                 Path(args.json).write_text(json.dumps(rows, indent=1))
     print(f"wrote {args.out}", file=sys.stderr)
