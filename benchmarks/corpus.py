@@ -92,7 +92,11 @@ def error_line(stderr: str) -> str:
 
 
 def largest_abs_z(certificate: dict) -> float | None:
-    values = list(certificate.get("max_abs_z") or []) + list((certificate.get("sliding") or {}).get("max_abs_z") or [])
+    """The largest |z| of a stability JSON's certificate (lists, per
+    regime) or a gains file's (a number)."""
+    def listed(value):
+        return [] if value is None else list(value) if isinstance(value, (list, tuple)) else [value]
+    values = listed(certificate.get("max_abs_z")) + listed((certificate.get("sliding") or {}).get("max_abs_z"))
     values = [v for v in values if v is not None]
     return max(values) if values else None
 
