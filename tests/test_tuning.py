@@ -710,3 +710,40 @@ def test_the_quick_search_refines_a_passing_bandwidths_force_gains(monkeypatch):
                             **{key: k[key] for key in ("min_decay", "max_overshoot", "max_effort_ratio")}))
     result = tuning.tune(make_task("wall-slide", "three-link"), "stable", quick=True)
     assert (result.design["force_ki"], result.design["force_kd"]) == (20.0, 400.0)
+
+
+def test_every_passing_bandwidth_gets_the_whole_force_grid(monkeypatch):
+    """Stand-in certificates where a screened force gain passes at every
+    bandwidth but only k_i 20, k_d 400 — outside the screening grid — at the
+    second bandwidth tried decays fast enough: the search refines that
+    bandwidth too and certifies it there (the two-link at 4 ms, whose first
+    refined bandwidth certified nothing); refining only the first passing
+    bandwidth would refuse."""
+    import math
+    import types
+
+    from hybrid_drake.analysis import stability
+    from hybrid_drake.studies import tuning
+    from hybrid_drake.tasks.contact_tasks import make_task
+
+    seen = []
+
+    def certificate(omega, ki, kd):
+        if omega not in seen:
+            seen.append(omega)
+        decay = 0.5 if (ki, kd) == (20.0, 400.0) and len(seen) > 1 and omega == seen[1] else 0.01
+        z = math.exp(-decay * 1e-3)
+        return tuning.Certificate("stable", 1e-3, 11, z, decay, [z], [0.0], effort_ratio=0.1, press_overshoot=0.1,
+                                  press_limit_ratio=0.1)
+
+    monkeypatch.setattr(stability, "path_equilibria", lambda *a, **k: None)
+    monkeypatch.setattr(tuning, "designed_gains", lambda task, scheme, omega, zeta, ki, kd, family="shaped":
+                        types.SimpleNamespace(omega=omega, force_ki=ki, force_kd=kd))
+    monkeypatch.setattr(tuning, "_screen_all", lambda screening, candidates, workers, done:
+                        [done() or certificate(omega, ki, kd) for omega, ki, kd, _ in candidates])
+    monkeypatch.setattr(tuning, "certify", lambda task, scheme, gains, *a, **k:
+                        certificate(gains.omega, gains.force_ki, gains.force_kd).judged(
+                            **{key: k[key] for key in ("min_decay", "max_overshoot", "max_effort_ratio")}))
+    result = tuning.tune(make_task("wall-slide", "three-link"), "stable")
+    assert len(seen) >= 2 and result.design["omega"] == seen[1]
+    assert (result.design["force_ki"], result.design["force_kd"]) == (20.0, 400.0)

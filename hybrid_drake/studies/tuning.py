@@ -133,9 +133,10 @@ def joint_inertias(task: Task) -> np.ndarray:
 
 
 FAMILIES = ("shaped", "matched")   # the joint gains' shape: D = diag M(θ₀), or M(θ₀) itself
-SEARCH_VERSION = 4                 # of the search (the cache of default gains keys on it): 2 = two gain families,
+SEARCH_VERSION = 5                 # of the search (the cache of default gains keys on it): 2 = two gain families,
 #                                   3 = the law cancels joint damping and damps Figure 4's self-motion,
-#                                   4 = the quick search refines a passing bandwidth's force gains as the full one
+#                                   4 = the quick search refines a passing bandwidth's force gains as the full one,
+#                                   5 = every bandwidth where a screened force gain passes gets the whole grid
 MATCHED_ADVANTAGE = 1.1            # the matched family goes first where it samples this much faster, and is needed
 
 
@@ -619,10 +620,10 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
                               SCREEN_SAMPLES, time_step=time_step, z_theta=z_theta)
     bar.extend(sum(len(steps) * len(screen) + len(full_grid) for *_, steps in plans))
     for family, omega_max, omega_needed, steps in plans:
-        refine = list(full_grid)
+        refined = False
         for omega in steps:
             candidates = []
-            grid = list(screen)
+            grid, refine = list(screen), list(full_grid)
             while grid:
                 batch, grid = grid, []
                 certificates = _screen_all((task, scheme, time_step, z_theta, guesses),
@@ -636,8 +637,10 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
                     if c.max_abs_z < 1.0:
                         candidates.append((c.slowest_decay, ki, kd))
                         if refine:      # this bandwidth works: try every force gain of the full grid here
+                            if refined:     # (the plan announced one bandwidth's)
+                                bar.extend(len(refine))
                             grid.extend(refine)
-                            refine = []
+                            refine, refined = [], True
             # Fastest slowest decay first; decays within 10 % of each other (the
             # slowest mode is often the tip's creep, which the force gains do not
             # move) go by the larger k_i: the force integral settles f_d sooner.
