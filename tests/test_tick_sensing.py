@@ -173,3 +173,51 @@ def test_simulate_chooses_the_sensing_route(tmp_path, capsys):
     assert main(["simulate", "--sensing", "telepathy"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "argument --sensing: invalid choice: 'telepathy'" in lines[0]
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "python"])
+def test_with_a_joint_metric_the_tick_senses_as_the_sensor_systems(compiled, monkeypatch):
+    """Inertia-shaped gains (every inverse in the metric W = Kp): the tick's
+    P = (Jᵀ)⁺ then comes from J itself (``full_rank_projection`` where the
+    joint law's SVD of B = J R⁻¹ bounds J's rank, ``metric_condition``),
+    not from B's SVD; the readings and the run equal the sensor systems'."""
+    if compiled and not kernel.COMPILED:
+        pytest.skip(f"the numba kernel: {kernel.NO_NUMBA or 'disabled'}")
+    from hybrid_drake.studies.tuning import designed_gains
+
+    monkeypatch.setattr(kernel, "COMPILED", compiled)
+    runs = {}
+    for engine in ("blocks", "fused"):
+        task = make_task("table-circle", "panda", duration=0.2, sensor=SensorOptions(kind="joint-torque"))
+        gains = designed_gains(task, "stable", 60.0, 1.0, 10.0, 200.0, "shaped")
+        simulation = build_task_simulation(task, "stable", gains, engine=engine)
+        runs[engine] = (simulation, run_task(simulation))
+    (blocks, b), (ticked, f) = runs["blocks"], runs["fused"]
+    controller = ticked.closed_loop.controller_system.controller
+    assert ticked.sensing == "tick" and controller._metric is not None and controller.compiled == compiled
+    assert np.max(np.abs(b.joint_angles - f.joint_angles)) < 1e-9
+    assert np.max(np.abs(logged(blocks, "measured_force") - logged(ticked, "measured_force"))) < 1e-9
+    assert np.max(np.abs(b.normal_force)) > 0.5 * b.force
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "python"])
+def test_the_full_rank_projection_is_the_pseudoinverse_where_the_bound_says_so(compiled):
+    """(J Jᵀ)⁻¹ J against numpy's pinv(Jᵀ) for seeded wide Jacobians, and
+    ``metric_condition``'s bound against J's own singular values: where it
+    says full rank, σ_min(J) > rcond σ_max(J) (a metric of condition 3)."""
+    if compiled and not kernel.COMPILED:
+        pytest.skip(f"the numba kernel: {kernel.NO_NUMBA or 'disabled'}")
+    k = kernel.variant(compiled)
+    rng = np.random.default_rng(3)
+    said = 0
+    for _ in range(200):
+        J = rng.standard_normal((6, 7)) * rng.uniform(0.3, 1.0, size=(6, 1))
+        assert np.max(np.abs(k.full_rank_projection(J) - np.linalg.pinv(J.T))) < 1e-8 * np.linalg.cond(J) ** 2
+        R = np.diag(np.geomspace(1.0, 3.0, 7))
+        B = J @ np.linalg.inv(R)
+        s_B, s_J = np.linalg.svd(B, compute_uv=False), np.linalg.svd(J, compute_uv=False)
+        rcond = 0.02
+        if k.metric_condition(s_B, 1.0 / 3.0, rcond):
+            said += 1
+            assert s_J[-1] > rcond * s_J[0]
+    assert 0 < said < 200

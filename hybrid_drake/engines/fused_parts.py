@@ -75,7 +75,7 @@ class LawConstants:
                      law.time_step, law.contact_fraction if law.has_modes else 0.0, law.contact_loss_time,
                      law.reapproach_time, sensing.pole if sensing else 0.0, sensing.noise_std if sensing else 0.0,
                      sensing.rcond if sensing else 0.0, sensing.tool_mass if sensing else 0.0,
-                     sensing.lever if sensing else 0.0]}
+                     sensing.lever if sensing else 0.0, _condition_ratio(c._metric)]}
         if sensing is not None:
             floats["sensor_bias"] = np.asarray(sensing.bias, dtype=float)
             if sensing.wrist:
@@ -154,3 +154,13 @@ class Kinematics:
             self.rotation, self.S, self.S_perp, _ = c.kernel.tool_frame(R_WE, c._axes, c.selection, c._E)
         else:
             self.rotation, self.S, self.S_perp = c._identity, c.selection, c.force_law.force_projection
+
+
+def _condition_ratio(metric) -> float:
+    """σ_min / σ_max of the joint metric R (that of R⁻¹, the same), 1 without
+    one: ``kernel.metric_condition``'s ``ratio``."""
+    if metric is None:
+        return 1.0
+    s = np.linalg.svd(np.asarray(metric[1], dtype=float), compute_uv=False)
+    return float(s[-1] / s[0]) if s.size and s[0] > 0 else 0.0
+

@@ -48,8 +48,8 @@ from hybrid_drake.engines.kernel_kinematics import (  # noqa: F401  (the kernel'
     task_state_of, tool_frame)
 from hybrid_drake.engines.kernel_linalg import (  # noqa: F401
     _SWEEPS, FORCE, FORCE_CODES, JACOBIAN_INVERSE, JACOBIAN_TRANSPOSE, NO_FORCE_MAPPING, POSITION_CODES,
-    SELECTED_PSEUDOINVERSE, ZHANG_PAUL, _dot, _jacobi_tall, _mm, _mv, _product, factorised, jacobi_svd, joint_law,
-    joint_torque_projection, singular_gains)
+    SELECTED_PSEUDOINVERSE, ZHANG_PAUL, _dot, _jacobi_tall, _mm, _mv, _product, factorised, full_rank_projection,
+    jacobi_svd, joint_law, joint_torque_projection, metric_condition, singular_gains)
 
 NO_NUMBA = None
 """Why the kernel is not compiled (None where it is)."""
@@ -197,9 +197,9 @@ _S = {name: 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + i for i, name in enumerate(I
 I_HEADER = 3 * len(F_FIELDS) + 2 * len(I_ARRAYS) + len(I_SETTINGS)
 # The real settings, in F's ``real`` field.
 REALS = ("speed", "rcond", "damping", "threshold", "h", "fraction", "loss_time", "reapproach_time", "pole",
-         "noise_std", "sensor_rcond", "tool_mass", "lever")
+         "noise_std", "sensor_rcond", "tool_mass", "lever", "metric_ratio")
 (_SPEED, _RCOND, _DAMPING, _THRESHOLD, _H, _FRACTION, _LOSS_TIME, _REAPPROACH_TIME, _POLE, _NOISE_STD,
- _SENSOR_RCOND, _TOOL_MASS, _LEVER) = range(len(REALS))
+ _SENSOR_RCOND, _TOOL_MASS, _LEVER, _METRIC_RATIO) = range(len(REALS))
 (_FS, _FS_PERP, _FE, _FW_U, _FW_XI, _FW_LOST, _FE_LAW, _FKD, _FC_DESIRED, _FC_VELOCITY, _FMETRIC, _FKP, _FKV,
  _FC_CONTACT, _FC_ERROR, _FBOUND, _FR_PF, _FP_PF, _FR_MB, _FP_MB, _FAXIS, _FMASS, _FCOM, _FR_BE, _FP_BE,
  _FGRAVITY, _FJOINT_DAMPING, _FPOSTURE, _FREAL, _FSENSOR_BIAS, _FDROPOUTS, _FTOOL_INERTIA) = range(len(F_FIELDS))
@@ -449,12 +449,14 @@ def packed_tick(inputs, kinematics, law_state, time, F, I):
             held_R = inputs[o + size:o + size + 9].copy().reshape((3, 3))
             inertial = wrist_inertial(accelerations, held_R, inputs[o + size + 9:o + size + 12].copy(), axes,
                                       real[_TOOL_MASS], _field(F, I, _FTOOL_INERTIA), real[_LEVER])
-        if law_only or has_metric:               # P from J's own SVD
+        if not law_only and not has_metric:      # P from the joint law's SVD, B = J
+            P = joint_torque_projection(U, s, Vt, real[_SENSOR_RCOND])
+        elif not law_only and J.shape[0] <= n and metric_condition(s, real[_METRIC_RATIO], real[_SENSOR_RCOND]):
+            P = full_rank_projection(J)          # B = J R⁻¹'s SVD says J has full rank: no second SVD
+        else:                                    # P from J's own SVD
             U_J, s_J, Vt_J = factorised(J, _field(F, I, _FMETRIC), False)
-        else:                                    # the joint law's, B = J
-            U_J, s_J, Vt_J = U, s, Vt
-        f, held_sensor = sensor_tick(inputs[o:o + size], tau_c, noise,
-                                     joint_torque_projection(U_J, s_J, Vt_J, real[_SENSOR_RCOND]), inertial, time,
+            P = joint_torque_projection(U_J, s_J, Vt_J, real[_SENSOR_RCOND])
+        f, held_sensor = sensor_tick(inputs[o:o + size], tau_c, noise, P, inertial, time,
                                      real[_POLE], _field(F, I, _FSENSOR_BIAS)[0], real[_NOISE_STD],
                                      _field(F, I, _FDROPOUTS), I[_DELAY_STEPS])
         if wrist:                                # R_WC = R_WE and ω_C = R_WCᵀ ω (J's rotational rows) now
@@ -561,12 +563,14 @@ def _unpacked(kind, unpack):
     return read
 
 
-_NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_dot": np.dot, "_product": _numpy_product}
+_NUMPY = {"svd": _numpy_svd, "_mm": np.dot, "_mv": np.dot, "_dot": np.dot, "_product": _numpy_product,
+          "full_rank_projection": lambda J: np.linalg.solve(J @ J.T, J)}
 # The kernel's functions: each calls the others by these names.
 _FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv", "_dot", "_product", "joint_law",
               "rotation_matrix", "rotation_vector", "task_error", "force_command", "law_input", "force_law_step",
               "law_terms", "tool_frame", "_axis_rotation", "_compose", "chain_kinematics", "task_state_of", "_field",
-              "_stack", "_ints", "packed_kinematics", "factorised", "joint_torque_projection", "sensor_size", "_cross", "wrist_inertial", "sensor_tick",
+              "_stack", "_ints", "packed_kinematics", "factorised", "joint_torque_projection", "full_rank_projection",
+              "metric_condition", "sensor_size", "_cross", "wrist_inertial", "sensor_tick",
               "packed_tick")
 
 

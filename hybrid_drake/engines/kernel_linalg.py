@@ -227,3 +227,54 @@ def joint_torque_projection(U, s, Vt, rcond):
     scale = s[0] if s.shape[0] > 0 else 0.0
     g = singular_gains(s, rcond, 0.0, 0.0, scale, False)
     return _product(Vt, g, U).T.copy()
+
+
+def full_rank_projection(J):
+    """P = (Jᵀ)⁺ = (J Jᵀ)⁻¹ J (m x n, m ≤ n) for a J of full row rank,
+    from the Cholesky factor of J Jᵀ: the pseudoinverse where no singular
+    value falls under the rank threshold (``packed_tick`` checks it from
+    the joint law's own SVD, ``metric_condition``)."""
+    m, n = J.shape
+    A = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            total = 0.0
+            for l in range(n):
+                total += J[i, l] * J[j, l]
+            A[i, j] = total
+    L = np.zeros((m, m))
+    for j in range(m):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, m):
+            total = A[i, j]
+            for k in range(j):
+                total -= L[i, k] * L[j, k]
+            L[i, j] = total / L[j, j]
+    P = np.empty((m, n))
+    y = np.empty(m)
+    for c in range(n):                           # L Lᵀ p = J[:, c]
+        for i in range(m):
+            total = J[i, c]
+            for k in range(i):
+                total -= L[i, k] * y[k]
+            y[i] = total / L[i, i]
+        for i in range(m - 1, -1, -1):
+            total = y[i]
+            for k in range(i + 1, m):
+                total -= L[k, i] * P[k, c]
+            P[i, c] = total / L[i, i]
+    return P
+
+
+def metric_condition(s, ratio, rcond):
+    """Whether J = B R (B = J R⁻¹ with singular values ``s``, descending;
+    ``ratio`` = σ_min(R) / σ_max(R)) keeps every singular value above
+    ``rcond`` σ_max: σ_min(J) ≥ σ_min(B) σ_min(R) and σ_max(J) ≤
+    σ_max(B) σ_max(R), so σ_min(B) ratio > rcond σ_max(B) suffices, and
+    then (Jᵀ)⁺ = (J Jᵀ)⁻¹ J (``full_rank_projection``)."""
+    k = s.shape[0]
+    return k > 0 and s[k - 1] * ratio > rcond * s[0]
+
