@@ -712,13 +712,11 @@ def test_the_quick_search_refines_a_passing_bandwidths_force_gains(monkeypatch):
     assert (result.design["force_ki"], result.design["force_kd"]) == (20.0, 400.0)
 
 
-def test_every_passing_bandwidth_gets_the_whole_force_grid(monkeypatch):
-    """Stand-in certificates where a screened force gain passes at every
-    bandwidth but only k_i 20, k_d 400 — outside the screening grid — at the
-    second bandwidth tried decays fast enough: the search refines that
-    bandwidth too and certifies it there (the two-link at 4 ms, whose first
-    refined bandwidth certified nothing); refining only the first passing
-    bandwidth would refuse."""
+def _stand_in_search(monkeypatch, decay_of):
+    """``tuning.tune`` on stand-in certificates: ``decay_of(order, ki, kd)``
+    the slowest decay of force gains (ki, kd) at the ``order``-th bandwidth
+    the search screens (0 first); (result or refusal, the bandwidths seen,
+    the number of screenings)."""
     import math
     import types
 
@@ -726,24 +724,63 @@ def test_every_passing_bandwidth_gets_the_whole_force_grid(monkeypatch):
     from hybrid_drake.studies import tuning
     from hybrid_drake.tasks.contact_tasks import make_task
 
-    seen = []
+    seen, screened = [], []
 
     def certificate(omega, ki, kd):
         if omega not in seen:
             seen.append(omega)
-        decay = 0.5 if (ki, kd) == (20.0, 400.0) and len(seen) > 1 and omega == seen[1] else 0.01
+        decay = decay_of(seen.index(omega), ki, kd)
         z = math.exp(-decay * 1e-3)
         return tuning.Certificate("stable", 1e-3, 11, z, decay, [z], [0.0], effort_ratio=0.1, press_overshoot=0.1,
                                   press_limit_ratio=0.1)
 
+    def screen_all(screening, candidates, workers, done):
+        screened.extend(candidates)
+        return [done() or certificate(omega, ki, kd) for omega, ki, kd, _ in candidates]
+
     monkeypatch.setattr(stability, "path_equilibria", lambda *a, **k: None)
     monkeypatch.setattr(tuning, "designed_gains", lambda task, scheme, omega, zeta, ki, kd, family="shaped":
                         types.SimpleNamespace(omega=omega, force_ki=ki, force_kd=kd))
-    monkeypatch.setattr(tuning, "_screen_all", lambda screening, candidates, workers, done:
-                        [done() or certificate(omega, ki, kd) for omega, ki, kd, _ in candidates])
+    monkeypatch.setattr(tuning, "_screen_all", screen_all)
     monkeypatch.setattr(tuning, "certify", lambda task, scheme, gains, *a, **k:
                         certificate(gains.omega, gains.force_ki, gains.force_kd).judged(
                             **{key: k[key] for key in ("min_decay", "max_overshoot", "max_effort_ratio")}))
-    result = tuning.tune(make_task("wall-slide", "three-link"), "stable")
-    assert len(seen) >= 2 and result.design["omega"] == seen[1]
+    try:
+        result = tuning.tune(make_task("wall-slide", "three-link"), "stable")
+    except tuning.TuneRefusal as refusal:
+        result = refusal
+    return result, seen, len(screened)
+
+
+def test_a_later_bandwidth_gets_the_whole_force_grid_where_the_force_gains_move_its_slowest_mode(monkeypatch):
+    """Stand-in certificates: stable but too slow everywhere, except k_i 20,
+    k_d 400 (outside the screening grid) at the second bandwidth screened,
+    whose screened force gains move the slowest mode (their decays differ):
+    the search refines that bandwidth too and certifies it there (the
+    two-link at 4 ms, whose first refined bandwidth certified nothing);
+    refining only the first passing bandwidth would refuse."""
+    from hybrid_drake.studies import tuning
+
+    def decay(order, ki, kd):
+        if order == 1:
+            return 0.5 if (ki, kd) == (20.0, 400.0) else 0.004 * ki + 1e-5 * kd
+        return 0.01
+
+    result, seen, _ = _stand_in_search(monkeypatch, decay)
+    assert isinstance(result, tuning.TuneResult) and len(seen) >= 2 and result.design["omega"] == seen[1]
     assert (result.design["force_ki"], result.design["force_kd"]) == (20.0, 400.0)
+
+
+def test_a_later_bandwidth_whose_slow_mode_the_force_gains_do_not_move_is_not_refined(monkeypatch):
+    """The Sawyer's table-circle: at every bandwidth the eleven force gains
+    give one slowest decay, too slow (a joint mode): after each family's
+    first bandwidth's refinement the search screens only the screening grid —
+    and refuses, naming min-decay, as it would with the whole grid."""
+    from hybrid_drake.studies import tuning
+
+    result, seen, count = _stand_in_search(monkeypatch, lambda order, ki, kd: 0.01)
+    assert isinstance(result, tuning.TuneRefusal) and result.closest.failed_rule == "min-decay"
+    refined = len(tuning.FORCE_GRID) - len(tuning.SCREEN_FORCE_GRID)      # at each family's first bandwidth
+    assert count == len(seen) * len(tuning.SCREEN_FORCE_GRID) + len(tuning.FAMILIES) * refined
+    assert tuning.force_gains_idle([0.01, 0.01], 0.05) and not tuning.force_gains_idle([0.01], 0.05)
+    assert not tuning.force_gains_idle([0.01, 0.02], 0.05) and not tuning.force_gains_idle([0.06, 0.06], 0.05)

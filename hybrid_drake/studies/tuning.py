@@ -137,6 +137,7 @@ SEARCH_VERSION = 5                 # of the search (the cache of default gains k
 #                                   3 = the law cancels joint damping and damps Figure 4's self-motion,
 #                                   4 = the quick search refines a passing bandwidth's force gains as the full one,
 #                                   5 = every bandwidth where a screened force gain passes gets the whole grid
+#                                       (after the first, where the force gains move its slowest mode)
 MATCHED_ADVANTAGE = 1.1            # the matched family goes first where it samples this much faster, and is needed
 
 
@@ -579,6 +580,19 @@ def bandwidths(omega_needed: float, omega_max: float, quick: bool = False) -> li
     return list(dict.fromkeys(min(omega_max, r * omega_needed) for r in ratios))
 
 
+IDLE_SPREAD = 1e-3               # relative: screened slowest decays this close are one mode the force gains do not move
+
+
+def force_gains_idle(decays, min_decay: float) -> bool:
+    """Whether a bandwidth's screened force gains all leave its slowest mode
+    where it is, and too slow: two or more passing decays, every one below
+    ``min_decay`` and within IDLE_SPREAD of each other (a joint mode — the
+    tip's creep — that no force gain moves, so the rest of the force grid
+    cannot pass there)."""
+    return len(decays) >= 2 and max(decays) < min_decay and max(decays) - min(decays) <= IDLE_SPREAD * abs(
+        max(decays))
+
+
 def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort_ratio, progress, quick,
           workers) -> TuneResult:
     start = _time.perf_counter()
@@ -636,11 +650,14 @@ def _tune(task, scheme, time_step, z_theta, min_decay, max_overshoot, max_effort
                                    "failed_rule": c.failed_rule})
                     if c.max_abs_z < 1.0:
                         candidates.append((c.slowest_decay, ki, kd))
-                        if refine:      # this bandwidth works: try every force gain of the full grid here
-                            if refined:     # (the plan announced one bandwidth's)
-                                bar.extend(len(refine))
-                            grid.extend(refine)
-                            refine, refined = [], True
+                # This bandwidth works: try every force gain of the full grid here — at the first such
+                # bandwidth always, at a later one where the force gains move its slowest mode.
+                if refine and candidates and not (refined and force_gains_idle([d for d, *_ in candidates],
+                                                                                min_decay)):
+                    if refined:         # (the plan announced one bandwidth's)
+                        bar.extend(len(refine))
+                    grid.extend(refine)
+                    refine, refined = [], True
             # Fastest slowest decay first; decays within 10 % of each other (the
             # slowest mode is often the tip's creep, which the force gains do not
             # move) go by the larger k_i: the force integral settles f_d sooner.
