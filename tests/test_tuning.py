@@ -784,3 +784,25 @@ def test_a_later_bandwidth_whose_slow_mode_the_force_gains_do_not_move_is_not_re
     assert count == len(seen) * len(tuning.SCREEN_FORCE_GRID) + len(tuning.FAMILIES) * refined
     assert tuning.force_gains_idle([0.01, 0.01], 0.05) and not tuning.force_gains_idle([0.01], 0.05)
     assert not tuning.force_gains_idle([0.01, 0.02], 0.05) and not tuning.force_gains_idle([0.06, 0.06], 0.05)
+
+
+def test_the_matched_family_goes_first_where_it_reaches_the_need_the_shaped_one_cannot(monkeypatch):
+    """``family_order`` from the families' sampling limits and needs: the
+    Sawyer's table circle (shaped capped at 187.6 short of its 193 rad/s,
+    matched reaching its 178 within 200) searches the matched family first,
+    where the shaped one's 57 screenings certified nothing; neither reaching
+    and matched < 1.1× further keeps the shaped family first; a shaped
+    family that reaches its need (the Gen3) keeps it first."""
+    from hybrid_drake.studies import tuning
+
+    def order(shaped_limit, shaped_need, matched_limit, matched_need):
+        monkeypatch.setattr(tuning, "sampling_limit", lambda task, h, *a, family="shaped", **k:
+                            shaped_limit if family == "shaped" else matched_limit)
+        monkeypatch.setattr(tuning, "needed_bandwidth", lambda task, *a, family="shaped", **k:
+                            shaped_need if family == "shaped" else matched_need)
+        return tuning.family_order(None, "stable", 1e-3)
+
+    assert order(187.6, 193.0, 200.0, 178.2) == ["matched", "shaped"]
+    assert order(187.6, 193.0, 200.0, 205.0) == ["shaped", "matched"]
+    assert order(100.0, 193.0, 200.0, 250.0) == ["matched", "shaped"]
+    assert order(200.0, 189.7, 200.0, 175.0) == ["shaped", "matched"]

@@ -137,7 +137,8 @@ SEARCH_VERSION = 5                 # of the search (the cache of default gains k
 #                                   3 = the law cancels joint damping and damps Figure 4's self-motion,
 #                                   4 = the quick search refines a passing bandwidth's force gains as the full one,
 #                                   5 = every bandwidth where a screened force gain passes gets the whole grid
-#                                       (after the first, where the force gains move its slowest mode)
+#                                       (after the first, where the force gains move its slowest mode), and the
+#                                       matched family first where it reaches the need the shaped one cannot
 MATCHED_ADVANTAGE = 1.1            # the matched family goes first where it samples this much faster, and is needed
 
 
@@ -524,15 +525,16 @@ def family_order(task: Task, scheme: str, time_step: float) -> list[str]:
     """The joint gain families in the order ``tune`` searches them: the
     shaped family (D = diag M) first, unless its sampling limit falls short
     of the bandwidth the path needs and the matched family (K = M:
-    λ_max(M⁻¹K) = 1, so it samples √λ_max(M⁻¹D) times faster) reaches at
-    least ``MATCHED_ADVANTAGE`` times further; the other one after, if the
-    first certifies nothing.  The operational-space scheme has one family
+    λ_max(M⁻¹K) = 1, so it samples √λ_max(M⁻¹D) times faster) reaches its
+    own need or at least ``MATCHED_ADVANTAGE`` times further; the other one
+    after, if the first certifies nothing.  The operational-space scheme has one family
     (its task stiffness)."""
     if SCHEMES[scheme].operational_space:
         return ["shaped"]
     limit = sampling_limit(task, time_step)
-    matched_first = (needed_bandwidth(task) > limit and
-                     sampling_limit(task, time_step, family="matched") > MATCHED_ADVANTAGE * limit)
+    matched_limit = sampling_limit(task, time_step, family="matched")
+    matched_first = needed_bandwidth(task) > limit and (
+        needed_bandwidth(task, family="matched") <= matched_limit or matched_limit > MATCHED_ADVANTAGE * limit)
     return list(reversed(FAMILIES)) if matched_first else list(FAMILIES)
 
 
