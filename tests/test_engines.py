@@ -615,3 +615,24 @@ def test_without_numba_the_kernel_is_plain_python_and_the_compiled_one_is_refuse
         FusedHybridController(MakeArmPlant("two-link"), "stable", np.diag([1.0, 0.0]), HybridGains(), compiled=True)
     assert str(refused.value) == ("the compiled kernel needs numba (No module named 'numba'); "
                                   "pip install '.[fast]'")
+
+
+def test_the_compiled_kernels_cache_follows_every_kernel_source():
+    """numba's cache keys a function on its own file only: each compiled
+    function carries a hash of all three kernel files in its name, so an
+    edit to ``kernel_linalg`` recompiles ``packed_tick`` too (a stale
+    ``full_rank_projection`` once survived a mutation that way)."""
+    import hashlib
+    from pathlib import Path
+
+    from hybrid_drake.engines import kernel
+
+    folder = Path(kernel.__file__).parent
+    stamp = hashlib.sha256(b"".join((folder / name).read_bytes() for name in
+                                    ("kernel.py", "kernel_linalg.py", "kernel_kinematics.py"))).hexdigest()[:12]
+    assert kernel.SOURCE_STAMP == stamp
+    assert all(getattr(kernel.PYTHON, name).__qualname__.endswith(stamp) is False for name in ("packed_tick", "svd"))
+    if kernel.NUMBA is None:
+        pytest.skip(f"the numba kernel: {kernel.NO_NUMBA}")
+    for name in ("packed_tick", "full_rank_projection", "chain_kinematics"):
+        assert getattr(kernel.NUMBA, name).py_func.__qualname__ == f"{name}_{stamp}"

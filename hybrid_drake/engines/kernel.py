@@ -37,9 +37,11 @@ diagram's law (tests/test_engines.py, each case with each variant).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import types
+from pathlib import Path
 
 import numpy as np
 
@@ -574,6 +576,16 @@ _FUNCTIONS = ("_jacobi_tall", "jacobi_svd", "svd", "singular_gains", "_mm", "_mv
               "packed_tick")
 
 
+SOURCE_STAMP = hashlib.sha256(b"".join(
+    (Path(__file__).parent / name).read_bytes() for name in ("kernel.py", "kernel_linalg.py", "kernel_kinematics.py")
+)).hexdigest()[:12]
+"""A hash of every kernel source file, in each compiled function's name:
+numba's on-disk cache keys a function on its own file's time stamp only, so
+``packed_tick`` (here) would keep machine code that inlined an older
+``kernel_linalg`` function; with the stamp in the name, any edit to any of
+the three files compiles afresh."""
+
+
 def _variant(compiled: bool):
     """The kernel's functions as one namespace, each calling the others in
     it: compiled by numba (``cache=True``) or plain Python, where ``svd``,
@@ -586,7 +598,8 @@ def _variant(compiled: bool):
         original = jacobi_svd if name == "svd" else globals()[name]
         copy = types.FunctionType(original.__code__, space, original.__name__, original.__defaults__,
                                   original.__closure__)
-        copy.__doc__, copy.__qualname__ = original.__doc__, original.__qualname__
+        copy.__doc__ = original.__doc__
+        copy.__qualname__ = f"{original.__qualname__}_{SOURCE_STAMP}" if compiled else original.__qualname__
         functions[name] = numba.njit(cache=True)(copy) if compiled else copy
     if compiled:
         def prepare(F, I):
