@@ -96,9 +96,10 @@ def contact_point_exact(task: Task) -> bool:
     if scenario.contact.model != "point" or len(scenario.surfaces) != 1:
         return False
     Jv = _tool_jacobian(task)[3:]
-    if _rank(Jv) == 0:
+    rank = _rank(Jv)
+    if rank == 0:
         return False
-    U = np.linalg.svd(Jv)[0][:, :_rank(Jv)]
+    U = np.linalg.svd(Jv)[0][:, :rank]
     normal = np.asarray(scenario.surfaces[0].normal, dtype=float)
     return bool(np.linalg.norm(normal - U @ (U.T @ normal)) <= NORMAL_IN_RANGE)
 
@@ -515,8 +516,8 @@ def build_task_simulation(task: Task, scheme: str, gains: HybridGains | None = N
     # The truth for the figures of merit: the force on the surfaces, beside
     # (never instead of) what the controller measured — from Drake's contact
     # results every step, or from the logged τ_c after the run (``truth_route``).
-    route = truth_route(truth, spatial_rank(task) if truth == "auto" else 0,
-                        truth == "auto" and contact_point_exact(task))
+    rank = spatial_rank(task) if truth == "auto" else 0
+    route = truth_route(truth, rank, truth == "auto" and rank < 6 and contact_point_exact(task))
     truth = None
     if route == "contact-results":
         truth = builder.AddSystem(SurfaceContactForce(loop.extras["tool_ids"], loop.extras["surface_ids"].values()))
